@@ -1,0 +1,204 @@
+"""Encode and decode the chair's frames by the message and signal names of a DBC file.
+
+The names come from :class:`sirius_cli.config.CanLayout`, so a chair with its own DBC works
+unchanged; the built-in layout (DESIGN §4) is ``sirius_chair.dbc`` beside this module:
+
+========================  =======  ======================================================
+message                   id       signals
+========================  =======  ======================================================
+``EncoderCounts``         0x181    ``CountsRight``, ``CountsLeft``: int32, free-running
+``WheelSpeedCmd``         0x201    ``SpeedRight``, ``SpeedLeft``: rad/s, int32 × 1e-4
+``ChairStatus``           0x281    ``State`` (0 idle, 1 driving, 2 watchdog, 3 e-stop),
+                                   ``EStop`` (bit), ``Counter`` (uint8, rolling)
+========================  =======  ======================================================
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from enum import IntEnum
+from importlib.resources import files
+from pathlib import Path
+from typing import Any
+
+import can
+import cantools
+import cantools.database
+
+from sirius_cli.config import CanLayout
+from sirius_cli.errors import ConfigError, FrameError
+
+INT32_SPAN = 2**32
+INT32_MAX = 2**31 - 1
+
+
+def default_dbc_path() -> Path:
+    """The built-in DBC file, installed as package data."""
+    return Path(str(files("sirius_drivers") / "sirius_chair.dbc"))
+
+
+def wrap_int32(count: int) -> int:
+    """Wrap an unbounded count into int32, as a free-running encoder register does."""
+    return (count + 2**31) % INT32_SPAN - 2**31
+
+
+class ChairState(IntEnum):
+    """The ``State`` signal of ``ChairStatus``."""
+
+    IDLE = 0
+    DRIVING = 1
+    WATCHDOG = 2
+    ESTOP = 3
+
+
+@dataclass(frozen=True)
+class ChairStatus:
+    """A decoded ``ChairStatus`` frame."""
+
+    state: int
+    estop: bool
+    counter: int
+
+
+class ChairCodec:
+    """The chair's three messages, resolved once from a DBC file and a :class:`CanLayout`.
+
+    Parameters
+    ----------
+    layout
+        Which DBC file and which message and signal names to use; the default is the
+        built-in layout.
+
+    Raises
+    ------
+    ConfigError
+        The DBC file cannot be read, or lacks a message or signal the layout names.
+    """
+
+    def __init__(self, layout: CanLayout | None = None) -> None:
+        self.layout = layout or CanLayout()
+        self.dbc_path = Path(self.layout.dbc) if self.layout.dbc else default_dbc_path()
+        db = _load_dbc(self.dbc_path)
+        lay = self.layout
+        self._enc = self._message(db, lay.encoder_message, lay.counts_right, lay.counts_left)
+        self._cmd = self._message(db, lay.command_message, lay.speed_right, lay.speed_left)
+        self._sta = self._message(
+            db, lay.status_message, lay.status_state, lay.status_estop, lay.status_counter
+        )
+
+    def _message(self, db: Any, name: str, *signals: str) -> Any:
+        try:
+            message = db.get_message_by_name(name)
+        except KeyError:
+            raise ConfigError(f"{self.dbc_path}: no message named {name!r}") from None
+        known = {s.name for s in message.signals}
+        for signal in signals:
+            if signal not in known:
+                raise ConfigError(f"{self.dbc_path}: message {name} has no signal {signal!r}")
+        return message
+
+    @property
+    def encoder_id(self) -> int:
+        """Arbitration id of the encoder-counts message."""
+        return int(self._enc.frame_id)
+
+    @property
+    def command_id(self) -> int:
+        """Arbitration id of the wheel-speed command message."""
+        return int(self._cmd.frame_id)
+
+    @property
+    def status_id(self) -> int:
+        """Arbitration id of the chair-status message."""
+        return int(self._sta.frame_id)
+
+    def chair_filters(self) -> list[dict[str, Any]]:
+        """python-can filters that pass only what the chair sends (counts and status)."""
+        return [_exact(self._enc), _exact(self._sta)]
+
+    def encode_counts(self, n_right: int, n_left: int, timestamp: float = 0.0) -> can.Message:
+        """An encoder-counts frame; counts are wrapped into int32 first."""
+        lay = self.layout
+        data = {lay.counts_right: wrap_int32(n_right), lay.counts_left: wrap_int32(n_left)}
+        return self._frame(self._enc, data, timestamp)
+
+    def decode_counts(self, msg: can.Message) -> tuple[int, int]:
+        """(N_R, N_L) of an encoder-counts frame, as the int32 values on the bus."""
+        values = self._decode(self._enc, msg)
+        return int(values[self.layout.counts_right]), int(values[self.layout.counts_left])
+
+    def encode_command(self, right: float, left: float, timestamp: float = 0.0) -> can.Message:
+        """A wheel-speed command frame; speeds in rad/s of wheel rotation."""
+        lay = self.layout
+        return self._frame(self._cmd, {lay.speed_right: right, lay.speed_left: left}, timestamp)
+
+    def decode_command(self, msg: can.Message) -> tuple[float, float]:
+        """(θ̇_R, θ̇_L) in rad/s of a wheel-speed command frame."""
+        values = self._decode(self._cmd, msg)
+        return float(values[self.layout.speed_right]), float(values[self.layout.speed_left])
+
+    def encode_status(self, status: ChairStatus, timestamp: float = 0.0) -> can.Message:
+        """A chair-status frame."""
+        lay = self.layout
+        data = {
+            lay.status_state: status.state,
+            lay.status_estop: int(status.estop),
+            lay.status_counter: status.counter % 256,
+        }
+        return self._frame(self._sta, data, timestamp)
+
+    def decode_status(self, msg: can.Message) -> ChairStatus:
+        """The :class:`ChairStatus` of a chair-status frame."""
+        values = self._decode(self._sta, msg)
+        lay = self.layout
+        return ChairStatus(
+            state=int(values[lay.status_state]),
+            estop=bool(values[lay.status_estop]),
+            counter=int(values[lay.status_counter]),
+        )
+
+    @staticmethod
+    def _frame(message: Any, data: Mapping[str, float], timestamp: float) -> can.Message:
+        try:
+            payload = message.encode(data)
+        except (cantools.database.EncodeError, ValueError, KeyError) as exc:
+            raise FrameError(f"cannot encode {message.name}: {exc}") from exc
+        return can.Message(
+            timestamp=timestamp,
+            arbitration_id=message.frame_id,
+            is_extended_id=message.is_extended_frame,
+            data=payload,
+        )
+
+    @staticmethod
+    def _decode(message: Any, msg: can.Message) -> dict[str, Any]:
+        if msg.arbitration_id != message.frame_id:
+            raise FrameError(
+                f"frame 0x{msg.arbitration_id:X} is not {message.name} (0x{message.frame_id:X})"
+            )
+        if msg.dlc < message.length or len(msg.data) < message.length:
+            raise FrameError(f"{message.name} frame has {msg.dlc} bytes, expected {message.length}")
+        try:
+            values: dict[str, Any] = message.decode(
+                bytes(msg.data[: message.length]), decode_choices=False, scaling=True
+            )
+        except (cantools.database.DecodeError, ValueError) as exc:
+            raise FrameError(f"cannot decode {message.name}: {exc}") from exc
+        return values
+
+
+def _exact(message: Any) -> dict[str, Any]:
+    mask = 0x1FFFFFFF if message.is_extended_frame else 0x7FF
+    return {"can_id": message.frame_id, "can_mask": mask, "extended": message.is_extended_frame}
+
+
+def _load_dbc(path: Path) -> Any:
+    try:
+        return cantools.database.load_file(str(path), database_format="dbc")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: DBC file not found") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read DBC file: {exc.strerror or exc}") from exc
+    except Exception as exc:  # cantools raises parser-specific errors
+        raise ConfigError(f"{path}: not a valid DBC file: {exc}") from exc

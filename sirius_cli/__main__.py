@@ -1,0 +1,5 @@
+"""``python -m sirius_cli`` runs the command-line interface."""
+
+from sirius_cli.cli import main
+
+main()

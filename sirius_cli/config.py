@@ -1,0 +1,266 @@
+"""Configuration: frozen dataclasses with the paper's values as defaults (DESIGN §6).
+
+A configuration is read from a TOML file with one table per dataclass::
+
+    [geometry]
+    wheel_radius = 0.165      # m
+    [gains]
+    k_mov = 0.4               # m/s
+
+then overridden by command-line options, and validated: a value of the wrong type or out of
+its range raises :class:`~sirius_cli.errors.ConfigError` naming the key, the value and the
+allowed range. The default file is ``$SIRIUS_CONFIG`` if set, else
+``$XDG_CONFIG_HOME/sirius/config.toml`` (``~/.config/sirius/config.toml``) when it exists.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from collections.abc import Mapping
+from dataclasses import MISSING, asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any, Self
+
+from sirius_cli.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Range:
+    """Allowed values of one numeric setting; ``open`` ends exclude their bound."""
+
+    lo: float
+    hi: float
+    unit: str = ""
+    lo_open: bool = False
+    hi_open: bool = False
+
+    def contains(self, value: float) -> bool:
+        """Whether ``value`` lies in the range."""
+        above = value > self.lo if self.lo_open else value >= self.lo
+        below = value < self.hi if self.hi_open else value <= self.hi
+        return above and below
+
+    def __str__(self) -> str:
+        lo_sign = "<" if self.lo_open else "≤"
+        hi_sign = "<" if self.hi_open else "≤"
+        unit = f" {self.unit}" if self.unit else ""
+        return f"{self.lo:g} {lo_sign} value {hi_sign} {self.hi:g}{unit}"
+
+
+def _num(default: float, rng: Range, doc: str) -> Any:
+    return field(default=default, metadata={"range": rng, "doc": doc})
+
+
+def _text(default: str, doc: str) -> Any:
+    return field(default=default, metadata={"doc": doc})
+
+
+def _check_field(section: str, name: str, value: object, default: object, meta: Any) -> None:
+    key = f"{section}.{name}"
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"{key} = {value!r} must be a string")
+        return
+    integral = isinstance(default, int)
+    kinds: tuple[type, ...] = (int,) if integral else (int, float)
+    if isinstance(value, bool) or not isinstance(value, kinds):
+        kind = "an integer" if integral else "a number"
+        raise ConfigError(f"{key} = {value!r} must be {kind}")
+    rng: Range = meta["range"]
+    number = float(value)  # type: ignore[arg-type]  # checked numeric just above
+    if not math.isfinite(number) or not rng.contains(number):
+        raise ConfigError(f"{key} = {value!r} is out of range: allowed {rng}")
+
+
+class _Section:
+    """Mixin: validation on construction and building from a TOML table."""
+
+    SECTION = ""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):  # type: ignore[arg-type]
+            _check_field(self.SECTION, f.name, getattr(self, f.name), f.default, f.metadata)
+
+    @classmethod
+    def from_mapping(cls, table: Mapping[str, Any]) -> Self:
+        """Build from a TOML table, rejecting keys this section does not have."""
+        known = {f.name for f in fields(cls)}  # type: ignore[arg-type]
+        for key in table:
+            if key not in known:
+                allowed = ", ".join(sorted(known))
+                raise ConfigError(
+                    f"unknown key {cls.SECTION}.{key} (known: {allowed})"
+                )
+        return cls(**table)
+
+
+@dataclass(frozen=True)
+class RobotGeometry(_Section):
+    """Wheel radius R, half-track d and encoder resolution of the chair (paper section 3).
+
+    The defaults describe a SIRIUS-like chair: 0.165 m wheels, 0.56 m track, and a 128-line
+    quadrature encoder (512 counts) on each motor behind the paper's 31:1 gearbox.
+    """
+
+    SECTION = "geometry"
+    wheel_radius: float = _num(0.165, Range(0, 2, "m", lo_open=True), "wheel radius R")
+    half_track: float = _num(0.28, Range(0, 5, "m", lo_open=True), "half the wheel track d")
+    counts_per_rev: int = _num(15872, Range(1, 2**24, "counts"), "counts per wheel turn")
+
+    @property
+    def counts_per_rad(self) -> float:
+        """Encoder counts per radian of wheel rotation, c = counts_per_rev / 2π."""
+        return self.counts_per_rev / (2.0 * math.pi)
+
+
+@dataclass(frozen=True)
+class Gains(_Section):
+    """Path-follower gains (paper eqs. 5, 6, 14a); defaults are the chair's (section 6)."""
+
+    SECTION = "gains"
+    k_phi: float = _num(0.25, Range(0, 10, "m", lo_open=True), "K_φ, weight of φ in d_q")
+    b_phi: float = _num(0.25, Range(0, 10, "m", lo_open=True), "b_φ, ellipse scale")
+    k_mov: float = _num(0.4, Range(0, 3, "m/s", lo_open=True), "K_mov, whole motion")
+    tau_xy: float = _num(0.3, Range(0, 100, "s", lo_open=True), "τ_xy, position constant")
+    tau_phi: float = _num(0.3, Range(0, 100, "s", lo_open=True), "τ_φ, heading constant")
+
+
+@dataclass(frozen=True)
+class Limits(_Section):
+    """Error limits of the safety supervisor and of the uniqueness check (paper section 4)."""
+
+    SECTION = "limits"
+    e_x_max: float = _num(0.1, Range(0, 10, "m", lo_open=True), "largest |e_x|")
+    e_y_max: float = _num(0.1, Range(0, 10, "m", lo_open=True), "largest |e_y|")
+    e_phi_max: float = _num(0.2, Range(0, math.pi, "rad", lo_open=True), "largest |e_φ|")
+    epsilon: float = _num(0.1, Range(0, 10, "m", lo_open=True), "ε, error ellipse radius")
+    delta: float = _num(2.0, Range(0, 100, "", lo_open=True), "δ, error ellipse eccentricity")
+
+
+@dataclass(frozen=True)
+class Decimation(_Section):
+    """The recorder's Δ_max rule and stop labelling (paper section 6).
+
+    A pair is kept when (ΔN_R)² + (ΔN_L)² ≥ ``delta_max`` (counts²); the default keeps a pair
+    about every centimetre of straight travel with the default geometry.
+    """
+
+    SECTION = "decimation"
+    delta_max: int = _num(50_000, Range(1, 2**40, "counts²"), "Δ_max")
+    stop_time: float = _num(0.5, Range(0, 60, "s", lo_open=True), "standstill that is a stop")
+
+
+@dataclass(frozen=True)
+class CanLayout(_Section):
+    """Which DBC file, messages and signals carry the chair's frames (DESIGN §4).
+
+    ``dbc`` empty means the built-in layout shipped with :mod:`sirius_drivers`.
+    """
+
+    SECTION = "can"
+    dbc: str = _text("", "DBC file; empty for the built-in layout")
+    encoder_message: str = _text("EncoderCounts", "message with the encoder counts")
+    counts_right: str = _text("CountsRight", "signal: right wheel counts")
+    counts_left: str = _text("CountsLeft", "signal: left wheel counts")
+    command_message: str = _text("WheelSpeedCmd", "message with wheel speed commands")
+    speed_right: str = _text("SpeedRight", "signal: right wheel speed, rad/s")
+    speed_left: str = _text("SpeedLeft", "signal: left wheel speed, rad/s")
+    status_message: str = _text("ChairStatus", "message with the chair's status")
+    status_state: str = _text("State", "signal: chair state")
+    status_estop: str = _text("EStop", "signal: e-stop flag")
+    status_counter: str = _text("Counter", "signal: rolling counter")
+
+
+@dataclass(frozen=True)
+class SiriusConfig:
+    """All settings of one sirius run, each section a frozen dataclass."""
+
+    geometry: RobotGeometry = field(default_factory=RobotGeometry)
+    gains: Gains = field(default_factory=Gains)
+    limits: Limits = field(default_factory=Limits)
+    decimation: Decimation = field(default_factory=Decimation)
+    can: CanLayout = field(default_factory=CanLayout)
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """The settings as nested plain dicts (for file metadata and reports)."""
+        return asdict(self)
+
+    def with_overrides(self, overrides: Mapping[str, Any]) -> SiriusConfig:
+        """A copy with dotted keys (``"gains.k_mov"``) replaced; ``None`` values are skipped."""
+        tables: dict[str, dict[str, Any]] = {}
+        for key, value in overrides.items():
+            if value is None:
+                continue
+            section, _, name = key.partition(".")
+            tables.setdefault(section, {})[name] = value
+        return _merge(self, tables)
+
+
+def _sections() -> dict[str, type[_Section]]:
+    out: dict[str, type[_Section]] = {}
+    for f in fields(SiriusConfig):
+        factory = f.default_factory
+        assert factory is not MISSING
+        out[f.name] = factory  # type: ignore[assignment]
+    return out
+
+
+def _merge(base: SiriusConfig, tables: Mapping[str, Any]) -> SiriusConfig:
+    sections = _sections()
+    changes: dict[str, Any] = {}
+    for name, table in tables.items():
+        if name not in sections:
+            raise ConfigError(f"unknown section [{name}] (known: {', '.join(sections)})")
+        if not isinstance(table, Mapping):
+            raise ConfigError(f"[{name}] must be a table")
+        current = asdict(getattr(base, name))
+        current.update(table)
+        changes[name] = sections[name].from_mapping(current)
+    return replace(base, **changes)
+
+
+def default_config_path() -> Path:
+    """Where sirius looks for a configuration file when none is given."""
+    env = os.environ.get("SIRIUS_CONFIG")
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CONFIG_HOME") or str(Path.home() / ".config")
+    return Path(xdg) / "sirius" / "config.toml"
+
+
+def load_config(
+    path: Path | None = None, overrides: Mapping[str, Any] | None = None
+) -> SiriusConfig:
+    """Read the configuration file (if any), apply ``overrides`` and validate.
+
+    Parameters
+    ----------
+    path
+        A TOML file; ``None`` uses :func:`default_config_path` when that file exists.
+    overrides
+        Dotted keys to values, e.g. ``{"gains.k_mov": 0.3}``; ``None`` values are ignored.
+    """
+    config = SiriusConfig()
+    if path is None:
+        candidate = default_config_path()
+        path = candidate if candidate.is_file() else None
+    if path is not None:
+        try:
+            config = _merge(config, _read_toml(path))
+        except ConfigError as exc:
+            if str(exc).startswith(str(path)):
+                raise
+            raise ConfigError(f"{path}: {exc}") from exc
+    return config.with_overrides(overrides or {})
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        with path.open("rb") as stream:
+            return tomllib.load(stream)
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read config: {exc.strerror or exc}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc

@@ -1,0 +1,62 @@
+"""Unicycle kinematics (paper eq. 1) and the wheel/body speed map: one implementation each.
+
+The chair's state is q = (X, Y, φ) of the midpoint P_o between the driven wheels; its inputs
+u = (ν, ω) are the linear speed of P_o (m/s) and the angular speed (rad/s). With wheel radius
+R and half-track d (both m), wheel angular speeds θ̇_R, θ̇_L (rad/s) give (paper section 3)
+
+    ν = R/2 (θ̇_R + θ̇_L),   ω = R/(2d) (θ̇_R − θ̇_L).
+"""
+
+from __future__ import annotations
+
+import math
+
+_SMALL_TURN = 1e-6  # rad: below this |Δφ| the arc formula switches to its series
+
+
+def body_speeds(
+    wheel_right: float, wheel_left: float, wheel_radius: float, half_track: float
+) -> tuple[float, float]:
+    """(ν, ω) in m/s and rad/s from wheel angular speeds in rad/s."""
+    nu = 0.5 * wheel_radius * (wheel_right + wheel_left)
+    omega = 0.5 * wheel_radius * (wheel_right - wheel_left) / half_track
+    return nu, omega
+
+
+def wheel_speeds(
+    nu: float, omega: float, wheel_radius: float, half_track: float
+) -> tuple[float, float]:
+    """Wheel angular speeds (θ̇_R, θ̇_L) in rad/s: θ̇ = (ν ± d ω) / R."""
+    return (nu + half_track * omega) / wheel_radius, (nu - half_track * omega) / wheel_radius
+
+
+def arc_step(
+    x: float, y: float, phi: float, ds: float, dphi: float
+) -> tuple[float, float, float]:
+    """Exact pose after travelling ``ds`` (m) while turning ``dphi`` (rad) at constant curvature.
+
+    This is eq. (1) integrated in closed form for constant (ν, ω) over one step: the chord
+    of the arc has length ds·sinc(Δφ/2) and direction φ + Δφ/2. It is exact for straight
+    lines (Δφ = 0), circles and zero-radius turns (ds = 0).
+    """
+    half = 0.5 * dphi
+    if abs(half) < _SMALL_TURN:
+        chord = ds * (1.0 - half * half / 6.0)
+    else:
+        chord = ds * math.sin(half) / half
+    heading = phi + half
+    return x + chord * math.cos(heading), y + chord * math.sin(heading), phi + dphi
+
+
+def rk2_step(
+    x: float, y: float, phi: float, nu: float, omega: float, dt: float
+) -> tuple[float, float, float]:
+    """One second-order Runge–Kutta (midpoint) step of eq. (1), as the paper integrates it."""
+    mid = phi + 0.5 * dt * omega
+    return x + dt * nu * math.cos(mid), y + dt * nu * math.sin(mid), phi + dt * omega
+
+
+def wrap_angle(angle: float) -> float:
+    """``angle`` wrapped to (−π, π]."""
+    wrapped = math.remainder(angle, 2.0 * math.pi)
+    return math.pi if wrapped == -math.pi else wrapped

@@ -1,0 +1,80 @@
+"""The records sirius files carry (DESIGN §10), as plain frozen dataclasses.
+
+These are data only; :mod:`sirius_cli.logs` turns them into MCAP messages and back. Field
+names are the JSON field names of the file-format contract; units are SI and radians.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class EncoderSample:
+    """One kept encoder pair of a recording (schema ``sirius.EncoderSample``).
+
+    Attributes
+    ----------
+    t
+        Time since the start of the recording, s.
+    n_right, n_left
+        Unwrapped encoder counts of the right and left wheel.
+    stop
+        True on the one sample that labels a stop (both wheels still for the stop time).
+    """
+
+    t: float
+    n_right: int
+    n_left: int
+    stop: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class ReplayState:
+    """One control step of a replay (schema ``sirius.ReplayState``).
+
+    Errors are in the path frame (paper eq. 2); ``d_q`` is eq. (6); ``nu``/``omega`` the
+    commanded inputs (m/s, rad/s); ``wheel_right``/``wheel_left`` the commanded wheel speeds
+    (rad/s); ``x, y, phi`` the odometry pose and ``*_des`` the projected path pose.
+    """
+
+    t: float
+    piece: int
+    r: float
+    e_x: float
+    e_y: float
+    e_phi: float
+    d_q: float
+    nu: float
+    omega: float
+    k_mov: float
+    x: float
+    y: float
+    phi: float
+    x_des: float
+    y_des: float
+    phi_des: float
+    wheel_right: float
+    wheel_left: float
+
+
+EVENT_KINDS = ("start", "ramp", "jump", "abort", "end")
+
+
+@dataclass(frozen=True, slots=True)
+class Event:
+    """A replay event (schema ``sirius.Event``): ``kind`` is one of :data:`EVENT_KINDS`."""
+
+    t: float
+    kind: str
+    detail: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class TruthPose:
+    """The simulated chair's true pose (channel ``/sim/truth``), m and rad."""
+
+    t: float
+    x: float
+    y: float
+    phi: float
