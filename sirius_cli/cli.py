@@ -56,6 +56,13 @@ def _root(
     STATE.debug = debug
 
 
+def _register_commands() -> None:
+    """Attach each subcommand module's command to the app (one line per command)."""
+
+
+_register_commands()
+
+
 def _fail(message: str, code: int) -> int:
     typer.echo(f"sirius: error: {message}", err=True)
     return code

@@ -1,0 +1,1 @@
+"""One module per ``sirius`` subcommand: parse options, call one core function, render."""
