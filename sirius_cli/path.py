@@ -1,0 +1,397 @@
+"""The path model: from decimated encoder samples to pieces q_des(r), u_des(r) (DESIGN §5).
+
+A recording is a list of kept encoder pairs (N_R, N_L). With wheel radius R, half-track d and
+c counts per wheel radian, the wheel angles are θ = N / c, and the paper's input profiles are
+(section 3, the matrix D; section 6: "their index plays the role of r")
+
+    ν_des(r) = R/2 (θ_R'(r) + θ_L'(r)),      ω_des(r) = R/(2d) (θ_R'(r) − θ_L'(r)),
+    φ_des(r) = φ_0 + R/(2d) (θ_R(r) − θ_L(r)),
+    X_des(r) = X_0 + ∫ ν_des cos φ_des dr,   Y_des(r) = Y_0 + ∫ ν_des sin φ_des dr,
+
+where r is the sample index within a piece, made continuous by C² cubic splines of
+s(r) = R/2 (θ_R + θ_L) (the arc travelled by P_o) and p(r) = R/(2d)(θ_R − θ_L). Note the
+units: ν_des is in metres *per unit r* and ω_des in radians per unit r; the controller only
+uses their ratio and the sign of ṙ, so the parametrisation does not matter (paper eq. 8).
+
+X and Y are integrated with 3-point Gauss–Legendre quadrature on ``SUB`` sub-intervals of
+every sample interval and interpolated between the sub-nodes by cubic Hermite polynomials
+that use the exact derivatives ν cos φ, ν sin φ.
+
+Pieces end at fixed points (u_des = 0 at a labelled stop, paper section 4 and Fig. 5): the
+path is split at every labelled stop and at every zero-length interval (both wheels still),
+and consecutive pieces share their fixed point. Past either end a piece is prolonged by a
+constant-curvature continuation: u_des held at its end value, u_des' = 0.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.interpolate import CubicSpline
+
+from sirius_cli.config import RobotGeometry
+from sirius_cli.errors import BadInputError
+from sirius_cli.kinematics import arc_step
+from sirius_cli.records import EncoderSample
+
+FloatArray = NDArray[np.float64]
+Pose = tuple[float, float, float]
+
+SUB = 4
+"""Sub-intervals per sample interval for the X, Y quadrature and Hermite interpolation."""
+
+_GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(3)
+
+
+class PathPoint(NamedTuple):
+    """The desired path at one parameter value r.
+
+    ``x, y, phi``: q_des(r) in m, m, rad. ``nu, omega``: u_des(r) in m and rad per unit r.
+    ``dnu, domega``: their derivatives with respect to r.
+    """
+
+    x: float
+    y: float
+    phi: float
+    nu: float
+    omega: float
+    dnu: float
+    domega: float
+
+
+class PathArrays(NamedTuple):
+    """:class:`PathPoint` fields for many r at once, each an array of the shape of r."""
+
+    x: FloatArray
+    y: FloatArray
+    phi: FloatArray
+    nu: FloatArray
+    omega: FloatArray
+    dnu: FloatArray
+    domega: FloatArray
+
+
+def _spline_table(r: FloatArray, values: FloatArray) -> FloatArray:
+    """Per-interval cubic coefficients (highest power first), shape (n − 1, 4)."""
+    spline = CubicSpline(r, values, bc_type="not-a-knot")
+    return np.ascontiguousarray(spline.c.T)
+
+
+def _cubic(c: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Value, first and second derivative of per-row cubics ``c`` at local coordinates u."""
+    a, b, cc, dd = c[..., 0], c[..., 1], c[..., 2], c[..., 3]
+    value = ((a * u + b) * u + cc) * u + dd
+    slope = (3.0 * a * u + 2.0 * b) * u + cc
+    curve = 6.0 * a * u + 2.0 * b
+    return value, slope, curve
+
+
+def _hermite(
+    p0: FloatArray, p1: FloatArray, m0: FloatArray, m1: FloatArray, u: FloatArray
+) -> FloatArray:
+    """Cubic Hermite interpolation on [0, 1] with end values p and end slopes m (per unit u)."""
+    u2 = u * u
+    u3 = u2 * u
+    return (
+        (2 * u3 - 3 * u2 + 1) * p0
+        + (u3 - 2 * u2 + u) * m0
+        + (-2 * u3 + 3 * u2) * p1
+        + (u3 - u2) * m1
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Piece:
+    """One piece of the path between two fixed points, parametrised by r ∈ [0, r_max].
+
+    Build pieces with :func:`build_path`; the constructor takes the samples of one piece.
+
+    Parameters
+    ----------
+    index
+        Position of the piece in the recording (driving order), from 0.
+    first_sample
+        Index, in the recording's samples, of the sample at r = 0.
+    t
+        Sample times, s.
+    theta_right, theta_left
+        Wheel angles at the samples, rad, counted from the recording's first sample.
+    geometry
+        The robot's wheel radius and half-track.
+    start_pose
+        q_des(0): the pose at the piece's first sample (m, m, rad); its φ must equal
+        φ_0 + R/(2d)(θ_R(0) − θ_L(0)) for the heading of the whole recording.
+    """
+
+    index: int
+    first_sample: int
+    t: FloatArray
+    theta_right: FloatArray
+    theta_left: FloatArray
+    geometry: RobotGeometry
+    start_pose: Pose
+    _s: FloatArray = field(init=False, repr=False)
+    _p: FloatArray = field(init=False, repr=False)
+    _phi0: float = field(init=False, repr=False)
+    _xy: FloatArray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        n = len(self.t)
+        if n < 2:
+            raise BadInputError(f"piece {self.index} has {n} sample(s); a piece needs two")
+        radius, half = self.geometry.wheel_radius, self.geometry.half_track
+        r = np.arange(n, dtype=np.float64)
+        arc = 0.5 * radius * (self.theta_right + self.theta_left)
+        turn = 0.5 * radius / half * (self.theta_right - self.theta_left)
+        object.__setattr__(self, "_s", _spline_table(r, arc - arc[0]))
+        object.__setattr__(self, "_p", _spline_table(r, turn - turn[0]))
+        object.__setattr__(self, "_phi0", float(self.start_pose[2]))
+        object.__setattr__(self, "_xy", self._integrate_xy())
+
+    # -- construction helpers ---------------------------------------------------------------
+
+    def _body(self, r: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(φ_des, ν_des) at r inside the piece (r ∈ [0, r_max])."""
+        i = np.clip(np.floor(r).astype(np.intp), 0, len(self._s) - 1)
+        u = r - i
+        _, nu, _ = _cubic(self._s[i], u)
+        p, _, _ = _cubic(self._p[i], u)
+        return self._phi0 + p, nu
+
+    def _integrate_xy(self) -> FloatArray:
+        """Table of (X, Y, X', Y') at every sub-node, X' = ν cos φ; shape (SUB(n−1)+1, 4)."""
+        nodes = np.arange(SUB * (len(self.t) - 1) + 1, dtype=np.float64) / SUB
+        h = 1.0 / SUB
+        mids = nodes[:-1, None] + 0.5 * h * (1.0 + _GAUSS_X[None, :])
+        phi, nu = self._body(mids)
+        weights = 0.5 * h * _GAUSS_W
+        dx = (nu * np.cos(phi)) @ weights
+        dy = (nu * np.sin(phi)) @ weights
+        x0, y0, _ = self.start_pose
+        table = np.empty((len(nodes), 4))
+        table[:, 0] = x0 + np.concatenate(([0.0], np.cumsum(dx)))
+        table[:, 1] = y0 + np.concatenate(([0.0], np.cumsum(dy)))
+        phi_n, nu_n = self._body(nodes)
+        table[:, 2] = nu_n * np.cos(phi_n)
+        table[:, 3] = nu_n * np.sin(phi_n)
+        return table
+
+    # -- public API ---------------------------------------------------------------------------
+
+    @property
+    def r_max(self) -> float:
+        """Largest r of the piece (the index of its last sample); r = 0 is its first."""
+        return float(len(self.t) - 1)
+
+    @property
+    def n_samples(self) -> int:
+        """Number of recorded samples in the piece."""
+        return len(self.t)
+
+    @property
+    def duration(self) -> float:
+        """Time the user took to drive the piece, s."""
+        return float(self.t[-1] - self.t[0])
+
+    @cached_property
+    def length(self) -> float:
+        """Distance travelled by P_o along the piece, m: ∫ |ν_des| dr."""
+        nodes = np.arange(len(self.t) - 1, dtype=np.float64)
+        mids = nodes[:, None] + 0.5 * (1.0 + _GAUSS_X[None, :])
+        _, nu = self._body(mids)
+        return float(np.sum(np.abs(nu) @ (0.5 * _GAUSS_W)))
+
+    @property
+    def end_pose(self) -> Pose:
+        """q_des(r_max), m, m, rad."""
+        return self.pose(self.r_max)
+
+    def pose(self, r: float) -> Pose:
+        """q_des(r) = (X, Y, φ) in m, m, rad."""
+        point = self.point(r)
+        return point.x, point.y, point.phi
+
+    def point(self, r: float) -> PathPoint:
+        """The desired pose, inputs and input derivatives at a scalar r (fast path)."""
+        if r < 0.0:
+            return self._prolong(0.0, r)
+        if r > self.r_max:
+            return self._prolong(self.r_max, r - self.r_max)
+        i = min(int(r), len(self._s) - 1)
+        u = r - i
+        sa, sb, sc, _ = self._s[i].tolist()
+        pa, pb, pc, pd = self._p[i].tolist()
+        nu = (3.0 * sa * u + 2.0 * sb) * u + sc
+        omega = (3.0 * pa * u + 2.0 * pb) * u + pc
+        phi = self._phi0 + ((pa * u + pb) * u + pc) * u + pd
+        x, y = self._xy_at(r)
+        return PathPoint(x, y, phi, nu, omega, 6.0 * sa * u + 2.0 * sb, 6.0 * pa * u + 2.0 * pb)
+
+    def _xy_at(self, r: float) -> tuple[float, float]:
+        j = min(int(r * SUB), len(self._xy) - 2)
+        u = r * SUB - j
+        x0, y0, dx0, dy0 = self._xy[j].tolist()
+        x1, y1, dx1, dy1 = self._xy[j + 1].tolist()
+        h = 1.0 / SUB
+        u2 = u * u
+        u3 = u2 * u
+        h00, h10, h01, h11 = 2 * u3 - 3 * u2 + 1, u3 - 2 * u2 + u, -2 * u3 + 3 * u2, u3 - u2
+        x = h00 * x0 + h10 * h * dx0 + h01 * x1 + h11 * h * dx1
+        y = h00 * y0 + h10 * h * dy0 + h01 * y1 + h11 * h * dy1
+        return x, y
+
+    def _prolong(self, r_end: float, beyond: float) -> PathPoint:
+        """Constant-curvature continuation ``beyond`` units of r past the end at ``r_end``."""
+        end = self.point(r_end)
+        x, y, phi = arc_step(end.x, end.y, end.phi, end.nu * beyond, end.omega * beyond)
+        return PathPoint(x, y, phi, end.nu, end.omega, 0.0, 0.0)
+
+    def points(self, r: FloatArray | Sequence[float]) -> PathArrays:
+        """:meth:`point` for an array of r, vectorised; same values."""
+        r = np.asarray(r, dtype=np.float64)
+        inside = np.clip(r, 0.0, self.r_max)
+        i = np.clip(np.floor(inside).astype(np.intp), 0, len(self._s) - 1)
+        u = inside - i
+        _, nu, dnu = _cubic(self._s[i], u)
+        p, omega, domega = _cubic(self._p[i], u)
+        phi = self._phi0 + p
+        j = np.clip(np.floor(inside * SUB).astype(np.intp), 0, len(self._xy) - 2)
+        v = inside * SUB - j
+        lo, hi = self._xy[j], self._xy[j + 1]
+        h = 1.0 / SUB
+        x = _hermite(lo[..., 0], hi[..., 0], h * lo[..., 2], h * hi[..., 2], v)
+        y = _hermite(lo[..., 1], hi[..., 1], h * lo[..., 3], h * hi[..., 3], v)
+        beyond = r - inside
+        outside = beyond != 0.0
+        if np.any(outside):
+            x, y, phi = _arc_arrays(x, y, phi, nu * beyond, omega * beyond)
+            dnu = np.where(outside, 0.0, dnu)
+            domega = np.where(outside, 0.0, domega)
+        return PathArrays(x, y, phi, nu, omega, dnu, domega)
+
+    def dense(self, per_sample: int = 8) -> tuple[FloatArray, PathArrays]:
+        """A uniform r grid with ``per_sample`` steps per sample interval, and the path on it."""
+        r = np.linspace(0.0, self.r_max, int(per_sample * self.r_max) + 1)
+        return r, self.points(r)
+
+    def times(self, r: FloatArray | Sequence[float]) -> FloatArray:
+        """Recording time at parameter r, s (linear between samples)."""
+        return np.interp(np.asarray(r, dtype=np.float64), np.arange(len(self.t)), self.t)
+
+
+def _arc_arrays(
+    x: FloatArray, y: FloatArray, phi: FloatArray, ds: FloatArray, dphi: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Vectorised :func:`sirius_cli.kinematics.arc_step` (same formula, sinc form)."""
+    half = 0.5 * dphi
+    chord = ds * np.sinc(half / math.pi)
+    heading = phi + half
+    return x + chord * np.cos(heading), y + chord * np.sin(heading), phi + dphi
+
+
+@dataclass(frozen=True, eq=False)
+class PathModel:
+    """A recorded path: its pieces in driving order, split at the fixed points."""
+
+    pieces: tuple[Piece, ...]
+    geometry: RobotGeometry
+    samples: tuple[EncoderSample, ...]
+    start_pose: Pose
+
+    @property
+    def end_pose(self) -> Pose:
+        """Where the drive ended, and so where recovery starts (m, m, rad)."""
+        return self.pieces[-1].end_pose
+
+    @property
+    def length(self) -> float:
+        """Total distance driven, m."""
+        return sum(piece.length for piece in self.pieces)
+
+    def recovery_order(self) -> tuple[Piece, ...]:
+        """The pieces in the order replay goes through them (reversed), each with σ = −1."""
+        return tuple(reversed(self.pieces))
+
+
+def piece_bounds(samples: Sequence[EncoderSample]) -> list[tuple[int, int]]:
+    """Inclusive (first, last) sample indices of each piece.
+
+    A labelled stop ends one piece and starts the next; a zero-length interval (both counts
+    unchanged) separates pieces and belongs to neither. Pieces of one sample are dropped.
+    """
+    bounds: list[tuple[int, int]] = []
+    first = 0
+    for k in range(1, len(samples)):
+        prev, cur = samples[k - 1], samples[k]
+        if cur.n_right == prev.n_right and cur.n_left == prev.n_left:
+            if k - 1 > first:
+                bounds.append((first, k - 1))
+            first = k
+        elif cur.stop:
+            bounds.append((first, k))
+            first = k
+    if len(samples) - 1 > first:
+        bounds.append((first, len(samples) - 1))
+    return bounds
+
+
+def _validate(samples: Sequence[EncoderSample], source: str) -> None:
+    if len(samples) < 2:
+        raise BadInputError(f"{source}: {len(samples)} sample(s); a path needs at least two")
+    previous = -math.inf
+    for k, sample in enumerate(samples):
+        if not math.isfinite(sample.t):
+            raise BadInputError(f"{source}: sample {k} has a non-finite time {sample.t!r}")
+        if sample.t < previous:
+            raise BadInputError(f"{source}: sample {k} goes back in time ({sample.t} s)")
+        previous = sample.t
+
+
+def build_path(
+    samples: Sequence[EncoderSample],
+    geometry: RobotGeometry,
+    start_pose: Pose = (0.0, 0.0, 0.0),
+    source: str = "recording",
+) -> PathModel:
+    """Build the path model of a recording (DESIGN §5).
+
+    Parameters
+    ----------
+    samples
+        The kept encoder samples, in time order (unwrapped counts).
+    geometry
+        Wheel radius (m), half-track (m) and counts per wheel revolution.
+    start_pose
+        Pose (X, Y, φ) of the chair at the first sample, m, m, rad.
+    source
+        Name used in error messages (usually the file name).
+
+    Raises
+    ------
+    BadInputError
+        Fewer than two samples, non-finite or decreasing times, or no motion at all.
+    """
+    _validate(samples, source)
+    counts = np.array([(s.n_right, s.n_left) for s in samples], dtype=np.float64)
+    theta = (counts - counts[0]) / geometry.counts_per_rad
+    times = np.array([s.t for s in samples], dtype=np.float64)
+    bounds = piece_bounds(samples)
+    if not bounds:
+        raise BadInputError(f"{source}: the wheels never moved; there is no path to follow")
+    pieces: list[Piece] = []
+    pose = start_pose  # samples before the first piece do not move (zero-length intervals)
+    for index, (first, last) in enumerate(bounds):
+        if pieces:
+            pose = pieces[-1].end_pose
+        rows = slice(first, last + 1)
+        pieces.append(
+            Piece(index, first, times[rows], theta[rows, 0], theta[rows, 1], geometry, pose)
+        )
+    return PathModel(tuple(pieces), geometry, tuple(samples), start_pose)
+

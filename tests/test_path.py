@@ -1,0 +1,215 @@
+"""The path model against analytic wheel-angle histories (issue 2 acceptance)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+
+from sirius_cli.config import RobotGeometry
+from sirius_cli.errors import BadInputError
+from sirius_cli.path import build_path, piece_bounds
+from sirius_cli.records import EncoderSample
+
+GEOMETRY = RobotGeometry()
+# A fine encoder isolates the model's own accuracy from count quantisation.
+FINE = RobotGeometry(counts_per_rev=2**22)
+
+
+def samples_from(
+    theta: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    n: int,
+    geometry: RobotGeometry = FINE,
+    stops: tuple[int, ...] = (),
+) -> list[EncoderSample]:
+    """Encoder samples of wheel angles θ_R(u), θ_L(u) at u = 0..1 in n steps."""
+    u = np.linspace(0.0, 1.0, n)
+    right, left = theta(u)
+    c = geometry.counts_per_rad
+    return [
+        EncoderSample(float(k) * 0.05, round(right[k] * c), round(left[k] * c), k in stops)
+        for k in range(n)
+    ]
+
+
+def line(length: float) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    angle = length / FINE.wheel_radius
+    return lambda u: (angle * u, angle * u)
+
+
+def circle(radius: float, turn: float = 2 * math.pi) -> Callable[..., tuple[np.ndarray, ...]]:
+    d, wheel = FINE.half_track, FINE.wheel_radius
+    return lambda u: ((radius + d) * turn * u / wheel, (radius - d) * turn * u / wheel)
+
+
+def spin(turn: float) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    a = FINE.half_track * turn / FINE.wheel_radius
+    return lambda u: (a * u, -a * u)
+
+
+def test_straight_line_length_and_end_pose() -> None:
+    path = build_path(samples_from(line(3.0), 301), FINE)
+    (piece,) = path.pieces
+    assert abs(piece.length - 3.0) < 1e-3
+    assert_allclose(piece.end_pose, (3.0, 0.0, 0.0), atol=1e-3)
+    r, arrays = piece.dense()
+    assert_allclose(arrays.omega, 0.0, atol=1e-12)
+    assert_allclose(arrays.y, 0.0, atol=1e-9)
+
+
+def test_straight_line_from_a_start_pose() -> None:
+    start = (1.0, -2.0, math.pi / 3)
+    path = build_path(samples_from(line(2.0), 101), FINE, start_pose=start)
+    x, y, phi = path.end_pose
+    assert_allclose((x, y, phi), (1.0 + 1.0, -2.0 + 2.0 * math.sin(math.pi / 3), math.pi / 3),
+                    atol=1e-3)
+
+
+def test_circle_curvature_and_closure() -> None:
+    path = build_path(samples_from(circle(0.5), 400), FINE)
+    (piece,) = path.pieces
+    _, arrays = piece.dense()
+    curvature = arrays.omega / arrays.nu
+    assert np.max(np.abs(curvature - 2.0)) < 1e-3
+    x, y, phi = piece.end_pose
+    assert math.hypot(x, y) < 1e-3
+    assert_allclose(phi, 2 * math.pi, atol=1e-6)
+    assert_allclose(piece.length, math.pi, rtol=1e-4)
+    # every point lies on the circle of centre (0, 0.5)
+    assert_allclose(np.hypot(arrays.x, arrays.y - 0.5), 0.5, atol=1e-6)
+
+
+def test_pure_zero_radius_turn() -> None:
+    path = build_path(samples_from(spin(2 * math.pi), 200), FINE)
+    (piece,) = path.pieces
+    _, arrays = piece.dense()
+    assert_allclose(arrays.nu, 0.0, atol=1e-12)
+    assert np.all(arrays.omega > 0)
+    assert_allclose(piece.end_pose[2], 2 * math.pi, atol=1e-6)
+    assert np.max(np.hypot(arrays.x, arrays.y)) < 1e-3
+
+
+def test_two_stops_give_three_pieces_meeting_at_fixed_points() -> None:
+    def drive(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # line to u = 1/3, spin left to 2/3, line again
+        a = 1.0 / FINE.wheel_radius
+        turn = FINE.half_track * (math.pi / 2) / FINE.wheel_radius
+        first = np.clip(u, 0, 1 / 3) * 3 * a
+        spin_part = (np.clip(u, 1 / 3, 2 / 3) - 1 / 3) * 3 * turn
+        last = (np.clip(u, 2 / 3, 1) - 2 / 3) * 3 * a
+        return first + spin_part + last, first - spin_part + last
+
+    samples = samples_from(drive, 301, stops=(100, 200))
+    path = build_path(samples, FINE)
+    assert [p.index for p in path.pieces] == [0, 1, 2]
+    assert [p.first_sample for p in path.pieces] == [0, 100, 200]
+    for before, after in zip(path.pieces, path.pieces[1:], strict=False):
+        assert_allclose(before.end_pose, after.pose(0.0), atol=1e-9)
+    assert_allclose(path.pieces[0].end_pose, (1.0, 0.0, 0.0), atol=1e-3)
+    assert_allclose(path.pieces[1].end_pose, (1.0, 0.0, math.pi / 2), atol=1e-3)
+    assert_allclose(path.end_pose, (1.0, 1.0, math.pi / 2), atol=1e-3)
+    assert [p.index for p in path.recovery_order()] == [2, 1, 0]
+    assert_allclose(path.length, 2.0, atol=1e-3)
+
+
+def test_zero_length_intervals_split_pieces() -> None:
+    s = [EncoderSample(0, 0, 0), EncoderSample(1, 0, 0), EncoderSample(2, 500, 500),
+         EncoderSample(3, 900, 900), EncoderSample(4, 900, 900), EncoderSample(5, 1300, 1500)]
+    assert piece_bounds(s) == [(1, 3), (4, 5)]
+    path = build_path(s, GEOMETRY)
+    assert len(path.pieces) == 2
+    assert_allclose(path.pieces[0].end_pose, path.pieces[1].pose(0.0), atol=1e-12)
+
+
+def test_stop_sample_with_same_counts_is_a_zero_length_interval() -> None:
+    s = [EncoderSample(0, 0, 0), EncoderSample(1, 400, 400), EncoderSample(2, 400, 400, True),
+         EncoderSample(3, 800, 800)]
+    assert piece_bounds(s) == [(0, 1), (2, 3)]
+
+
+def test_scalar_and_vector_evaluation_agree_including_prolongation() -> None:
+    path = build_path(samples_from(circle(0.8, 1.0), 50), FINE)
+    (piece,) = path.pieces
+    r = np.array([-3.0, -0.5, 0.0, 0.3, 7.7, 48.9, 49.0, 50.5, 55.0])
+    arrays = piece.points(r)
+    for k, rk in enumerate(r):
+        point = piece.point(float(rk))
+        assert_allclose(point, [field[k] for field in arrays], rtol=1e-12, atol=1e-12)
+
+
+def test_prolongation_continues_with_constant_curvature() -> None:
+    path = build_path(samples_from(circle(0.5, 1.0), 60), FINE)
+    (piece,) = path.pieces
+    beyond = piece.points(np.linspace(piece.r_max, piece.r_max + 20, 50))
+    assert_allclose(beyond.omega / beyond.nu, 2.0, rtol=1e-3)
+    assert_allclose(np.hypot(beyond.x, beyond.y - 0.5), 0.5, atol=1e-5)
+    before = piece.points(np.linspace(-20, 0, 50))
+    assert_allclose(np.hypot(before.x, before.y - 0.5), 0.5, atol=1e-5)
+    assert np.all(beyond.dnu[1:] == 0) and np.all(before.domega[:-1] == 0)
+
+
+def test_derivatives_match_finite_differences() -> None:
+    path = build_path(samples_from(lambda u: (3 * u + np.sin(4 * u), 3 * u), 80), FINE)
+    (piece,) = path.pieces
+    r = np.linspace(1, 78, 40)
+    h = 1e-5
+    mid, up, down = piece.points(r), piece.points(r + h), piece.points(r - h)
+    assert_allclose(mid.dnu, (up.nu - down.nu) / (2 * h), atol=1e-6)
+    assert_allclose(mid.domega, (up.omega - down.omega) / (2 * h), atol=1e-6)
+    assert_allclose(mid.nu * np.cos(mid.phi), (up.x - down.x) / (2 * h), atol=1e-6)
+    assert_allclose(mid.omega, (up.phi - down.phi) / (2 * h), atol=1e-6)
+
+
+def test_recorded_resolution_is_accurate_to_a_millimetre() -> None:
+    path = build_path(samples_from(circle(0.5), 600, geometry=GEOMETRY), GEOMETRY)
+    x, y, _ = path.end_pose
+    assert math.hypot(x, y) < 1e-3
+
+
+@pytest.mark.parametrize(
+    ("samples", "problem"),
+    [
+        ([], "0 sample"),
+        ([EncoderSample(0, 0, 0)], "1 sample"),
+        ([EncoderSample(0, 0, 0), EncoderSample(math.nan, 1, 1)], "non-finite time"),
+        ([EncoderSample(1, 0, 0), EncoderSample(0.5, 100, 100)], "back in time"),
+        ([EncoderSample(0, 5, 5), EncoderSample(1, 5, 5)], "never moved"),
+    ],
+)
+def test_bad_samples_are_refused(samples: list[EncoderSample], problem: str) -> None:
+    with pytest.raises(BadInputError, match=problem) as info:
+        build_path(samples, GEOMETRY, source="drive.mcap")
+    assert str(info.value).startswith("drive.mcap: ")
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.integers(-400, 400), st.integers(-400, 400), st.booleans()),
+        min_size=2, max_size=60,
+    )
+)
+def test_pieces_are_continuous_and_cover_every_motion(
+    steps: list[tuple[int, int, bool]],
+) -> None:
+    samples, nr, nl = [EncoderSample(0.0, 0, 0)], 0, 0
+    for k, (dr, dl, stop) in enumerate(steps, start=1):
+        nr, nl = nr + dr, nl + dl
+        samples.append(EncoderSample(0.1 * k, nr, nl, stop and k < len(steps)))
+    moving = any(dr or dl for dr, dl, _ in steps)
+    if not moving:
+        with pytest.raises(BadInputError):
+            build_path(samples, GEOMETRY)
+        return
+    path = build_path(samples, GEOMETRY)
+    covered = sum(int(p.r_max) for p in path.pieces)
+    assert covered == sum(1 for dr, dl, _ in steps if dr or dl)
+    for before, after in zip(path.pieces, path.pieces[1:], strict=False):
+        assert_allclose(before.end_pose, after.pose(0.0), atol=1e-9)
+    turn = 0.5 * GEOMETRY.wheel_radius / GEOMETRY.half_track * (nr - nl) / GEOMETRY.counts_per_rad
+    assert_allclose(path.end_pose[2], turn, atol=1e-9)
