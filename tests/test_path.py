@@ -57,7 +57,7 @@ def test_straight_line_length_and_end_pose() -> None:
     (piece,) = path.pieces
     assert abs(piece.length - 3.0) < 1e-3
     assert_allclose(piece.end_pose, (3.0, 0.0, 0.0), atol=1e-3)
-    r, arrays = piece.dense()
+    _, arrays = piece.dense()
     assert_allclose(arrays.omega, 0.0, atol=1e-12)
     assert_allclose(arrays.y, 0.0, atol=1e-9)
 
