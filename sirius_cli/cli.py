@@ -72,23 +72,21 @@ def run(argv: list[str] | None = None) -> int:
     """Run the app on ``argv`` and return the exit code; the one error-to-code mapping."""
     STATE.debug = "--debug" in (argv if argv is not None else sys.argv[1:])
     try:
-        app(args=argv, prog_name="sirius", standalone_mode=False)
+        result = app(args=argv, prog_name="sirius", standalone_mode=False)
     except SiriusError as exc:
         if STATE.debug:
             raise
         return _fail(str(exc), exc.exit_code)
-    except typer.Exit as exc:
-        return int(exc.exit_code)
     except typer.Abort:
-        return _fail("interrupted", EXIT_INTERRUPTED)
-    except KeyboardInterrupt:
-        if STATE.debug:
-            raise
         return _fail("interrupted", EXIT_INTERRUPTED)
     except click_exceptions.ClickException as exc:
         exc.show()
         return EXIT_BAD_INPUT
-    return 0
+    # In non-standalone mode typer returns the code of an Exit, and turns Ctrl-C into 130.
+    code = result if isinstance(result, int) else 0
+    if code == EXIT_INTERRUPTED:
+        _fail("interrupted", code)
+    return code
 
 
 def main() -> None:
