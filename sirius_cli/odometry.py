@@ -1,0 +1,55 @@
+"""Odometry: wheel-encoder counts to the chair's pose (paper section 6, DESIGN §6).
+
+Between two encoder readings the wheels are taken to turn at constant speed, so P_o moves
+along an arc: with Δθ = ΔN / c for each wheel, the arc length is ds = R/2 (Δθ_R + Δθ_L) and
+the turn dφ = R/(2d)(Δθ_R − Δθ_L), integrated exactly by
+:func:`sirius_cli.kinematics.arc_step`. Counts here are unwrapped (see
+:class:`sirius_cli.decimate.Unwrapper` for the int32 wraparound on the bus).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sirius_cli.config import RobotGeometry
+from sirius_cli.kinematics import arc_step
+
+Pose = tuple[float, float, float]
+
+
+def odometry_step(
+    pose: Pose, d_right: float, d_left: float, geometry: RobotGeometry
+) -> Pose:
+    """The pose after the wheels turned ``d_right``, ``d_left`` counts (m, m, rad)."""
+    scale = geometry.wheel_radius / geometry.counts_per_rad
+    ds = 0.5 * scale * (d_right + d_left)
+    dphi = 0.5 * scale * (d_right - d_left) / geometry.half_track
+    return arc_step(pose[0], pose[1], pose[2], ds, dphi)
+
+
+@dataclass
+class Odometer:
+    """Dead reckoning from successive unwrapped encoder counts.
+
+    Parameters
+    ----------
+    geometry
+        Wheel radius, half-track and encoder resolution.
+    pose
+        The pose at the first reading, m, m, rad.
+    n_right, n_left
+        The counts of the first reading.
+    """
+
+    geometry: RobotGeometry
+    pose: Pose
+    n_right: int
+    n_left: int
+
+    def update(self, n_right: int, n_left: int) -> Pose:
+        """Advance to a new reading and return the new pose."""
+        self.pose = odometry_step(
+            self.pose, n_right - self.n_right, n_left - self.n_left, self.geometry
+        )
+        self.n_right, self.n_left = n_right, n_left
+        return self.pose

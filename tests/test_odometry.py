@@ -1,0 +1,53 @@
+"""Odometry against exact kinematics: lines, circles, spins, and step-size independence."""
+
+from __future__ import annotations
+
+import math
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+
+from sirius_cli.config import RobotGeometry
+from sirius_cli.odometry import Odometer, odometry_step
+
+GEOMETRY = RobotGeometry()
+C = GEOMETRY.counts_per_rad
+R, D = GEOMETRY.wheel_radius, GEOMETRY.half_track
+
+
+def test_straight_counts() -> None:
+    counts = 2.0 / R * C  # two metres
+    assert_allclose(odometry_step((0, 0, 0), counts, counts, GEOMETRY), (2.0, 0.0, 0.0))
+
+
+def test_spin_in_place() -> None:
+    counts = D * math.pi / R * C
+    x, y, phi = odometry_step((1.0, 2.0, 0.0), counts, -counts, GEOMETRY)
+    assert_allclose((x, y, phi), (1.0, 2.0, math.pi), atol=1e-12)
+
+
+def test_quarter_circle_in_one_step_is_exact() -> None:
+    radius, turn = 0.5, math.pi / 2
+    pose = odometry_step(
+        (0.0, 0.0, 0.0), (radius + D) * turn / R * C, (radius - D) * turn / R * C, GEOMETRY
+    )
+    assert_allclose(pose, (0.5, 0.5, math.pi / 2), atol=1e-12)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(-3, 3), st.floats(-3, 3), st.integers(1, 50))
+def test_splitting_a_constant_arc_changes_nothing(right_m: float, left_m: float, k: int) -> None:
+    total_r, total_l = right_m / R * C, left_m / R * C
+    whole = odometry_step((0.0, 0.0, 0.0), total_r, total_l, GEOMETRY)
+    pose = (0.0, 0.0, 0.0)
+    for _ in range(k):
+        pose = odometry_step(pose, total_r / k, total_l / k, GEOMETRY)
+    assert_allclose(pose, whole, atol=1e-9)
+
+
+def test_odometer_tracks_counts() -> None:
+    odo = Odometer(GEOMETRY, (0.0, 0.0, 0.0), 100, -100)
+    odo.update(100 + int(C), -100 + int(C))
+    assert odo.n_right == 100 + int(C)
+    assert_allclose(odo.pose[0], int(C) * R / C, rtol=1e-12)
