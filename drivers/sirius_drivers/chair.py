@@ -205,7 +205,13 @@ class Chair:
         self._last_command = self.t
 
     def set_estop(self, engaged: bool) -> None:
-        """Press (True) or release (False) the e-stop; while pressed the motors stop."""
+        """Press (True) or release (False) the e-stop; while pressed the motors stop.
+
+        Releasing it forgets the last command, so the chair waits for a fresh one instead of
+        lurching off with a stale command.
+        """
+        if self.estop and not engaged:
+            self._command = (0.0, 0.0)
         self.estop = engaged
 
     @property
