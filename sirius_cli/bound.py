@@ -1,0 +1,678 @@
+r"""Projection uniqueness of a recorded path: curvature bounds and singular points (paper §4).
+
+The minimal-distance projection (7), g = e_x ν_des + K_φ² e_φ ω_des = 0, stays unique in a
+tube of errors around the path only while the denominator of ṙ (8),
+
+    D(r) = ν² − ω ν e_y + K_φ² ω² − K_φ² e_φ ω' − e_x ν',          (u = u_des(r), ' = d/dr)
+
+stays positive (Theorem 1). This module evaluates three forms of that condition on the path
+model of a recording, all reported as *margins* (1 = far from the limit, 0 = on it,
+negative = violated):
+
+* **Bound (13)** in arc length: with K = ω/ν and K' = dK/ds,
+  K'² < f² = δ²/K_φ² [(1 + K_φ²K²)²/ε² − K²];  margin 1 − |K'|/f.
+* **The simplified SIRIUS bound**: |K'| < δ/(ε K_φ) (1 + 0.81 K_φ² K²);  margin 1 − |K'|/bound.
+  It is below f — so "a little more restrictive" — for every K exactly when
+  (1+x)² − (1+0.81x)² = 0.38x + 0.3439x² ≥ (ε/K_φ)² x for x = K_φ²K² ≥ 0, i.e. when
+  ε ≤ √0.38 K_φ ≈ 0.616 K_φ (SIRIUS: ε/K_φ = 0.4, so it is).
+* **The general uniqueness margin** (:func:`uniqueness_margin`), valid for any
+  parametrisation r and at zero-radius turns, where K is undefined.
+
+Both K-forms divide by ν, so they are evaluated only where the path is not turn-dominated,
+K_φ|K| ≤ ``k_form_limit`` (default 2, i.e. radii above 12.5 cm for K_φ = 0.25 m); tighter
+turns, down to zero-radius ones, are judged by the general margin alone, which never flags a
+pure turn. The limit is not only about ν = 0: K' is a third derivative of the encoder
+counts, and with SIRIUS's resolution (15,872 counts per wheel turn, Δ_max = 50,000 counts²)
+its count-quantisation noise on a K' = 40 m⁻² clothoid reaches the size of the simplified
+bound itself (≈ 6,000 m⁻²) near K = 38 m⁻¹, while the general margin, which uses ν', ω'
+directly and bounds e_x by e_x,max, stays above 0.75 there.
+
+Derivation of the general margin
+--------------------------------
+D is affine in the errors e = (e_x, e_y, e_φ): D(e) = D₀ + fᵀe with
+
+    D₀ = ν² + K_φ²ω²,   f = (−ν', −ων, −K_φ²ω'),
+
+and the projection plane is nᵀe = 0 with n = (ν, 0, K_φ²ω). The errors the supervisor
+tolerates form the ellipsoid eᵀA⁻²e ≤ 1, A = diag(a_x, a_y, a_φ). Substitute e = A z: the
+feasible set becomes {|z| ≤ 1, mᵀz = 0} with m = A n — a plane through the centre of the
+unit ball cuts it in a unit disc — and the objective D₀ + (Af)ᵀz. A linear function on a
+disc is smallest at the rim, opposite the in-plane part of its gradient,
+w = Π A f with Π = I − m mᵀ/|m|²:  z* = −w/|w|, so
+
+    min D = D₀ − |w| = D₀ − sqrt(fᵀ P f),   P = A Π A,
+
+and, by Lagrange's identity, |w| = |m × A f| / |m| (computed that way: no cancellation).
+If m = 0 (u_des = 0, a fixed point) the plane constraint is void and min D = −|A f| ≤ 0.
+The margin is min D / D₀ = 1 − |m × A f| / (|m| D₀). It does not depend on the
+parametrisation: for r = r(ρ), ũ = r'u and ũ' = r'²u' + r''u, so A f̃ = r'² A f − r'' m and
+m̃ = r' m, hence |m̃ × A f̃|/|m̃| = r'²|m × A f|/|m| while D̃₀ = r'² D₀.
+Special cases: a pure turn (ν = ν' = 0) has A f ∥ m, margin 1 whatever ω'; a line
+(ω = ω' = 0) likewise, whatever ν'; a circle in arc length has margin
+1 − a_y|K|/(1 + K_φ²K²) ≥ 1 − a_y/(2K_φ) (the paper's "b = 2K_φ far from e_y,max").
+
+Relation to (13). In arc length (ν = 1, ν' = 0, ω = K, ω' = K') the plane gives
+e_x = −K_φ² K e_φ; as a_x → ∞ the ellipsoid becomes the cylinder over the (e_y, e_φ)
+ellipse and |w|² → a_y²K² + a_φ²K_φ⁴K'², so min D > 0 ⇔
+(1 + K_φ²K²)² > a_y²K² + a_φ²K_φ⁴K'². The ellipse of (12), e_y² + (δK_φe_φ)² = ε², has
+a_y = ε, a_φ = ε/(δK_φ), and the condition becomes exactly (13). For finite a_x the set is
+smaller, so the general margin is never below the (13) one: (13) is its a_x → ∞ limit.
+Here the ellipse axes are taken from (ε, δ, K_φ) by (12) and a_x = e_x,max; SIRIUS's
+limits (e_y,max = 0.1 m = ε, e_φ,max = 0.2 rad = ε/(δK_φ)) are that same ellipse.
+
+The least abrupt path that breaks the simplified bound
+------------------------------------------------------
+The paper integrates the simplified bound, dK/ds = δ/(εK_φ)(1 + 0.81K_φ²K²), K(0) = 0, to
+K(s) = tan(0.9 δ s/ε)/(0.9 K_φ). Differentiating: dK/ds = (δ/(εK_φ)) sec²(0.9δs/ε) =
+δ/(εK_φ)(1 + tan²) = δ/(εK_φ)(1 + 0.81K_φ²K²), so the printed formula *does* solve the ODE.
+For SIRIUS (ε = 0.1 m, δ = 2, K_φ = 0.25 m) it reaches K = 100 m⁻¹ (1 cm radius) at
+s = ε/(0.9δ) atan(0.9 K_φ · 100) = 8.48 cm and diverges (zero-radius turn) at
+s = πε/(1.8δ) = 8.73 cm; after 6 cm it has only K = 8.3 m⁻¹ (12 cm radius). The paper's
+sentence "from a straight line to a small circle of less than 1 cm radius in less than 6 cm
+of advance" therefore does not match its formula: the figure is about 8.5 cm (it would be
+6 cm only for δ ≈ 2.83, or ε ≈ 7.1 cm). The qualitative point stands: no joystick drive
+is that abrupt. See :func:`tan_profile` and :func:`tan_profile_advance`.
+
+Singular points (reported with sample index, time, pose and kind)
+-----------------------------------------------------------------
+``stop``: a labelled stop (a piece boundary); ``standstill``: an unlabelled zero-length
+interval where the path model split; ``fixed_point``: u_des = 0 inside a piece (a cusp:
+the chair reversed without stopping) — a violation, since replay can only pass fixed points
+at piece boundaries; ``curvature_jump``: a stretch where the general margin is negative —
+the curvature changes faster than the projection tolerates, typically a line running into
+an in-place turn without a stop — also a violation.
+
+Everything here is pure: arrays in, frozen dataclasses out, no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import minimize_scalar
+
+from sirius_cli.config import SiriusConfig
+from sirius_cli.path import PathArrays, PathModel, Piece
+
+FloatArray = NDArray[np.float64]
+Pose = tuple[float, float, float]
+
+SIMPLIFIED_FACTOR = 0.81
+"""The 0.81 = 0.9² of the simplified bound."""
+
+BOUND_SIMPLIFIED = "simplified"
+BOUND_EQ13 = "eq13"
+BOUND_UNIQUENESS = "uniqueness"
+BOUND_FIXED_POINT = "fixed_point"
+
+KIND_STOP = "stop"
+KIND_STANDSTILL = "standstill"
+KIND_FIXED_POINT = "fixed_point"
+KIND_CURVATURE_JUMP = "curvature_jump"
+
+_CANDIDATE_SPEED = 0.05  # grid minima of |u| below this fraction of the median get refined
+
+
+# -- formulas over arrays -------------------------------------------------------------------------
+
+
+def _arr(x: ArrayLike) -> FloatArray:
+    return np.asarray(x, dtype=np.float64)
+
+
+def curvature(nu: ArrayLike, omega: ArrayLike) -> FloatArray:
+    """Planar curvature K = ω_des/ν_des, m⁻¹ (±inf where ν = 0 and ω ≠ 0, nan at u = 0)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return _arr(omega) / _arr(nu)
+
+
+def curvature_slope(
+    nu: ArrayLike, omega: ArrayLike, dnu: ArrayLike, domega: ArrayLike
+) -> FloatArray:
+    """K' = dK/ds = (ω'ν − ων')/(ν²|ν|), m⁻², for any parameter r (ds = |ν| dr)."""
+    nu_a = _arr(nu)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return (_arr(domega) * nu_a - _arr(omega) * _arr(dnu)) / (nu_a * nu_a * np.abs(nu_a))
+
+
+def bound13_squared(k: ArrayLike, epsilon: float, delta: float, k_phi: float) -> FloatArray:
+    """f_bound² of eq. (13): δ²/K_φ² [(1 + K_φ²K²)²/ε² − K²], m⁻⁴ (K in m⁻¹, ε and K_φ in m)."""
+    k2 = _arr(k) ** 2
+    return (delta / k_phi) ** 2 * ((1.0 + k_phi**2 * k2) ** 2 / epsilon**2 - k2)
+
+
+def simplified_bound(k: ArrayLike, epsilon: float, delta: float, k_phi: float) -> FloatArray:
+    """The SIRIUS bound on |K'|: δ/(ε K_φ) (1 + 0.81 K_φ² K²), m⁻²."""
+    return delta / (epsilon * k_phi) * (1.0 + SIMPLIFIED_FACTOR * k_phi**2 * _arr(k) ** 2)
+
+
+def bound_margin(k_slope: ArrayLike, limit: ArrayLike) -> FloatArray:
+    """Relative margin 1 − |K'|/limit; −inf where the limit is not positive."""
+    lim = _arr(limit)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        margin = 1.0 - np.abs(_arr(k_slope)) / lim
+    return np.where(lim > 0.0, margin, -np.inf)
+
+
+def bound13_margin(
+    k: ArrayLike, k_slope: ArrayLike, epsilon: float, delta: float, k_phi: float
+) -> FloatArray:
+    """Margin to (13): 1 − |K'|/f_bound (−inf where f_bound² ≤ 0, i.e. ε > 2K_φ)."""
+    f2 = bound13_squared(k, epsilon, delta, k_phi)
+    return bound_margin(k_slope, np.sqrt(np.maximum(f2, 0.0)))
+
+
+def simplified_margin(
+    k: ArrayLike, k_slope: ArrayLike, epsilon: float, delta: float, k_phi: float
+) -> FloatArray:
+    """Margin to the simplified bound: 1 − |K'| / (δ/(εK_φ)(1 + 0.81K_φ²K²))."""
+    return bound_margin(k_slope, simplified_bound(k, epsilon, delta, k_phi))
+
+
+def ellipse_axes(epsilon: float, delta: float, k_phi: float) -> tuple[float, float]:
+    """Semi-axes (a_y in m, a_φ in rad) of the error ellipse (12): e_y² + (δK_φe_φ)² = ε²."""
+    return epsilon, epsilon / (delta * k_phi)
+
+
+def projected_slack(
+    nu: ArrayLike,
+    omega: ArrayLike,
+    dnu: ArrayLike,
+    domega: ArrayLike,
+    k_phi: float,
+    axes: tuple[float, float, float],
+) -> FloatArray:
+    """sqrt(fᵀPf) = |m × A f|/|m|: how far the errors in the ellipsoid can lower D (module doc).
+
+    ``axes`` = (a_x m, a_y m, a_φ rad); u, u' per unit r; result in (m per unit r)².
+    """
+    a_x, a_y, a_phi = axes
+    nu_a, om = _arr(nu), _arr(omega)
+    w_x, w_y, w_z = -a_x * _arr(dnu), -a_y * om * nu_a, -a_phi * k_phi**2 * _arr(domega)
+    m_x, m_z = a_x * nu_a, a_phi * k_phi**2 * om
+    cross2 = (m_z * w_y) ** 2 + (m_z * w_x - m_x * w_z) ** 2 + (m_x * w_y) ** 2
+    m2 = m_x * m_x + m_z * m_z
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slack2 = np.where(m2 > 0.0, cross2 / m2, w_x * w_x + w_y * w_y + w_z * w_z)
+    return np.sqrt(slack2)
+
+
+def min_denominator(
+    nu: ArrayLike,
+    omega: ArrayLike,
+    dnu: ArrayLike,
+    domega: ArrayLike,
+    k_phi: float,
+    axes: tuple[float, float, float],
+) -> FloatArray:
+    """min of D (eq. 8 denominator) over the errors on the projection plane in the ellipsoid."""
+    d0 = _arr(nu) ** 2 + k_phi**2 * _arr(omega) ** 2
+    return d0 - projected_slack(nu, omega, dnu, domega, k_phi, axes)
+
+
+def uniqueness_margin(
+    nu: ArrayLike,
+    omega: ArrayLike,
+    dnu: ArrayLike,
+    domega: ArrayLike,
+    k_phi: float,
+    axes: tuple[float, float, float],
+) -> FloatArray:
+    """General margin min D / D₀ = 1 − sqrt(fᵀPf)/(ν² + K_φ²ω²); nan at u_des = 0."""
+    d0 = _arr(nu) ** 2 + k_phi**2 * _arr(omega) ** 2
+    slack = projected_slack(nu, omega, dnu, domega, k_phi, axes)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(d0 > 0.0, 1.0 - slack / d0, np.nan)
+
+
+def tan_profile(s: ArrayLike, epsilon: float, delta: float, k_phi: float) -> FloatArray:
+    """The paper's least abrupt path on the simplified bound: K(s) = tan(0.9δs/ε)/(0.9K_φ)."""
+    root = math.sqrt(SIMPLIFIED_FACTOR)
+    return np.tan(root * delta * _arr(s) / epsilon) / (root * k_phi)
+
+
+def tan_profile_advance(k: ArrayLike, epsilon: float, delta: float, k_phi: float) -> FloatArray:
+    """Advance s (m) at which :func:`tan_profile` reaches curvature K: ε/(0.9δ) atan(0.9K_φK)."""
+    root = math.sqrt(SIMPLIFIED_FACTOR)
+    return epsilon / (root * delta) * np.arctan(root * k_phi * _arr(k))
+
+
+def tan_profile_asymptote(epsilon: float, delta: float) -> float:
+    """Advance (m) at which the tan profile becomes a zero-radius turn: π ε / (1.8 δ)."""
+    return math.pi * epsilon / (2.0 * math.sqrt(SIMPLIFIED_FACTOR) * delta)
+
+
+def simplified_crossing(k_slope: float, epsilon: float, delta: float, k_phi: float) -> float:
+    """|K| below which a constant |K'| breaks the simplified bound (0 if it never does), m⁻¹.
+
+    Solves |K'| = δ/(εK_φ)(1 + 0.81K_φ²K²) for K.
+    """
+    ratio = abs(k_slope) * epsilon * k_phi / delta - 1.0
+    return math.sqrt(ratio / SIMPLIFIED_FACTOR) / k_phi if ratio > 0.0 else 0.0
+
+
+# -- settings and report ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class CheckSettings:
+    """What ``sirius check`` judges a path against.
+
+    Attributes
+    ----------
+    epsilon, delta, k_phi
+        ε (m), δ and K_φ (m) of eqs. (12)–(13); the (e_y, e_φ) ellipse follows by (12).
+    e_x_max
+        a_x of the error ellipsoid, m.
+    omega_limit
+        K_mov/b_φ, rad/s: recorded |ω_des(t)| above it risks slippage (a warning).
+    per_sample
+        Grid points per sample interval at which the path is evaluated.
+    k_form_limit
+        The K-forms are evaluated where K_φ|K| ≤ this; tighter turns are judged by the
+        general margin alone.
+    fixed_point_tol
+        |u_des| below this fraction of the piece's median |u_des| is a fixed point.
+    """
+
+    epsilon: float = 0.1
+    delta: float = 2.0
+    k_phi: float = 0.25
+    e_x_max: float = 0.1
+    omega_limit: float = 1.6
+    per_sample: int = 8
+    k_form_limit: float = 2.0
+    fixed_point_tol: float = 1e-3
+
+    @classmethod
+    def from_config(cls, config: SiriusConfig) -> CheckSettings:
+        """The settings of a configuration (limits, gains)."""
+        limits, gains = config.limits, config.gains
+        return cls(
+            epsilon=limits.epsilon,
+            delta=limits.delta,
+            k_phi=gains.k_phi,
+            e_x_max=limits.e_x_max,
+            omega_limit=gains.k_mov / gains.b_phi,
+        )
+
+    @property
+    def axes(self) -> tuple[float, float, float]:
+        """(a_x, a_y, a_φ) of the error ellipsoid: a_x = e_x,max, the rest from (12)."""
+        return (self.e_x_max, *ellipse_axes(self.epsilon, self.delta, self.k_phi))
+
+
+@dataclass(frozen=True)
+class PieceStats:
+    """Per-piece figures. Margins are minima over the piece (``None``: not evaluated there).
+
+    ``max_abs_k`` is inf when the piece contains a zero-radius turn; ``max_abs_dk`` and the
+    K-form margins cover the points with K_φ|K| ≤ k_form_limit.
+    """
+
+    index: int
+    first_sample: int
+    samples: int
+    length: float
+    duration: float
+    max_abs_k: float | None
+    max_abs_dk: float | None
+    margin_simplified: float | None
+    margin_eq13: float | None
+    margin_uniqueness: float | None
+    max_abs_omega: float
+    omega_limit: float
+
+
+@dataclass(frozen=True)
+class SingularPoint:
+    """A point the chair must stop at (or cannot pass): ``kind`` is one of the KIND_* names."""
+
+    kind: str
+    index: int
+    t: float
+    pose: Pose
+    piece: int
+    r: float
+    labelled: bool
+
+
+@dataclass(frozen=True)
+class Violation:
+    """A stretch of a piece where ``bound`` fails; the worst point's figures are given."""
+
+    bound: str
+    piece: int
+    r_start: float
+    r_end: float
+    index_start: int
+    index_end: int
+    t_start: float
+    t_end: float
+    r_worst: float
+    pose: Pose
+    k: float | None
+    dk: float | None
+    limit: float | None
+    margin: float | None
+
+    def describe(self) -> str:
+        """One line for the terminal."""
+        where = f"piece {self.piece}, samples {self.index_start}–{self.index_end}"
+        return f"{self.bound} bound fails at {where} (t {self.t_start:.2f}–{self.t_end:.2f} s)"
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    """The outcome of a check: the path may be recovered when :attr:`ok`."""
+
+    pieces: tuple[PieceStats, ...]
+    singular_points: tuple[SingularPoint, ...]
+    violations: tuple[Violation, ...]
+    warnings: tuple[str, ...]
+    settings: CheckSettings = field(default_factory=CheckSettings)
+
+    @property
+    def ok(self) -> bool:
+        """No violation: every bound holds and no fixed point lies inside a piece."""
+        return not self.violations
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready data (non-finite numbers become ``None``)."""
+        data = asdict(self)
+        data["ok"] = self.ok
+        return _jsonable(data)  # type: ignore[no-any-return]
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {key: _jsonable(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(item) for item in value]
+    return value
+
+
+# -- evaluating one piece ---------------------------------------------------------------------
+
+
+class _Grid(NamedTuple):
+    """One piece evaluated on its dense grid."""
+
+    r: FloatArray
+    u: PathArrays
+    k: FloatArray
+    dk: FloatArray
+    k_form: NDArray[np.bool_]
+    simplified: FloatArray
+    eq13: FloatArray
+    general: FloatArray
+
+
+def _evaluate(piece: Piece, settings: CheckSettings) -> _Grid:
+    eps, delta, k_phi = settings.epsilon, settings.delta, settings.k_phi
+    r, u = piece.dense(settings.per_sample)
+    k = curvature(u.nu, u.omega)
+    dk = curvature_slope(u.nu, u.omega, u.dnu, u.domega)
+    k_form = np.abs(u.nu) * settings.k_form_limit >= k_phi * np.abs(u.omega)
+    k_form &= u.nu != 0.0
+    k_in, dk_in = np.where(k_form, k, 0.0), np.where(k_form, dk, 0.0)
+    simplified = np.where(k_form, simplified_margin(k_in, dk_in, eps, delta, k_phi), np.nan)
+    eq13 = np.where(k_form, bound13_margin(k_in, dk_in, eps, delta, k_phi), np.nan)
+    general = uniqueness_margin(u.nu, u.omega, u.dnu, u.domega, k_phi, settings.axes)
+    return _Grid(r, u, k, dk, k_form, simplified, eq13, general)
+
+
+def _nanmin(values: FloatArray) -> float | None:
+    finite = values[~np.isnan(values)]
+    return float(np.min(finite)) if finite.size else None
+
+
+def max_turn_rate(piece: Piece) -> float:
+    """Largest recorded |ω_des(t)|, rad/s: |Δφ|/Δt over the sample intervals (secants).
+
+    Secants, not the spline's ω_des(r)·dr/dt: the interval times are quantised by the frame
+    rate and the spline would amplify that jitter.
+    """
+    geometry = piece.geometry
+    turn = 0.5 * geometry.wheel_radius / geometry.half_track
+    dphi = turn * np.abs(np.diff(piece.theta_right - piece.theta_left))
+    dt = np.diff(piece.t)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rate = np.where(dt > 0.0, dphi / dt, 0.0)
+    return float(np.max(rate))
+
+
+def _max_abs_k(grid: _Grid) -> float:
+    """max |K| on the grid; inf where ν vanishes against |u| (a zero-radius turn)."""
+    nu, omega = np.abs(grid.u.nu), np.abs(grid.u.omega)
+    speed = np.hypot(nu, omega)
+    if np.any((nu <= 1e-9 * speed) & (omega > 0.0)):
+        return math.inf
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(nu > 0.0, omega / nu, 0.0)
+    return float(np.max(k))
+
+
+def _stats(piece: Piece, grid: _Grid, settings: CheckSettings) -> PieceStats:
+    dk = np.abs(grid.dk[grid.k_form])
+    return PieceStats(
+        index=piece.index,
+        first_sample=piece.first_sample,
+        samples=piece.n_samples,
+        length=piece.length,
+        duration=piece.duration,
+        max_abs_k=_max_abs_k(grid),
+        max_abs_dk=float(np.max(dk)) if dk.size else None,
+        margin_simplified=_nanmin(grid.simplified),
+        margin_eq13=_nanmin(grid.eq13),
+        margin_uniqueness=_nanmin(grid.general),
+        max_abs_omega=max_turn_rate(piece),
+        omega_limit=settings.omega_limit,
+    )
+
+
+def _runs(mask: NDArray[np.bool_]) -> Iterator[tuple[int, int]]:
+    """Inclusive (start, end) index pairs of the True runs of ``mask``."""
+    edges = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
+    starts = np.flatnonzero(edges == 1)
+    ends = np.flatnonzero(edges == -1) - 1
+    yield from zip(starts.tolist(), ends.tolist(), strict=True)
+
+
+def _finite(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+def _violations(
+    piece: Piece, grid: _Grid, margin: FloatArray, bound: str, limit: FloatArray | None
+) -> list[Violation]:
+    out = []
+    for lo, hi in _runs(margin < 0.0):
+        worst = lo + int(np.argmin(margin[lo : hi + 1]))
+        r0, r1, rw = float(grid.r[lo]), float(grid.r[hi]), float(grid.r[worst])
+        t0, t1 = piece.times([r0, r1]).tolist()
+        k_form = bool(grid.k_form[worst])
+        out.append(
+            Violation(
+                bound=bound,
+                piece=piece.index,
+                r_start=r0,
+                r_end=r1,
+                index_start=piece.first_sample + math.floor(r0),
+                index_end=piece.first_sample + math.ceil(r1),
+                t_start=t0,
+                t_end=t1,
+                r_worst=rw,
+                pose=piece.pose(rw),
+                k=_finite(float(grid.k[worst])) if k_form else None,
+                dk=_finite(float(grid.dk[worst])) if k_form else None,
+                limit=None if limit is None else _finite(float(limit[worst])),
+                margin=_finite(float(margin[worst])),
+            )
+        )
+    return out
+
+
+def _bound_violations(piece: Piece, grid: _Grid, settings: CheckSettings) -> list[Violation]:
+    eps, delta, k_phi = settings.epsilon, settings.delta, settings.k_phi
+    k = np.where(grid.k_form, grid.k, 0.0)
+    f13 = np.sqrt(np.maximum(bound13_squared(k, eps, delta, k_phi), 0.0))
+    return [
+        *_violations(
+            piece, grid, grid.simplified, BOUND_SIMPLIFIED,
+            simplified_bound(k, eps, delta, k_phi),
+        ),
+        *_violations(piece, grid, grid.eq13, BOUND_EQ13, f13),
+        *_violations(piece, grid, grid.general, BOUND_UNIQUENESS, None),
+    ]
+
+
+def _speed2(piece: Piece, r: float, k_phi: float) -> float:
+    point = piece.point(r)
+    return point.nu**2 + k_phi**2 * point.omega**2
+
+
+def _fixed_points(piece: Piece, grid: _Grid, settings: CheckSettings) -> list[float]:
+    """r of the interior points where u_des vanishes (refined grid minima of |u|)."""
+    k_phi = settings.k_phi
+    speed2 = grid.u.nu**2 + k_phi**2 * grid.u.omega**2
+    scale2 = float(np.median(speed2))
+    inner = np.arange(1, len(speed2) - 1)
+    is_min = (speed2[inner] <= speed2[inner - 1]) & (speed2[inner] <= speed2[inner + 1])
+    low = speed2[inner] < _CANDIDATE_SPEED**2 * scale2
+    found: list[float] = []
+    for i in inner[is_min & low].tolist():
+        lo, hi = float(grid.r[i - 1]), float(grid.r[i + 1])
+        best = minimize_scalar(
+            lambda r: _speed2(piece, r, k_phi), bounds=(lo, hi), method="bounded",
+            options={"xatol": 1e-10},
+        )
+        r_min = float(best.x)
+        vanishes = _speed2(piece, r_min, k_phi) <= settings.fixed_point_tol**2 * scale2
+        if vanishes and (not found or r_min - found[-1] > 1.0 / settings.per_sample):
+            found.append(r_min)
+    return found
+
+
+def _interior_point(piece: Piece, kind: str, r: float) -> SingularPoint:
+    return SingularPoint(
+        kind=kind,
+        index=piece.first_sample + round(r),
+        t=float(piece.times([r])[0]),
+        pose=piece.pose(r),
+        piece=piece.index,
+        r=r,
+        labelled=False,
+    )
+
+
+def _fixed_point_violation(piece: Piece, r: float) -> Violation:
+    index = piece.first_sample + round(r)
+    t = float(piece.times([r])[0])
+    return Violation(
+        bound=BOUND_FIXED_POINT, piece=piece.index, r_start=r, r_end=r, index_start=index,
+        index_end=index, t_start=t, t_end=t, r_worst=r, pose=piece.pose(r), k=None, dk=None,
+        limit=None, margin=None,
+    )
+
+
+def _jump_points(piece: Piece, violations: Sequence[Violation]) -> list[SingularPoint]:
+    return [
+        _interior_point(piece, KIND_CURVATURE_JUMP, v.r_worst)
+        for v in violations
+        if v.bound == BOUND_UNIQUENESS
+    ]
+
+
+class _PieceResult(NamedTuple):
+    stats: PieceStats
+    singular: list[SingularPoint]
+    violations: list[Violation]
+    warnings: list[str]
+
+
+def check_piece(piece: Piece, settings: CheckSettings) -> _PieceResult:
+    """Stats, interior singular points, violations and warnings of one piece."""
+    grid = _evaluate(piece, settings)
+    stats = _stats(piece, grid, settings)
+    violations = _bound_violations(piece, grid, settings)
+    cusps = _fixed_points(piece, grid, settings)
+    singular = [_interior_point(piece, KIND_FIXED_POINT, r) for r in cusps]
+    singular += _jump_points(piece, violations)
+    violations += [_fixed_point_violation(piece, r) for r in cusps]
+    warnings = []
+    if stats.max_abs_omega > settings.omega_limit:
+        warnings.append(
+            f"piece {piece.index}: |ω_des| reached {stats.max_abs_omega:.2f} rad/s, above "
+            f"K_mov/b_φ = {settings.omega_limit:.2f} rad/s (the drive may have slipped)"
+        )
+    return _PieceResult(stats, singular, violations, warnings)
+
+
+# -- boundaries between pieces ----------------------------------------------------------------
+
+
+def _sample_pose(model: PathModel, index: int) -> tuple[Pose, int, float]:
+    """Pose of recording sample ``index``, with the piece and r it belongs to (or ends)."""
+    owner = model.pieces[0]
+    for piece in model.pieces:
+        last = piece.first_sample + piece.n_samples - 1
+        if piece.first_sample <= index <= last:
+            r = float(index - piece.first_sample)
+            return piece.pose(r), piece.index, r
+        if last < index:
+            owner = piece
+    if index < owner.first_sample:
+        return owner.start_pose, owner.index, 0.0
+    return owner.end_pose, owner.index, owner.r_max
+
+
+def boundary_points(model: PathModel) -> list[SingularPoint]:
+    """Labelled stops, and unlabelled standstills where the path model split, in time order."""
+    indices = {k: KIND_STOP for k, s in enumerate(model.samples) if s.stop}
+    for before, after in zip(model.pieces, model.pieces[1:], strict=False):
+        if after.first_sample > before.first_sample + before.n_samples - 1:
+            indices.setdefault(after.first_sample, KIND_STANDSTILL)
+    points = []
+    for index in sorted(indices):
+        pose, piece, r = _sample_pose(model, index)
+        kind = indices[index]
+        points.append(
+            SingularPoint(kind, index, model.samples[index].t, pose, piece, r, kind == KIND_STOP)
+        )
+    return points
+
+
+def check_path(model: PathModel, settings: CheckSettings | None = None) -> CheckReport:
+    """Check a recorded path for recoverability (paper section 4, DESIGN §7).
+
+    Parameters
+    ----------
+    model
+        The path model of the recording (:func:`sirius_cli.path.build_path`).
+    settings
+        Bounds and tolerances; the defaults are SIRIUS's.
+
+    Returns
+    -------
+    CheckReport
+        Per-piece stats, singular points (in time order), violations and warnings.
+    """
+    settings = settings or CheckSettings()
+    results = [check_piece(piece, settings) for piece in model.pieces]
+    singular = boundary_points(model) + [p for res in results for p in res.singular]
+    singular.sort(key=lambda p: (p.t, p.index))
+    return CheckReport(
+        pieces=tuple(res.stats for res in results),
+        singular_points=tuple(singular),
+        violations=tuple(v for res in results for v in res.violations),
+        warnings=tuple(w for res in results for w in res.warnings),
+        settings=settings,
+    )
