@@ -59,7 +59,9 @@ class ChairParams(_Section):
         s without a command after which the motors stop (DESIGN §4).
     slip
         Standard deviation of the relative wheel–ground speed error ε (dimensionless); 0
-        makes the true pose agree with odometry.
+        makes the true pose agree with odometry. The lateral drift grows about linearly with
+        it: 6e-4 (with ``slip_tau`` 2 s) gives 2–3 cm rms per 10 m driven straight at
+        0.4 m/s, what the paper saw on the chair (tested in ``tests/test_chair.py``).
     slip_tau
         Correlation time of ε, s.
     encoder_noise
