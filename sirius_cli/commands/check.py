@@ -1,0 +1,210 @@
+"""``sirius check path.mcap``: may this recording be recovered? (paper section 4, DESIGN §7).
+
+Reads the recording, builds its path model and checks every piece against the simplified
+SIRIUS bound, bound (13) and the general uniqueness margin (:mod:`sirius_cli.bound`); lists
+the singular points (stops, unlabelled standstills, fixed points inside a piece, curvature
+jumps) and the violations, as tables on the terminal and, with ``--json``, the same content
+as a JSON file.
+
+Exit codes: 0 the path may be recovered; 1 it may not (violations); 2 bad input (not MCAP,
+truncated before its data, wrong schema, fewer than two samples, non-finite values, bad
+options or configuration).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from sirius_cli.bound import CheckReport, CheckSettings, PieceStats, check_path
+from sirius_cli.config import RobotGeometry, load_config
+from sirius_cli.errors import BadInputError, ConfigError, FileFormatError, ViolationError
+from sirius_cli.logs import Recording, read_recording
+from sirius_cli.path import build_path
+
+
+def recording_geometry(recording: Recording, fallback: RobotGeometry) -> RobotGeometry:
+    """The geometry stored in the recording's metadata (``geometry`` table), else ``fallback``.
+
+    Raises
+    ------
+    FileFormatError
+        The metadata has a ``geometry`` entry that is not a valid geometry.
+    """
+    stored = recording.meta.get("geometry")
+    if stored is None:
+        return fallback
+    if not isinstance(stored, Mapping):
+        raise FileFormatError(recording.path, "metadata 'geometry' is not a table")
+    known = {"wheel_radius", "half_track", "counts_per_rev"}
+    try:
+        return RobotGeometry.from_mapping({k: v for k, v in stored.items() if k in known})
+    except (ConfigError, TypeError) as exc:
+        raise FileFormatError(recording.path, f"metadata geometry: {exc}") from None
+
+
+def check_recording(
+    recording: Recording, geometry: RobotGeometry, settings: CheckSettings
+) -> CheckReport:
+    """The check report of a recording read back (no printing)."""
+    model = build_path(recording.samples, geometry, source=str(recording.path))
+    return check_path(model, settings)
+
+
+def report_payload(
+    recording: Recording, geometry: RobotGeometry, report: CheckReport
+) -> dict[str, Any]:
+    """What ``--json`` writes: the file, whether it was recovered, the geometry, the report."""
+    return {
+        "file": str(recording.path),
+        "recovered": recording.recovered,
+        "recovery_note": recording.recovery_note,
+        "samples": len(recording.samples),
+        "geometry": {
+            "wheel_radius": geometry.wheel_radius,
+            "half_track": geometry.half_track,
+            "counts_per_rev": geometry.counts_per_rev,
+        },
+        **report.to_dict(),
+    }
+
+
+def write_json(path: Path, payload: Mapping[str, Any]) -> None:
+    """Write ``payload`` as strict JSON; :class:`BadInputError` naming the file if it cannot."""
+    try:
+        path.write_text(json.dumps(payload, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    except OSError as exc:
+        problem = exc.strerror or str(exc)
+        raise BadInputError(f"{path}: cannot write the JSON report: {problem}") from None
+
+
+# -- rendering ---------------------------------------------------------------------------------
+
+
+def _num(value: float | None, digits: int = 3) -> str:
+    if value is None:
+        return "–"
+    if math.isinf(value):
+        return "∞" if value > 0 else "−∞"
+    return f"{value:.{digits}g}"
+
+
+def _margin(value: float | None) -> str:
+    text = _num(value, 2)
+    return f"[red]{text}[/red]" if value is not None and value < 0 else text
+
+
+def _piece_row(p: PieceStats) -> list[str]:
+    omega = _num(p.max_abs_omega, 2)
+    if p.max_abs_omega > p.omega_limit:
+        omega = f"[yellow]{omega}[/yellow]"
+    return [
+        str(p.index), f"{p.first_sample}–{p.first_sample + p.samples - 1}",
+        f"{p.length:.3f}", f"{p.duration:.1f}", _num(p.max_abs_k), _num(p.max_abs_dk),
+        _margin(p.margin_simplified), _margin(p.margin_eq13), _margin(p.margin_uniqueness),
+        omega,
+    ]
+
+
+def _pieces_table(report: CheckReport) -> Table:
+    table = Table(title="Pieces (margins: 1 far from the bound, 0 on it, < 0 violated)")
+    for name in ("piece", "samples", "length m", "time s", "max|K| 1/m", "max|K'| 1/m²",
+                 "simplified", "eq. 13", "uniqueness", "max|ω| rad/s"):
+        table.add_column(name, justify="right")
+    for p in report.pieces:
+        table.add_row(*_piece_row(p))
+    return table
+
+
+def _pose(pose: tuple[float, float, float]) -> str:
+    x, y, phi = pose
+    return f"({x:.3f}, {y:.3f}, {math.degrees(phi):.1f}°)"
+
+
+def _singular_table(report: CheckReport) -> Table:
+    table = Table(title="Singular points")
+    for name in ("kind", "sample", "t s", "pose (x m, y m, φ)", "piece", "labelled"):
+        table.add_column(name)
+    for p in report.singular_points:
+        table.add_row(p.kind, str(p.index), f"{p.t:.2f}", _pose(p.pose), str(p.piece),
+                      "yes" if p.labelled else "no")
+    return table
+
+
+def _violations_table(report: CheckReport) -> Table:
+    table = Table(title="Violations")
+    for name in ("bound", "piece", "samples", "t s", "K 1/m", "K' 1/m²", "limit", "margin",
+                 "worst pose"):
+        table.add_column(name)
+    for v in report.violations:
+        table.add_row(
+            v.bound, str(v.piece), f"{v.index_start}–{v.index_end}",
+            f"{v.t_start:.2f}–{v.t_end:.2f}", _num(v.k), _num(v.dk), _num(v.limit),
+            _margin(v.margin), _pose(v.pose),
+        )
+    return table
+
+
+def render(console: Console, recording: Recording, report: CheckReport) -> None:
+    """Print the report as tables, warnings and a one-line verdict."""
+    if recording.recovered:
+        note = f": {recording.recovery_note}" if recording.recovery_note else ""
+        console.print(f"[yellow]{recording.path}: recovered from a truncated recording{note}")
+    s = report.settings
+    console.print(
+        f"{recording.path}: {len(recording.samples)} samples, {len(report.pieces)} piece(s); "
+        f"ε = {s.epsilon:g} m, δ = {s.delta:g}, K_φ = {s.k_phi:g} m, e_x,max = {s.e_x_max:g} m"
+    )
+    console.print(_pieces_table(report))
+    if report.singular_points:
+        console.print(_singular_table(report))
+    if report.violations:
+        console.print(_violations_table(report))
+    for warning in report.warnings:
+        console.print(f"[yellow]warning: {warning}")
+    verdict = "[green]ok: the path may be recovered" if report.ok else (
+        f"[red]{len(report.violations)} violation(s): the path may not be recovered"
+    )
+    console.print(verdict)
+
+
+# -- the command -------------------------------------------------------------------------------
+
+
+def command(
+    path: Annotated[Path, typer.Argument(help="The recording (MCAP) to check.")],
+    config: Annotated[Path | None, typer.Option(
+        "--config", help="sirius config file (limits, gains, fallback geometry).")] = None,
+    eps: Annotated[float | None, typer.Option(
+        "--eps", help="ε: the error ellipse's larger radius, m (default 0.1).")] = None,
+    delta: Annotated[float | None, typer.Option(
+        "--delta", help="δ: the error ellipse's eccentricity (default 2).")] = None,
+    kphi: Annotated[float | None, typer.Option(
+        "--kphi", help="K_φ: weight of the heading in the distance, m (default 0.25).")] = None,
+    json_path: Annotated[Path | None, typer.Option(
+        "--json", help="Also write the report to this JSON file.")] = None,
+) -> None:
+    """Check that a recorded path may be recovered (curvature bounds, singular points)."""
+    settings = load_config(
+        config, {"limits.epsilon": eps, "limits.delta": delta, "gains.k_phi": kphi}
+    )
+    recording = read_recording(path)
+    geometry = recording_geometry(recording, settings.geometry)
+    report = check_recording(recording, geometry, CheckSettings.from_config(settings))
+    console = Console()
+    if not console.is_terminal:  # a pipe or a file: do not squeeze the tables into 80 columns
+        console = Console(width=160)
+    render(console, recording, report)
+    if json_path is not None:
+        write_json(json_path, report_payload(recording, geometry, report))
+    if not report.ok:
+        raise ViolationError(
+            f"{path}: {len(report.violations)} violation(s); the path may not be recovered"
+        )
