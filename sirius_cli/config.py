@@ -174,6 +174,24 @@ class CanLayout(_Section):
 
 
 @dataclass(frozen=True)
+class RecoveryTuning(_Section):
+    """Ramp and jump thresholds of the recovery (the paper tuned them by hand).
+
+    Defaults were chosen on the simulated chair (τ_m = 0.2 s, K_mov = 0.4 m/s): a constant
+    deceleration of (0.4² − 0.05²)/(2·0.3) ≈ 0.26 m/s², well inside a loaded chair's comfort;
+    jumps at ≤ 1 cm and ≤ 0.1 m/s keep the error discontinuity of a jump to about 1 cm.
+    """
+
+    SECTION = "recovery"
+    ramp_distance: float = _num(0.3, Range(0, 10, "m", lo_open=True), "ramp-down length")
+    k_mov_min: float = _num(0.05, Range(0, 3, "m/s", lo_open=True), "K_mov at a fixed point")
+    jump_distance: float = _num(0.01, Range(0, 1, "m", lo_open=True), "jump within this")
+    jump_speed: float = _num(0.1, Range(0, 3, "m/s", lo_open=True), "jump below this speed")
+    ramp_up_time: float = _num(1.0, Range(0, 30, "s"), "K_mov ramp-up after start/jump")
+    encoder_timeout: float = _num(0.2, Range(0, 5, "s", lo_open=True), "abort without encoders")
+
+
+@dataclass(frozen=True)
 class SiriusConfig:
     """All settings of one sirius run, each section a frozen dataclass."""
 
@@ -182,6 +200,7 @@ class SiriusConfig:
     limits: Limits = field(default_factory=Limits)
     decimation: Decimation = field(default_factory=Decimation)
     can: CanLayout = field(default_factory=CanLayout)
+    recovery: RecoveryTuning = field(default_factory=RecoveryTuning)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """The settings as nested plain dicts (for file metadata and reports)."""

@@ -1,0 +1,67 @@
+"""Opening python-can buses the python-can way, and signals for long-running bus commands.
+
+Bus selection follows python-can (DESIGN §4): ``--interface/-i``, ``--channel/-c`` and
+``--bitrate`` when given, else python-can's own configuration (``~/.canrc``, ``can.ini``,
+``CAN_INTERFACE``/``CAN_CHANNEL``/``CAN_CONFIG``).
+"""
+
+from __future__ import annotations
+
+import signal
+from collections.abc import Iterator
+from contextlib import contextmanager
+from types import FrameType
+from typing import Any
+
+import can
+import can.util
+
+from sirius_cli.errors import BusError, SiriusError
+
+
+def python_can_configured() -> bool:
+    """Whether python-can's own configuration names an interface."""
+    try:
+        return bool(can.util.load_config().get("interface"))
+    except (can.CanInterfaceNotImplementedError, ValueError):
+        return False
+
+
+def open_bus(
+    interface: str | None, channel: str | None, bitrate: int | None = None, **kwargs: Any
+) -> can.BusABC:
+    """Open a python-can bus; a missing interface/channel comes from python-can's config.
+
+    Raises
+    ------
+    BusError
+        The bus cannot be opened (unknown interface, missing driver, no such channel, …).
+    """
+    if bitrate is not None:
+        kwargs["bitrate"] = bitrate
+    try:
+        return can.Bus(channel=channel, interface=interface, **kwargs)
+    except SiriusError:
+        raise
+    except (can.CanError, NotImplementedError, ValueError, TypeError, OSError, ImportError) as exc:
+        where = f"{interface or '(interface from python-can config)'}"
+        where += f" channel {channel}" if channel is not None else ""
+        hint = "" if interface else "; give --interface/-i or set CAN_INTERFACE"
+        raise BusError(f"cannot open CAN bus {where}: {exc}{hint}") from None
+
+
+def _interrupt(signum: int, frame: FrameType | None) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+@contextmanager
+def sigterm_interrupts() -> Iterator[None]:
+    """Within the block, SIGTERM raises :class:`KeyboardInterrupt` as Ctrl-C does.
+
+    So a loop's ``finally`` (the zero command, closing a file) runs for both signals.
+    """
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)

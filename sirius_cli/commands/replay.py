@@ -1,0 +1,239 @@
+"""``sirius replay path.mcap``: drive the chair back along a recording, in reverse.
+
+With no bus given and no python-can configuration, the replay runs against the in-process
+simulated chair (``sirius_sim``) placed at the recording's end pose (plus
+``--initial-error``), in simulated time unless ``--realtime``. Any python-can bus works:
+``-i socketcan -c vcan0`` with ``sirius sim`` running is the bench case.
+
+The path must pass ``sirius check`` first; ``--force`` replays one that does not.
+
+Exit codes: 0 the chair reached the start of the recording; 1 the safety supervisor
+aborted the replay (the reason is printed); 2 bad input (file, options, a path that fails
+the check, a bus that cannot be opened); 130 interrupted by Ctrl-C or SIGTERM. In every case
+the last frame sent is a zero wheel-speed command.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Annotated, Any
+
+import can
+import typer
+from sirius_drivers.codec import ChairCodec
+from sirius_drivers.simbus import INTERFACE_NAME, SimChairBus
+
+from sirius_cli.bound import CheckSettings, check_path
+from sirius_cli.bus import open_bus, python_can_configured, sigterm_interrupts
+from sirius_cli.commands.check import recording_geometry
+from sirius_cli.config import SiriusConfig, load_config
+from sirius_cli.control import PathFollower
+from sirius_cli.errors import EXIT_INTERRUPTED, BadInputError, ViolationError
+from sirius_cli.logs import RunLogWriter, read_recording
+from sirius_cli.path import PathModel, build_path
+from sirius_cli.records import TruthPose
+from sirius_cli.recovery import Recovery
+from sirius_cli.replay import ABORTED, COMPLETED, ReplayOutcome, run_replay
+
+Pose = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class ReplayRequest:
+    """Everything one replay needs, as parsed from the command line."""
+
+    recording: Path
+    output: Path
+    config: SiriusConfig
+    interface: str | None = None
+    channel: str | None = None
+    bitrate: int | None = None
+    realtime: bool = False
+    initial_error: Pose = (0.0, 0.0, 0.0)
+    force: bool = False
+    seed: int | None = None
+
+
+@dataclass(frozen=True)
+class ReplayReport:
+    """The outcome plus what the summary shows."""
+
+    outcome: ReplayOutcome
+    output: Path
+    pieces: int
+    distance_to_start: float
+    recovered_file: bool
+    simulated: bool
+
+
+def offset_pose(pose: Pose, error: Pose) -> Pose:
+    """The pose whose path-frame errors (e_x, e_y, e_φ) from ``pose`` are ``error``."""
+    x, y, phi = pose
+    e_x, e_y, e_phi = error
+    c, s = math.cos(phi), math.sin(phi)
+    return x + c * e_x - s * e_y, y + s * e_x + c * e_y, phi + e_phi
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as stream:
+        for block in iter(lambda: stream.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _refuse_failing(model: PathModel, request: ReplayRequest) -> None:
+    report = check_path(model, CheckSettings.from_config(request.config))
+    if report.ok or request.force:
+        return
+    listed = "; ".join(v.describe() for v in report.violations[:3])
+    more = f" (+{len(report.violations) - 3} more)" if len(report.violations) > 3 else ""
+    raise BadInputError(
+        f"{request.recording}: fails sirius check: {listed}{more}; use --force to replay anyway"
+    )
+
+
+def _open(request: ReplayRequest, start: Pose, codec: ChairCodec) -> tuple[can.BusABC, bool]:
+    """The bus to replay on, and whether it is the in-process simulated chair."""
+    interface = request.interface
+    if interface is None and request.channel is None and not python_can_configured():
+        interface = INTERFACE_NAME
+    extra: dict[str, Any] = {}
+    if interface == INTERFACE_NAME:
+        extra = {
+            "pose": ",".join(repr(v) for v in start),
+            "clock": "real" if request.realtime else "sim",
+            "geometry": request.config.geometry,
+            "layout": codec.layout,
+            "seed": request.seed,
+        }
+    bus = open_bus(interface, request.channel or ("sim" if extra else None), request.bitrate,
+                   **extra)
+    return bus, isinstance(bus, SimChairBus)
+
+
+def _meta(request: ReplayRequest) -> dict[str, Any]:
+    return {
+        "source_recording": str(request.recording),
+        "source_sha256": _sha256(request.recording),
+        "settings": request.config.to_dict(),
+        "initial_error": list(request.initial_error),
+        "bus": {"interface": request.interface, "channel": request.channel},
+        "forced": request.force,
+    }
+
+
+def replay(request: ReplayRequest) -> ReplayReport:
+    """Read, check, and replay a recording; write the run log. Prints nothing."""
+    recording = read_recording(request.recording)
+    geometry = recording_geometry(recording, request.config.geometry)
+    config = replace(request.config, geometry=geometry)
+    request = replace(request, config=config)
+    model = build_path(recording.samples, geometry, source=str(request.recording))
+    _refuse_failing(model, request)
+    start = offset_pose(model.end_pose, request.initial_error)
+    codec = ChairCodec(config.can)
+    recovery = Recovery(model, PathFollower(config.gains), config)
+    bus, simulated = _open(request, start, codec)
+    try:
+        with RunLogWriter(request.output, _meta(request)) as log, sigterm_interrupts():
+            outcome = _run(bus, codec, recovery, start, log)
+            log.set_outcome(outcome.outcome, outcome.reason)
+    finally:
+        bus.shutdown()
+    x, y, _ = outcome.pose
+    x0, y0, _ = model.start_pose
+    return ReplayReport(outcome, request.output, len(model.pieces), math.hypot(x - x0, y - y0),
+                        recording.recovered, simulated)
+
+
+def _run(
+    bus: can.BusABC, codec: ChairCodec, recovery: Recovery, start: Pose, log: RunLogWriter
+) -> ReplayOutcome:
+    if isinstance(bus, SimChairBus):
+        sim = bus
+
+        def truth() -> TruthPose:
+            return sim.truth()
+
+        return run_replay(bus, codec, recovery, start, log, truth=truth, clock=lambda: sim.now)
+    return run_replay(bus, codec, recovery, start, log)
+
+
+def _parse_triple(text: str, option: str) -> Pose:
+    parts = text.split(",")
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise BadInputError(f"{option} takes three numbers 'e_x,e_y,e_phi', not {text!r}")
+    return values[0], values[1], values[2]
+
+
+def _render(report: ReplayReport) -> None:
+    o = report.outcome
+    where = "simulated chair" if report.simulated else "bus"
+    typer.echo(f"replay {o.outcome} on the {where}: {o.reason}")
+    typer.echo(
+        f"  {o.steps} control steps, {o.duration:.1f} s, {o.jumps} jump(s) over "
+        f"{report.pieces} piece(s); max |e_y| {o.max_e_y * 100:.2f} cm; "
+        f"stopped {report.distance_to_start * 100:.1f} cm from the start (odometry)"
+    )
+    if report.recovered_file:
+        typer.echo("  note: the recording was recovered from a file without a footer")
+    if o.malformed:
+        typer.echo(f"  {o.malformed} malformed frame(s) ignored")
+    if not o.zero_sent:
+        typer.echo("  WARNING: the final zero wheel-speed command could not be sent", err=True)
+    typer.echo(f"  run log: {report.output}")
+
+
+def command(
+    recording: Annotated[Path, typer.Argument(help="The recording (.mcap) to recover.")],
+    output: Annotated[
+        Path | None, typer.Option("-o", "--output", help="Run log [default: NAME.run.mcap].")
+    ] = None,
+    interface: Annotated[
+        str | None, typer.Option("-i", "--interface", help="python-can interface.")
+    ] = None,
+    channel: Annotated[
+        str | None, typer.Option("-c", "--channel", help="python-can channel.")
+    ] = None,
+    bitrate: Annotated[int | None, typer.Option("--bitrate", help="Bus bitrate, bit/s.")] = None,
+    config: Annotated[
+        Path | None, typer.Option("--config", help="sirius TOML configuration.")
+    ] = None,
+    kmov: Annotated[float | None, typer.Option("--kmov", help="K_mov, m/s.")] = None,
+    tau_xy: Annotated[float | None, typer.Option("--tau-xy", help="τ_xy, s.")] = None,
+    tau_phi: Annotated[float | None, typer.Option("--tau-phi", help="τ_φ, s.")] = None,
+    kphi: Annotated[float | None, typer.Option("--kphi", help="K_φ, m.")] = None,
+    bphi: Annotated[float | None, typer.Option("--bphi", help="b_φ, m.")] = None,
+    realtime: Annotated[
+        bool, typer.Option("--realtime", help="Simulated chair in real time.")
+    ] = False,
+    initial_error: Annotated[
+        str, typer.Option("--initial-error", help="Start offset e_x,e_y,e_phi (m, m, rad).")
+    ] = "0,0,0",
+    force: Annotated[bool, typer.Option("--force", help="Replay a path that fails check.")] = False,
+    seed: Annotated[int | None, typer.Option("--seed", help="Seed of the simulated chair.")] = None,
+) -> None:
+    """Recover a recorded path in reverse with the paper's path follower."""
+    overrides = {"gains.k_mov": kmov, "gains.tau_xy": tau_xy, "gains.tau_phi": tau_phi,
+                 "gains.k_phi": kphi, "gains.b_phi": bphi}
+    request = ReplayRequest(
+        recording=recording,
+        output=output or recording.with_name(recording.stem + ".run.mcap"),
+        config=load_config(config, overrides),
+        interface=interface, channel=channel, bitrate=bitrate, realtime=realtime,
+        initial_error=_parse_triple(initial_error, "--initial-error"), force=force, seed=seed,
+    )
+    report = replay(request)
+    _render(report)
+    if report.outcome.outcome == ABORTED:
+        raise ViolationError(f"replay aborted: {report.outcome.reason}")
+    if report.outcome.outcome != COMPLETED:
+        raise typer.Exit(EXIT_INTERRUPTED)

@@ -1,0 +1,254 @@
+"""The reverse-recovery state machine: pieces, K_mov ramps, jumps and the end (DESIGN §6, §8).
+
+Recovery drives a recorded path back to where it began (paper sections 4 and 6, Figs. 5,
+10–11): the pieces in reverse order, each followed towards decreasing r (σ = −1). The
+machine is pure — it is handed the time and the odometry pose each control step and returns
+the command, the logged state and the events; the bus loop (:mod:`sirius_cli.replay`) and
+the batch engine drive it alike.
+
+**Motion distance.** K_mov is a speed in the metric of the motion exigency (5),
+ν² + b_φ² ω² = K_mov², so "how far to the next fixed point" is measured in the same metric:
+m(r) = ∫₀ʳ √(ν_des² + b_φ² ω_des²) dr (metres; a zero-radius turn of angle α counts b_φ α).
+
+**Ramp down.** Within ``ramp_distance`` of the fixed point the whole motion falls with a
+constant deceleration, K_mov(m) = √(K_min² + (K_nom² − K_min²) m / ramp_distance), reaching
+``k_mov_min`` at the point (the paper: "K_mov is progressively decreased until SIRIUS is
+sufficiently near"). **Jump.** Once m ≤ ``jump_distance`` (or r passed the point) and the
+measured speed √(ν² + b_φ²ω²) ≤ ``jump_speed``, the projection moves to the next piece (paper
+Fig. 5): a Newton search from that piece's end, reaching into its constant-curvature
+prolongation when the chair stopped short or overshot. **Ramp up.** After the start and after
+each jump, K_mov rises linearly from ``k_mov_min`` to its nominal value in ``ramp_up_time``.
+**End.** On the last piece the same condition ends the recovery: the command goes to zero.
+
+**Guards** (the safety supervisor's share that needs the path): the step aborts when an
+error leaves its limit (|e_x|, |e_y|, |e_φ| maxima), when d_q reaches 2K_φ (the convergence
+ball of Theorem 2), or when the projection loses uniqueness or fails to converge.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sirius_cli.config import RecoveryTuning, SiriusConfig
+from sirius_cli.control import Controller, ControllerState, StepResult
+from sirius_cli.kinematics import wheel_speeds
+from sirius_cli.path import FloatArray, PathModel, Piece
+from sirius_cli.records import Event, ReplayState
+
+Pose = tuple[float, float, float]
+SIGMA = -1
+"""Recovery follows every piece towards decreasing r."""
+
+
+@dataclass(frozen=True)
+class StepOutput:
+    """What one recovery step asks of the chair and tells the log.
+
+    ``wheel_right``, ``wheel_left``: the wheel speed command, rad/s. ``state``: the logged
+    control state (``None`` before the first step). ``done``: recovery has ended (completed
+    or aborted); the caller must command zero and stop. ``abort``: the reason, if aborted.
+    """
+
+    wheel_right: float
+    wheel_left: float
+    state: ReplayState | None
+    events: tuple[Event, ...] = ()
+    done: bool = False
+    abort: str | None = None
+
+
+def motion_distance(
+    piece: Piece, b_phi: float, per_sample: int = 8
+) -> tuple[FloatArray, FloatArray]:
+    """The grid r and m(r) = ∫₀ʳ √(ν² + b_φ²ω²) dr on it, m (trapezoidal, dense grid)."""
+    r, p = piece.dense(per_sample)
+    speed = np.hypot(p.nu, b_phi * p.omega)
+    steps = 0.5 * (speed[1:] + speed[:-1]) * np.diff(r)
+    return r, np.concatenate(([0.0], np.cumsum(steps)))
+
+
+def ramp_down(remaining: float, k_nom: float, tuning: RecoveryTuning) -> float:
+    """K_mov at ``remaining`` metres (motion distance) before a fixed point, m/s."""
+    k_min = min(tuning.k_mov_min, k_nom)
+    share = min(max(remaining, 0.0) / tuning.ramp_distance, 1.0)
+    return math.sqrt(k_min * k_min + (k_nom * k_nom - k_min * k_min) * share)
+
+
+def ramp_up(elapsed: float, k_nom: float, tuning: RecoveryTuning) -> float:
+    """K_mov ``elapsed`` seconds after a start or a jump, m/s."""
+    k_min = min(tuning.k_mov_min, k_nom)
+    if tuning.ramp_up_time <= 0.0:
+        return k_nom
+    return k_min + (k_nom - k_min) * min(max(elapsed, 0.0) / tuning.ramp_up_time, 1.0)
+
+
+def limit_breach(step: StepResult, config: SiriusConfig) -> str | None:
+    """Why the errors of ``step`` are unsafe (DESIGN §8), or ``None``."""
+    lim, k_phi = config.limits, config.gains.k_phi
+    for name, value, limit, unit in (
+        ("e_x", step.e_x, lim.e_x_max, "m"),
+        ("e_y", step.e_y, lim.e_y_max, "m"),
+        ("e_phi", step.e_phi, lim.e_phi_max, "rad"),
+    ):
+        if abs(value) > limit:
+            return f"{name} = {value:+.3f} {unit} left its limit ±{limit:g} {unit}"
+    if step.d_q >= 2.0 * k_phi:
+        return f"d_q = {step.d_q:.3f} m reached 2K_φ = {2.0 * k_phi:g} m"
+    return None
+
+
+@dataclass
+class _Leg:
+    """The piece being followed and its motion-distance table."""
+
+    number: int
+    piece: Piece
+    grid: FloatArray
+    metres: FloatArray
+    started: float
+    ramping: bool = False
+
+    def remaining(self, r: float) -> float:
+        """Motion distance from r to the piece's start (r = 0), m; negative past it."""
+        if r <= 0.0:
+            return r * float(self.metres[1] / self.grid[1]) if len(self.grid) > 1 else r
+        return float(np.interp(r, self.grid, self.metres))
+
+
+@dataclass
+class Recovery:
+    """Drive ``path`` back to its start with ``controller``, one step per encoder reading.
+
+    Parameters
+    ----------
+    path
+        The recorded path; recovery goes through :meth:`PathModel.recovery_order`.
+    controller
+        The path follower (:class:`sirius_cli.control.PathFollower`) or a peer.
+    config
+        Gains (``k_mov`` nominal, K_φ, b_φ), limits, geometry and the ramp and jump
+        thresholds (``config.recovery``).
+    """
+
+    path: PathModel
+    controller: Controller
+    config: SiriusConfig
+    _legs: tuple[Piece, ...] = field(init=False, repr=False)
+    _leg: _Leg | None = field(init=False, default=None, repr=False)
+    _prev: ControllerState | None = field(init=False, default=None, repr=False)
+    _t_prev: float = field(init=False, default=0.0, repr=False)
+    _pose_prev: Pose | None = field(init=False, default=None, repr=False)
+    jumps: int = field(init=False, default=0)
+    finished: bool = field(init=False, default=False)
+
+    def __post_init__(self) -> None:
+        self._legs = self.path.recovery_order()
+
+    @property
+    def tuning(self) -> RecoveryTuning:
+        """The ramp and jump thresholds in use."""
+        return self.config.recovery
+
+    def _open_leg(self, number: int, t: float, q: Pose) -> ControllerState:
+        """Start following leg ``number`` from its end (r_max, the shared fixed point)."""
+        piece = self._legs[number]
+        grid, metres = motion_distance(piece, self.config.gains.b_phi)
+        self._leg = _Leg(number, piece, grid, metres, t)
+        return self.controller.start(piece, q, SIGMA, self.tuning.k_mov_min, r_guess=piece.r_max)
+
+    def step(self, t: float, q: Pose) -> StepOutput:
+        """One control step at time ``t`` (s) with the chair at odometry pose ``q``."""
+        if self.finished:
+            return StepOutput(0.0, 0.0, None, done=True)
+        events: list[Event] = []
+        if self._leg is None:
+            self._prev = self._open_leg(0, t, q)
+            events.append(Event(t, "start", f"{len(self._legs)} piece(s), from the end pose"))
+            self._t_prev = t
+        leg, prev = self._leg, self._prev
+        assert leg is not None and prev is not None
+        speed = self._measured_speed(t, q)
+        dt = t - self._t_prev
+        k_mov = self._k_mov(leg, prev, t, events)
+        result = self.controller.step(leg.piece, q, prev, dt, SIGMA, k_mov)
+        self._t_prev, self._pose_prev, self._prev = t, q, result.state
+        return self._after(t, q, result, k_mov, speed, events)
+
+    def _k_mov(self, leg: _Leg, prev: ControllerState, t: float, events: list[Event]) -> float:
+        k_nom = self.config.gains.k_mov
+        remaining = leg.remaining(prev.r)
+        if not leg.ramping and remaining < self.tuning.ramp_distance:
+            leg.ramping = True
+            kind = "the start of the recording" if self._is_last(leg) else "a fixed point"
+            events.append(Event(t, "ramp", f"K_mov ramps down before {kind}"))
+        down = ramp_down(remaining, k_nom, self.tuning)
+        return min(down, ramp_up(t - leg.started, k_nom, self.tuning))
+
+    def _is_last(self, leg: _Leg) -> bool:
+        return leg.number == len(self._legs) - 1
+
+    def _measured_speed(self, t: float, q: Pose) -> float:
+        """√(ν² + b_φ²ω²) of the chair from the last two odometry poses, m/s."""
+        if self._pose_prev is None or t <= self._t_prev:
+            return math.inf
+        dt = t - self._t_prev
+        ds = math.hypot(q[0] - self._pose_prev[0], q[1] - self._pose_prev[1])
+        dphi = q[2] - self._pose_prev[2]
+        return math.hypot(ds, self.config.gains.b_phi * dphi) / dt
+
+    def _after(
+        self, t: float, q: Pose, result: StepResult, k_mov: float, speed: float,
+        events: list[Event],
+    ) -> StepOutput:
+        """Supervise the step's errors, then jump, end or pass the command on."""
+        leg = self._leg
+        assert leg is not None
+        state = self._state(t, q, result, k_mov)
+        if not result.ok:
+            status = result.status.name.lower().replace("_", " ")
+            where = f"r = {result.r:.3f} on piece {leg.piece.index}"
+            return self._abort(t, state, events, f"projection failed ({status}) at {where}")
+        breach = limit_breach(result, self.config)
+        if breach is not None:
+            return self._abort(t, state, events, f"{breach} on piece {leg.piece.index}")
+        near = leg.remaining(result.r) <= self.tuning.jump_distance
+        if near and speed <= self.tuning.jump_speed:
+            return self._arrive(t, q, state, events)
+        return StepOutput(state.wheel_right, state.wheel_left, state, tuple(events))
+
+    def _arrive(self, t: float, q: Pose, state: ReplayState, events: list[Event]) -> StepOutput:
+        leg = self._leg
+        assert leg is not None
+        if self._is_last(leg):
+            self.finished = True
+            detail = f"reached the start of the recording after {self.jumps} jump(s)"
+            events.append(Event(t, "end", detail))
+            return StepOutput(0.0, 0.0, state, tuple(events), done=True)
+        self._prev = self._open_leg(leg.number + 1, t, q)
+        self.jumps += 1
+        new = self._leg
+        assert new is not None
+        detail = f"piece {leg.piece.index} → piece {new.piece.index} at r = {self._prev.r:.3f}"
+        events.append(Event(t, "jump", detail))
+        return StepOutput(state.wheel_right, state.wheel_left, state, tuple(events))
+
+    def _abort(self, t: float, state: ReplayState, events: list[Event], reason: str) -> StepOutput:
+        self.finished = True
+        events.append(Event(t, "abort", reason))
+        return StepOutput(0.0, 0.0, state, tuple(events), done=True, abort=reason)
+
+    def _state(self, t: float, q: Pose, result: StepResult, k_mov: float) -> ReplayState:
+        geo = self.config.geometry
+        leg = self._leg
+        assert leg is not None
+        wr, wl = wheel_speeds(result.nu, result.omega, geo.wheel_radius, geo.half_track)
+        des = result.des
+        return ReplayState(
+            t=t, piece=leg.piece.index, r=result.r, e_x=result.e_x, e_y=result.e_y,
+            e_phi=result.e_phi, d_q=result.d_q, nu=result.nu, omega=result.omega, k_mov=k_mov,
+            x=q[0], y=q[1], phi=q[2], x_des=des.x, y_des=des.y, phi_des=des.phi,
+            wheel_right=wr, wheel_left=wl,
+        )

@@ -1,0 +1,224 @@
+"""The replay loop: encoder frames in, recovery steps, wheel-speed commands out (DESIGN §8).
+
+:func:`run_replay` drives a :class:`~sirius_cli.recovery.Recovery` from a python-can bus. It
+is paced by the chair's ``EncoderCounts`` frames: each one updates the odometry, runs one
+control step and sends one ``WheelSpeedCmd``. The safety supervisor's bus-side guards live
+here:
+
+- the **last frame sent is always a zero wheel-speed command** — on completion, on an
+  abort, on Ctrl-C / SIGTERM (which reach the loop as :class:`KeyboardInterrupt`), on any
+  exception and on a lost bus (a send that fails is reported, not hidden);
+- **no encoder frame for** ``encoder_timeout`` (200 ms) aborts;
+- a ``ChairStatus`` frame with the **e-stop** flag aborts;
+- the path-side guards (error limits, d_q ≥ 2K_φ, uniqueness) come from the recovery.
+
+The loop measures time with a ``clock`` callable: ``time.monotonic`` on a real bus, the
+simulated chair's own clock on the in-process chair (so a replay in simulated time obeys
+the same 200 ms rule in simulated seconds).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import can
+from sirius_drivers.codec import ChairCodec
+
+from sirius_cli.decimate import Unwrapper
+from sirius_cli.errors import FrameError
+from sirius_cli.odometry import Odometer
+from sirius_cli.records import Event, ReplayState, TruthPose
+from sirius_cli.recovery import Recovery, StepOutput
+
+Pose = tuple[float, float, float]
+
+COMPLETED = "completed"
+ABORTED = "aborted"
+INTERRUPTED = "interrupted"
+
+
+class ReplaySink(Protocol):
+    """Where a replay's states and events go (a :class:`~sirius_cli.logs.RunLogWriter`)."""
+
+    def add_state(self, state: ReplayState) -> None: ...
+    def add_event(self, event: Event) -> None: ...
+    def add_truth(self, pose: TruthPose) -> None: ...
+
+
+@dataclass
+class ReplayOutcome:
+    """How a replay ended and what it measured.
+
+    ``outcome`` is ``completed``, ``aborted`` or ``interrupted``; ``reason`` says why it
+    stopped; ``steps`` counts control steps; ``max_e_y`` is max |e_y| (m); ``pose`` the last
+    odometry pose; ``duration`` the replay's length in bus time (s); ``zero_sent`` whether
+    the final zero wheel-speed command went out.
+    """
+
+    outcome: str = INTERRUPTED
+    reason: str = ""
+    steps: int = 0
+    jumps: int = 0
+    max_e_y: float = 0.0
+    pose: Pose = (math.nan, math.nan, math.nan)
+    duration: float = 0.0
+    zero_sent: bool = False
+    malformed: int = 0
+    events: list[Event] = field(default_factory=list)
+
+
+@dataclass
+class _Loop:
+    """Mutable state of one run of :func:`run_replay`."""
+
+    bus: can.BusABC
+    codec: ChairCodec
+    recovery: Recovery
+    start_pose: Pose
+    sink: ReplaySink | None
+    truth: Callable[[], TruthPose] | None
+    clock: Callable[[], float]
+    outcome: ReplayOutcome = field(default_factory=ReplayOutcome)
+    unwrap: Unwrapper = field(default_factory=Unwrapper)
+    odometer: Odometer | None = None
+    t0: float | None = None
+
+    def on_encoder(self, msg: can.Message) -> StepOutput | None:
+        try:
+            raw = self.codec.decode_counts(msg)
+        except FrameError:
+            self.outcome.malformed += 1
+            return None
+        n_right, n_left = self.unwrap.push(*raw)
+        if self.odometer is None:
+            geometry = self.recovery.config.geometry
+            self.odometer = Odometer(geometry, self.start_pose, n_right, n_left)
+            self.t0 = msg.timestamp
+        pose = self.odometer.update(n_right, n_left)
+        assert self.t0 is not None
+        t = msg.timestamp - self.t0
+        out = self.recovery.step(t, pose)
+        self.record(t, pose, out)
+        return out
+
+    def record(self, t: float, pose: Pose, out: StepOutput) -> None:
+        o = self.outcome
+        o.steps += 1
+        o.pose, o.duration, o.jumps = pose, t, self.recovery.jumps
+        if out.state is not None:
+            o.max_e_y = max(o.max_e_y, abs(out.state.e_y))
+        o.events.extend(out.events)
+        if self.sink is None:
+            return
+        if out.state is not None:
+            self.sink.add_state(out.state)
+        for event in out.events:
+            self.sink.add_event(event)
+        if self.truth is not None:
+            true = self.truth()
+            self.sink.add_truth(TruthPose(t, true.x, true.y, true.phi))
+
+    def event(self, kind: str, detail: str) -> None:
+        t = self.outcome.duration
+        event = Event(t, kind, detail)
+        self.outcome.events.append(event)
+        if self.sink is not None:
+            self.sink.add_event(event)
+
+    def abort(self, reason: str) -> None:
+        self.outcome.outcome, self.outcome.reason = ABORTED, reason
+        self.event("abort", reason)
+
+
+def run_replay(
+    bus: can.BusABC,
+    codec: ChairCodec,
+    recovery: Recovery,
+    start_pose: Pose,
+    sink: ReplaySink | None = None,
+    *,
+    truth: Callable[[], TruthPose] | None = None,
+    clock: Callable[[], float] = time.monotonic,
+) -> ReplayOutcome:
+    """Replay ``recovery`` on ``bus`` until it ends, aborts, or is interrupted.
+
+    Parameters
+    ----------
+    bus
+        An open python-can bus with the chair on it.
+    codec
+        The chair's frame layout.
+    recovery
+        The recovery state machine (path, controller, configuration).
+    start_pose
+        The chair's pose at the first encoder frame (odometry origin), m, m, rad.
+    sink
+        Receives every state and event (the run log), or ``None``.
+    truth
+        Returns the simulated chair's true pose, logged beside each state, or ``None``.
+    clock
+        Seconds, for the encoder timeout: the bus's own time base.
+
+    Returns
+    -------
+    ReplayOutcome
+        Never raises for a bus failure or an interruption: they are outcomes. Other
+        exceptions propagate after the zero command was sent.
+    """
+    loop = _Loop(bus, codec, recovery, start_pose, sink, truth, clock)
+    try:
+        _serve(loop)
+    except KeyboardInterrupt:
+        loop.outcome.outcome, loop.outcome.reason = INTERRUPTED, "interrupted by a signal"
+        loop.event("abort", "interrupted by a signal")
+    except can.CanError as exc:
+        loop.abort(f"CAN bus failed: {exc}")
+    finally:
+        loop.outcome.zero_sent = _send_zero(bus, codec)
+    return loop.outcome
+
+
+def _serve(loop: _Loop) -> None:
+    """Read frames and step until the recovery is done or a bus-side guard trips."""
+    timeout = loop.recovery.tuning.encoder_timeout
+    deadline = loop.clock() + timeout
+    while True:
+        msg = loop.bus.recv(timeout=max(deadline - loop.clock(), 0.0))
+        if msg is None or loop.clock() > deadline:
+            loop.abort(f"no encoder frame for {timeout * 1e3:.0f} ms")
+            return
+        if msg.arbitration_id == loop.codec.status_id and _estop(loop, msg):
+            loop.abort("the chair reported an e-stop")
+            return
+        if msg.arbitration_id != loop.codec.encoder_id:
+            continue
+        out = loop.on_encoder(msg)
+        if out is None:
+            continue
+        deadline = loop.clock() + timeout
+        if out.done:
+            loop.outcome.outcome = ABORTED if out.abort else COMPLETED
+            loop.outcome.reason = out.abort or "reached the start of the recording"
+            return
+        loop.bus.send(loop.codec.encode_command(out.wheel_right, out.wheel_left))
+
+
+def _estop(loop: _Loop, msg: can.Message) -> bool:
+    try:
+        return loop.codec.decode_status(msg).estop
+    except FrameError:
+        loop.outcome.malformed += 1
+        return False
+
+
+def _send_zero(bus: can.BusABC, codec: ChairCodec) -> bool:
+    """Command zero wheel speed; False when the bus refused it."""
+    try:
+        bus.send(codec.encode_command(0.0, 0.0))
+    except (can.CanError, OSError, ValueError):
+        return False
+    return True
