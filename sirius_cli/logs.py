@@ -58,6 +58,7 @@ import dataclasses
 import datetime
 import json
 import math
+import mmap
 import operator
 import os
 import stat
@@ -67,7 +68,7 @@ from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any, Final, Self
+from typing import IO, Any, Final, Self, cast
 
 import can
 import zstandard
@@ -98,6 +99,7 @@ _MAGIC: Final = b"\x89MCAP0\r\n"
 _NS_MAX: Final = 2**64 - 1
 _NOT_CLOSED: Final = "the run log was not closed (its writer stopped before the end)"
 _ENCODER: Final = json.JSONEncoder(allow_nan=False, separators=(",", ":"))
+_DECODER: Final = json.JSONDecoder()  # decode(str): no per-message encoding detection
 
 
 # --------------------------------------------------------------------------- fields, schemas
@@ -153,6 +155,13 @@ def _write_number(value: Any) -> float:
     raise ValueError(f"is {number}, not finite")
 
 
+def _write_integer(value: Any) -> int:
+    try:
+        return operator.index(value)
+    except TypeError:
+        raise TypeError(f"is {value!r}, expected an integer") from None
+
+
 def _write_boolean(value: Any) -> bool:
     if value is True or value is False or value in (0, 1):
         return bool(value)
@@ -200,7 +209,7 @@ def _number(name: str, doc: str) -> _Field:
 
 
 def _integer(name: str, doc: str) -> _Field:
-    return _Field(name, "integer", doc, _read_integer, operator.index)
+    return _Field(name, "integer", doc, _read_integer, _write_integer)
 
 
 def _boolean(name: str, doc: str) -> _Field:
@@ -749,14 +758,27 @@ _RUN_LOG: Final = _FileKind("run log", REPLAY_METADATA, (STATES, EVENTS, TRUTH))
 _TRUTH: Final = _FileKind("simulated-truth file", SIM_METADATA, (TRUTH,))
 _LABELS: Final = {k.metadata_name: k.label for k in (_RECORDING, _RUN_LOG, _TRUTH)}
 
-# What a file cut or damaged inside a record raises from mcap 1.6's stream reader: its own
-# errors (EndOfFile, RecordLengthLimitExceeded, InvalidMagic), a short read unpacked
-# (struct.error), a cut zstd frame, a chunk CRC mismatch or bad UTF-8 (ValueError).
-_READ_ERRORS: Final = (McapError, struct.error, zstandard.ZstdError, ValueError)
+# What a file cut or damaged inside a record raises from mcap 1.6's stream reader (found by
+# cutting a file at every byte and by flipping random bytes): its own errors (EndOfFile,
+# RecordLengthLimitExceeded, InvalidMagic), a short read unpacked (struct.error), a cut zstd
+# frame, a chunk CRC mismatch or bad UTF-8 (ValueError), and a damaged length field — a read
+# of ≥ 2**63 bytes (OverflowError) or a chunk whose uncompressed size zstd cannot allocate.
+_READ_ERRORS: Final = (
+    McapError,
+    struct.error,
+    zstandard.ZstdError,
+    ValueError,
+    OverflowError,
+    MemoryError,
+)
 
 
-def _open_mcap(path: Path) -> IO[bytes]:
-    """The file opened for reading, after the checks that need no MCAP parsing."""
+def _open_mcap(path: Path) -> mmap.mmap:
+    """The file mapped for reading, after the checks that need no MCAP parsing.
+
+    A map, not a buffered file: ``mmap.read(n)`` returns at most what exists, where
+    ``BufferedReader.read(n)`` first allocates ``n`` bytes for a damaged length field.
+    """
     try:
         info = path.stat()
     except FileNotFoundError:
@@ -765,20 +787,22 @@ def _open_mcap(path: Path) -> IO[bytes]:
         raise FileFormatError(path, f"cannot read: {exc.strerror}") from None
     if stat.S_ISDIR(info.st_mode):
         raise FileFormatError(path, "is a directory, not an MCAP file")
+    if not stat.S_ISREG(info.st_mode):
+        raise FileFormatError(path, "is not a regular file")
     if info.st_size == 0:
         raise FileFormatError(path, "empty file (0 bytes), not an MCAP file")
     try:
-        stream = path.open("rb")
-        magic = stream.read(len(_MAGIC))
+        with path.open("rb") as file:
+            data = mmap.mmap(file.fileno(), 0, access=mmap.ACCESS_READ)
     except OSError as exc:
         raise FileFormatError(path, f"cannot read: {exc.strerror}") from None
+    magic = data[: len(_MAGIC)]
     if magic != _MAGIC:
-        stream.close()
+        data.close()
         if _MAGIC.startswith(magic):
             raise FileFormatError(path, f"truncated: {len(magic)} bytes, inside the MCAP magic")
         raise FileFormatError(path, "not an MCAP file (it does not start with the MCAP magic)")
-    stream.seek(0)
-    return stream
+    return data
 
 
 class _Scan:
@@ -805,7 +829,10 @@ class _Scan:
     def messages(self) -> Iterator[tuple[_Channel, bytes]]:
         """The messages of the loaded channels, in file order."""
         with _open_mcap(self.path) as stream:
-            records = StreamReader(stream, validate_crcs=True).records
+            reader = StreamReader(
+                cast(IO[bytes], stream), validate_crcs=True, record_size_limit=len(stream)
+            )
+            records = reader.records
             try:
                 self._check_header(next(records))
                 for record in records:
@@ -837,7 +864,7 @@ class _Scan:
         others = sorted(_LABELS[m.name] for m in self.metadata if m.name in _LABELS)
         if others:
             raise FileFormatError(self.path, f"is a sirius {others[0]}, not a {self.kind.label}")
-        cut = f" (the file is cut: {self.note})" if self.note else ""
+        cut = f": {self.note}" if self.note else ""
         raise FileFormatError(self.path, f"no {name!r} metadata record{cut}")
 
     def _check_header(self, record: object) -> None:
@@ -886,19 +913,25 @@ class _Scan:
             )
         return known
 
-    def _describe(self, exc: Exception, offset: int) -> str:
+    @property
+    def recovery_note(self) -> str:
+        """What a reader tells its user about a file read only in part ("" if complete)."""
+        return f"{self.note}; kept the {self.count} messages before it" if self.note else ""
+
+    @staticmethod
+    def _describe(exc: Exception, offset: int) -> str:
         if isinstance(exc, EndOfFile):
-            how = "ends without the MCAP footer (its writer was killed or is still writing?)"
-        else:
-            how = f"is cut or damaged near byte {offset} ({type(exc).__name__}: {exc})"
-        return f"the file {how}; kept the {self.count} messages read before that"
+            return (
+                "the file ends without the MCAP footer (its writer was killed or is still writing?)"
+            )
+        return f"the file is cut or damaged near byte {offset} ({type(exc).__name__}: {exc})"
 
 
 def _decode_one(path: Path, channel: _Channel, index: int, data: bytes) -> Any:
     """The record of message ``index`` of a channel; FileFormatError names message and field."""
     try:
-        obj = json.loads(data)
-    except ValueError as exc:
+        obj = _DECODER.decode(data.decode())
+    except ValueError as exc:  # also bad UTF-8
         raise FileFormatError(
             path, f"{channel.topic} message {index}: not valid JSON ({exc})"
         ) from None
@@ -938,7 +971,9 @@ def read_recording(path: str | os.PathLike[str]) -> Recording:
         schema, or a message with missing, mistyped or non-finite fields.
     """
     scan, meta, records = _read(path, _RECORDING)
-    return Recording(meta, records[ENCODERS.topic], not scan.complete, scan.path, scan.note)
+    return Recording(
+        meta, records[ENCODERS.topic], not scan.complete, scan.path, scan.recovery_note
+    )
 
 
 def read_run_log(path: str | os.PathLike[str]) -> RunLog:
@@ -953,14 +988,14 @@ def read_run_log(path: str | os.PathLike[str]) -> RunLog:
         records[TRUTH.topic],
         not scan.complete,
         scan.path,
-        scan.note,
+        scan.recovery_note,
     )
 
 
 def read_truth(path: str | os.PathLike[str]) -> TruthLog:
     """Read a simulated-truth file. Raises as :func:`read_recording`."""
     scan, meta, records = _read(path, _TRUTH)
-    return TruthLog(meta, records[TRUTH.topic], not scan.complete, scan.path, scan.note)
+    return TruthLog(meta, records[TRUTH.topic], not scan.complete, scan.path, scan.recovery_note)
 
 
 class RawFrameReader:
@@ -982,7 +1017,7 @@ class RawFrameReader:
             yield _decode_one(self.path, CAN_RAW, index, data)
         scan.meta()
         self.recovered = not scan.complete
-        self.recovery_note = scan.note
+        self.recovery_note = scan.recovery_note
 
 
 __all__ = [
