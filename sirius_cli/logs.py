@@ -8,15 +8,11 @@ Layout
     (schema encoding ``jsonschema``) named ``sirius.<Record>``; the schema documents each
     field's type and unit. Unknown extra fields in a message are ignored on read.
 
-    ===========================  ====================  ======================================
-    channel                      schema                file
-    ===========================  ====================  ======================================
-    ``/sirius/encoders``         ``sirius.EncoderSample``  recording
-    ``/can/raw``                 ``sirius.CanFrame``   recording (optional: every frame seen)
-    ``/sirius/replay/state``     ``sirius.ReplayState``    run log
-    ``/sirius/replay/events``    ``sirius.Event``      run log
-    ``/sim/truth``               ``sirius.TruthPose``  run log (simulated chair), truth file
-    ===========================  ====================  ======================================
+    - ``/sirius/encoders``, ``sirius.EncoderSample``: recording
+    - ``/can/raw``, ``sirius.CanFrame``: recording, optional (every frame seen)
+    - ``/sirius/replay/state``, ``sirius.ReplayState``: run log
+    - ``/sirius/replay/events``, ``sirius.Event``: run log
+    - ``/sim/truth``, ``sirius.TruthPose``: run log (simulated chair) and truth file
 
 ``/can/raw`` frames
     ``{"timestamp": s, "arbitration_id": int, "is_extended_id": bool, "is_remote_frame": bool,
@@ -27,7 +23,7 @@ Layout
     Foxglove and ``bytes.fromhex`` decodes it.
 
 Metadata
-    One record per file: ``sirius.recording``, ``sirius.replay`` or ``sirius.sim``. MCAP
+    Each file has a record named ``sirius.recording``, ``sirius.replay`` or ``sirius.sim``. MCAP
     metadata values are strings; here *every* value is a JSON text (a string setting is stored
     with its quotes, a nested setting as a JSON object), so ``json.loads`` of each value gives
     back exactly what the writer was given. Writers add ``sirius_version``, ``start_time_ns``
@@ -556,6 +552,8 @@ class _LogWriter:
 
     def update_meta(self, meta: Mapping[str, Any]) -> None:
         """Add or change metadata; the complete record is written again at :meth:`close`."""
+        if self._closed:
+            raise ValueError(f"{self.path}: the writer is closed")
         if WRITER_KEYS & set(meta):
             raise ValueError(f"metadata keys {sorted(WRITER_KEYS & set(meta))} are the writer's")
         self._meta.update(_encode_meta(self.path, meta))

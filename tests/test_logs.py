@@ -605,6 +605,8 @@ def test_close_is_idempotent_and_the_context_closes_on_error(tmp_path: Path):
     writer.close()
     with pytest.raises(ValueError, match="closed"):
         writer.add(EncoderSample(0.1, 1, 2))
+    with pytest.raises(ValueError, match="closed"):
+        writer.update_meta({"late": True})
     with pytest.raises(KeyboardInterrupt), RecordingWriter(tmp_path / "b.mcap", META) as second:
         second.add(EncoderSample(0.0, 5, 6))
         raise KeyboardInterrupt
