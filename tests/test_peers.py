@@ -1,0 +1,206 @@
+"""Peer controllers: Kanayama's tracking and pure pursuit, against the path follower (§6)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from sirius_cli.config import Gains, RobotGeometry
+from sirius_cli.control import Controller, Law, PathFollower, Status
+from sirius_cli.path import PathPoint, Piece, build_path
+from sirius_cli.peers import (
+    Kanayama,
+    KanayamaGains,
+    PurePursuit,
+    PursuitParams,
+    carrot,
+    kanayama_law,
+    nearest_xy,
+    onto_ellipse,
+    reference_rate,
+    robot_frame_errors,
+)
+from sirius_cli.plant import SimResult, path_errors_along, simulate
+from sirius_cli.records import EncoderSample
+
+GEO = RobotGeometry()
+PAPER = Gains(k_mov=0.5, tau_xy=0.5, tau_phi=0.5)
+
+
+def piece_from(t: np.ndarray, right: np.ndarray, left: np.ndarray) -> Piece:
+    """The single piece of encoder samples θ·c at times t (wheel angles in rad)."""
+    c = GEO.counts_per_rad
+    samples = [EncoderSample(float(tk), round(rk * c), round(lk * c))
+               for tk, rk, lk in zip(t, right, left, strict=True)]
+    (piece,) = build_path(samples, GEO).pieces
+    return piece
+
+
+def line_piece(length: float = 12.0, speed: float = 0.5) -> Piece:
+    """Straight along +X from the origin, samples at 10 Hz (0.05 m apart)."""
+    t = np.arange(0.0, length / speed + 1e-9, 0.1)
+    angle = speed * t / GEO.wheel_radius
+    return piece_from(t, angle, angle)
+
+
+def spin_piece(turn: float = 4 * math.pi, rate: float = 1.0) -> Piece:
+    """A zero-radius turn about P_o = origin (two full turns)."""
+    t = np.arange(0.0, turn / rate + 1e-9, 0.1)
+    angle = GEO.half_track * rate * t / GEO.wheel_radius
+    return piece_from(t, angle, -angle)
+
+
+LINE = line_piece()
+SPIN = spin_piece()
+
+
+# -- formulas by hand ------------------------------------------------------------------------------
+
+
+def test_robot_frame_errors_and_kanayama_law_by_hand() -> None:
+    ref = PathPoint(1.0, 1.0, math.pi / 2 + 0.2, 0.0, 0.0, 0.0, 0.0)
+    # robot at the origin facing +Y: the reference is 1 m ahead and 1 m to the right
+    x_e, y_e, th_e = robot_frame_errors((0.0, 0.0, math.pi / 2), ref)
+    assert_allclose((x_e, y_e, th_e), (1.0, -1.0, 0.2), atol=1e-15)
+    gains = KanayamaGains()
+    v, w = kanayama_law(0.5, 0.1, (0.01, -0.02, 0.2), gains)
+    assert v == pytest.approx(0.5 * math.cos(0.2) + 20.0 * 0.01)
+    assert w == pytest.approx(0.1 + 0.5 * (6.0 * -0.02 + 3.2 * math.sin(0.2)))
+
+
+def test_reference_moves_on_the_exigency() -> None:
+    line = LINE.point(10.0)
+    assert reference_rate(line, 1, 0.5, 0.25) * line.nu == pytest.approx(0.5)
+    spin = SPIN.point(10.0)
+    assert reference_rate(spin, -1, 0.5, 0.25) * spin.omega == pytest.approx(-2.0)
+    assert onto_ellipse(1.0, 4.0, 0.5, 0.25) == pytest.approx((0.5 / math.sqrt(2),
+                                                               2.0 / math.sqrt(2)))
+    assert onto_ellipse(0.1, 0.2, 0.5, 0.25) == (0.1, 0.2)
+
+
+def test_carrot_is_lookahead_away_and_the_end_when_none() -> None:
+    params = PursuitParams(lookahead=0.6)
+    r = carrot(LINE, (0.0, 0.0, 0.0), 0.0, 1, params)
+    assert LINE.point(r).x == pytest.approx(0.6, abs=1e-6)
+    assert carrot(LINE, (11.9, 0.0, 0.0), 238.0, 1, params) == LINE.r_max
+    r_back = carrot(LINE, (6.0, 0.0, math.pi), 120.0, -1, params)
+    assert LINE.point(r_back).x == pytest.approx(5.4, abs=1e-6)
+    assert carrot(SPIN, (0.05, 0.0, 0.0), 3.0, 1, params) == SPIN.r_max  # no XY extent
+    assert nearest_xy(LINE, 2.02, 0.3, 30.0, 50.0, 0.05) == pytest.approx(40.4)
+
+
+# -- line with large initial errors: PF vs Kanayama (paper Fig. 6) ---------------------------------
+
+
+def run(controller: Controller, piece: Piece, q0: tuple[float, float, float],
+        t_end: float = 7.0, r0: float | None = 0.0, sigma: int = 1) -> SimResult:
+    """A closed-loop RK2 run at K_mov = 0.5 m/s, dt = 10 ms (paper section 6)."""
+    return simulate(controller, piece, q0, 0.01, t_end, sigma=sigma, k_mov=0.5, r0=r0,
+                    closed_loop_rk2=True)
+
+
+def overshoot(res: SimResult) -> float:
+    """Largest excursion past the line (the start is at Y < 0)."""
+    return float(np.max(res.y))
+
+
+def test_kanayama_is_pulled_by_its_reference_the_follower_is_not() -> None:
+    q0 = (0.0, -0.3, 0.5)
+    pf, tt = run(PathFollower(PAPER), LINE, q0), run(Kanayama(), LINE, q0)
+    assert pf.final is Status.OK and tt.final is Status.OK
+    assert tt.x[-1] == pytest.approx(3.5, abs=0.01)  # 7 s × 0.5 m/s
+    assert LINE.point(tt.r[-1]).x == pytest.approx(3.5, abs=1e-3)  # its reference, at K_mov
+    assert pf.x[-1] < tt.x[-1] - 0.05
+    assert overshoot(pf) < overshoot(tt)
+    # "in the end the TT method introduces more oscillations than PF"
+    late = pf.t >= 3.5
+    assert np.max(np.abs(pf.y[late])) < 0.5 * np.max(np.abs(tt.y[late]))
+    assert abs(pf.y[-1]) < 1e-3 and abs(pf.y[-1]) < 0.1 * abs(tt.y[-1])
+    # the follower stays on the ellipse; the reference pulls Kanayama far beyond it
+    assert np.max(np.hypot(pf.nu, 0.25 * pf.omega)) <= 0.5 + 1e-12
+    assert np.max(np.abs(tt.nu)) > 2.0
+
+
+def test_heading_away_kanayama_still_oscillates_more_late() -> None:
+    q0 = (0.0, -0.3, -0.5)
+    pf, tt = run(PathFollower(PAPER), LINE, q0), run(Kanayama(), LINE, q0)
+    late = pf.t >= 3.5
+    assert np.max(np.abs(pf.y[late])) < 0.5 * np.max(np.abs(tt.y[late]))
+    assert tt.x[-1] == pytest.approx(3.5, abs=0.01) and pf.x[-1] < 3.4
+
+
+def test_saturated_kanayama_stays_on_the_ellipse() -> None:
+    res = run(Kanayama(KanayamaGains(saturate=True)), LINE, (0.0, -0.3, 0.5))
+    sizes = np.hypot(res.nu, 0.25 * res.omega)
+    assert np.max(sizes) <= 0.5 + 1e-12
+
+
+# -- pure pursuit ----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("sigma", "start"), [(1, 0.0), (-1, 200.0)])
+def test_pure_pursuit_follows_a_line_either_way(sigma: int, start: float) -> None:
+    x0 = LINE.point(start).x
+    res = run(PurePursuit(), LINE, (x0, -0.3, 0.5), t_end=10.0, r0=None, sigma=sigma)
+    assert res.final is Status.OK
+    assert abs(res.y[-1]) < 1e-3
+    assert res.nu[-1] == pytest.approx(sigma * 0.5, abs=1e-3)  # reverses when σ ν_des < 0
+    assert np.all(np.hypot(res.nu, 0.25 * res.omega) <= 0.5 + 1e-12)
+
+
+def test_pure_pursuit_rotates_in_place_when_facing_away() -> None:
+    res = run(PurePursuit(), LINE, (1.0, 0.0, 2.5), t_end=3.0, r0=None)
+    assert res.law[0] == Law.ROTATE and res.nu[0] == 0.0
+    assert res.omega[0] == pytest.approx(-1.8)
+    assert np.any(res.law == Law.TRACK)
+    plain = run(PurePursuit(PursuitParams(rotate=False)), LINE, (1.0, 0.0, 2.5), 3.0, None)
+    assert not np.any(plain.law == Law.ROTATE)
+
+
+# -- the zero-radius turn (paper Fig. 7) -----------------------------------------------------------
+
+
+def turn_start() -> tuple[float, float, float]:
+    phi0, e_x, e_y = 1.0, -0.03, -0.1
+    return (math.cos(phi0) * e_x - math.sin(phi0) * e_y,
+            math.sin(phi0) * e_x + math.cos(phi0) * e_y, phi0)
+
+
+def path_distance(res: SimResult) -> np.ndarray:
+    """d_q (6) of every pose against the turn, by the projection (7)."""
+    errs = path_errors_along(SPIN, res.x, res.y, res.phi, 10.0, PAPER)
+    return errs.d_q
+
+
+def test_only_rotate_in_place_lets_pure_pursuit_do_a_zero_radius_turn() -> None:
+    q0 = turn_start()
+    pf = run(PathFollower(PAPER), SPIN, q0, r0=None)
+    plain = run(PurePursuit(PursuitParams(rotate=False)), SPIN, q0, r0=None)
+    shim = run(PurePursuit(), SPIN, q0, r0=None)
+    # the follower converges while it turns through both turns of the path
+    assert pf.final is Status.OK and path_distance(pf)[-1] < 1e-3
+    assert pf.r[-1] > SPIN.r_max
+    # plain pure pursuit: ω = v κ, so it never turns without driving; it circles P_o
+    turning = np.abs(plain.omega) > 1e-6
+    assert np.all(np.abs(plain.nu[turning]) > 0.05)
+    assert np.min(path_distance(plain)[-200:]) > 0.01
+    assert np.max(np.hypot(plain.x, plain.y)[-200:]) < 0.15  # it stays near P_o, circling
+    # with rotate-in-place it rotates to the final heading once within the goal tolerance
+    assert shim.final is Status.END and np.any(shim.law == Law.ROTATE)
+    end_heading = SPIN.end_pose[2]
+    assert abs(math.remainder(shim.phi[-1] - end_heading, 2 * math.pi)) <= 0.05 + 0.02
+    assert 0.01 < math.hypot(shim.x[-1], shim.y[-1]) <= 0.05  # no correction inside tolerance
+    # ... the short way: it never follows the two turns the path contains
+    assert np.max(shim.phi) - np.min(shim.phi) < 2 * math.pi
+    assert np.max(pf.phi) - np.min(pf.phi) > 4 * math.pi - 1.0
+
+
+def test_kanayama_cannot_correct_position_on_a_zero_radius_turn() -> None:
+    # v_r = 0 on a pure turn: ω = ω_r ignores y_e, only x_e is corrected by v = K_x x_e
+    res = run(Kanayama(), SPIN, turn_start(), r0=None)
+    assert res.final is Status.OK
+    assert math.hypot(res.x[-1], res.y[-1]) > 0.01
+    assert_allclose(res.omega, 2.0, rtol=1e-9)
