@@ -591,14 +591,16 @@ def _jump_points(piece: Piece, violations: Sequence[Violation]) -> list[Singular
     ]
 
 
-class _PieceResult(NamedTuple):
+class PieceCheck(NamedTuple):
+    """What :func:`check_piece` finds in one piece."""
+
     stats: PieceStats
     singular: list[SingularPoint]
     violations: list[Violation]
     warnings: list[str]
 
 
-def check_piece(piece: Piece, settings: CheckSettings) -> _PieceResult:
+def check_piece(piece: Piece, settings: CheckSettings) -> PieceCheck:
     """Stats, interior singular points, violations and warnings of one piece."""
     grid = _evaluate(piece, settings)
     stats = _stats(piece, grid, settings)
@@ -613,7 +615,7 @@ def check_piece(piece: Piece, settings: CheckSettings) -> _PieceResult:
             f"piece {piece.index}: |ω_des| reached {stats.max_abs_omega:.2f} rad/s, above "
             f"K_mov/b_φ = {settings.omega_limit:.2f} rad/s (the drive may have slipped)"
         )
-    return _PieceResult(stats, singular, violations, warnings)
+    return PieceCheck(stats, singular, violations, warnings)
 
 
 # -- boundaries between pieces ----------------------------------------------------------------

@@ -171,7 +171,6 @@ def test_negative_tolerance_rejected() -> None:
 _steps = st.integers(-400, 400)
 _dt = st.floats(0.002, 0.2)
 _moving = st.lists(st.tuples(_dt, _steps, _steps), min_size=1, max_size=30)
-_still = st.lists(_dt, min_size=1, max_size=25).map(lambda dts: [(dt, 0, 0) for dt in dts])
 _start = st.one_of(
     st.integers(INT32_MAX - 3000, INT32_MAX),
     st.integers(-(2**31), -(2**31) + 3000),
@@ -179,10 +178,26 @@ _start = st.one_of(
 )
 
 
+def _still(jitter: int) -> st.SearchStrategy[list[tuple[float, int, int]]]:
+    """A standstill: counts stay within ``jitter`` of the stretch's first counts."""
+    offset = st.integers(0, jitter)
+    samples = st.lists(st.tuples(_dt, offset, offset), min_size=1, max_size=25)
+
+    def steps(rows: list[tuple[float, int, int]]) -> list[tuple[float, int, int]]:
+        out, prev_r, prev_l = [], 0, 0
+        for dt, off_r, off_l in rows:
+            out.append((dt, off_r - prev_r, off_l - prev_l))
+            prev_r, prev_l = off_r, off_l
+        out.append((rows[-1][0], -prev_r, -prev_l))  # back to the stretch's first counts
+        return out
+
+    return samples.map(steps)
+
+
 @st.composite
-def streams(draw: st.DrawFn) -> Stream:
+def streams(draw: st.DrawFn, jitter: int = 0) -> Stream:
     """A random drive: moving and still stretches, starting near an int32 edge."""
-    blocks = draw(st.lists(st.one_of(_moving, _still), min_size=1, max_size=8))
+    blocks = draw(st.lists(st.one_of(_moving, _still(jitter)), min_size=1, max_size=8))
     steps = [step for block in blocks for step in block]
     start_r, start_l = draw(_start), draw(_start)
     t, right, left = [0.0], [start_r], [start_l]
@@ -193,12 +208,15 @@ def streams(draw: st.DrawFn) -> Stream:
     return Stream(t, right, left)
 
 
-def expected_stops(stream: Stream, stop_time: float) -> set[int]:
-    """Oracle: per maximal run of unchanged counts, the first index ≥ stop_time into it."""
+def expected_stops(stream: Stream, stop_time: float, tolerance: int = 0) -> set[int]:
+    """Oracle: per run of counts within ``tolerance`` of the run's first sample, the first
+    sample at least ``stop_time`` after it."""
     labelled: set[int] = set()
     anchor, done = 0, False
     for k in range(1, len(stream.t)):
-        if (stream.right[k], stream.left[k]) != (stream.right[anchor], stream.left[anchor]):
+        moved_r = abs(stream.right[k] - stream.right[anchor]) > tolerance
+        moved_l = abs(stream.left[k] - stream.left[anchor]) > tolerance
+        if moved_r or moved_l:
             anchor, done = k, False
         elif not done and stream.t[k] - stream.t[anchor] >= stop_time:
             labelled.add(k)
@@ -216,9 +234,10 @@ _configs = st.builds(
 
 
 @settings(max_examples=300, deadline=None)
-@given(stream=streams(), config=_configs)
-def test_decimator_properties(stream: Stream, config: Decimation) -> None:
-    out = run_stream(stream, config)
+@given(data=st.data(), config=_configs, tolerance=st.sampled_from([0, 0, 1, 3]))
+def test_decimator_properties(data: st.DataObject, config: Decimation, tolerance: int) -> None:
+    stream = data.draw(streams(jitter=tolerance))
+    out = run_stream(stream, config, tolerance)
     index = {t: k for k, t in enumerate(stream.t)}  # times strictly increase
     kept = [index[s.t] for s in out]
     last = len(stream.t) - 1
@@ -229,7 +248,7 @@ def test_decimator_properties(stream: Stream, config: Decimation) -> None:
     assert kept[-1] == last
     # Each stop labelled exactly once, at the first sample that reaches the stop time.
     assert {k for k, s in zip(kept, out, strict=True) if s.stop} == expected_stops(
-        stream, config.stop_time
+        stream, config.stop_time, tolerance
     )
     # Between kept samples nothing crossed; a kept sample crosses unless it is a stop or last.
     for (prev, cur), sample in zip(itertools.pairwise(kept), out[1:], strict=True):
@@ -237,7 +256,7 @@ def test_decimator_properties(stream: Stream, config: Decimation) -> None:
         if not sample.stop and cur != last:
             assert delta2(stream, prev, cur) >= config.delta_max
     # The convenience function keeps the same samples.
-    assert decimate(stream.t, stream.raw_right, stream.raw_left, config) == out
+    assert decimate(stream.t, stream.raw_right, stream.raw_left, config, tolerance) == out
 
 
 @settings(max_examples=100, deadline=None)
