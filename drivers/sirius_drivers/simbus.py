@@ -49,7 +49,9 @@ from sirius_drivers.chair import Chair, ChairParams, ChairSnapshot, Pose
 from sirius_drivers.codec import ChairCodec, ChairStatus
 
 INTERFACE_NAME = "sirius_sim"
-_PYTHON_CAN_KEYS = frozenset({"bitrate", "data_bitrate", "fd", "timing"})  # accepted, unused
+_PYTHON_CAN_KEYS = frozenset(  # generic python-can keys (its CLI adds single_handle): unused
+    {"bitrate", "data_bitrate", "fd", "timing", "single_handle"}
+)
 _GEOMETRY_KEYS = ("wheel_radius", "half_track", "counts_per_rev")
 _RX_LIMIT = 100_000  # frames a real-time bus keeps for a slow reader, like a driver's buffer
 

@@ -174,7 +174,8 @@ def command(
     motor_tau: Annotated[float | None, typer.Option(
         "--motor-tau", help="Motor time constant τ_m, s (default 0.2).")] = None,
     slip: Annotated[float | None, typer.Option(
-        "--slip", help="Std of the relative wheel slip (e.g. 0.01); 0: none.")] = None,
+        "--slip", help="Std of the relative wheel slip; 6e-4 drifts 2–3 cm per 10 m.")]
+    = None,
     encoder_noise: Annotated[float | None, typer.Option(
         "--encoder-noise", help="Std of count noise, counts.")] = None,
     drop_rate: Annotated[float | None, typer.Option(
@@ -213,6 +214,10 @@ def command(
         if truth is not None:
             writer = TruthWriter(truth, _truth_meta(settings, params, interface, channel, seed))
         session = _Session(bus, node, writer)
+        where = bus.channel_info if bus.channel_info != "unknown" else (
+            f"{type(bus).__name__} channel {channel}")
+        typer.echo(f"sirius sim: chair on {where}: counts at {rate:g} Hz, status at "
+                   f"10 Hz; Ctrl-C or SIGTERM stops it, SIGUSR1 toggles the e-stop")
         reason = {"SIGTERM": "stopped by SIGTERM", "duration": "ran for --duration"}[
             session.run(duration).reason]
     finally:
