@@ -237,9 +237,10 @@ class Chair:
         """Take ``command`` (if any) now, then run ``dt`` seconds; the state at the end."""
         if command is not None:
             self.command(*command)
-        return self.advance_to(self.t + dt)
+        self.advance_to(self.t + dt)
+        return self.snapshot()
 
-    def advance_to(self, t: float) -> ChairSnapshot:
+    def advance_to(self, t: float) -> None:
         """Run up to time ``t`` (s), splitting steps at the watchdog deadline."""
         while self.t < t:
             end = min(t, self.t + self.params.max_step)
@@ -247,7 +248,6 @@ class Chair:
             if self.t < deadline < end:
                 end = deadline
             self._advance(end)
-        return self.snapshot()
 
     def _deadline(self) -> float:
         if self._last_command is None:
