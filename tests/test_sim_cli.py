@@ -24,11 +24,13 @@ from typing import IO
 import can
 import pytest
 from can.interfaces.udp_multicast import UdpMulticastBus
+from sirius_drivers.chair import Chair
 from sirius_drivers.codec import ChairCodec
 from sirius_drivers.script import sample_script
 from typer.testing import CliRunner
 
 from sirius_cli.cli import app, run
+from sirius_cli.commands.sim import _estop_toggle
 from sirius_cli.logs import read_truth
 
 RUNNER = CliRunner()
@@ -174,6 +176,17 @@ def test_sim_for_a_duration_writes_truth(tmp_path: Path) -> None:
     assert log.meta["channel"] == channel and log.meta["chair"]["motor_tau"] == 0.2
 
 
+def test_sigusr1_toggles_the_estop() -> None:
+    chair = Chair()
+    with _estop_toggle(chair):
+        os.kill(os.getpid(), signal.SIGUSR1)
+        time.sleep(0.01)
+        assert chair.estop
+        os.kill(os.getpid(), signal.SIGUSR1)
+        time.sleep(0.01)
+        assert not chair.estop
+
+
 # --------------------------------------------------------------------------- subprocesses
 
 
@@ -266,8 +279,11 @@ def test_sim_and_drive_across_processes_over_udp_multicast(tmp_path: Path,
 
 
 @pytest.mark.netns
-def test_interrupted_drive_sends_zero_last(tmp_path: Path, netns: list[str]) -> None:
-    """Ctrl-C on ``sirius drive``: exit 130, and the last command on the bus is zero."""
+@pytest.mark.parametrize(("sig", "said"), [(signal.SIGINT, "sirius: error: interrupted"),
+                                           (signal.SIGTERM, "stopped by SIGTERM")])
+def test_interrupted_drive_sends_zero_last(tmp_path: Path, netns: list[str], sig: int,
+                                           said: str) -> None:
+    """Ctrl-C or SIGTERM on ``sirius drive``: exit 130, and the last command is zero."""
     log = tmp_path / "bus.log"
     logger = popen([sys.executable, "-m", "can.logger", "-i", "udp_multicast", "-c", GROUP,
                     "-f", str(log)], netns)
@@ -277,8 +293,8 @@ def test_interrupted_drive_sends_zero_last(tmp_path: Path, netns: list[str]) -> 
         drive = popen([*SIRIUS, "drive", str(script), "-i", "udp_multicast", "-c", GROUP],
                       netns)
         time.sleep(2.0)
-        code, _, err = finish(drive, signal.SIGINT)
-        assert code == 130 and err.strip().endswith("sirius: error: interrupted"), err
+        code, _, err = finish(drive, sig)
+        assert code == 130 and said in err and "Traceback" not in err, err
         time.sleep(0.5)
     finally:
         finish(logger, signal.SIGINT)

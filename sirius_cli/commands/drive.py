@@ -275,7 +275,12 @@ def command(
         "--config", help="sirius config file (geometry, CAN layout).")] = None,
     dbc: Annotated[Path | None, typer.Option("--dbc", help="The chair's DBC file.")] = None,
 ) -> None:
-    """Send a drive script's wheel-speed commands on a CAN bus, in real time."""
+    """Send a drive script's wheel-speed commands on a CAN bus, in real time.
+
+    With -i sirius_sim the script drives the in-process chair in simulated time instead.
+    Exit 0 when the script ran to its end, 130 on Ctrl-C or SIGTERM, 2 on bad input; the
+    last command sent is always zero.
+    """
     settings = load_config(config, {"can.dbc": str(dbc) if dbc else None})
     parsed = load_script(script)
     geometry: RobotGeometry = settings.geometry

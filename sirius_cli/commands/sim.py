@@ -193,7 +193,11 @@ def command(
         "--config", help="sirius config file (geometry, CAN layout).")] = None,
     dbc: Annotated[Path | None, typer.Option("--dbc", help="The chair's DBC file.")] = None,
 ) -> None:
-    """Run the simulated chair in real time on a CAN bus (Ctrl-C or SIGTERM to stop)."""
+    """Run the simulated chair in real time on a CAN bus (Ctrl-C or SIGTERM to stop).
+
+    Exit 0 on SIGTERM or after --duration, 130 on Ctrl-C, 2 on bad options or bus errors.
+    SIGUSR1 toggles the e-stop.
+    """
     if interface == INTERFACE_NAME:
         raise BadInputError(f"sirius sim needs a real bus; {INTERFACE_NAME} is itself a chair")
     if not 0.0 < rate <= 10_000.0:
