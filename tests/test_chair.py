@@ -82,7 +82,8 @@ def test_closed_form_matches_integration(speed: float, target: float, dt: float,
 
 
 @settings(max_examples=200, deadline=None)
-@given(speed=speeds, target=speeds, a=steps, b=steps, brake=st.sampled_from([0.0, 0.01, 0.2]))
+@given(speed=speeds | st.sampled_from([0.01, -0.2, 0.2]), target=speeds | st.just(0.0),
+       a=steps, b=steps, brake=st.sampled_from([0.0, 0.01, 0.2]))
 def test_two_steps_equal_one(speed: float, target: float, a: float, b: float,
                              brake: float) -> None:
     """Exactness: the response over a + b equals the response over a, then over b."""

@@ -117,11 +117,11 @@ def motor_response(
 
     The motor follows dθ̇/dt = sat_accel((target − θ̇)/τ): a constant-acceleration ramp while
     |target − θ̇| > accel·τ, then the exponential approach θ̇ = target − e·exp(−t/τ). With a
-    zero target a wheel slower than ``brake`` stops dead.
+    zero target a wheel no faster than ``brake`` stops dead.
     """
     if abs(target) < brake:
         target = 0.0
-    if target == 0.0 and abs(speed) < brake:
+    if target == 0.0 and abs(speed) <= brake:
         return 0.0, 0.0
     angle = 0.0
     error = target - speed
