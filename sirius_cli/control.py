@@ -57,8 +57,8 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from sirius_cli.config import Gains
-from sirius_cli.kinematics import wrap_angle
+from sirius_cli.config import Gains, RobotGeometry
+from sirius_cli.kinematics import wheel_speeds, wrap_angle
 from sirius_cli.path import PathPoint, Piece
 
 Pose = tuple[float, float, float]
@@ -180,6 +180,10 @@ class StepResult(NamedTuple):
     def state(self) -> ControllerState:
         """The state to pass to the next step."""
         return ControllerState(self.r, self.r_dot, self.nu, self.omega)
+
+    def wheels(self, geometry: RobotGeometry) -> tuple[float, float]:
+        """The command as wheel angular speeds (θ̇_R, θ̇_L), rad/s: θ̇ = (ν ± d ω)/R."""
+        return wheel_speeds(self.nu, self.omega, geometry.wheel_radius, geometry.half_track)
 
 
 class Controller(Protocol):

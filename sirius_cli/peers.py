@@ -274,12 +274,12 @@ class PurePursuit:
                             float(np.clip(prev.r + sigma * params.window, 0.0, piece.r_max)),
                             params.resolution)
         near = piece.point(r_near)
-        r_c = carrot(piece, q, r_near, sigma, params)
-        goal = self._at_goal(q, piece.point(_end(piece, sigma)), k_mov) if r_c == _end(
-            piece, sigma) else None
-        direction = -1.0 if sigma * near.nu < 0.0 else 1.0
-        nu, omega, law = goal if goal is not None else self._pursue(
-            q, piece.point(r_c), direction, k_mov)
+        r_end, r_c = _end(piece, sigma), carrot(piece, q, r_near, sigma, params)
+        goal = self._at_goal(q, piece.point(r_end), k_mov) if r_c == r_end else None
+        if goal is None:
+            direction = -1.0 if sigma * near.nu < 0.0 else 1.0
+            goal = self._pursue(q, piece.point(r_c), direction, k_mov)
+        nu, omega, law = goal
         status = Status.END if law is Law.HOLD else Status.OK
         e_x, e_y, e_phi = path_errors(q[0], q[1], q[2], near)
         d_q = distance(e_x, e_y, e_phi, params.k_phi)

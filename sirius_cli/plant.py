@@ -41,7 +41,7 @@ from sirius_cli.control import (
     distance,
     project,
 )
-from sirius_cli.kinematics import body_speeds, rk2_step, wheel_speeds
+from sirius_cli.kinematics import body_speeds, rk2_step
 from sirius_cli.path import Piece
 
 FloatArray = NDArray[np.float64]
@@ -183,7 +183,7 @@ def simulate(
     n = round(t_end / dt)
     for k in range(n + 1):
         res = controller.step(piece, q, state, dt if k else 0.0, sigma, k_mov)
-        cmd = wheel_speeds(res.nu, res.omega, geo.wheel_radius, geo.half_track)
+        cmd = res.wheels(geo)
         times.append(k * dt)
         poses.append(q)
         steps.append(res)
@@ -193,11 +193,11 @@ def simulate(
             break
         state = res.state
         if closed_loop_rk2:
-            mid = _midpoint_command(controller, piece, q, res, dt, sigma, k_mov, sim)
+            mid = _midpoint_command(controller, piece, (q, wheels), res, dt, sigma, k_mov, sim)
             if not mid.ok:
                 final = mid.status
                 break
-            cmd = wheel_speeds(mid.nu, mid.omega, geo.wheel_radius, geo.half_track)
+            cmd = mid.wheels(geo)
         q, wheels = plant_step(q, wheels, cmd, dt, sim)
     return _pack(times, poses, steps, commands, final)
 
@@ -205,18 +205,16 @@ def simulate(
 def _midpoint_command(
     controller: Controller,
     piece: Piece,
-    q: Pose,
+    now: tuple[Pose, tuple[float, float]],
     res: StepResult,
     dt: float,
     sigma: int,
     k_mov: float,
     plant: PlantSettings,
 ) -> StepResult:
-    """The controller's step at the RK2 midpoint pose reached with the step-start command."""
-    geo = plant.geometry
-    nu, omega = body_speeds(*wheel_speeds(res.nu, res.omega, geo.wheel_radius, geo.half_track),
-                            geo.wheel_radius, geo.half_track)
-    half = rk2_step(q[0], q[1], q[2], nu, omega, 0.5 * dt)
+    """The controller's step at the midpoint the plant reaches in dt/2 under ``res``."""
+    q, wheels = now
+    half, _ = plant_step(q, wheels, res.wheels(plant.geometry), 0.5 * dt, plant)
     return controller.step(piece, half, res.state, 0.5 * dt, sigma, k_mov)
 
 
