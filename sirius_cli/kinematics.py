@@ -60,3 +60,17 @@ def wrap_angle(angle: float) -> float:
     """``angle`` wrapped to (−π, π]."""
     wrapped = math.remainder(angle, 2.0 * math.pi)
     return math.pi if wrapped == -math.pi else wrapped
+
+
+def offset_pose(
+    pose: tuple[float, float, float], error: tuple[float, float, float]
+) -> tuple[float, float, float]:
+    """The pose q whose path-frame errors e = R(φ)(q − pose) are ``error`` (paper §2).
+
+    ``error`` is (e_x, e_y, e_φ) in m, m, rad: e_x along the heading of ``pose``, e_y to its
+    left; the inverse of the error rotation used by the controller.
+    """
+    x, y, phi = pose
+    e_x, e_y, e_phi = error
+    c, s = math.cos(phi), math.sin(phi)
+    return x + c * e_x - s * e_y, y + s * e_x + c * e_y, phi + e_phi

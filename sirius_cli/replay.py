@@ -26,13 +26,13 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import can
-from sirius_drivers.codec import ChairCodec
 
 from sirius_cli.decimate import Unwrapper
 from sirius_cli.errors import FrameError
 from sirius_cli.odometry import Odometer
 from sirius_cli.records import Event, ReplayState, TruthPose
 from sirius_cli.recovery import Recovery, StepOutput
+from sirius_drivers.codec import ChairCodec
 
 Pose = tuple[float, float, float]
 

@@ -11,7 +11,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
-from sirius_drivers import wrap_int32
 
 from sirius_cli.bound import (
     BOUND_FIXED_POINT,
@@ -42,6 +41,7 @@ from sirius_cli.config import Decimation, Gains, Limits, RobotGeometry, SiriusCo
 from sirius_cli.decimate import decimate
 from sirius_cli.path import PathModel, build_path
 from sirius_cli.records import EncoderSample
+from sirius_drivers import wrap_int32
 
 EPS, DELTA, KPHI = 0.1, 2.0, 0.25
 SETTINGS = CheckSettings()

@@ -9,13 +9,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
-from sirius_drivers.chair import Chair, ChairParams, limit_command, motor_response
-from sirius_drivers.codec import ChairState, wrap_int32
-from sirius_drivers.script import commanded_end, parse_script, script_commands
 
 from sirius_cli.config import RobotGeometry
 from sirius_cli.errors import BadInputError, ConfigError
 from sirius_cli.kinematics import wheel_speeds
+from sirius_drivers.chair import Chair, ChairParams, limit_command, motor_response
+from sirius_drivers.codec import ChairState, wrap_int32
+from sirius_drivers.script import commanded_end, parse_script, script_commands
 
 GEOM = RobotGeometry()
 R, D = GEOM.wheel_radius, GEOM.half_track

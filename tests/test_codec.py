@@ -8,10 +8,10 @@ import can
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-from sirius_drivers import ChairCodec, ChairStatus, default_dbc_path, wrap_int32
 
 from sirius_cli.config import CanLayout
 from sirius_cli.errors import ConfigError, FrameError
+from sirius_drivers import ChairCodec, ChairStatus, default_dbc_path, wrap_int32
 
 CODEC = ChairCodec()
 INT32 = st.integers(-(2**31), 2**31 - 1)

@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from sirius_drivers import wrap_int32
 
 import sirius_cli.decimate as decimate_module
 from sirius_cli.config import Decimation
 from sirius_cli.decimate import Decimator, Unwrapper, decimate
 from sirius_cli.errors import BadInputError
 from sirius_cli.records import EncoderSample
+from sirius_drivers import wrap_int32
 
 INT32_MAX = 2**31 - 1
 

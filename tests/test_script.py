@@ -10,6 +10,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
+
+from sirius_cli.config import RobotGeometry
+from sirius_cli.errors import BadInputError, FileFormatError
+from sirius_cli.kinematics import body_speeds
 from sirius_drivers.script import (
     CommandSeries,
     Joystick,
@@ -20,10 +24,6 @@ from sirius_drivers.script import (
     sample_scripts,
     script_commands,
 )
-
-from sirius_cli.config import RobotGeometry
-from sirius_cli.errors import BadInputError, FileFormatError
-from sirius_cli.kinematics import body_speeds
 
 GEOM = RobotGeometry()
 

@@ -24,14 +24,14 @@ from typing import IO
 import can
 import pytest
 from can.interfaces.udp_multicast import UdpMulticastBus
-from sirius_drivers.chair import Chair
-from sirius_drivers.codec import ChairCodec
-from sirius_drivers.script import sample_script
 from typer.testing import CliRunner
 
 from sirius_cli.cli import app, run
 from sirius_cli.commands.sim import _estop_toggle
 from sirius_cli.logs import read_truth
+from sirius_drivers.chair import Chair
+from sirius_drivers.codec import ChairCodec
+from sirius_drivers.script import sample_script
 
 RUNNER = CliRunner()
 CODEC = ChairCodec()

@@ -28,14 +28,14 @@ import can
 import typer
 from rich.console import Console
 from rich.live import Live
-from sirius_drivers.chair import ChairSnapshot
-from sirius_drivers.codec import ChairCodec
-from sirius_drivers.script import CommandSeries, DriveScript, load_script, script_commands
-from sirius_drivers.simbus import INTERFACE_NAME, SimChairBus
 
 from sirius_cli.config import RobotGeometry, load_config
 from sirius_cli.errors import EXIT_INTERRUPTED, BusError, SiriusError
 from sirius_cli.records import TruthPose
+from sirius_drivers.chair import ChairSnapshot
+from sirius_drivers.codec import ChairCodec
+from sirius_drivers.script import CommandSeries, DriveScript, load_script, script_commands
+from sirius_drivers.simbus import INTERFACE_NAME, SimChairBus
 
 _SETTLE = 1.0  # s of zero commands after a script in simulated time: the chair comes to rest
 _FRAME_TIMEOUT = 1.0  # s (bus time) without a chair frame before drive_frames gives up

@@ -23,8 +23,6 @@ from typing import Annotated, Any
 
 import can
 import typer
-from sirius_drivers.codec import ChairCodec
-from sirius_drivers.simbus import INTERFACE_NAME, SimChairBus
 
 from sirius_cli.bound import CheckSettings, check_path
 from sirius_cli.bus import open_bus, python_can_configured, sigterm_interrupts
@@ -32,11 +30,14 @@ from sirius_cli.commands.check import recording_geometry
 from sirius_cli.config import SiriusConfig, load_config
 from sirius_cli.control import PathFollower
 from sirius_cli.errors import EXIT_INTERRUPTED, BadInputError, ViolationError
+from sirius_cli.kinematics import offset_pose
 from sirius_cli.logs import RunLogWriter, read_recording
 from sirius_cli.path import PathModel, build_path
 from sirius_cli.records import TruthPose
 from sirius_cli.recovery import Recovery
 from sirius_cli.replay import ABORTED, COMPLETED, ReplayOutcome, run_replay
+from sirius_drivers.codec import ChairCodec
+from sirius_drivers.simbus import INTERFACE_NAME, SimChairBus
 
 Pose = tuple[float, float, float]
 
@@ -67,14 +68,6 @@ class ReplayReport:
     distance_to_start: float
     recovered_file: bool
     simulated: bool
-
-
-def offset_pose(pose: Pose, error: Pose) -> Pose:
-    """The pose whose path-frame errors (e_x, e_y, e_φ) from ``pose`` are ``error``."""
-    x, y, phi = pose
-    e_x, e_y, e_phi = error
-    c, s = math.cos(phi), math.sin(phi)
-    return x + c * e_x - s * e_y, y + s * e_x + c * e_y, phi + e_phi
 
 
 def _sha256(path: Path) -> str:

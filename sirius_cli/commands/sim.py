@@ -23,14 +23,14 @@ from typing import Annotated
 
 import can
 import typer
-from sirius_drivers.chair import Chair, ChairParams, ChairSnapshot
-from sirius_drivers.codec import ChairCodec
-from sirius_drivers.simbus import INTERFACE_NAME, ChairNode, parse_pose
 
 from sirius_cli.commands.drive import StopFlag, live_line, open_bus
 from sirius_cli.config import SiriusConfig, load_config
 from sirius_cli.errors import BadInputError, BusError
 from sirius_cli.logs import TruthWriter
+from sirius_drivers.chair import Chair, ChairParams, ChairSnapshot
+from sirius_drivers.codec import ChairCodec
+from sirius_drivers.simbus import INTERFACE_NAME, ChairNode, parse_pose
 
 _POLL = 0.05  # s: longest wait on the bus, so stop requests are seen promptly
 

@@ -1,0 +1,172 @@
+"""The recovery state machine on exact kinematics: ramps, jumps, the end and its guards."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+from numpy.testing import assert_allclose
+
+from sirius_cli.config import Gains, Limits, RecoveryTuning, RobotGeometry, SiriusConfig
+from sirius_cli.control import PathFollower, StepResult
+from sirius_cli.kinematics import body_speeds, offset_pose, rk2_step
+from sirius_cli.path import PathModel, build_path
+from sirius_cli.recovery import (
+    Recovery,
+    StepOutput,
+    limit_breach,
+    motion_distance,
+    ramp_down,
+    ramp_up,
+)
+from tests.conftest import segment_samples
+
+CONFIG = SiriusConfig()
+TUNING = RecoveryTuning()
+
+
+def drive(
+    recovery: Recovery, start: tuple[float, float, float], dt: float = 0.01, t_max: float = 120
+) -> tuple[list[StepOutput], tuple[float, float, float]]:
+    """Run the recovery on the exact unicycle (RK2), commands applied without lag."""
+    geo = recovery.config.geometry
+    q, t, outputs = start, 0.0, []
+    while t < t_max:
+        out = recovery.step(t, q)
+        outputs.append(out)
+        if out.done:
+            break
+        nu, omega = body_speeds(out.wheel_right, out.wheel_left, geo.wheel_radius, geo.half_track)
+        q = rk2_step(*q, nu, omega, dt)
+        t += dt
+    return outputs, q
+
+
+def events(outputs: list[StepOutput]) -> list[str]:
+    return [e.kind for out in outputs for e in out.events]
+
+
+def test_ramp_down_is_a_constant_deceleration() -> None:
+    k_nom, k_min = 0.4, TUNING.k_mov_min
+    assert ramp_down(10.0, k_nom, TUNING) == k_nom
+    assert ramp_down(0.0, k_nom, TUNING) == pytest.approx(k_min)
+    half = ramp_down(TUNING.ramp_distance / 2, k_nom, TUNING)
+    assert half**2 == pytest.approx((k_nom**2 + k_min**2) / 2)
+    assert ramp_down(-1.0, k_nom, TUNING) == pytest.approx(k_min)
+
+
+def test_ramp_up_is_linear_in_time() -> None:
+    k_min = TUNING.k_mov_min
+    assert ramp_up(0.0, 0.4, TUNING) == pytest.approx(k_min)
+    assert ramp_up(TUNING.ramp_up_time / 2, 0.4, TUNING) == pytest.approx((0.4 + k_min) / 2)
+    assert ramp_up(100.0, 0.4, TUNING) == 0.4
+
+
+def test_motion_distance_of_a_line_and_of_a_turn(three_pieces: PathModel) -> None:
+    line, turn, _ = three_pieces.pieces
+    _, metres = motion_distance(line, CONFIG.gains.b_phi)
+    assert_allclose(metres[-1], 2.0, rtol=1e-3)
+    _, metres = motion_distance(turn, CONFIG.gains.b_phi)
+    assert_allclose(metres[-1], CONFIG.gains.b_phi * math.pi / 2, rtol=1e-3)
+
+
+def test_recovers_three_pieces_in_reverse(three_pieces: PathModel) -> None:
+    recovery = Recovery(three_pieces, PathFollower(CONFIG.gains), CONFIG)
+    outputs, q = drive(recovery, three_pieces.end_pose)
+    kinds = events(outputs)
+    assert kinds[0] == "start" and kinds[-1] == "end"
+    assert kinds.count("jump") == 2 and recovery.jumps == 2
+    assert kinds.count("ramp") == 3
+    states = [o.state for o in outputs if o.state is not None]
+    assert states[0].piece == 2 and states[-1].piece == 0
+    assert max(abs(s.e_y) for s in states) < 0.01
+    assert math.hypot(q[0], q[1]) < 0.05
+    # reverse: the chair drives backwards on the straight pieces
+    assert min(s.nu for s in states if s.piece == 0) < -0.3
+    # the in-place turn is undone: a right turn on the spot
+    turning = [s for s in states if s.piece == 1 and abs(s.omega) > 0.1]
+    assert turning and all(s.omega < 0 for s in turning)
+    assert all(abs(s.nu) < 0.05 for s in turning)
+    assert outputs[-1].done and outputs[-1].wheel_right == outputs[-1].wheel_left == 0.0
+
+
+def test_k_mov_ramps_down_before_each_fixed_point(three_pieces: PathModel) -> None:
+    recovery = Recovery(three_pieces, PathFollower(CONFIG.gains), CONFIG)
+    outputs, _ = drive(recovery, three_pieces.end_pose)
+    jump_steps = [k for k, o in enumerate(outputs) if any(e.kind == "jump" for e in o.events)]
+    for k in jump_steps:
+        state = outputs[k].state
+        assert state is not None
+        # K_mov of a step is set from the r of the step before: allow one step of travel
+        at_jump = ramp_down(2 * TUNING.jump_distance, CONFIG.gains.k_mov, TUNING)
+        assert state.k_mov <= at_jump + 1e-9
+        assert at_jump < 0.3 * CONFIG.gains.k_mov
+    states = [o.state for o in outputs if o.state is not None]
+    assert max(s.k_mov for s in states) == pytest.approx(CONFIG.gains.k_mov)
+    assert all(math.hypot(s.nu, CONFIG.gains.b_phi * s.omega) <= s.k_mov + 1e-9 for s in states)
+
+
+def test_initial_error_converges_and_completes(three_pieces: PathModel) -> None:
+    start = offset_pose(three_pieces.end_pose, (0.0, 0.05, 0.1))
+    recovery = Recovery(three_pieces, PathFollower(CONFIG.gains), CONFIG)
+    outputs, q = drive(recovery, start)
+    assert events(outputs)[-1] == "end"
+    states = [o.state for o in outputs if o.state is not None]
+    assert abs(states[0].e_y) == pytest.approx(0.05, abs=0.01)
+    first_piece = [s for s in states if s.piece == states[0].piece]
+    assert abs(first_piece[-1].e_y) < 0.01  # within 1 m of travel
+    assert abs(states[-1].e_y) < 0.006
+    assert math.hypot(q[0], q[1]) < 0.05
+
+
+def test_error_limit_aborts(three_pieces: PathModel) -> None:
+    end = three_pieces.end_pose
+    recovery = Recovery(three_pieces, PathFollower(CONFIG.gains), CONFIG)
+    out = recovery.step(0.0, offset_pose(end, (0.0, 0.15, 0.0)))
+    assert out.done and out.abort is not None
+    assert "e_y" in out.abort and "limit" in out.abort
+    assert (out.wheel_right, out.wheel_left) == (0.0, 0.0)
+    assert recovery.step(0.01, end).done  # stays ended
+
+
+def test_distance_ball_aborts(three_pieces: PathModel) -> None:
+    wide = dataclasses.replace(CONFIG, limits=Limits(e_x_max=5, e_y_max=5, e_phi_max=3))
+    start = offset_pose(three_pieces.end_pose, (0.0, 0.52, 0.0))  # d_q = 0.52 m ≥ 2K_φ
+    recovery = Recovery(three_pieces, PathFollower(wide.gains), wide)
+    out = recovery.step(0.0, start)
+    assert out.abort is not None and "2K_φ" in out.abort
+
+
+def test_lost_uniqueness_aborts() -> None:
+    # At the centre side of a circle, beyond it by (1 + K_φ²K²)/K, D of eq. (8) vanishes.
+    geometry = RobotGeometry()
+    radius = 0.5
+    c = geometry.counts_per_rad
+    n = 200
+    samples = segment_samples(geometry, [("line", 0.01, 2)])[:1]
+    for k in range(1, n + 1):
+        turn = math.pi * k / n
+        samples.append(samples[0].__class__(
+            0.05 * k,
+            round((radius + geometry.half_track) * turn / geometry.wheel_radius * c),
+            round((radius - geometry.half_track) * turn / geometry.wheel_radius * c),
+        ))
+    path = build_path(samples, geometry)
+    wide = dataclasses.replace(
+        CONFIG, limits=Limits(e_x_max=5, e_y_max=5, e_phi_max=3), gains=Gains(k_phi=0.6)
+    )
+    k = 1 / radius  # the centre lies e_y = 1/K to the left of every point of the circle
+    start = offset_pose(path.end_pose, (0.0, (1 + wide.gains.k_phi**2 * k**2) / k, 0.0))
+    recovery = Recovery(path, PathFollower(wide.gains), wide)
+    out = recovery.step(0.0, start)
+    assert out.abort is not None and "uniqueness" in out.abort
+
+
+def test_limit_breach_names_the_error() -> None:
+    assert StepResult._fields[:6] == ("r", "r_dot", "e_x", "e_y", "e_phi", "d_q")
+    fields = dict.fromkeys(StepResult._fields, 0.0)
+    ok = StepResult(**fields)  # type: ignore[arg-type]
+    assert limit_breach(ok, CONFIG) is None
+    assert "e_phi" in (limit_breach(ok._replace(e_phi=-0.3), CONFIG) or "")
+    assert "e_x" in (limit_breach(ok._replace(e_x=0.2), CONFIG) or "")
