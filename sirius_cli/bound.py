@@ -505,8 +505,8 @@ def _violations(
                 piece=piece.index,
                 r_start=r0,
                 r_end=r1,
-                index_start=piece.first_sample + math.floor(r0),
-                index_end=piece.first_sample + math.ceil(r1),
+                index_start=piece.sample_index(r0),
+                index_end=piece.sample_index(r1),
                 t_start=t0,
                 t_end=t1,
                 r_worst=rw,
@@ -564,7 +564,7 @@ def _fixed_points(piece: Piece, grid: _Grid, settings: CheckSettings) -> list[fl
 def _interior_point(piece: Piece, kind: str, r: float) -> SingularPoint:
     return SingularPoint(
         kind=kind,
-        index=piece.first_sample + round(r),
+        index=piece.sample_index(r),
         t=float(piece.times([r])[0]),
         pose=piece.pose(r),
         piece=piece.index,
@@ -574,7 +574,7 @@ def _interior_point(piece: Piece, kind: str, r: float) -> SingularPoint:
 
 
 def _fixed_point_violation(piece: Piece, r: float) -> Violation:
-    index = piece.first_sample + round(r)
+    index = piece.sample_index(r)
     t = float(piece.times([r])[0])
     return Violation(
         bound=BOUND_FIXED_POINT, piece=piece.index, r_start=r, r_end=r, index_start=index,
@@ -627,7 +627,7 @@ def _sample_pose(model: PathModel, index: int) -> tuple[Pose, int, float]:
     for piece in model.pieces:
         last = piece.first_sample + piece.n_samples - 1
         if piece.first_sample <= index <= last:
-            r = float(index - piece.first_sample)
+            r = piece.r_at_sample(index)
             return piece.pose(r), piece.index, r
         if last < index:
             owner = piece

@@ -8,10 +8,19 @@ c counts per wheel radian, the wheel angles are θ = N / c, and the paper's inpu
     φ_des(r) = φ_0 + R/(2d) (θ_R(r) − θ_L(r)),
     X_des(r) = X_0 + ∫ ν_des cos φ_des dr,   Y_des(r) = Y_0 + ∫ ν_des sin φ_des dr,
 
-where r is the sample index within a piece, made continuous by C² cubic splines of
+where r is the sample's position within a piece, made continuous by C² cubic splines of
 s(r) = R/2 (θ_R + θ_L) (the arc travelled by P_o) and p(r) = R/(2d)(θ_R − θ_L). Note the
 units: ν_des is in metres *per unit r* and ω_des in radians per unit r; the controller only
 uses their ratio and the sign of ṙ, so the parametrisation does not matter (paper eq. 8).
+
+**Knots.** The paper lets "their index play the role of r". The Δ_max rule keeps samples at
+a nearly constant wheel-space distance √Δ_max, so the index is, in effect, the arc length of
+the curve (θ_R, θ_L) — except at the last interval of a piece, which ends wherever the chair
+stopped and is usually shorter. With r = index, a not-a-knot spline overshoots there and
+makes ν_des change sign inside the interval: a spurious fixed point. So the knots are the
+chord lengths in wheel space, ‖(Δθ_R, Δθ_L)‖, scaled so the median interval is 1: r equals
+the sample index wherever the decimator kept evenly spaced samples, and the short intervals
+stay short. ``Piece.knots`` gives r at each sample.
 
 X and Y are integrated with 3-point Gauss–Legendre quadrature on ``SUB`` sub-intervals of
 every sample interval and interpolated between the sub-nodes by cubic Hermite polynomials
@@ -26,6 +35,7 @@ constant-curvature continuation: u_des held at its end value, u_des' = 0.
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -136,6 +146,8 @@ class Piece:
     theta_left: FloatArray
     geometry: RobotGeometry
     start_pose: Pose
+    knots: FloatArray = field(init=False, repr=False)
+    _knot_list: list[float] = field(init=False, repr=False)
     _s: FloatArray = field(init=False, repr=False)
     _p: FloatArray = field(init=False, repr=False)
     _phi0: float = field(init=False, repr=False)
@@ -146,7 +158,9 @@ class Piece:
         if n < 2:
             raise BadInputError(f"piece {self.index} has {n} sample(s); a piece needs two")
         radius, half = self.geometry.wheel_radius, self.geometry.half_track
-        r = np.arange(n, dtype=np.float64)
+        r = chord_knots(self.theta_right, self.theta_left)
+        object.__setattr__(self, "knots", r)
+        object.__setattr__(self, "_knot_list", r.tolist())
         arc = 0.5 * radius * (self.theta_right + self.theta_left)
         turn = 0.5 * radius / half * (self.theta_right - self.theta_left)
         object.__setattr__(self, "_s", _spline_table(r, arc - arc[0]))
@@ -156,23 +170,31 @@ class Piece:
 
     # -- construction helpers ---------------------------------------------------------------
 
+    def _interval(self, r: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
+        """Interval index and local coordinate u = r − knot of each r (vectorised)."""
+        i = np.clip(np.searchsorted(self.knots, r, side="right") - 1, 0, len(self._s) - 1)
+        return i, r - self.knots[i]
+
     def _body(self, r: FloatArray) -> tuple[FloatArray, FloatArray]:
         """(φ_des, ν_des) at r inside the piece (r ∈ [0, r_max])."""
-        i = np.clip(np.floor(r).astype(np.intp), 0, len(self._s) - 1)
-        u = r - i
+        i, u = self._interval(r)
         _, nu, _ = _cubic(self._s[i], u)
         p, _, _ = _cubic(self._p[i], u)
         return self._phi0 + p, nu
 
+    def _sub_nodes(self) -> tuple[FloatArray, FloatArray]:
+        """The SUB sub-nodes of every interval (SUB(n−1)+1 values) and their spacings."""
+        h = np.diff(self.knots) / SUB
+        nodes = (self.knots[:-1, None] + h[:, None] * np.arange(SUB)[None, :]).ravel()
+        return np.append(nodes, self.knots[-1]), np.repeat(h, SUB)
+
     def _integrate_xy(self) -> FloatArray:
         """Table of (X, Y, X', Y') at every sub-node, X' = ν cos φ; shape (SUB(n−1)+1, 4)."""
-        nodes = np.arange(SUB * (len(self.t) - 1) + 1, dtype=np.float64) / SUB
-        h = 1.0 / SUB
-        mids = nodes[:-1, None] + 0.5 * h * (1.0 + _GAUSS_X[None, :])
+        nodes, h = self._sub_nodes()
+        mids = nodes[:-1, None] + 0.5 * h[:, None] * (1.0 + _GAUSS_X[None, :])
         phi, nu = self._body(mids)
-        weights = 0.5 * h * _GAUSS_W
-        dx = (nu * np.cos(phi)) @ weights
-        dy = (nu * np.sin(phi)) @ weights
+        dx = (nu * np.cos(phi)) @ _GAUSS_W * (0.5 * h)
+        dy = (nu * np.sin(phi)) @ _GAUSS_W * (0.5 * h)
         x0, y0, _ = self.start_pose
         table = np.empty((len(nodes), 4))
         table[:, 0] = x0 + np.concatenate(([0.0], np.cumsum(dx)))
@@ -186,8 +208,8 @@ class Piece:
 
     @property
     def r_max(self) -> float:
-        """Largest r of the piece (the index of its last sample); r = 0 is its first."""
-        return float(len(self.t) - 1)
+        """Largest r of the piece (at its last sample); r = 0 is its first."""
+        return self._knot_list[-1]
 
     @property
     def n_samples(self) -> int:
@@ -202,10 +224,10 @@ class Piece:
     @cached_property
     def length(self) -> float:
         """Distance travelled by P_o along the piece, m: ∫ |ν_des| dr."""
-        nodes = np.arange(len(self.t) - 1, dtype=np.float64)
-        mids = nodes[:, None] + 0.5 * (1.0 + _GAUSS_X[None, :])
+        h = np.diff(self.knots)
+        mids = self.knots[:-1, None] + 0.5 * h[:, None] * (1.0 + _GAUSS_X[None, :])
         _, nu = self._body(mids)
-        return float(np.sum(np.abs(nu) @ (0.5 * _GAUSS_W)))
+        return float(np.sum(np.abs(nu) @ _GAUSS_W * (0.5 * h)))
 
     @property
     def end_pose(self) -> Pose:
@@ -223,22 +245,25 @@ class Piece:
             return self._prolong(0.0, r)
         if r > self.r_max:
             return self._prolong(self.r_max, r - self.r_max)
-        i = min(int(r), len(self._s) - 1)
-        u = r - i
+        knots = self._knot_list
+        i = min(max(bisect_right(knots, r) - 1, 0), len(knots) - 2)
+        u = r - knots[i]
         sa, sb, sc, _ = self._s[i].tolist()
         pa, pb, pc, pd = self._p[i].tolist()
         nu = (3.0 * sa * u + 2.0 * sb) * u + sc
         omega = (3.0 * pa * u + 2.0 * pb) * u + pc
         phi = self._phi0 + ((pa * u + pb) * u + pc) * u + pd
-        x, y = self._xy_at(r)
+        x, y = self._xy_at(i, u)
         return PathPoint(x, y, phi, nu, omega, 6.0 * sa * u + 2.0 * sb, 6.0 * pa * u + 2.0 * pb)
 
-    def _xy_at(self, r: float) -> tuple[float, float]:
-        j = min(int(r * SUB), len(self._xy) - 2)
-        u = r * SUB - j
+    def _xy_at(self, i: int, u: float) -> tuple[float, float]:
+        """Hermite X, Y at local coordinate u of interval i."""
+        h = (self._knot_list[i + 1] - self._knot_list[i]) / SUB
+        k = min(int(u / h), SUB - 1)
+        j = i * SUB + k
+        u = u / h - k
         x0, y0, dx0, dy0 = self._xy[j].tolist()
         x1, y1, dx1, dy1 = self._xy[j + 1].tolist()
-        h = 1.0 / SUB
         u2 = u * u
         u3 = u2 * u
         h00, h10, h01, h11 = 2 * u3 - 3 * u2 + 1, u3 - 2 * u2 + u, -2 * u3 + 3 * u2, u3 - u2
@@ -256,15 +281,15 @@ class Piece:
         """:meth:`point` for an array of r, vectorised; same values."""
         r = np.asarray(r, dtype=np.float64)
         inside = np.clip(r, 0.0, self.r_max)
-        i = np.clip(np.floor(inside).astype(np.intp), 0, len(self._s) - 1)
-        u = inside - i
+        i, u = self._interval(inside)
         _, nu, dnu = _cubic(self._s[i], u)
         p, omega, domega = _cubic(self._p[i], u)
         phi = self._phi0 + p
-        j = np.clip(np.floor(inside * SUB).astype(np.intp), 0, len(self._xy) - 2)
-        v = inside * SUB - j
+        h = (self.knots[i + 1] - self.knots[i]) / SUB
+        k = np.minimum(np.floor(u / h).astype(np.intp), SUB - 1)
+        j = i * SUB + k
+        v = u / h - k
         lo, hi = self._xy[j], self._xy[j + 1]
-        h = 1.0 / SUB
         x = _hermite(lo[..., 0], hi[..., 0], h * lo[..., 2], h * hi[..., 2], v)
         y = _hermite(lo[..., 1], hi[..., 1], h * lo[..., 3], h * hi[..., 3], v)
         beyond = r - inside
@@ -277,12 +302,31 @@ class Piece:
 
     def dense(self, per_sample: int = 8) -> tuple[FloatArray, PathArrays]:
         """A uniform r grid with ``per_sample`` steps per sample interval, and the path on it."""
-        r = np.linspace(0.0, self.r_max, int(per_sample * self.r_max) + 1)
+        r = np.linspace(0.0, self.r_max, max(int(per_sample * self.r_max), 1) + 1)
         return r, self.points(r)
 
     def times(self, r: FloatArray | Sequence[float]) -> FloatArray:
         """Recording time at parameter r, s (linear between samples)."""
-        return np.interp(np.asarray(r, dtype=np.float64), np.arange(len(self.t)), self.t)
+        return np.interp(np.asarray(r, dtype=np.float64), self.knots, self.t)
+
+    def sample_index(self, r: float) -> int:
+        """Index, in the recording's samples, of the sample nearest to parameter r."""
+        k = int(np.argmin(np.abs(self.knots - min(max(r, 0.0), self.r_max))))
+        return self.first_sample + k
+
+    def r_at_sample(self, index: int) -> float:
+        """Parameter r of the recording's sample ``index`` (which must lie in the piece)."""
+        return self._knot_list[index - self.first_sample]
+
+
+def chord_knots(theta_right: FloatArray, theta_left: FloatArray) -> FloatArray:
+    """r at each sample: wheel-space chord lengths, scaled so the median interval is 1.
+
+    Intervals of zero length cannot occur inside a piece (they split pieces).
+    """
+    chords = np.hypot(np.diff(theta_right), np.diff(theta_left))
+    scale = float(np.median(chords))
+    return np.concatenate(([0.0], np.cumsum(chords / scale)))
 
 
 def _arc_arrays(

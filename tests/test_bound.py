@@ -7,7 +7,6 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
@@ -306,16 +305,6 @@ def kinds(report: CheckReport) -> list[str]:
     return [p.kind for p in report.singular_points]
 
 
-# The path model interpolates θ(r) on the sample index r; where a piece ends in an interval
-# much shorter than the others (the sample that labels a stop, the last sample), its not-a-knot
-# spline overshoots and ν_des changes sign inside that last interval — a real fixed point of the
-# model, which the check rightly flags. Until path.py parametrises by chord length (or merges
-# short end intervals) those acceptance paths fail at their piece ends.
-END_OVERSHOOT = pytest.mark.xfail(
-    strict=True, reason="path.py: spline overshoot in a short last interval of a piece"
-)
-
-
 def test_straight_line_passes() -> None:
     _, report = check([(10.0, line(3.0))])
     assert report.ok, report.violations
@@ -325,7 +314,6 @@ def test_straight_line_passes() -> None:
     assert piece.margin_simplified == 1.0
 
 
-@END_OVERSHOOT
 def test_circle_passes() -> None:
     _, report = check([(10.0, arc(0.5, 2 * math.pi))])
     assert report.ok, report.violations
@@ -337,8 +325,7 @@ def test_circle_curvature_and_margins() -> None:
     assert piece.max_abs_k is not None
     assert_allclose(piece.max_abs_k, 2.0, rtol=0.1)
     assert piece.max_abs_dk is not None
-    # Only the piece end can fail (see END_OVERSHOOT): the circle itself is far inside.
-    assert all(v.r_start > piece.samples - 3 for v in report.violations)
+    assert not report.violations
 
 
 def test_pure_turn_passes() -> None:
@@ -351,7 +338,6 @@ def test_pure_turn_passes() -> None:
     assert_allclose(piece.max_abs_omega, 2 * math.pi / 5.0, rtol=0.1)
 
 
-@END_OVERSHOOT
 def test_line_stop_turn_stop_line_passes() -> None:
     segments = [(5.0, line(2.0)), (1.0, pause()), (3.0, spin(math.pi / 2)), (1.0, pause()),
                 (5.0, line(2.0))]
@@ -373,10 +359,7 @@ def test_line_stop_turn_stop_line_structure() -> None:
     turn = report.pieces[1]
     assert turn.max_abs_k == math.inf
     assert turn.margin_uniqueness is not None and turn.margin_uniqueness > 0.5
-    # Only piece ends can fail (see END_OVERSHOOT), never the line or the turn themselves.
-    for v in report.violations:
-        piece = report.pieces[v.piece]
-        assert v.r_start > piece.samples - 3
+    assert not report.violations
 
 
 def test_clothoid_40_passes_simplified_bound() -> None:

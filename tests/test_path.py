@@ -171,6 +171,31 @@ def test_recorded_resolution_is_accurate_to_a_millimetre() -> None:
     assert math.hypot(x, y) < 1e-3
 
 
+def test_knots_are_the_index_for_evenly_spaced_samples() -> None:
+    path = build_path(samples_from(line(1.0), 51), FINE)
+    (piece,) = path.pieces
+    assert_allclose(piece.knots, np.arange(51), atol=1e-3)  # counts are rounded
+    assert piece.r_max == pytest.approx(50.0, abs=1e-3)
+    assert piece.sample_index(17.2) == 17 and piece.r_at_sample(17) == pytest.approx(17.0, abs=1e-3)
+
+
+def test_a_short_last_interval_does_not_make_a_fixed_point() -> None:
+    # counts step 159, 159, ..., then 49 into the stop: the decimator's typical piece end
+    steps = [159] * 20 + [49]
+    counts = np.concatenate(([0], np.cumsum(steps)))
+    samples = [EncoderSample(0.05 * k, int(n), int(n), k == len(steps)) for k, n in
+               enumerate(counts)]
+    samples += [EncoderSample(2.0 + 0.05 * k, int(counts[-1] + 159 * k), int(counts[-1] - 159 * k))
+                for k in range(1, 10)]
+    path = build_path(samples, GEOMETRY)
+    first = path.pieces[0]
+    _, arrays = first.dense(32)
+    assert np.all(arrays.nu > 0)  # no sign change: no spurious fixed point
+    assert first.knots[-1] - first.knots[-2] == pytest.approx(49 / 159, rel=1e-9)
+    assert_allclose(first.length, counts[-1] / GEOMETRY.counts_per_rad * GEOMETRY.wheel_radius,
+                    rtol=1e-3)
+
+
 @pytest.mark.parametrize(
     ("samples", "problem"),
     [
@@ -207,7 +232,7 @@ def test_pieces_are_continuous_and_cover_every_motion(
             build_path(samples, GEOMETRY)
         return
     path = build_path(samples, GEOMETRY)
-    covered = sum(int(p.r_max) for p in path.pieces)
+    covered = sum(p.n_samples - 1 for p in path.pieces)
     assert covered == sum(1 for dr, dl, _ in steps if dr or dl)
     for before, after in zip(path.pieces, path.pieces[1:], strict=False):
         assert_allclose(before.end_pose, after.pose(0.0), atol=1e-9)

@@ -89,7 +89,8 @@ def test_carrot_is_lookahead_away_and_the_end_when_none() -> None:
     r_back = carrot(LINE, (6.0, 0.0, math.pi), 120.0, -1, params)
     assert LINE.point(r_back).x == pytest.approx(5.4, abs=1e-6)
     assert carrot(SPIN, (0.05, 0.0, 0.0), 3.0, 1, params) == SPIN.r_max  # no XY extent
-    assert nearest_xy(LINE, 2.02, 0.3, 30.0, 50.0, 0.05) == pytest.approx(40.4)
+    nearest = LINE.point(nearest_xy(LINE, 2.02, 0.3, 30.0, 50.0, 0.05)).x
+    assert nearest == pytest.approx(2.02, abs=1.5e-3)  # the grid step is 0.05 r ≈ 2.5 mm
 
 
 # -- line with large initial errors: PF vs Kanayama (paper Fig. 6) ---------------------------------
