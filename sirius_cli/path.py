@@ -182,15 +182,16 @@ class Piece:
         p, _, _ = _cubic(self._p[i], u)
         return self._phi0 + p, nu
 
-    def _sub_nodes(self) -> tuple[FloatArray, FloatArray]:
-        """The SUB sub-nodes of every interval (SUB(n−1)+1 values) and their spacings."""
-        h = np.diff(self.knots) / SUB
-        nodes = (self.knots[:-1, None] + h[:, None] * np.arange(SUB)[None, :]).ravel()
-        return np.append(nodes, self.knots[-1]), np.repeat(h, SUB)
+    def _subdivide(self, steps: int) -> tuple[FloatArray, FloatArray]:
+        """``steps`` equal sub-steps of every sample interval: the (steps(n−1)+1) nodes, and
+        the spacing of each sub-step."""
+        h = np.diff(self.knots) / steps
+        nodes = (self.knots[:-1, None] + h[:, None] * np.arange(steps)[None, :]).ravel()
+        return np.append(nodes, self.knots[-1]), np.repeat(h, steps)
 
     def _integrate_xy(self) -> FloatArray:
         """Table of (X, Y, X', Y') at every sub-node, X' = ν cos φ; shape (SUB(n−1)+1, 4)."""
-        nodes, h = self._sub_nodes()
+        nodes, h = self._subdivide(SUB)
         mids = nodes[:-1, None] + 0.5 * h[:, None] * (1.0 + _GAUSS_X[None, :])
         phi, nu = self._body(mids)
         dx = (nu * np.cos(phi)) @ _GAUSS_W * (0.5 * h)
@@ -301,8 +302,8 @@ class Piece:
         return PathArrays(x, y, phi, nu, omega, dnu, domega)
 
     def dense(self, per_sample: int = 8) -> tuple[FloatArray, PathArrays]:
-        """A uniform r grid with ``per_sample`` steps per sample interval, and the path on it."""
-        r = np.linspace(0.0, self.r_max, max(int(per_sample * self.r_max), 1) + 1)
+        """``per_sample`` equal steps in every sample interval (every knot is on the grid)."""
+        r, _ = self._subdivide(max(int(per_sample), 1))
         return r, self.points(r)
 
     def times(self, r: FloatArray | Sequence[float]) -> FloatArray:
