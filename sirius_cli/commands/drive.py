@@ -16,19 +16,18 @@ from __future__ import annotations
 
 import contextlib
 import math
-import signal
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from types import FrameType
-from typing import Annotated, Any
+from typing import Annotated
 
 import can
 import typer
 from rich.console import Console
 from rich.live import Live
 
+from sirius_cli.bus import StopFlag, open_bus
 from sirius_cli.config import RobotGeometry, load_config
 from sirius_cli.errors import EXIT_INTERRUPTED, BusError, SiriusError
 from sirius_cli.records import TruthPose
@@ -39,52 +38,6 @@ from sirius_drivers.simbus import INTERFACE_NAME, SimChairBus
 
 _SETTLE = 1.0  # s of zero commands after a script in simulated time: the chair comes to rest
 _FRAME_TIMEOUT = 1.0  # s (bus time) without a chair frame before drive_frames gives up
-
-
-def open_bus(
-    interface: str | None, channel: str | None, bitrate: int | None = None, **kwargs: Any
-) -> can.BusABC:
-    """Open a python-can bus; missing interface/channel come from python-can's config.
-
-    Raises
-    ------
-    BusError
-        The bus cannot be opened (unknown interface, missing driver, no such channel, …).
-    """
-    if bitrate is not None:
-        kwargs["bitrate"] = bitrate
-    try:
-        return can.Bus(channel=channel, interface=interface, **kwargs)
-    except SiriusError:
-        raise
-    except (can.CanError, NotImplementedError, ValueError, TypeError, OSError, ImportError) as exc:
-        where = f"{interface or '(interface from python-can config)'}"
-        where += f" channel {channel}" if channel is not None else ""
-        hint = "" if interface else "; give --interface/-i or set CAN_INTERFACE"
-        raise BusError(f"cannot open CAN bus {where}: {exc}{hint}") from None
-
-
-class StopFlag:
-    """Set by SIGTERM while installed (``with StopFlag() as stop``); ``stop()`` tells."""
-
-    def __init__(self) -> None:
-        self.raised = False
-        self._previous: Any = None
-
-    def __call__(self) -> bool:
-        return self.raised
-
-    def _handle(self, signum: int, frame: FrameType | None) -> None:
-        self.raised = True
-
-    def __enter__(self) -> StopFlag:
-        with contextlib.suppress(ValueError):  # not the main thread: no handler, no flag
-            self._previous = signal.signal(signal.SIGTERM, self._handle)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self._previous is not None:
-            signal.signal(signal.SIGTERM, self._previous)
 
 
 @contextlib.contextmanager

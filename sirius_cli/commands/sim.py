@@ -24,7 +24,8 @@ from typing import Annotated
 import can
 import typer
 
-from sirius_cli.commands.drive import StopFlag, live_line, open_bus
+from sirius_cli.bus import StopFlag, open_bus
+from sirius_cli.commands.drive import live_line
 from sirius_cli.config import SiriusConfig, load_config
 from sirius_cli.errors import BadInputError, BusError
 from sirius_cli.logs import TruthWriter
