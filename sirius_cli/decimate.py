@@ -91,7 +91,8 @@ class Decimator:
     config
         Δ_max (counts²) and the stop time (s).
     still_tolerance
-        Largest count change, per wheel, that still counts as standing still (counts, ≥ 0).
+        Largest count change, per wheel, that still counts as standing still (counts, ≥ 0);
+        ``None`` takes ``config.still_counts``.
 
     Examples
     --------
@@ -125,7 +126,9 @@ class Decimator:
         "stops",
     )
 
-    def __init__(self, config: Decimation, still_tolerance: int = 0) -> None:
+    def __init__(self, config: Decimation, still_tolerance: int | None = None) -> None:
+        if still_tolerance is None:
+            still_tolerance = config.still_counts
         if still_tolerance < 0:
             raise BadInputError(f"still tolerance {still_tolerance} must be ≥ 0 counts")
         self._delta_max = int(config.delta_max)
@@ -194,7 +197,7 @@ def decimate(
     counts_right: Sequence[int],
     counts_left: Sequence[int],
     config: Decimation,
-    still_tolerance: int = 0,
+    still_tolerance: int | None = None,
 ) -> list[EncoderSample]:
     """Decimate a whole stream at once (what ``record`` keeps from the same frames).
 

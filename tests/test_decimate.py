@@ -39,7 +39,9 @@ class Stream:
         return [wrap_int32(n) for n in self.left]
 
 
-def run_stream(stream: Stream, config: Decimation, tolerance: int = 0) -> list[EncoderSample]:
+def run_stream(
+    stream: Stream, config: Decimation, tolerance: int | None = None
+) -> list[EncoderSample]:
     decimator = Decimator(config, tolerance)
     out = [
         s
@@ -83,7 +85,7 @@ def test_docstring_example() -> None:
 
 
 def test_first_crossing_kept_relative_to_last_kept() -> None:
-    config = Decimation(delta_max=100, stop_time=10.0)
+    config = Decimation(delta_max=100, stop_time=10.0, still_counts=0)
     right = [0, 3, 6, 9, 12, 15, 18, 21]
     out = decimate([0.1 * k for k in range(8)], right, [0] * 8, config)
     # 9² = 81 < 100, 12² = 144 ≥ 100 → index 4 (12); from 12: 21 − 12 = 9 → only the last
@@ -92,7 +94,7 @@ def test_first_crossing_kept_relative_to_last_kept() -> None:
 
 
 def test_long_stop_labelled_once_at_stop_time() -> None:
-    config = Decimation(delta_max=100, stop_time=0.5)
+    config = Decimation(delta_max=100, stop_time=0.5, still_counts=0)
     t = [0.1 * k for k in range(30)]
     right = [20 * min(k, 5) for k in range(30)]  # moves until k = 5, then still for 2.4 s
     out = decimate(t, right, right, config)
@@ -103,8 +105,18 @@ def test_long_stop_labelled_once_at_stop_time() -> None:
     assert out[-1].t == t[-1]
 
 
+def test_default_tolerance_is_the_configured_still_counts() -> None:
+    # a braking chair creeps a count at a time: within still_counts that is a stop
+    right = [0, 300, 600, 601, 603, 604, 606, 607, 607, 608, 608, 609, 1000, 1400]
+    t = [0.1 * k for k in range(len(right))]
+    creeping = decimate(t, right, right, Decimation(delta_max=10**4, stop_time=0.5))
+    assert sum(s.stop for s in creeping) == 1
+    exact = decimate(t, right, right, Decimation(delta_max=10**4, stop_time=0.5, still_counts=0))
+    assert sum(s.stop for s in exact) == 0
+
+
 def test_short_standstill_not_a_stop() -> None:
-    config = Decimation(delta_max=10**6, stop_time=0.5)
+    config = Decimation(delta_max=10**6, stop_time=0.5, still_counts=0)
     t = [0.1 * k for k in range(10)]
     right = [0, 10, 20, 20, 20, 20, 20, 30, 40, 50]  # still for 0.4 s only
     out = decimate(t, right, right, config)
@@ -112,7 +124,7 @@ def test_short_standstill_not_a_stop() -> None:
 
 
 def test_two_stops_each_labelled() -> None:
-    config = Decimation(delta_max=10**6, stop_time=0.3)
+    config = Decimation(delta_max=10**6, stop_time=0.3, still_counts=0)
     t = [0.1 * k for k in range(20)]
     right = [0] * 5 + [50] * 10 + [60] * 5  # at rest at the start, moves, rests twice
     out = decimate(t, right, right, config)
@@ -122,7 +134,7 @@ def test_two_stops_each_labelled() -> None:
 
 
 def test_stop_with_tolerance_ignores_jitter() -> None:
-    config = Decimation(delta_max=10**6, stop_time=0.5)
+    config = Decimation(delta_max=10**6, stop_time=0.5, still_counts=0)
     t = [0.1 * k for k in range(20)]
     right = [0, 100, 200] + [200 + (k % 2) for k in range(17)]
     assert not any(s.stop for s in decimate(t, right, right, config))
@@ -131,7 +143,7 @@ def test_stop_with_tolerance_ignores_jitter() -> None:
 
 
 def test_finish_twice_and_on_empty() -> None:
-    decimator = Decimator(Decimation())
+    decimator = Decimator(Decimation(still_counts=0))
     assert decimator.finish() is None
     decimator.push(0.0, 0, 0)
     decimator.push(0.1, 1, 1)
@@ -147,7 +159,7 @@ def test_single_reading_kept_once() -> None:
 def test_numpy_inputs_give_python_ints() -> None:
     t = np.linspace(0.0, 1.0, 11)
     counts = np.arange(11, dtype=np.int32) * 1000
-    out = decimate(t, counts, counts, Decimation(delta_max=1))
+    out = decimate(t, counts, counts, Decimation(delta_max=1, still_counts=0))
     assert len(out) == 11
     assert all(type(s.n_right) is int and type(s.t) is float for s in out)
 
@@ -229,7 +241,8 @@ def delta2(stream: Stream, a: int, b: int) -> int:
 
 
 _configs = st.builds(
-    Decimation, delta_max=st.integers(1, 400_000), stop_time=st.floats(0.05, 1.0)
+    Decimation, delta_max=st.integers(1, 400_000), stop_time=st.floats(0.05, 1.0),
+    still_counts=st.sampled_from([0, 0, 1, 16]),
 )
 
 
