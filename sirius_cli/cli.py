@@ -58,13 +58,14 @@ def _root(
 
 def _register_commands() -> None:
     """Attach each subcommand module's command to the app (one line per command)."""
-    from sirius_cli.commands import check, drive, record, replay, sim  # noqa: PLC0415  (commands import lazily)
+    from sirius_cli.commands import check, drive, plot, record, replay, sim  # noqa: PLC0415  (commands import lazily)
 
     app.command("sim")(sim.command)
     app.command("drive")(drive.command)
     app.command("check")(check.command)
     app.command("replay")(replay.command)
     app.command("record")(record.command)
+    app.command("plot")(plot.command)
 
 
 _register_commands()
