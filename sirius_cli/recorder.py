@@ -71,6 +71,7 @@ NO_ENCODER_WARNING_S: Final = 2.0
 """Seconds without an encoder frame on a live bus before :func:`record_bus` warns."""
 _EPOCH_MIN: Final = 1e8  # s: a timestamp after 1973 is taken as Unix time
 _BATCH: Final = 256  # frames between two housekeeping passes of a saturated stream
+_MORE: Final = range(_BATCH - 1)
 _POLL_S: Final = 0.1  # s: longest wait on a quiet bus (stop and duration latency)
 _SETTLE_S: Final = 1.0  # s of zero commands after a script: the chair comes to rest
 
@@ -135,8 +136,10 @@ def recording_meta(config: SiriusConfig, codec: ChairCodec, raw: bool) -> dict[s
     """The metadata every recording carries: geometry, decimation, DBC and signal names.
 
     ``geometry`` is exactly ``{wheel_radius, half_track, counts_per_rev}`` (what ``sirius
-    check`` reads); ``dbc`` is the DBC path or ``"built-in"``; ``signals`` the
-    :class:`~sirius_cli.config.CanLayout` names; ``frame_ids`` the resolved ids.
+    check`` reads); ``decimation`` every :class:`~sirius_cli.config.Decimation` setting
+    (``delta_max``, ``stop_time``, ``still_counts``); ``dbc`` is the DBC path or
+    ``"built-in"``; ``signals`` the :class:`~sirius_cli.config.CanLayout` names;
+    ``frame_ids`` the resolved ids.
     """
     geometry = config.geometry
     layout = asdict(config.can)
@@ -148,10 +151,7 @@ def recording_meta(config: SiriusConfig, codec: ChairCodec, raw: bool) -> dict[s
             "half_track": geometry.half_track,
             "counts_per_rev": geometry.counts_per_rev,
         },
-        "decimation": {
-            "delta_max": config.decimation.delta_max,
-            "stop_time": config.decimation.stop_time,
-        },
+        "decimation": asdict(config.decimation),
         "dbc": str(dbc) if dbc else "built-in",
         "signals": layout,
         "frame_ids": {"encoder": codec.encoder_id, "status": codec.status_id,
@@ -161,6 +161,11 @@ def recording_meta(config: SiriusConfig, codec: ChairCodec, raw: bool) -> dict[s
 
 
 # --------------------------------------------------------------------------- the recorder
+
+
+def _no_fast_path(data: bytes | bytearray) -> tuple[int, int]:
+    """The layout has no struct form: send every frame to cantools."""
+    raise struct.error("no struct layout")
 
 
 def _probe_writable(path: Path) -> None:
@@ -220,13 +225,14 @@ class Recorder:
         self._decimator = Decimator(self.config.decimation)
         self._push = self._decimator.push
         self._writer: RecordingWriter | None = None
+        self._extra = True  # feed's slow entry: open the writer, write raw frames
         self._enc_id = self.codec.encoder_id
         self._enc_ext = self.codec.encode_counts(0, 0).is_extended_id
         self._status_key = (self.codec.status_id,
                             self.codec.encode_status(ChairStatus(0, False, 0)).is_extended_id)
         self._enc_len = self.codec.encoder_length
         fast = self.codec.counts_struct()
-        self._unpack = fast.unpack_from if fast is not None else None
+        self._unpack = fast.unpack_from if fast is not None else _no_fast_path
         self._interval, self._clock = flush_interval, clock
         self._due = clock() + flush_interval
         self._written = self._flushed = 0
@@ -242,7 +248,7 @@ class Recorder:
         """What was wrong with the last malformed frame."""
         self.last_status: int | None = None
         """The chair state of the last status frame (:class:`ChairState` value)."""
-        self.frames = self.status_frames = self.other_frames = 0
+        self.status_frames = self.other_frames = 0
         self.error_frames = self.malformed = self.out_of_order = self.raw_frames = 0
 
     # -- the hot path ----------------------------------------------------------------------
@@ -257,18 +263,16 @@ class Recorder:
         BadInputError
             The recording cannot be written (the recorder is then failed; close it).
         """
-        if self._writer is None:
-            self._begin(msg.timestamp)
-        self.frames += 1
-        if self.raw:
-            self._write_raw(msg)
+        if self._extra:  # the first frame, or --raw
+            self._first_or_raw(msg)
         if msg.arbitration_id != self._enc_id or msg.is_extended_id != self._enc_ext:
             self._other(msg)
             return
-        unpack, need = self._unpack, self._enc_len
-        if unpack is not None and msg.dlc >= need and len(msg.data) >= need:
-            right, left = unpack(msg.data)
-        else:
+        try:
+            if msg.dlc < self._enc_len:
+                raise struct.error
+            right, left = self._unpack(msg.data)
+        except struct.error:  # short data, or no struct layout: cantools decides
             counts = self._slow_counts(msg)
             if counts is None:
                 return
@@ -281,6 +285,13 @@ class Recorder:
         sample = self._push(ts - self._t0, right, left)
         if sample is not None:
             self._keep(sample)
+
+    def _first_or_raw(self, msg: can.Message) -> None:
+        if self._writer is None:
+            self._begin(msg.timestamp)
+            self._extra = self.raw
+        if self.raw:
+            self._write_raw(msg)
 
     def _slow_counts(self, msg: can.Message) -> tuple[int, int] | None:
         """Counts through cantools (another layout, or a frame too short for struct)."""
@@ -363,6 +374,12 @@ class Recorder:
             self._guard(self._writer.flush)
 
     # -- results ---------------------------------------------------------------------------
+
+    @property
+    def frames(self) -> int:
+        """Frames fed so far: each is counted in exactly one of the categories."""
+        return (self._decimator.pushed + self.malformed + self.out_of_order
+                + self.error_frames + self.status_frames + self.other_frames)
 
     @property
     def encoder_frames(self) -> int:
@@ -649,13 +666,14 @@ def _drain(bus: can.BusABC, feed: Callable[[can.Message], None], timeout: float)
     recv = bus.recv
     try:
         msg = recv(timeout)
-        count = 0
-        while msg is not None:
-            feed(msg)
-            count += 1
-            if count == _BATCH:
-                return
+        if msg is None:
+            return
+        feed(msg)
+        for _ in _MORE:
             msg = recv(0.0)
+            if msg is None:
+                return
+            feed(msg)
     except can.CanError as exc:
         raise BusError(f"reading {bus.channel_info} failed: {exc}") from None
 
@@ -704,12 +722,14 @@ def record_log(
     *,
     duration: float | None = None,
     hooks: LoopHooks = _NO_HOOKS,
+    reader: can.io.generic.MessageReader | None = None,
 ) -> str:
     """Record from a bus capture in any format python-can reads (``can.LogReader``).
 
     The frames go through the recorder exactly as from a live bus (the chair's ids are
-    picked out in software, since a capture is not filtered at a bus). Returns as
-    :func:`record_frames`.
+    picked out in software, since a capture is not filtered at a bus). ``reader``: the
+    capture already opened with :func:`open_log` (so a bad capture fails before the
+    recording is created); it is closed here. Returns as :func:`record_frames`.
 
     Raises
     ------
@@ -717,8 +737,8 @@ def record_log(
         The capture is missing, of an unknown format, or cannot be parsed.
     """
     path = Path(path)
-    with open_log(path) as reader:
-        return record_frames(_log_frames(reader, path), recorder, duration=duration,
+    with reader if reader is not None else open_log(path) as frames:
+        return record_frames(_log_frames(frames, path), recorder, duration=duration,
                              hooks=hooks)
 
 

@@ -62,9 +62,13 @@ def test_scripted_drive_makes_a_recording_check_reads(tmp_path: Path) -> None:
     assert code == 0, stderr
     found = SUMMARY.search(stdout)
     assert found is not None, stdout
-    assert "end of the script; the simulated chair truly ended at x=2.0000 m" in stdout
+    end = re.search(r"end of the script; the simulated chair truly ended at x=(\S+) m "
+                    r"y=(\S+) m", stdout)
+    assert end is not None, stdout
+    assert math.hypot(float(end[1]) - 2.0, float(end[2]) - 1.0) < 0.01
     got = read_recording(out)
-    assert int(found["samples"]) == len(got.samples) > 200 and int(found["stops"]) == 1
+    assert int(found["samples"]) == len(got.samples) > 200
+    assert int(found["stops"]) == sum(s.stop for s in got.samples) >= 1
     meta = got.meta
     assert set(meta) >= {"geometry", "decimation", "bus", "dbc", "signals", "start_time",
                          "stats", "script", "sim_end_pose"}
@@ -83,7 +87,7 @@ def test_options_reach_the_recording(tmp_path: Path) -> None:
     assert code == 0, stderr
     meta = read_recording(out).meta
     assert meta["geometry"]["wheel_radius"] == 0.17
-    assert meta["decimation"] == {"delta_max": 200000, "stop_time": 0.3}
+    assert meta["decimation"] == {"delta_max": 200000, "stop_time": 0.3, "still_counts": 16}
     assert meta["script"].endswith("corridor.toml")  # -i sirius_sim drives the default
     assert meta["end"] == "duration" and meta["stats"]["elapsed"] == pytest.approx(5.0, abs=0.02)
 

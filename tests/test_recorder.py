@@ -42,7 +42,7 @@ from sirius_cli.recorder import (
 )
 from sirius_cli.records import EncoderSample, TruthPose
 from sirius_drivers.codec import ChairCodec, ChairStatus, default_dbc_path, wrap_int32
-from sirius_drivers.script import load_script, sample_script
+from sirius_drivers.script import load_script, parse_script, sample_script
 from sirius_drivers.simbus import SimChairBus
 
 CODEC = ChairCodec()
@@ -110,7 +110,7 @@ def test_metadata_is_what_check_and_later_readers_need(tmp_path: Path) -> None:
            meta={"bus": {"interface": "virtual", "channel": "x", "bitrate": None}})
     meta = read_recording(tmp_path / "r.mcap").meta
     assert meta["geometry"] == {"wheel_radius": 0.2, "half_track": 0.3, "counts_per_rev": 4096}
-    assert meta["decimation"] == {"delta_max": 900, "stop_time": 0.3}
+    assert meta["decimation"] == {"delta_max": 900, "stop_time": 0.3, "still_counts": 16}
     assert meta["dbc"] == "built-in" and meta["signals"]["counts_right"] == "CountsRight"
     assert meta["bus"]["interface"] == "virtual" and meta["end"] == END_STREAM
     assert meta["stats"]["samples"] > 10 and meta["start_time"].startswith("2023-11-14")
@@ -243,9 +243,9 @@ def true_path_error(model: PathModel, samples: tuple[EncoderSample, ...],
     """Largest position and heading error at the samples, and of the truth off the path."""
     worst_xy = worst_phi = 0.0
     for piece in model.pieces:
-        for r in range(piece.n_samples):
-            x, y, phi = piece.pose(float(r))
-            true = truth[samples[piece.first_sample + r].t]
+        for index in range(piece.first_sample, piece.first_sample + piece.n_samples):
+            x, y, phi = piece.pose(piece.r_at_sample(index))
+            true = truth[samples[index].t]
             worst_xy = max(worst_xy, math.hypot(x - true.x, y - true.y))
             worst_phi = max(worst_phi, abs(wrap_angle(phi - true.phi)))
     dense = np.concatenate([np.column_stack(p.dense(8)[1][:2]) for p in model.pieces])
@@ -254,7 +254,28 @@ def true_path_error(model: PathModel, samples: tuple[EncoderSample, ...],
     return worst_xy, worst_phi, float(off.max())
 
 
-@pytest.mark.parametrize("script", ["bathroom", "corridor"])
+REVERSING = """
+[[segment]]
+linear = 0.5
+distance = 1.2
+[[segment]]
+stop = 2.5
+[[segment]]
+linear = -0.3
+angular = 0.4
+angle = 1.0
+[[segment]]
+stop = 2.5
+[[segment]]
+turn_deg = -120
+[[segment]]
+linear = 0.4
+angular = -0.2
+duration = 3.0
+"""
+
+
+@pytest.mark.parametrize("script", ["bathroom", "corridor", "reversing"])
 def test_scripted_drive_matches_the_true_path_within_1_cm(tmp_path: Path, script: str) -> None:
     bus = SimChairBus(seed=3)
     truth: dict[float, TruthPose] = {}
@@ -263,8 +284,10 @@ def test_scripted_drive_matches_the_true_path_within_1_cm(tmp_path: Path, script
         if msg.arbitration_id == CODEC.encoder_id:
             truth[msg.timestamp] = bus.truth()
 
+    drive = (parse_script(REVERSING, "reversing") if script == "reversing"
+             else load_script(sample_script(script)))
     recorder = Recorder(tmp_path / "drive.mcap")
-    result = record_sim(load_script(sample_script(script)), recorder, bus=bus, on_frame=seen)
+    result = record_sim(drive, recorder, bus=bus, on_frame=seen)
     recorder.close(result.end)
     bus.shutdown()
     got = read_recording(tmp_path / "drive.mcap")
@@ -274,7 +297,14 @@ def test_scripted_drive_matches_the_true_path_within_1_cm(tmp_path: Path, script
     assert xy < 0.01 and off < 0.01 and phi < 0.01, (xy, off, phi)
     end = result.truth
     assert math.hypot(model.end_pose[0] - end.x, model.end_pose[1] - end.y) < 0.01
-    assert recorder.stats.stops == (1 if script == "bathroom" else 0)
+    stops = [s for s in got.samples if s.stop]
+    assert len(stops) == recorder.stats.stops
+    if script == "reversing":
+        assert len(stops) >= 2  # its two 2.5 s stops
+    for stop in stops:  # each label marks a real standstill of the chair
+        window = [p for t, p in truth.items() if stop.t - 0.5 <= t <= stop.t]
+        moved = max(math.hypot(p.x - window[-1].x, p.y - window[-1].y) for p in window)
+        assert moved < 0.003, (stop, moved)
 
 
 def test_sim_duration_stops_in_simulated_time(tmp_path: Path) -> None:
