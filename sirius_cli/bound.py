@@ -465,7 +465,7 @@ def _stats(piece: Piece, grid: _Grid, settings: CheckSettings) -> PieceStats:
     return PieceStats(
         index=piece.index,
         first_sample=piece.first_sample,
-        samples=piece.n_samples,
+        samples=piece.last_sample - piece.first_sample + 1,
         length=piece.length,
         duration=piece.duration,
         max_abs_k=_max_abs_k(grid),
@@ -625,7 +625,7 @@ def _sample_pose(model: PathModel, index: int) -> tuple[Pose, int, float]:
     """Pose of recording sample ``index``, with the piece and r it belongs to (or ends)."""
     owner = model.pieces[0]
     for piece in model.pieces:
-        last = piece.first_sample + piece.n_samples - 1
+        last = piece.last_sample
         if piece.first_sample <= index <= last:
             r = piece.r_at_sample(index)
             return piece.pose(r), piece.index, r
@@ -640,7 +640,7 @@ def boundary_points(model: PathModel) -> list[SingularPoint]:
     """Labelled stops, and unlabelled standstills where the path model split, in time order."""
     indices = {k: KIND_STOP for k, s in enumerate(model.samples) if s.stop}
     for before, after in zip(model.pieces, model.pieces[1:], strict=False):
-        if after.first_sample > before.first_sample + before.n_samples - 1:
+        if after.first_sample > before.last_sample:
             indices.setdefault(after.first_sample, KIND_STANDSTILL)
     points = []
     for index in sorted(indices):

@@ -137,6 +137,8 @@ class Piece:
     start_pose
         q_des(0): the pose at the piece's first sample (m, m, rad); its φ must equal
         φ_0 + R/(2d)(θ_R(0) − θ_L(0)) for the heading of the whole recording.
+    sample_indices
+        Index in the recording of each sample given; default ``first_sample`` onwards.
     """
 
     index: int
@@ -146,6 +148,7 @@ class Piece:
     theta_left: FloatArray
     geometry: RobotGeometry
     start_pose: Pose
+    sample_indices: tuple[int, ...] = ()
     knots: FloatArray = field(init=False, repr=False)
     _knot_list: list[float] = field(init=False, repr=False)
     _s: FloatArray = field(init=False, repr=False)
@@ -157,6 +160,9 @@ class Piece:
         n = len(self.t)
         if n < 2:
             raise BadInputError(f"piece {self.index} has {n} sample(s); a piece needs two")
+        if not self.sample_indices:
+            object.__setattr__(self, "sample_indices", tuple(range(self.first_sample,
+                                                                   self.first_sample + n)))
         radius, half = self.geometry.wheel_radius, self.geometry.half_track
         r = chord_knots(self.theta_right, self.theta_left)
         object.__setattr__(self, "knots", r)
@@ -214,8 +220,13 @@ class Piece:
 
     @property
     def n_samples(self) -> int:
-        """Number of recorded samples in the piece."""
+        """Number of samples (knots) the piece is built on."""
         return len(self.t)
+
+    @property
+    def last_sample(self) -> int:
+        """Index, in the recording's samples, of the piece's last sample (its end)."""
+        return self.sample_indices[-1]
 
     @property
     def duration(self) -> float:
@@ -313,11 +324,12 @@ class Piece:
     def sample_index(self, r: float) -> int:
         """Index, in the recording's samples, of the sample nearest to parameter r."""
         k = int(np.argmin(np.abs(self.knots - min(max(r, 0.0), self.r_max))))
-        return self.first_sample + k
+        return self.sample_indices[k]
 
     def r_at_sample(self, index: int) -> float:
-        """Parameter r of the recording's sample ``index`` (which must lie in the piece)."""
-        return self._knot_list[index - self.first_sample]
+        """Parameter r at the recording's sample ``index`` (between first and last sample);
+        a sample left out of the knots (see :func:`trim_short_ends`) is interpolated."""
+        return float(np.interp(index, self.sample_indices, self.knots))
 
 
 def chord_knots(theta_right: FloatArray, theta_left: FloatArray) -> FloatArray:
@@ -386,6 +398,33 @@ def piece_bounds(samples: Sequence[EncoderSample]) -> list[tuple[int, int]]:
     return bounds
 
 
+SHORT_END = 0.25
+"""An end interval shorter than this fraction of the piece's median is merged inward."""
+
+
+def trim_short_ends(theta: FloatArray, first: int, last: int) -> list[int]:
+    """Sample rows of the piece ``first..last``, without the neighbour of a very short end.
+
+    A chair coming to rest creeps the last millimetre on its motor lag, and its two wheels
+    brake at different moments, so the final interval before a stop is tiny and points a
+    little off the path; the spline would bend sharply into it, right at the fixed point.
+    Where an end interval's wheel-space chord is under ``SHORT_END`` of the median, the
+    interior sample next to it is left out: the end sample (the fixed point) is kept, and
+    the spline runs smoothly from the sample before. Pieces of fewer than four samples are
+    kept whole.
+    """
+    rows = list(range(first, last + 1))
+    if len(rows) < 4:
+        return rows
+    chords = np.hypot(*np.diff(theta[first : last + 1], axis=0).T)
+    limit = SHORT_END * float(np.median(chords))
+    if chords[-1] < limit:
+        del rows[-2]
+    if chords[0] < limit and len(rows) >= 4:
+        del rows[1]
+    return rows
+
+
 def _validate(samples: Sequence[EncoderSample], source: str) -> None:
     if len(samples) < 2:
         raise BadInputError(f"{source}: {len(samples)} sample(s); a path needs at least two")
@@ -434,9 +473,8 @@ def build_path(
     for index, (first, last) in enumerate(bounds):
         if pieces:
             pose = pieces[-1].end_pose
-        rows = slice(first, last + 1)
-        pieces.append(
-            Piece(index, first, times[rows], theta[rows, 0], theta[rows, 1], geometry, pose)
-        )
+        rows = trim_short_ends(theta, first, last)
+        pieces.append(Piece(index, first, times[rows], theta[rows, 0], theta[rows, 1], geometry,
+                            pose, tuple(rows)))
     return PathModel(tuple(pieces), geometry, tuple(samples), start_pose)
 

@@ -232,9 +232,23 @@ def test_pieces_are_continuous_and_cover_every_motion(
             build_path(samples, GEOMETRY)
         return
     path = build_path(samples, GEOMETRY)
-    covered = sum(p.n_samples - 1 for p in path.pieces)
+    covered = sum(p.last_sample - p.first_sample for p in path.pieces)
     assert covered == sum(1 for dr, dl, _ in steps if dr or dl)
     for before, after in zip(path.pieces, path.pieces[1:], strict=False):
         assert_allclose(before.end_pose, after.pose(0.0), atol=1e-9)
     turn = 0.5 * GEOMETRY.wheel_radius / GEOMETRY.half_track * (nr - nl) / GEOMETRY.counts_per_rad
     assert_allclose(path.end_pose[2], turn, atol=1e-9)
+
+
+def test_a_creeping_stop_is_merged_into_the_interval_before() -> None:
+    # 160-count steps, then a 1 mm creep of a different wheel ratio into the stop
+    samples = [EncoderSample(0.1 * k, 160 * k, 120 * k) for k in range(12)]
+    samples.append(EncoderSample(1.5, 160 * 11 + 18, 120 * 11 - 10, True))
+    samples += [EncoderSample(2.0 + 0.1 * k, 1778 + 160 * k, 1310 + 160 * k) for k in range(1, 6)]
+    path = build_path(samples, GEOMETRY)
+    first = path.pieces[0]
+    assert first.sample_indices == (*range(11), 12)  # sample 11 left out, the stop kept
+    assert first.last_sample == 12 and first.first_sample == 0
+    assert first.r_at_sample(11) == pytest.approx(0.5 * (first.knots[-2] + first.knots[-1]),
+                                                  rel=0.5)
+    assert_allclose(first.end_pose, path.pieces[1].pose(0.0), atol=1e-12)

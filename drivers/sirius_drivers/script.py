@@ -26,7 +26,7 @@ A script is a list of segments, each holding a joystick position for a while::
     duration = 4.0
 
 Each segment sets the joystick target (ν*, ω*); the command follows it at the acceleration
-limits, sampled at ``rate``. A ramp up at the start of a segment is mirrored by the ramp down
+limits, both axes together along a straight line (one stick), sampled at ``rate``. A ramp up at the start of a segment is mirrored by the ramp down
 after it, so a segment that starts and ends at rest, and is long enough to reach its speed,
 covers its distance (or angle) exactly. Segment durations are rounded to whole command periods
 and their speeds scaled by the same small factor, which keeps the distances and angles. The
@@ -146,8 +146,18 @@ def commanded_end(series: CommandSeries, start: Pose = (0.0, 0.0, 0.0)) -> Pose:
     return x, y, phi
 
 
-def _ramp(current: float, target: float, step: float) -> float:
-    return current + min(max(target - current, -step), step)
+def _ramp(v: float, w: float, tv: float, tw: float, dv: float, dw: float) -> tuple[float, float]:
+    """One command period of the stick moving from (ν, ω) towards (ν*, ω*).
+
+    A joystick is one stick: both axes move together, along the straight line to the target,
+    at the pace of the axis that needs longer at its acceleration limit (dv, dw per period).
+    From rest, a segment therefore keeps its curvature ω*/ν* all through its ramps — a
+    diagonal deflection does not start as a straight line and curl up.
+    """
+    periods = max(abs(tv - v) / dv, abs(tw - w) / dw)
+    if periods <= 1.0:
+        return tv, tw
+    return v + (tv - v) / periods, w + (tw - w) / periods
 
 
 def script_commands(
@@ -172,7 +182,7 @@ def script_commands(
     while True:
         k = len(nu)
         index, tv, tw = targets[k] if k < len(targets) else (-1, 0.0, 0.0)
-        v, w = _ramp(v, tv, dv), _ramp(w, tw, dw)
+        v, w = _ramp(v, w, tv, tw, dv, dw)
         nu.append(v)
         omega.append(w)
         seg.append(index)
