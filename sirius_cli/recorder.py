@@ -70,8 +70,9 @@ from sirius_drivers.simbus import SimChairBus
 NO_ENCODER_WARNING_S: Final = 2.0
 """Seconds without an encoder frame on a live bus before :func:`record_bus` warns."""
 _EPOCH_MIN: Final = 1e8  # s: a timestamp after 1973 is taken as Unix time
-_BATCH: Final = 256  # frames between two housekeeping passes of a saturated stream
+_BATCH: Final = 256  # frames between two housekeeping passes of a saturated bus
 _MORE: Final = range(_BATCH - 1)
+_STREAM_BATCH: Final = 32  # the same for a stream, which may be slow (a real-time chair)
 _POLL_S: Final = 0.1  # s: longest wait on a quiet bus (stop and duration latency)
 _SETTLE_S: Final = 1.0  # s of zero commands after a script: the chair comes to rest
 
@@ -265,7 +266,8 @@ class Recorder:
         """
         if self._extra:  # the first frame, or --raw
             self._first_or_raw(msg)
-        if msg.arbitration_id != self._enc_id or msg.is_extended_id != self._enc_ext:
+        if (msg.arbitration_id != self._enc_id or msg.is_extended_id != self._enc_ext
+                or msg.is_error_frame):  # an error frame's id is its error class
             self._other(msg)
             return
         try:
@@ -570,7 +572,7 @@ def record_frames(
     duration
         Stop after the frames of this many seconds of stream time (from the first frame).
     hooks
-        Stop request and status callbacks, looked at every 256 frames.
+        Stop request and status callbacks, looked at every 32 frames.
 
     Returns
     -------
@@ -583,10 +585,10 @@ def record_frames(
     feed = recorder.feed
     while True:
         count = 0
-        for msg in itertools.islice(stream, _BATCH):
+        for msg in itertools.islice(stream, _STREAM_BATCH):
             feed(msg)
             count += 1
-        if count < _BATCH:
+        if count < _STREAM_BATCH:
             house(live=False)
             return END_DURATION if within is not None and within.cut else END_STREAM
         if house(live=False):

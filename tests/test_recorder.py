@@ -156,7 +156,8 @@ def odd_frame(kind: str, t: float) -> can.Message:
     make = {"other": dict(arbitration_id=0x123, data=b"\x01"),
             "short": dict(arbitration_id=CODEC.encoder_id, data=b"\x01\x02\x03"),
             "remote": dict(arbitration_id=CODEC.encoder_id, is_remote_frame=True, dlc=8),
-            "error": dict(arbitration_id=0x4, is_error_frame=True, data=bytes(8)),
+            "error": dict(arbitration_id=CODEC.encoder_id, is_error_frame=True,
+                          data=bytes(8)),  # an error class that happens to be 0x181
             "ext": dict(arbitration_id=CODEC.encoder_id, is_extended_id=True, data=bytes(8)),
             "bad_status": dict(arbitration_id=CODEC.status_id, data=b"\x01")}[kind]
     return can.Message(timestamp=t, is_extended_id=bool(make.pop("is_extended_id", False)),

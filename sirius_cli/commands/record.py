@@ -41,7 +41,6 @@ Exit codes
 from __future__ import annotations
 
 import signal
-import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -296,13 +295,12 @@ def _close(recorder: Recorder, end: str) -> SiriusError | None:
 # --------------------------------------------------------------------------- rendering
 
 
-def status_line(out: Path, stats: RecordStats, started: float) -> str:
-    """The live status line: frames, samples, distance, stops, elapsed."""
+def status_line(out: Path, stats: RecordStats) -> str:
+    """The live status line: frames seen, samples kept, distance, stops, elapsed."""
     extra = f" │ {stats.malformed} malformed" if stats.malformed else ""
     extra += f" │ {stats.error_frames} error frames" if stats.error_frames else ""
-    return (f"● recording {out.name} │ {stats.frames} frames │ {stats.samples} samples │ "
-            f"{stats.distance:.2f} m │ {stats.stops} stops │ {stats.elapsed:.1f} s "
-            f"(wall {time.monotonic() - started:.1f} s){extra}")
+    return (f"● {out.name} │ {stats.frames} frames │ {stats.samples} samples │ "
+            f"{stats.distance:.2f} m │ {stats.stops} stops │ {stats.elapsed:.1f} s{extra}")
 
 
 _WHY = {("end", "log"): "end of the capture", ("end", "sim"): "end of the script",
@@ -382,10 +380,9 @@ def command(
                                     "decimation.stop_time": stop_time})
     source = choose_source(interface, channel, bitrate, from_log, script)
     stopper = _Stopper()
-    started = time.monotonic()
     with stopper.installed(), live_line() as update:
         hooks = LoopHooks(should_stop=stopper, on_warning=_warn,
-                          on_status=lambda stats: update(status_line(output, stats, started)))
+                          on_status=lambda stats: update(status_line(output, stats)))
         outcome = _record(source, settings, output, raw, duration, hooks)
     if outcome.failure is not None:
         if outcome.stats.frames:
