@@ -269,12 +269,19 @@ def _time_axes(fig: Figure, log: RunLog, rows: int, style: PlotStyle,
     axes[-1].set_xlabel("time since the replay started, t (s)")
     if log.states:
         t0 = log.states[0].t
-        axes[-1].set_xlim(t0, max(log.states[-1].t, t0 + MIN_TIME_SPAN))
+        t1 = max(log.states[-1].t, *(e.t for e in log.events), t0 + MIN_TIME_SPAN)
+        axes[-1].set_xlim(t0, t1 + 0.01 * (t1 - t0))  # an abort at the end stays in view
     else:
         axes[0].text(0.5, 0.5, "no control step was logged", transform=axes[0].transAxes,
                      ha="center", va="center")
     fig.suptitle(outcome_line(log), fontsize=10)
     return axes
+
+
+def _side_legend(ax: Axes) -> None:
+    """The axes' legend to its right, where it hides no data (and costs no placement search)."""
+    ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=8, frameon=False,
+              borderaxespad=0.0)
 
 
 def _abort_note(ax: Axes, log: RunLog) -> None:
@@ -325,7 +332,7 @@ def error_figure(log: RunLog, style: PlotStyle | None = None) -> Figure:
     ax_k.set_ylabel("$K_{mov}$ (m/s)")
     ax_k.set_ylim(bottom=0.0)
     for ax in (ax_xy, ax_phi, ax_k):
-        ax.legend(loc="best", fontsize=8, ncols=2, framealpha=0.85)
+        _side_legend(ax)
     _abort_note(ax_xy, log)
     return fig
 
@@ -349,7 +356,7 @@ def inputs_figure(log: RunLog, style: PlotStyle | None = None) -> Figure:
     ax_wheels.set_ylabel("wheel speed (rad/s)")
     for ax in (ax_nu, ax_w, ax_wheels):
         ax.axhline(0.0, color="#888888", lw=0.6)
-        ax.legend(loc="best", fontsize=8, ncols=2, framealpha=0.85)
+        _side_legend(ax)
     _abort_note(ax_nu, log)
     return fig
 
@@ -379,7 +386,7 @@ def draw_pieces(ax: Axes, model: PathModel, label: Callable[[Piece], str | None]
         colour = piece_colour(piece.index)
         if piece.length < SPOT_TURN_LENGTH:
             ax.plot(x[0], y[0], ls="none", marker="o", ms=18, mfc="none", mec=colour,
-                    mew=lw, alpha=alpha, label=label(piece), zorder=2)
+                    mew=min(lw, 3.0), alpha=alpha, label=label(piece), zorder=2)
             continue
         ax.plot(x, y, color=colour, lw=lw, alpha=alpha, solid_capstyle="round",
                 label=label(piece), zorder=2)
@@ -450,7 +457,7 @@ def _finish_plane(fig: Figure, ax: Axes, style: PlotStyle, title: str) -> None:
     columns = 3
     if handles:
         fig.legend(handles, labels, loc="outside lower center", ncols=columns, fontsize=8,
-                   frameon=False, markerscale=0.6)
+                   frameon=False, markerscale=0.75)
     box = ax.dataLim
     extent = (box.width, box.height) if np.all(np.isfinite(box.bounds)) else (1.0, 1.0)
     rows = -(-len(handles) // columns)
