@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import uuid
+from collections.abc import Iterator
 
 import pytest
 
@@ -41,3 +44,25 @@ def three_pieces() -> PathModel:
     geometry = RobotGeometry()
     legs = [("line", 2.0, 200), ("spin", math.pi / 2, 100), ("line", 1.0, 100)]
     return build_path(segment_samples(geometry, legs), geometry)
+
+
+@pytest.fixture
+def netns() -> Iterator[list[str]]:
+    """A loopback-only network namespace with a multicast route; deleted afterwards.
+
+    Yields the command prefix that runs a process inside it. Cross-process tests send
+    udp_multicast only in here, never on the host's network; they skip where ``ip netns
+    add`` is not permitted.
+    """
+    name = f"sirius-test-{uuid.uuid4().hex[:8]}"
+    made = subprocess.run(["ip", "netns", "add", name], capture_output=True, text=True,
+                          check=False)
+    if made.returncode != 0:
+        pytest.skip(f"cannot create a network namespace ({made.stderr.strip()})")
+    try:
+        subprocess.run(["ip", "-n", name, "link", "set", "lo", "up"], check=True)
+        subprocess.run(["ip", "-n", name, "route", "add", "224.0.0.0/4", "dev", "lo"],
+                       check=True)
+        yield ["ip", "netns", "exec", name]
+    finally:
+        subprocess.run(["ip", "netns", "delete", name], check=False)

@@ -19,7 +19,6 @@ import sys
 import threading
 import time
 import uuid
-from collections.abc import Iterator
 from pathlib import Path
 
 import can
@@ -255,23 +254,6 @@ def test_sigkill_leaves_a_recovered_recording_losing_about_a_second(tmp_path: Pa
 
 
 # --------------------------------------------------------------------------- across processes
-
-
-@pytest.fixture
-def netns() -> Iterator[list[str]]:
-    """A loopback-only network namespace with a multicast route; deleted afterwards."""
-    name = f"sirius-rec-{uuid.uuid4().hex[:8]}"
-    made = subprocess.run(["ip", "netns", "add", name], capture_output=True, text=True,
-                          check=False)
-    if made.returncode != 0:
-        pytest.skip(f"cannot create a network namespace ({made.stderr.strip()})")
-    try:
-        subprocess.run(["ip", "-n", name, "link", "set", "lo", "up"], check=True)
-        subprocess.run(["ip", "-n", name, "route", "add", "224.0.0.0/4", "dev", "lo"],
-                       check=True)
-        yield ["ip", "netns", "exec", name]
-    finally:
-        subprocess.run(["ip", "netns", "delete", name], check=False)
 
 
 def curve_gap(a: np.ndarray, b: np.ndarray) -> float:

@@ -17,7 +17,6 @@ import sys
 import threading
 import time
 import uuid
-from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
@@ -231,23 +230,6 @@ def test_python_can_logger_prints_the_chairs_frames() -> None:
 # --------------------------------------------------------------------------- across processes
 
 
-@pytest.fixture
-def netns() -> Iterator[list[str]]:
-    """A loopback-only network namespace with a multicast route; deleted afterwards."""
-    name = f"sirius-test-{uuid.uuid4().hex[:8]}"
-    made = subprocess.run(["ip", "netns", "add", name], capture_output=True, text=True,
-                          check=False)
-    if made.returncode != 0:
-        pytest.skip(f"cannot create a network namespace ({made.stderr.strip()})")
-    try:
-        subprocess.run(["ip", "-n", name, "link", "set", "lo", "up"], check=True)
-        subprocess.run(["ip", "-n", name, "route", "add", "224.0.0.0/4", "dev", "lo"],
-                       check=True)
-        yield ["ip", "netns", "exec", name]
-    finally:
-        subprocess.run(["ip", "netns", "delete", name], check=False)
-
-
 def drive_across(tmp_path: Path, bus: list[str], prefix: list[str]) -> None:
     """``sirius sim`` and ``sirius drive`` as two processes: the chair drives the script."""
     truth = tmp_path / "truth.mcap"
@@ -278,6 +260,18 @@ def test_sim_and_drive_across_processes_over_udp_multicast(tmp_path: Path,
     drive_across(tmp_path, ["-i", "udp_multicast", "-c", GROUP], netns)
 
 
+def wait_for_commands(log: Path, count: int, timeout: float = 30.0) -> None:
+    """Wait until the logger's file holds ``count`` wheel-speed commands (a loaded machine
+    may take seconds to start a process; a fixed sleep would signal it before its handlers
+    exist)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if log.exists() and log.read_text().count(" 201#") >= count:
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"fewer than {count} commands in {log} after {timeout} s")
+
+
 @pytest.mark.netns
 @pytest.mark.parametrize(("sig", "said"), [(signal.SIGINT, "sirius: error: interrupted"),
                                            (signal.SIGTERM, "stopped by SIGTERM")])
@@ -292,7 +286,7 @@ def test_interrupted_drive_sends_zero_last(tmp_path: Path, netns: list[str], sig
         script = write(tmp_path, "[[segment]]\nlinear = 0.4\nduration = 30\n")
         drive = popen([*SIRIUS, "drive", str(script), "-i", "udp_multicast", "-c", GROUP],
                       netns)
-        time.sleep(2.0)
+        wait_for_commands(log, 60)  # drive is up (signal handlers in place) and sending
         code, _, err = finish(drive, sig)
         assert code == 130 and said in err and "Traceback" not in err, err
         time.sleep(0.5)
