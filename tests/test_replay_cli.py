@@ -1,0 +1,235 @@
+"""``sirius replay`` end to end (issue 7 acceptance): recorded drives recovered on the
+simulated chair, the run-log contract, refusals, aborts, and a replay across processes."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from can.interfaces.udp_multicast import UdpMulticastBus
+from mcap.reader import make_reader
+
+from sirius_cli.cli import run
+from sirius_cli.commands.check import recording_geometry
+from sirius_cli.config import RobotGeometry
+from sirius_cli.logs import RunLog, read_recording, read_run_log
+from sirius_cli.path import PathModel, build_path
+from sirius_drivers.codec import ChairCodec
+
+SIRIUS = [sys.executable, "-m", "sirius_cli"]
+GROUP = UdpMulticastBus.DEFAULT_GROUP_IPv4
+CODEC = ChairCodec()
+STATE_FIELDS = ["t", "piece", "r", "e_x", "e_y", "e_phi", "d_q", "nu", "omega", "k_mov", "x",
+                "y", "phi", "x_des", "y_des", "phi_des", "wheel_right", "wheel_left"]
+
+
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """Drives recorded by ``sirius record`` from the simulated chair, once per module."""
+    folder = tmp_path_factory.mktemp("recordings")
+    out = {}
+    for name in ("five_pieces", "straight", "bathroom"):
+        path = folder / f"{name}.mcap"
+        assert run(["record", "--script", name, "-o", str(path)]) == 0
+        out[name] = path
+    return out
+
+
+def path_of(recording: Path) -> PathModel:
+    read = read_recording(recording)
+    return build_path(read.samples, recording_geometry(read, RobotGeometry()))
+
+
+def replay(recording: Path, tmp_path: Path, *extra: str) -> tuple[int, RunLog | None]:
+    log = tmp_path / f"{recording.stem}.run.mcap"
+    code = run(["replay", str(recording), "-o", str(log), *extra])
+    return code, read_run_log(log) if log.exists() else None
+
+
+def distance_to_start(log: RunLog) -> float:
+    last = log.states[-1]
+    return math.hypot(last.x, last.y)  # recordings start at the origin
+
+
+def test_five_piece_drive_is_recovered(recordings: dict[str, Path], tmp_path: Path) -> None:
+    code, log = replay(recordings["five_pieces"], tmp_path)
+    assert code == 0 and log is not None
+    assert log.meta["outcome"] == "completed"
+    model = path_of(recordings["five_pieces"])
+    assert len(model.pieces) == 5
+    assert max(abs(s.e_y) for s in log.states) < 0.03  # the paper's figure on the chair
+    jumps = [e for e in log.events if e.kind == "jump"]
+    assert len(jumps) == 4  # every fixed point crossed and logged
+    assert log.states[0].piece == 4 and log.states[-1].piece == 0
+    assert distance_to_start(log) < 0.05
+    truth = log.truth[-1]
+    assert math.hypot(truth.x, truth.y) < 0.05
+
+
+@pytest.mark.parametrize("name", ["straight", "bathroom"])
+def test_straight_and_in_place_turn_drives(recordings: dict[str, Path], tmp_path: Path,
+                                           name: str) -> None:
+    code, log = replay(recordings[name], tmp_path)
+    assert code == 0 and log is not None
+    assert max(abs(s.e_y) for s in log.states) < 0.03
+    assert distance_to_start(log) < 0.05
+
+
+def test_initial_error_converges(recordings: dict[str, Path], tmp_path: Path) -> None:
+    code, log = replay(recordings["bathroom"], tmp_path, "--initial-error", "0,0.05,0.1")
+    assert code == 0 and log is not None
+    assert abs(log.states[0].e_y) == pytest.approx(0.05, abs=0.005)
+    assert abs(log.states[0].e_phi) == pytest.approx(0.1, abs=0.01)
+    assert abs(log.states[-1].e_y) < 0.01
+    assert distance_to_start(log) < 0.05
+
+
+def test_run_log_contract_with_the_official_reader(recordings: dict[str, Path],
+                                                   tmp_path: Path) -> None:
+    code, _ = replay(recordings["straight"], tmp_path)
+    assert code == 0
+    path = tmp_path / "straight.run.mcap"
+    with path.open("rb") as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        assert summary is not None
+        topics = {c.topic: summary.schemas[c.schema_id].name
+                  for c in summary.channels.values()}
+        assert topics["/sirius/replay/state"] == "sirius.ReplayState"
+        assert topics["/sirius/replay/events"] == "sirius.Event"
+        assert topics["/sim/truth"] == "sirius.TruthPose"
+        states = [json.loads(m.data) for _, c, m in reader.iter_messages()
+                  if c.topic == "/sirius/replay/state"]
+        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert sorted(states[0]) == sorted(STATE_FIELDS)
+    assert len(states) > 100
+    meta = metadata["sirius.replay"]
+    for key in ("sirius_version", "settings", "source_recording", "source_sha256", "outcome",
+                "reason"):
+        assert key in meta
+
+
+def test_a_path_that_fails_check_is_refused_unless_forced(tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str],
+                                                          ) -> None:
+    script = tmp_path / "abrupt.toml"  # a line straight into an in-place turn, no stop
+    script.write_text("[[segment]]\nlinear = 0.4\ndistance = 1.0\n"
+                      "[[segment]]\nturn_deg = 90\nangular = 1.0\n[[segment]]\nstop = 2\n")
+    recording = tmp_path / "abrupt.mcap"
+    assert run(["record", "--script", str(script), "-o", str(recording)]) == 0
+    capsys.readouterr()
+    code, _ = replay(recording, tmp_path)
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "fails sirius check" in err and "--force" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "abrupt.run.mcap").exists()
+    code, log = replay(recording, tmp_path, "--force")
+    assert code in (0, 1) and log is not None and log.meta["forced"] is True
+
+
+def test_an_abort_exits_1_with_its_reason(recordings: dict[str, Path], tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    code, log = replay(recordings["straight"], tmp_path, "--initial-error", "0,0.2,0")
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "replay aborted: e_y" in err and "limit" in err
+    assert log is not None and log.meta["outcome"] == "aborted"
+    assert [e.kind for e in log.events][-1] == "abort"
+
+
+@pytest.mark.parametrize(
+    ("args", "problem"),
+    [
+        (["--initial-error", "0,1"], "--initial-error takes three numbers"),
+        (["--kmov", "-1"], "gains.k_mov = -1.0 is out of range"),
+    ],
+)
+def test_bad_options_are_one_line_exit_2(recordings: dict[str, Path], tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str], args: list[str],
+                                         problem: str) -> None:
+    code, _ = replay(recordings["straight"], tmp_path, *args)
+    err = capsys.readouterr().err
+    assert code == 2 and problem in err and len(err.strip().splitlines()) == 1
+
+
+def test_not_a_recording_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bogus = tmp_path / "bogus.mcap"
+    bogus.write_bytes(b"not an mcap file at all")
+    assert run(["replay", str(bogus)]) == 2
+    err = capsys.readouterr().err
+    assert str(bogus) in err and "Traceback" not in err
+
+
+# --------------------------------------------------------------------------- across processes
+
+
+def popen(args: list[str], prefix: list[str]) -> subprocess.Popen[str]:
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    return subprocess.Popen([*prefix, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env)
+
+
+def frames(log: Path) -> list[tuple[float, int, bytes]]:
+    """(time, id, data) of a candump-format log written by can.logger."""
+    out = []
+    for line in log.read_text().splitlines():
+        stamp, _, frame = line.split()[:3]
+        can_id, data = frame.split("#")
+        out.append((float(stamp.strip("()")), int(can_id, 16), bytes.fromhex(data)))
+    return out
+
+
+def wait_for(predicate: object, timeout: float = 40.0) -> None:
+    assert callable(predicate)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.1)
+    raise AssertionError("timed out")
+
+
+@pytest.mark.netns
+def test_killing_the_chair_mid_replay_aborts_within_200_ms(
+    recordings: dict[str, Path], tmp_path: Path, netns: list[str]
+) -> None:
+    recording = recordings["straight"]
+    x, y, phi = path_of(recording).end_pose
+    bus = ["-i", "udp_multicast", "-c", GROUP]
+    capture = tmp_path / "bus.log"
+    logger = popen([sys.executable, "-m", "can.logger", *bus, "-f", str(capture)], netns)
+    sim = popen([*SIRIUS, "sim", *bus, "--pose", f"{x},{y},{phi}"], netns)
+    replay = None
+    try:
+        wait_for(lambda: capture.exists() and capture.read_text().count(" 181#") > 20)
+        replay = popen([*SIRIUS, "replay", str(recording), *bus, "-o",
+                        str(tmp_path / "run.mcap")], netns)
+        wait_for(lambda: capture.read_text().count(" 201#") > 100)  # replaying for 1 s
+        sim.kill()
+        sim.wait(timeout=10)
+        code = replay.wait(timeout=30)
+        err = replay.stderr.read() if replay.stderr else ""
+        time.sleep(0.5)
+    finally:
+        for proc in (replay, sim):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+        logger.send_signal(signal.SIGINT)
+        logger.wait(timeout=10)
+    assert code == 1, err
+    assert "no encoder frame for 200 ms" in err and "Traceback" not in err
+    seen = frames(capture)
+    last_encoder = max(t for t, i, _ in seen if i == CODEC.encoder_id)
+    commands = [(t, d) for t, i, d in seen if i == CODEC.command_id]
+    assert commands[-1][1] == bytes(CODEC.encode_command(0.0, 0.0).data)
+    assert any(d != commands[-1][1] for _, d in commands[-20:-1])  # it was moving
+    assert 0.19 <= commands[-1][0] - last_encoder <= 0.2 + 0.05  # abort within 200 ms
+    log = read_run_log(tmp_path / "run.mcap")
+    assert log.meta["outcome"] == "aborted"
