@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 import shutil
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,7 +22,7 @@ from sirius_cli.cli import app, run
 from sirius_cli.commands import plot as command
 from sirius_cli.config import RobotGeometry
 from sirius_cli.errors import EXIT_BAD_INPUT, BadInputError, SiriusError
-from sirius_cli.logs import RecordingWriter, TruthWriter, read_run_log
+from sirius_cli.logs import RecordingWriter, RunLogWriter, TruthWriter, read_run_log
 from sirius_cli.records import TruthPose
 from tests.conftest import segment_samples
 
@@ -234,3 +237,38 @@ def test_help_lists_the_options() -> None:
     assert result.exit_code == 0
     for option in ("--output", "--format", "--what", "--config"):
         assert option in result.output
+
+
+def test_a_cut_run_log_plots_with_a_note(inputs: Inputs, tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    full = read_run_log(inputs.run)
+    whole = tmp_path / "whole.run.mcap"
+    keys = ("sirius_version", "start_time_ns", "start_time", "outcome", "reason")
+    with RunLogWriter(whole, {k: v for k, v in full.meta.items() if k not in keys}) as writer:
+        for k, state in enumerate(full.states):
+            writer.add_state(state)
+            if k % 100 == 99:
+                writer.flush()  # a chunk per 100 states, as a real-time replay writes them
+    cut = tmp_path / "cut.run.mcap"
+    data = whole.read_bytes()
+    cut.write_bytes(data[: len(data) // 2])
+    code, out, err = sirius(["plot", str(cut), "--what", "errors"], capsys)
+    assert code == 0 and out.strip() == str(tmp_path / "cut.run.errors.png")
+    assert "read from a damaged or unfinished file" in err
+    log = read_run_log(cut)
+    assert log.recovered and 100 <= len(log.states) < len(full.states)
+    fig = plot.error_figure(log)
+    assert "unknown" in fig.get_suptitle() and "recovered" in fig.get_suptitle()
+    (e_y,) = [line for line in fig.axes[0].get_lines() if line.get_label() == "$e_y$"]
+    assert_allclose(e_y.get_ydata(), [100 * s.e_y for s in log.states])
+
+
+def test_files_are_identical_across_processes(inputs: Inputs, tmp_path: Path) -> None:
+    outputs = []
+    for seed in ("1", "2"):
+        out = tmp_path / f"p{seed}.svg"
+        env = {**os.environ, "PYTHONHASHSEED": seed}
+        subprocess.run([sys.executable, "-m", "sirius_cli", "plot", str(inputs.run), "--what",
+                        "xy", "-o", str(out)], check=True, env=env, capture_output=True)
+        outputs.append(out.read_bytes())
+    assert outputs[0] == outputs[1]
