@@ -102,8 +102,10 @@ class PlotStyle:
     shade_alpha
         Opacity of the piece shading behind the time traces.
     label_fraction
-        A shaded piece gets its number written on it when it spans at least this fraction
-        of the time axis.
+        A shaded piece is named above the axes when it spans at least this fraction of the
+        time axis.
+    long_labels
+        Up to this many piece names read "piece N"; more read "N" under an axis title.
     """
 
     width: float = 9.0
@@ -111,6 +113,7 @@ class PlotStyle:
     dpi: int = 110
     shade_alpha: float = 0.22
     label_fraction: float = 0.03
+    long_labels: int = 8
 
 
 @dataclass(frozen=True)
@@ -227,9 +230,12 @@ def label_pieces(ax: Axes, spans: Sequence[tuple[int, float, float]], style: Plo
     total = max(spans[-1][2] - spans[0][1], 1e-9)
     wide = [(p, t0, t1) for p, t0, t1 in spans if (t1 - t0) / total >= style.label_fraction]
     top = ax.secondary_xaxis("top")
+    short = len(wide) > style.long_labels
     top.set_xticks([0.5 * (t0 + t1) for _, t0, t1 in wide],
-                   [f"piece {p}" for p, _, _ in wide])
+                   [str(p) if short else f"piece {p}" for p, _, _ in wide])
     top.tick_params(length=0, labelsize=8, labelcolor="#333333")
+    if short:
+        top.set_xlabel("piece", fontsize=8, color="#333333")
 
 
 def mark_events(ax: Axes, log: RunLog, legend: bool) -> None:
@@ -586,7 +592,8 @@ TRACE_COLUMNS: Final = (
     ("phi_des", "phi_des_rad"), ("wheel_right", "wheel_right_rad_per_s"),
     ("wheel_left", "wheel_left_rad_per_s"),
 )
-"""(ReplayState field, CSV column) in table order: SI units, radians."""
+"""(ReplayState field, CSV column) in table order: SI units, radians. Errors in the path
+frame (eq. 2), ``d_q_m`` the distance of eq. (6), ``r`` the descriptor parameter (no unit)."""
 
 TRUTH_COLUMNS: Final = (("x", "x_true_m"), ("y", "y_true_m"), ("phi", "phi_true_rad"))
 

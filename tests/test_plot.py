@@ -198,6 +198,13 @@ def test_pieces_are_shaded_and_jumps_marked(files: Files) -> None:
     assert_allclose(top.get_xticks(), [0.5 * (t0 + t1) for _, t0, t1 in spans])
 
 
+def test_many_pieces_get_short_names(files: Files) -> None:
+    fig = plot.error_figure(files.run, plot.PlotStyle(long_labels=2))
+    (top,) = fig.axes[0].child_axes
+    assert [t.get_text() for t in top.get_xticklabels()] == ["2", "1", "0"]
+    assert top.get_xlabel() == "piece"
+
+
 def test_an_aborted_run_plots_with_the_abort_marked(files: Files) -> None:
     log = files.aborted
     assert log.meta["outcome"] == "aborted"
