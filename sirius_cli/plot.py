@@ -555,7 +555,7 @@ def _piece_label(piece: Piece) -> str | None:
     if piece.index >= 12:
         return "…" if piece.index == 12 else None
     turn = math.degrees(piece_turn(piece))
-    return f"piece {piece.index}: {piece.length:.2f} m, {turn:+.0f}°, {piece.duration:.1f} s"
+    return f"piece {piece.index}: {piece.length:.2f} m, {round(turn):+d}°, {piece.duration:.1f} s"
 
 
 @_with_defaults
