@@ -26,6 +26,10 @@ Choices
       start near 0). The output path is probed for writing when the recorder is made, so
       an unwritable path fails before any bus is opened; a recorder that saw no frame
       still leaves a complete recording with no samples.
+    * **Filtering** is the bus's (python-can filters, set by whoever opens it:
+      ``sirius record`` passes :meth:`~sirius_drivers.codec.ChairCodec.chair_filters`
+      unless ``--raw``); the recorder itself picks the chair's ids out of whatever it is
+      fed, so an unfiltered bus or a capture works the same.
     * **Malformed frames** — an encoder frame shorter than its DBC length, a remote frame,
       a payload the DBC cannot decode — are counted (``malformed``, with the last problem
       in ``last_problem``) and skipped, never fatal. Error frames are counted apart.

@@ -177,6 +177,18 @@ def test_live_bus_is_filtered_unless_raw(tmp_path: Path) -> None:
         sender.join()
 
 
+def test_bus_from_python_cans_configuration(tmp_path: Path,
+                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CAN_INTERFACE", "virtual")
+    monkeypatch.setenv("CAN_CHANNEL", "from-env")
+    out = tmp_path / "env.mcap"
+    code, stdout, stderr = record_cli("--duration", "0.2", "-o", str(out))
+    assert code == 0, stderr
+    assert stdout.startswith("sirius record: recording Virtual bus channel from-env")
+    bus = read_recording(out).meta["bus"]
+    assert (bus["interface"], bus["channel"]) == ("virtual", "from-env")
+
+
 # --------------------------------------------------------------------------- signals
 
 

@@ -40,8 +40,9 @@ Exit codes
 
 from __future__ import annotations
 
+import contextlib
 import signal
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -172,12 +173,12 @@ def resolve_script(name: str) -> DriveScript:
 
 def _bus_meta(source: _Source, bus: can.BusABC) -> dict[str, Any]:
     interface, channel = source.interface, source.channel
-    if interface is None or channel is None:
-        try:
-            found = can.util.load_config(config={"interface": interface, "channel": channel})
-            interface, channel = found.get("interface"), found.get("channel")
-        except (can.CanInterfaceNotImplementedError, ValueError):
-            pass
+    if interface is None or channel is None:  # from python-can's configuration
+        found: Mapping[str, Any] = {}
+        with contextlib.suppress(can.CanInterfaceNotImplementedError, ValueError):
+            found = can.util.load_config()
+        interface = interface or found.get("interface")
+        channel = channel if channel is not None else found.get("channel")
     return {"interface": interface, "channel": None if channel is None else str(channel),
             "bitrate": source.bitrate, "channel_info": str(bus.channel_info)}
 
