@@ -15,6 +15,11 @@ here:
 The loop measures time with a ``clock`` callable: ``time.monotonic`` on a real bus, the
 simulated chair's own clock on the in-process chair (so a replay in simulated time obeys
 the same 200 ms rule in simulated seconds).
+
+The loop itself (:func:`run_link`) talks to the chair through a :class:`ChairLink`: decoded
+readings in, wheel-speed commands out. :class:`BusLink` is the link over a python-can bus;
+the batch engine (:mod:`sirius_cli.batch`) drives the same loop, guards included, over a
+bus-free link to the simulated chair.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import can
 
@@ -47,6 +52,67 @@ class ReplaySink(Protocol):
     def add_state(self, state: ReplayState) -> None: ...
     def add_event(self, event: Event) -> None: ...
     def add_truth(self, pose: TruthPose) -> None: ...
+
+
+class Reading(NamedTuple):
+    """One frame from the chair, decoded: what the replay loop acts on.
+
+    ``t``: the frame's timestamp, s. ``counts``: (N_R, N_L) of an ``EncoderCounts`` frame as
+    on the bus (int32, unwrapped by the loop); ``None`` for any other frame. ``estop``: a
+    ``ChairStatus`` frame with the e-stop flag set. ``malformed``: a chair frame that did not
+    decode (counted, otherwise ignored).
+    """
+
+    t: float
+    counts: tuple[int, int] | None = None
+    estop: bool = False
+    malformed: bool = False
+
+
+class ChairLink(Protocol):
+    """How the replay loop reaches the chair: readings in, wheel-speed commands out."""
+
+    def receive(self, timeout: float) -> Reading | None:
+        """The next reading within ``timeout`` seconds (of the loop's clock), else ``None``."""
+        ...
+
+    def command(self, wheel_right: float, wheel_left: float) -> None:
+        """Send a wheel-speed command, rad/s."""
+        ...
+
+    def stop(self) -> bool:
+        """Command zero wheel speed; False when that could not be sent."""
+        ...
+
+
+@dataclass
+class BusLink:
+    """:class:`ChairLink` over a python-can bus with the chair's frame layout ``codec``."""
+
+    bus: can.BusABC
+    codec: ChairCodec
+
+    def receive(self, timeout: float) -> Reading | None:
+        """The next frame, decoded (other frames give a reading without counts)."""
+        msg = self.bus.recv(timeout=timeout)
+        if msg is None:
+            return None
+        try:
+            if msg.arbitration_id == self.codec.status_id:
+                return Reading(msg.timestamp, estop=self.codec.decode_status(msg).estop)
+            if msg.arbitration_id == self.codec.encoder_id:
+                return Reading(msg.timestamp, counts=self.codec.decode_counts(msg))
+        except FrameError:
+            return Reading(msg.timestamp, malformed=True)
+        return Reading(msg.timestamp)
+
+    def command(self, wheel_right: float, wheel_left: float) -> None:
+        """Send one ``WheelSpeedCmd`` frame."""
+        self.bus.send(self.codec.encode_command(wheel_right, wheel_left))
+
+    def stop(self) -> bool:
+        """Send a zero ``WheelSpeedCmd``; False when the bus refused it."""
+        return _send_zero(self.bus, self.codec)
 
 
 @dataclass
@@ -73,10 +139,9 @@ class ReplayOutcome:
 
 @dataclass
 class _Loop:
-    """Mutable state of one run of :func:`run_replay`."""
+    """Mutable state of one run of :func:`run_link`."""
 
-    bus: can.BusABC
-    codec: ChairCodec
+    link: ChairLink
     recovery: Recovery
     start_pose: Pose
     sink: ReplaySink | None
@@ -87,20 +152,15 @@ class _Loop:
     odometer: Odometer | None = None
     t0: float | None = None
 
-    def on_encoder(self, msg: can.Message) -> StepOutput | None:
-        try:
-            raw = self.codec.decode_counts(msg)
-        except FrameError:
-            self.outcome.malformed += 1
-            return None
-        n_right, n_left = self.unwrap.push(*raw)
+    def on_encoder(self, timestamp: float, counts: tuple[int, int]) -> StepOutput:
+        n_right, n_left = self.unwrap.push(*counts)
         if self.odometer is None:
             geometry = self.recovery.config.geometry
             self.odometer = Odometer(geometry, self.start_pose, n_right, n_left)
-            self.t0 = msg.timestamp
+            self.t0 = timestamp
         pose = self.odometer.update(n_right, n_left)
         assert self.t0 is not None
-        t = msg.timestamp - self.t0
+        t = timestamp - self.t0
         out = self.recovery.step(t, pose)
         self.record(t, pose, out)
         return out
@@ -169,7 +229,20 @@ def run_replay(
         Never raises for a bus failure or an interruption: they are outcomes. Other
         exceptions propagate after the zero command was sent.
     """
-    loop = _Loop(bus, codec, recovery, start_pose, sink, truth, clock)
+    return run_link(BusLink(bus, codec), recovery, start_pose, sink, truth=truth, clock=clock)
+
+
+def run_link(
+    link: ChairLink,
+    recovery: Recovery,
+    start_pose: Pose,
+    sink: ReplaySink | None = None,
+    *,
+    truth: Callable[[], TruthPose] | None = None,
+    clock: Callable[[], float] = time.monotonic,
+) -> ReplayOutcome:
+    """:func:`run_replay` over any :class:`ChairLink` (same loop, same guards)."""
+    loop = _Loop(link, recovery, start_pose, sink, truth, clock)
     try:
         _serve(loop)
     except KeyboardInterrupt:
@@ -178,7 +251,7 @@ def run_replay(
     except can.CanError as exc:
         loop.abort(f"CAN bus failed: {exc}")
     finally:
-        loop.outcome.zero_sent = _send_zero(bus, codec)
+        loop.outcome.zero_sent = link.stop()
     return loop.outcome
 
 
@@ -187,32 +260,25 @@ def _serve(loop: _Loop) -> None:
     timeout = loop.recovery.tuning.encoder_timeout
     deadline = loop.clock() + timeout
     while True:
-        msg = loop.bus.recv(timeout=max(deadline - loop.clock(), 0.0))
-        if msg is None or loop.clock() > deadline:
+        reading = loop.link.receive(max(deadline - loop.clock(), 0.0))
+        if reading is None or loop.clock() > deadline:
             loop.abort(f"no encoder frame for {timeout * 1e3:.0f} ms")
             return
-        if msg.arbitration_id == loop.codec.status_id and _estop(loop, msg):
+        if reading.malformed:
+            loop.outcome.malformed += 1
+            continue
+        if reading.estop:
             loop.abort("the chair reported an e-stop")
             return
-        if msg.arbitration_id != loop.codec.encoder_id:
+        if reading.counts is None:
             continue
-        out = loop.on_encoder(msg)
-        if out is None:
-            continue
+        out = loop.on_encoder(reading.t, reading.counts)
         deadline = loop.clock() + timeout
         if out.done:
             loop.outcome.outcome = ABORTED if out.abort else COMPLETED
             loop.outcome.reason = out.abort or "reached the start of the recording"
             return
-        loop.bus.send(loop.codec.encode_command(out.wheel_right, out.wheel_left))
-
-
-def _estop(loop: _Loop, msg: can.Message) -> bool:
-    try:
-        return loop.codec.decode_status(msg).estop
-    except FrameError:
-        loop.outcome.malformed += 1
-        return False
+        loop.link.command(out.wheel_right, out.wheel_left)
 
 
 def _send_zero(bus: can.BusABC, codec: ChairCodec) -> bool:

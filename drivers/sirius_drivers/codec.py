@@ -15,6 +15,7 @@ message                   id       signals
 
 from __future__ import annotations
 
+import math
 import struct
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -164,6 +165,26 @@ class ChairCodec:
         """(θ̇_R, θ̇_L) in rad/s of a wheel-speed command frame."""
         values = self._decode(self._cmd, msg)
         return float(values[self.layout.speed_right]), float(values[self.layout.speed_left])
+
+    def quantise_command(self, right: float, left: float) -> tuple[float, float]:
+        """What :meth:`decode_command` gives for :meth:`encode_command` ``(right, left)``.
+
+        The signals' own cantools conversions (scaled → raw → scaled), without packing a
+        frame: about 20× faster, for the batch engine's bus-free chair. Values outside a
+        signal's range take the frame round trip (which raises :class:`FrameError`).
+        """
+        lay = self.layout
+        out: list[float] = []
+        for name, value in ((lay.speed_right, right), (lay.speed_left, left)):
+            signal = self._cmd.get_signal_by_name(name)
+            low = signal.minimum if signal.minimum is not None else -math.inf
+            high = signal.maximum if signal.maximum is not None else math.inf
+            if not low <= value <= high:
+                return self.decode_command(self.encode_command(right, left))
+            conversion = signal.conversion
+            raw = conversion.numeric_scaled_to_raw(value)
+            out.append(float(conversion.raw_to_scaled(raw, decode_choices=False)))
+        return out[0], out[1]
 
     def encode_status(self, status: ChairStatus, timestamp: float = 0.0) -> can.Message:
         """A chair-status frame."""

@@ -196,12 +196,30 @@ def _geometry_and_layout(kwargs: Mapping[str, object]) -> tuple[RobotGeometry, C
     return geometry, layout
 
 
+def chair_node(
+    options: SimOptions, epoch: float = 0.0, codec: ChairCodec | None = None
+) -> ChairNode:
+    """The chair and its node as :class:`SimChairBus` builds them from ``options``.
+
+    ``codec`` defaults to one for ``options.layout`` (pass one to reuse a loaded DBC).
+    """
+    chair = Chair(options.params, options.geometry, options.pose, options.counts, options.seed)
+    codec = codec if codec is not None else ChairCodec(options.layout)
+    return ChairNode(chair, codec, options.rate, options.status_rate, options.seed, epoch)
+
+
 @dataclass(frozen=True, slots=True)
-class _Pending:
-    """A frame in the chair's transmit FIFO, delivered at ``arrival`` (chair time, s)."""
+class ChairReport:
+    """A frame in the chair's transmit FIFO, before it is encoded; delivered at ``arrival``.
+
+    ``arrival`` is chair time, s. ``counts``: the (unwrapped, noisy) encoder counts of an
+    ``EncoderCounts`` frame, else ``None``; ``status``: the content of a ``ChairStatus`` frame.
+    The batch engine reads these directly, without the frame round trip.
+    """
 
     arrival: float
-    frame: can.Message
+    counts: tuple[int, int] | None = None
+    status: ChairStatus | None = None
 
 
 class ChairNode:
@@ -237,7 +255,7 @@ class ChairNode:
         self.epoch = epoch
         self._k_enc = 0
         self._k_sta = 0
-        self._fifo: deque[_Pending] = deque()
+        self._fifo: deque[ChairReport] = deque()
         self._fault_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(3)[2])
         self.sent = 0
         self.dropped = 0
@@ -262,14 +280,26 @@ class ChairNode:
 
     def advance_to(self, t: float) -> list[can.Message]:
         """Run the chair to time ``t`` (s); the frames delivered by then, in order."""
+        return [self.frame(report) for report in self.advance_reports(t)]
+
+    def advance_reports(self, t: float) -> list[ChairReport]:
+        """:meth:`advance_to`, giving the frames' contents instead of encoded frames."""
         while min(self._next_encoder(), self._next_status()) <= t:
             self._tick()
         self.chair.advance_to(t)
-        out: list[can.Message] = []
+        out: list[ChairReport] = []
         while self._fifo and self._fifo[0].arrival <= t:
-            out.append(self._fifo.popleft().frame)
+            out.append(self._fifo.popleft())
         self.sent += len(out)
         return out
+
+    def frame(self, report: ChairReport) -> can.Message:
+        """The CAN frame of a report, stamped with its arrival (plus the epoch)."""
+        stamp = self.epoch + report.arrival
+        if report.counts is not None:
+            return self.codec.encode_counts(*report.counts, timestamp=stamp)
+        assert report.status is not None
+        return self.codec.encode_status(report.status, timestamp=stamp)
 
     def _tick(self) -> None:
         t_enc, t_sta = self._next_encoder(), self._next_status()
@@ -281,7 +311,7 @@ class ChairNode:
         if t_sta == t:
             self._k_sta += 1
             status = ChairStatus(int(self.chair.state), self.chair.estop, self._k_sta - 1)
-            self._queue(t, self.codec.encode_status(status))
+            self._queue(ChairReport(t, status=status))
 
     def _queue_encoder(self, t: float) -> None:
         p = self.chair.params
@@ -291,13 +321,13 @@ class ChairNode:
         delay = 0.0
         if p.delay_rate > 0.0 and self._fault_rng.random() < p.delay_rate:
             delay = float(self._fault_rng.uniform(0.0, p.delay_max))
-        n_right, n_left = self.chair.read_encoders()
-        self._queue(t + delay, self.codec.encode_counts(n_right, n_left))
+        self._queue(ChairReport(t + delay, counts=self.chair.read_encoders()))
 
-    def _queue(self, t: float, frame: can.Message) -> None:
-        arrival = max(t, self._fifo[-1].arrival) if self._fifo else t
-        frame.timestamp = self.epoch + arrival
-        self._fifo.append(_Pending(arrival, frame))
+    def _queue(self, report: ChairReport) -> None:
+        """Append to the FIFO; a frame behind a delayed one waits for it."""
+        if self._fifo and self._fifo[-1].arrival > report.arrival:
+            report = replace(report, arrival=self._fifo[-1].arrival)
+        self._fifo.append(report)
 
     def handle(self, msg: can.Message) -> bool:
         """Take a frame from the bus; True when it was a wheel-speed command and is obeyed."""
@@ -331,12 +361,9 @@ class SimChairBus(can.BusABC):
     ) -> None:
         self.options = sim_options(kwargs)
         opts = self.options
-        chair = Chair(opts.params, opts.geometry, opts.pose, opts.counts, opts.seed)
         self._real = opts.clock == "real"
         self._mono0 = time.monotonic()
-        epoch = time.time() if self._real else 0.0
-        self.node = ChairNode(chair, ChairCodec(opts.layout), opts.rate, opts.status_rate,
-                              opts.seed, epoch)
+        self.node = chair_node(opts, epoch=time.time() if self._real else 0.0)
         self._rx: deque[can.Message] = deque(maxlen=_RX_LIMIT)
         self._lock = threading.Lock()
         self.channel_info = f"sirius simulated chair {channel!r} ({opts.clock} time)"
