@@ -15,27 +15,24 @@ the last frame sent is a zero wheel-speed command.
 
 from __future__ import annotations
 
-import hashlib
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Annotated, Any
 
 import can
 import typer
 
-from sirius_cli.bound import CheckSettings, check_path
+from sirius_cli.batch import TrialPlan, load_path, plan_trial, refuse_failing, sha256_file
 from sirius_cli.bus import open_bus, python_can_configured, sigterm_interrupts
-from sirius_cli.commands.check import recording_geometry
 from sirius_cli.config import SiriusConfig, load_config
 from sirius_cli.control import PathFollower
 from sirius_cli.errors import EXIT_INTERRUPTED, BadInputError, ViolationError
-from sirius_cli.kinematics import offset_pose
-from sirius_cli.logs import RunLogWriter, read_recording
-from sirius_cli.path import PathModel, build_path
+from sirius_cli.logs import RunLogWriter
 from sirius_cli.records import TruthPose
 from sirius_cli.recovery import Recovery
 from sirius_cli.replay import ABORTED, COMPLETED, ReplayOutcome, run_replay
+from sirius_drivers.chair import ChairParams
 from sirius_drivers.codec import ChairCodec
 from sirius_drivers.simbus import INTERFACE_NAME, SimChairBus
 
@@ -56,6 +53,8 @@ class ReplayRequest:
     initial_error: Pose = (0.0, 0.0, 0.0)
     force: bool = False
     seed: int | None = None
+    chair: ChairParams = field(default_factory=ChairParams)
+    """The in-process simulated chair's parameters (motor lag, slip, faults)."""
 
 
 @dataclass(frozen=True)
@@ -70,38 +69,21 @@ class ReplayReport:
     simulated: bool
 
 
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as stream:
-        for block in iter(lambda: stream.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
-def _refuse_failing(model: PathModel, request: ReplayRequest) -> None:
-    report = check_path(model, CheckSettings.from_config(request.config))
-    if report.ok or request.force:
-        return
-    listed = "; ".join(v.describe() for v in report.violations[:3])
-    more = f" (+{len(report.violations) - 3} more)" if len(report.violations) > 3 else ""
-    raise BadInputError(
-        f"{request.recording}: fails sirius check: {listed}{more}; use --force to replay anyway"
-    )
-
-
-def _open(request: ReplayRequest, start: Pose, codec: ChairCodec) -> tuple[can.BusABC, bool]:
+def _open(request: ReplayRequest, plan: TrialPlan) -> tuple[can.BusABC, bool]:
     """The bus to replay on, and whether it is the in-process simulated chair."""
     interface = request.interface
     if interface is None and request.channel is None and not python_can_configured():
         interface = INTERFACE_NAME
     extra: dict[str, Any] = {}
     if interface == INTERFACE_NAME:
+        chair = plan.chair  # the chair a batch trial builds too (sirius_cli.batch.plan_trial)
         extra = {
-            "pose": ",".join(repr(v) for v in start),
+            "pose": ",".join(repr(v) for v in chair.pose),
             "clock": "real" if request.realtime else "sim",
-            "geometry": request.config.geometry,
-            "layout": codec.layout,
-            "seed": request.seed,
+            "geometry": chair.geometry,
+            "layout": chair.layout,
+            "seed": chair.seed,
+            "params": chair.params,
         }
     bus = open_bus(interface, request.channel or ("sim" if extra else None), request.bitrate,
                    **extra)
@@ -111,7 +93,7 @@ def _open(request: ReplayRequest, start: Pose, codec: ChairCodec) -> tuple[can.B
 def _meta(request: ReplayRequest) -> dict[str, Any]:
     return {
         "source_recording": str(request.recording),
-        "source_sha256": _sha256(request.recording),
+        "source_sha256": sha256_file(request.recording),
         "settings": request.config.to_dict(),
         "initial_error": list(request.initial_error),
         "bus": {"interface": request.interface, "channel": request.channel},
@@ -121,19 +103,17 @@ def _meta(request: ReplayRequest) -> dict[str, Any]:
 
 def replay(request: ReplayRequest) -> ReplayReport:
     """Read, check, and replay a recording; write the run log. Prints nothing."""
-    recording = read_recording(request.recording)
-    geometry = recording_geometry(recording, request.config.geometry)
-    config = replace(request.config, geometry=geometry)
+    loaded = load_path(request.recording, request.config)
+    recording, config, model = loaded.recording, loaded.config, loaded.model
     request = replace(request, config=config)
-    model = build_path(recording.samples, geometry, source=str(request.recording))
-    _refuse_failing(model, request)
-    start = offset_pose(model.end_pose, request.initial_error)
+    refuse_failing(model, config, str(request.recording), request.force)
+    plan = plan_trial(model, config, PathFollower(config.gains), request.initial_error,
+                      request.chair, request.seed)
     codec = ChairCodec(config.can)
-    recovery = Recovery(model, PathFollower(config.gains), config)
-    bus, simulated = _open(request, start, codec)
+    bus, simulated = _open(request, plan)
     try:
         with RunLogWriter(request.output, _meta(request)) as log, sigterm_interrupts():
-            outcome = _run(bus, codec, recovery, start, log)
+            outcome = _run(bus, codec, plan.recovery, plan.start, log)
             log.set_outcome(outcome.outcome, outcome.reason)
     finally:
         bus.shutdown()

@@ -1,0 +1,820 @@
+"""Scripted batch evaluation: recordings × scenarios × controllers on the simulated chair.
+
+Each **trial** is one replay of a recording (DESIGN §2, "batch"): the chair starts at the
+recording's end pose ⊕ an initial error, and :class:`~sirius_cli.recovery.Recovery` drives it
+back with one controller — the paper's path follower (``pf``), Kanayama's tracking
+(``kanayama``) or pure pursuit with rotate-in-place (``pure-pursuit``). A trial is built by
+:func:`plan_trial`, the same function ``sirius replay`` uses, and runs through the same loop,
+:func:`sirius_cli.replay.run_link`, with the same guards (200 ms encoder timeout, e-stop,
+final zero command, error limits, uniqueness). Only the link differs: ``sirius replay``
+reaches the in-process chair through its python-can bus (:class:`~sirius_drivers.simbus.
+SimChairBus`, frames encoded and decoded), a batch trial through :class:`SimLink`, which
+reads the chair node's reports directly — same node, same schedule, same seeded faults,
+same command quantisation, no bus and no per-step I/O. So a trial gives the same states
+whether run by ``sirius replay --seed S`` or here with seed S (tested to 1e-9).
+
+Python API::
+
+    from sirius_cli.batch import evaluate, write_csv
+    from sirius_cli.scenarios import load_scenario
+
+    rows = evaluate(["drive.mcap"], [load_scenario("sweep.toml")],
+                    controllers=("pf", "kanayama", "pure-pursuit"), workers=2)
+    write_csv(rows, "results.csv")
+    worst = max(r.max_e_y for r in rows if r.controller == "pf")
+
+Metrics per trial (:class:`TrialResult`): outcome and reason, max and RMS |e_y|, max |e_φ|
+(the controller's path-frame errors), duration, jumps, mean speed (odometry distance over
+duration), the distance of the final pose from the recording's start by odometry and by the
+chair's true pose, and the largest distance of the true position from the recorded path.
+Recordings carry no true path (the recording's path model *is* the chair's odometry during
+the drive), so that deviation is measured against the path model; ``deviation_reference``
+says so in every row.
+
+Executors: ``process`` (``workers`` processes; ``workers=1`` runs in this process) and
+``dask`` (dask.distributed — an optional extra — on the cluster at ``scheduler``, or a
+``LocalCluster`` of ``workers`` workers). Trials are independent and seeded, so every
+executor returns the same rows in the same order.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import importlib
+import json
+import math
+import multiprocessing
+import statistics
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from contextlib import ExitStack
+from dataclasses import asdict, dataclass, field, fields, replace
+from functools import cached_property
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from sirius_cli.bound import CheckSettings, check_path
+from sirius_cli.commands.check import recording_geometry
+from sirius_cli.config import Gains, RobotGeometry, SiriusConfig
+from sirius_cli.control import Controller, PathFollower
+from sirius_cli.errors import BadInputError
+from sirius_cli.kinematics import offset_pose
+from sirius_cli.logs import Recording, RunLog, RunLogWriter, read_recording
+from sirius_cli.path import PathModel, build_path
+from sirius_cli.peers import Kanayama, KanayamaGains, PurePursuit, PursuitParams
+from sirius_cli.records import EncoderSample, Event, ReplayState, TruthPose
+from sirius_cli.recovery import Recovery
+from sirius_cli.replay import COMPLETED, Reading, ReplayOutcome, ReplaySink, run_link
+from sirius_cli.scenarios import Scenario, ScenarioPoint, default_scenario
+from sirius_drivers.chair import ChairParams
+from sirius_drivers.codec import ChairCodec, wrap_int32
+from sirius_drivers.simbus import ChairNode, ChairReport, SimOptions, chair_node
+
+Pose = tuple[float, float, float]
+FloatArray = NDArray[np.float64]
+
+CONTROLLERS = ("pf", "kanayama", "pure-pursuit")
+"""Controller names: the paper's path follower and its two peers (:mod:`sirius_cli.peers`)."""
+ERROR = "error"
+"""Outcome of a trial that raised (the reason names the exception); the batch goes on."""
+NO_TRUE_PATH = "path model (the recording carries no true path)"
+Executor = Literal["process", "dask"]
+
+
+# -- controllers --------------------------------------------------------------------------------
+
+
+def make_controller(name: str, gains: Gains) -> Controller:
+    """The controller ``name`` (one of :data:`CONTROLLERS`) with K_φ and b_φ from ``gains``.
+
+    The peers report d_q with the same K_φ and regulate their speed on the same ellipse (5)
+    (b_φ); their own gains keep the defaults of :mod:`sirius_cli.peers`.
+    """
+    if name == "pf":
+        return PathFollower(gains)
+    if name == "kanayama":
+        return Kanayama(KanayamaGains(b_phi=gains.b_phi, k_phi=gains.k_phi))
+    if name == "pure-pursuit":
+        return PurePursuit(PursuitParams(b_phi=gains.b_phi, k_phi=gains.k_phi))
+    raise BadInputError(f"unknown controller {name!r} (known: {', '.join(CONTROLLERS)})")
+
+
+def parse_controllers(text: str) -> tuple[str, ...]:
+    """``"pf,kanayama"`` → ("pf", "kanayama"); BadInputError for an unknown or empty list."""
+    names = tuple(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
+    if not names:
+        raise BadInputError("--controller needs at least one of " + ", ".join(CONTROLLERS))
+    for name in names:
+        if name not in CONTROLLERS:
+            raise BadInputError(f"unknown controller {name!r} (known: {', '.join(CONTROLLERS)})")
+    return names
+
+
+# -- one trial, as sirius replay builds it --------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LoadedPath:
+    """A recording read back, the configuration with its geometry, and its path model."""
+
+    recording: Recording
+    config: SiriusConfig
+    model: PathModel
+
+
+def load_path(path: Path, config: SiriusConfig) -> LoadedPath:
+    """Read a recording and build its path model with the recording's own geometry."""
+    recording = read_recording(path)
+    geometry = recording_geometry(recording, config.geometry)
+    model = path_model(recording.samples, geometry, str(path))
+    return LoadedPath(recording, replace(config, geometry=geometry), model)
+
+
+def path_model(
+    samples: Sequence[EncoderSample], geometry: RobotGeometry, source: str
+) -> PathModel:
+    """The path model of a recording's samples (the one call replay and batch both make)."""
+    return build_path(samples, geometry, source=source)
+
+
+def refuse_failing(model: PathModel, config: SiriusConfig, source: str, force: bool) -> None:
+    """BadInputError when the path fails ``sirius check`` (unless ``force``)."""
+    report = check_path(model, CheckSettings.from_config(config))
+    if report.ok or force:
+        return
+    listed = "; ".join(v.describe() for v in report.violations[:3])
+    more = f" (+{len(report.violations) - 3} more)" if len(report.violations) > 3 else ""
+    raise BadInputError(
+        f"{source}: fails sirius check: {listed}{more}; use --force to replay anyway"
+    )
+
+
+def sha256_file(path: Path) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with path.open("rb") as stream:
+        for block in iter(lambda: stream.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+@dataclass(frozen=True)
+class TrialPlan:
+    """One replay on the simulated chair: the recovery, the start pose and the chair.
+
+    ``chair`` holds what :class:`~sirius_drivers.simbus.SimChairBus` (``sirius replay``) and
+    :class:`SimLink` (batch) both build the chair and its node from (simulated clock).
+    """
+
+    recovery: Recovery
+    start: Pose
+    chair: SimOptions
+
+
+def plan_trial(
+    model: PathModel,
+    config: SiriusConfig,
+    controller: Controller,
+    initial_error: Pose = (0.0, 0.0, 0.0),
+    chair: ChairParams | None = None,
+    seed: int | None = None,
+) -> TrialPlan:
+    """The recovery of ``model`` from its end pose ⊕ ``initial_error`` (e_x, e_y m; e_φ rad).
+
+    ``config.geometry`` is the replaying chair's (odometry and the simulated chair); the path
+    model keeps the recording's.
+    """
+    start = offset_pose(model.end_pose, initial_error)
+    options = SimOptions(clock="sim", seed=seed, pose=start, params=chair or ChairParams(),
+                         geometry=config.geometry, layout=config.can)
+    return TrialPlan(Recovery(model, controller, config), start, options)
+
+
+@dataclass
+class SimLink:
+    """The simulated chair without a bus, as :class:`SimChairBus` shows it in simulated time.
+
+    :meth:`receive` advances the node to its next delivery (or to the deadline) exactly as
+    ``SimChairBus.recv`` does, and hands over the reports' contents instead of frames:
+    counts wrapped to int32 as on the wire. Commands reach the chair quantised as the
+    ``WheelSpeedCmd`` frame quantises them.
+    """
+
+    node: ChairNode
+    _pending: list[ChairReport] = field(default_factory=list)
+
+    @classmethod
+    def open(cls, options: SimOptions, codec: ChairCodec | None = None) -> SimLink:
+        """The link to a chair built from ``options`` (as :class:`SimChairBus` builds it)."""
+        return cls(chair_node(options, codec=codec))
+
+    @property
+    def now(self) -> float:
+        """Simulated time, s."""
+        return self.node.now
+
+    def truth(self) -> TruthPose:
+        """The chair's true pose now."""
+        return self.node.chair.truth()
+
+    def receive(self, timeout: float) -> Reading | None:
+        """The next report within ``timeout`` simulated seconds, decoded; else ``None``."""
+        node = self.node
+        deadline = node.now + max(timeout, 0.0)
+        while not self._pending:
+            upcoming = node.next_time()
+            if upcoming > deadline:
+                node.advance_reports(deadline)
+                return None
+            self._pending = node.advance_reports(upcoming)[::-1]
+        report = self._pending.pop()
+        stamp = node.epoch + report.arrival
+        if report.counts is not None:
+            return Reading(stamp, counts=(wrap_int32(report.counts[0]),
+                                          wrap_int32(report.counts[1])))
+        assert report.status is not None
+        return Reading(stamp, estop=report.status.estop)
+
+    def command(self, wheel_right: float, wheel_left: float) -> None:
+        """Apply a command now, quantised as its ``WheelSpeedCmd`` frame quantises it."""
+        self.node.chair.command(*self.node.codec.quantise_command(wheel_right, wheel_left))
+
+    def stop(self) -> bool:
+        """Command zero; always delivered."""
+        self.command(0.0, 0.0)
+        return True
+
+
+@dataclass
+class TrialLog:
+    """A :class:`~sirius_cli.replay.ReplaySink` that keeps a trial in memory (and a run log).
+
+    ``writer``: also write every record to a run log (``--keep-logs``); ``None`` for none.
+    """
+
+    writer: RunLogWriter | None = None
+    states: list[ReplayState] = field(default_factory=list)
+    events: list[Event] = field(default_factory=list)
+    truth: list[TruthPose] = field(default_factory=list)
+
+    def add_state(self, state: ReplayState) -> None:
+        """Keep one control step."""
+        self.states.append(state)
+        if self.writer is not None:
+            self.writer.add_state(state)
+
+    def add_event(self, event: Event) -> None:
+        """Keep one event."""
+        self.events.append(event)
+        if self.writer is not None:
+            self.writer.add_event(event)
+
+    def add_truth(self, pose: TruthPose) -> None:
+        """Keep one true pose."""
+        self.truth.append(pose)
+        if self.writer is not None:
+            self.writer.add_truth(pose)
+
+
+def simulate_trial(plan: TrialPlan, sink: ReplaySink, codec: ChairCodec | None = None,
+                   ) -> ReplayOutcome:
+    """Run one planned trial on a bus-free chair to its end (no I/O unless ``sink`` writes)."""
+    link = SimLink.open(plan.chair, codec)
+    return run_link(link, plan.recovery, plan.start, sink, truth=link.truth,
+                    clock=lambda: link.node.chair.t)
+
+
+# -- metrics ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class PathReference:
+    """The recorded path as a dense polyline, for the true pose's deviation from it, m."""
+
+    start: Pose
+    points: FloatArray
+    label: str = NO_TRUE_PATH
+
+    @classmethod
+    def from_model(cls, model: PathModel, per_sample: int = 4) -> PathReference:
+        """The path model's positions, ``per_sample`` points per sample interval."""
+        xy = [np.column_stack(piece.dense(per_sample)[1][:2]) for piece in model.pieces]
+        return cls(model.start_pose, np.concatenate(xy))
+
+    @cached_property
+    def _tree(self) -> Any:
+        return cKDTree(self.points)
+
+    def distances(self, xy: FloatArray) -> FloatArray:
+        """Distance of each point (rows of ``xy``) from the polyline, m."""
+        if len(xy) == 0:
+            return np.zeros(0)
+        nearest = np.asarray(self._tree.query(xy)[1], dtype=np.intp)
+        best: FloatArray = np.full(len(xy), np.inf)
+        last = len(self.points) - 1
+        for shift in (-1, 0):
+            a = np.clip(nearest + shift, 0, max(last - 1, 0))
+            b = np.minimum(a + 1, last)
+            best = np.minimum(best, _segment_distance(xy, self.points[a], self.points[b]))
+        return best
+
+
+def _segment_distance(p: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
+    """Distance of points p from segments a–b (row-wise), m."""
+    ab = b - a
+    length2 = np.einsum("ij,ij->i", ab, ab)
+    u = np.einsum("ij,ij->i", p - a, ab) / np.where(length2 > 0.0, length2, 1.0)
+    gap = p - (a + np.clip(u, 0.0, 1.0)[:, None] * ab)
+    distance: FloatArray = np.hypot(gap[:, 0], gap[:, 1])
+    return distance
+
+
+@dataclass(frozen=True)
+class TrialMetrics:
+    """What one trial measured (SI units, radians); NaN where there was no control step.
+
+    ``mean_speed``: odometry distance over ``duration``. ``end_distance_odometry`` /
+    ``end_distance_true``: the final pose's distance from the recording's start.
+    ``max_deviation``: largest distance of the true position from ``deviation_reference``.
+    """
+
+    outcome: str
+    reason: str
+    steps: int
+    duration: float
+    jumps: int
+    max_e_y: float
+    rms_e_y: float
+    max_e_phi: float
+    mean_speed: float
+    end_distance_odometry: float
+    end_distance_true: float
+    max_deviation: float
+    deviation_reference: str
+
+
+def trial_metrics(
+    outcome: str,
+    reason: str,
+    states: Sequence[ReplayState],
+    events: Sequence[Event],
+    truth: Sequence[TruthPose],
+    reference: PathReference,
+) -> TrialMetrics:
+    """The metrics of a trial from its states, events and true poses (a run log's content)."""
+    jumps = sum(1 for e in events if e.kind == "jump")
+    if not states:
+        nan = math.nan
+        return TrialMetrics(outcome, reason, 0, 0.0, jumps, nan, nan, nan, nan, nan, nan, nan,
+                            reference.label)
+    e_y = np.array([s.e_y for s in states])
+    odo = np.array([(s.x, s.y) for s in states])
+    duration = states[-1].t
+    travelled = float(np.sum(np.hypot(*np.diff(odo, axis=0).T)))
+    x0, y0, _ = reference.start
+    true_xy = np.array([(p.x, p.y) for p in truth]).reshape(-1, 2)
+    deviation = reference.distances(true_xy)
+    return TrialMetrics(
+        outcome, reason, len(states), duration, jumps,
+        max_e_y=float(np.max(np.abs(e_y))),
+        rms_e_y=float(np.sqrt(np.mean(e_y * e_y))),
+        max_e_phi=max(abs(s.e_phi) for s in states),
+        mean_speed=travelled / duration if duration > 0.0 else 0.0,
+        end_distance_odometry=math.hypot(odo[-1, 0] - x0, odo[-1, 1] - y0),
+        end_distance_true=(math.hypot(true_xy[-1, 0] - x0, true_xy[-1, 1] - y0)
+                           if len(true_xy) else math.nan),
+        max_deviation=float(np.max(deviation)) if len(deviation) else math.nan,
+        deviation_reference=reference.label,
+    )
+
+
+def run_log_metrics(log: RunLog, model: PathModel) -> TrialMetrics:
+    """:func:`trial_metrics` of a run log written by ``sirius replay`` (or ``--keep-logs``)."""
+    return trial_metrics(str(log.meta["outcome"]), str(log.meta["reason"]), log.states,
+                         log.events, log.truth, PathReference.from_model(model))
+
+
+# -- trials, results -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Source:
+    """A recording ready to ship to a worker: name, digest, samples and geometry."""
+
+    name: str
+    sha256: str
+    samples: tuple[EncoderSample, ...]
+    geometry: RobotGeometry
+
+    def model(self) -> PathModel:
+        """Its path model (built the same way as :func:`load_path` builds it)."""
+        return path_model(self.samples, self.geometry, self.name)
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """One trial to run: which recording, controller and scenario point.
+
+    ``index`` is the row's position in the batch; ``source`` the recording's position.
+    """
+
+    index: int
+    source: int
+    controller: str
+    point: ScenarioPoint
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """One row of a batch: the trial's parameters, then its metrics (:class:`TrialMetrics`).
+
+    ``index``: the row's position in the batch. ``trial``: the point's position in its
+    scenario's sweep. ``seed``: the chair's seed (``sirius replay --seed``).
+    ``initial_error``: (e_x, e_y, e_φ) of the start, m, m, rad. ``settings``: the scenario's
+    dotted keys and values (``gains.k_mov``, ``chair.slip`` …).
+    """
+
+    index: int
+    recording: str
+    controller: str
+    scenario: str
+    trial: int
+    seed: int
+    initial_error: Pose
+    settings: tuple[tuple[str, float], ...]
+    outcome: str
+    reason: str
+    steps: int
+    duration: float
+    jumps: int
+    max_e_y: float
+    rms_e_y: float
+    max_e_phi: float
+    mean_speed: float
+    end_distance_odometry: float
+    end_distance_true: float
+    max_deviation: float
+    deviation_reference: str
+
+    @property
+    def metrics(self) -> TrialMetrics:
+        """The metrics alone."""
+        return TrialMetrics(**{name: getattr(self, name) for name in _METRIC_NAMES})
+
+    def to_dict(self) -> dict[str, Any]:
+        """A flat, JSON- and CSV-ready row (settings as their dotted keys)."""
+        e_x, e_y, e_phi = self.initial_error
+        row: dict[str, Any] = {
+            "index": self.index, "recording": self.recording, "controller": self.controller,
+            "scenario": self.scenario, "trial": self.trial, "seed": self.seed,
+            "initial_e_x": e_x, "initial_e_y": e_y, "initial_e_phi": e_phi,
+        }
+        row.update(dict(self.settings))
+        row.update(asdict(self.metrics))
+        return row
+
+
+_METRIC_NAMES = tuple(f.name for f in fields(TrialMetrics))
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """Trials of one recording run by one worker call: the unit shipped to executors."""
+
+    source: Source
+    config: SiriusConfig
+    specs: tuple[TrialSpec, ...]
+    log_dir: str | None = None
+
+
+def trial_config(base: SiriusConfig, geometry: RobotGeometry,
+                 settings: Iterable[tuple[str, float]]) -> SiriusConfig:
+    """``base`` with the recording's geometry, then the scenario's config keys on top."""
+    keys = {k: v for k, v in settings if not k.startswith("chair.")}
+    return replace(base, geometry=geometry).with_overrides(keys)
+
+
+def _result(spec: TrialSpec, source: Source, metrics: TrialMetrics) -> TrialResult:
+    p = spec.point
+    return TrialResult(spec.index, source.name, spec.controller, p.scenario, p.index, p.seed,
+                       p.initial_error, p.settings, **asdict(metrics))
+
+
+def _log_path(log_dir: str, source: Source, spec: TrialSpec) -> Path:
+    stem = Path(source.name).name.removesuffix(".mcap")
+    return Path(log_dir) / f"{stem}.{spec.controller}.{spec.index:05d}.run.mcap"
+
+
+def _log_meta(source: Source, spec: TrialSpec, config: SiriusConfig) -> dict[str, Any]:
+    p = spec.point
+    return {
+        "source_recording": source.name, "source_sha256": source.sha256,
+        "settings": config.to_dict(), "initial_error": list(p.initial_error),
+        "bus": {"interface": "sirius batch (bus-free simulated chair)", "channel": None},
+        "forced": False, "controller": spec.controller, "scenario": p.scenario,
+        "trial": p.index, "seed": p.seed, "chair": asdict(p.chair_params()),
+    }
+
+
+def run_trial(chunk: Chunk, spec: TrialSpec, model: PathModel, reference: PathReference,
+              codec: ChairCodec) -> TrialResult:
+    """Run one trial; any exception becomes an ``error`` row instead of ending the batch."""
+    try:
+        config = trial_config(chunk.config, chunk.source.geometry, spec.point.settings)
+        plan = plan_trial(model, config, make_controller(spec.controller, config.gains),
+                          spec.point.initial_error, spec.point.chair_params(), spec.point.seed)
+        if chunk.log_dir is None:
+            return _finish(spec, chunk.source, plan, TrialLog(), reference, codec)
+        path = _log_path(chunk.log_dir, chunk.source, spec)
+        with RunLogWriter(path, _log_meta(chunk.source, spec, config)) as writer:
+            return _finish(spec, chunk.source, plan, TrialLog(writer), reference, codec)
+    except Exception as exc:  # a trial's failure is a row, not the end of the batch
+        nan = math.nan
+        metrics = TrialMetrics(ERROR, f"{type(exc).__name__}: {exc}", 0, 0.0, 0, nan, nan, nan,
+                               nan, nan, nan, nan, reference.label)
+        return _result(spec, chunk.source, metrics)
+
+
+def _finish(spec: TrialSpec, source: Source, plan: TrialPlan, log: TrialLog,
+            reference: PathReference, codec: ChairCodec) -> TrialResult:
+    outcome = simulate_trial(plan, log, codec)
+    if log.writer is not None:
+        log.writer.set_outcome(outcome.outcome, outcome.reason)
+    metrics = trial_metrics(outcome.outcome, outcome.reason, log.states, log.events, log.truth,
+                            reference)
+    return _result(spec, source, metrics)
+
+
+def run_chunk(chunk: Chunk) -> list[TrialResult]:
+    """Run a chunk's trials in order (the function executors call; picklable)."""
+    model = chunk.source.model()
+    reference = PathReference.from_model(model)
+    codec = ChairCodec(chunk.config.can)
+    return [run_trial(chunk, spec, model, reference, codec) for spec in chunk.specs]
+
+
+# -- the sweep -------------------------------------------------------------------------------------
+
+
+def load_sources(
+    recordings: Sequence[str | Path], config: SiriusConfig, force: bool = False
+) -> list[Source]:
+    """Read and check each recording once (BadInputError for a bad or failing one)."""
+    sources = []
+    for item in recordings:
+        path = Path(item)
+        loaded = load_path(path, config)
+        refuse_failing(loaded.model, loaded.config, str(path), force)
+        sources.append(Source(str(path), sha256_file(path), loaded.recording.samples,
+                              loaded.config.geometry))
+    return sources
+
+
+def plan_specs(n_sources: int, scenarios: Sequence[Scenario],
+               controllers: Sequence[str]) -> list[TrialSpec]:
+    """Every (recording, scenario point, controller), recording-major, controller-minor."""
+    points = [point for scenario in scenarios for point in scenario.points()]
+    specs: list[TrialSpec] = []
+    for source in range(n_sources):
+        for point in points:
+            for name in controllers:
+                specs.append(TrialSpec(len(specs), source, name, point))
+    return specs
+
+
+def make_chunks(sources: Sequence[Source], specs: Sequence[TrialSpec], config: SiriusConfig,
+                size: int, log_dir: str | None) -> list[Chunk]:
+    """Specs grouped by recording, at most ``size`` trials a chunk."""
+    chunks: list[Chunk] = []
+    for number, source in enumerate(sources):
+        own = [s for s in specs if s.source == number]
+        for k in range(0, len(own), size):
+            chunks.append(Chunk(source, config, tuple(own[k:k + size]), log_dir))
+    return chunks
+
+
+Progress = Callable[[int, int], None]
+
+
+def evaluate(
+    recordings: Sequence[str | Path],
+    scenarios: Sequence[Scenario] | None = None,
+    controllers: Sequence[str] = CONTROLLERS,
+    workers: int = 1,
+    executor: Executor = "process",
+    scheduler: str | None = None,
+    seed: int = 0,
+    keep_logs: str | Path | None = None,
+    *,
+    config: SiriusConfig | None = None,
+    force: bool = False,
+    progress: Progress | None = None,
+) -> list[TrialResult]:
+    """Run every recording × scenario point × controller on the simulated chair.
+
+    Parameters
+    ----------
+    recordings
+        Recording files (``sirius record``).
+    scenarios
+        Parsed scenario sweeps (:func:`sirius_cli.scenarios.load_scenario`); ``None``: one
+        trial per recording with the default settings and chair seed ``seed``.
+    controllers
+        Names from :data:`CONTROLLERS`.
+    workers
+        Parallel workers (processes, or Dask workers of a LocalCluster).
+    executor
+        ``"process"`` or ``"dask"``.
+    scheduler
+        Address of a Dask scheduler (``tcp://host:8786``); ``None``: a LocalCluster.
+    seed
+        Base seed of the default scenario (scenario files carry their own seeds).
+    keep_logs
+        Directory for one run log per trial; ``None`` keeps none.
+    config
+        Base settings (``load_config``); defaults when ``None``.
+    force
+        Run recordings that fail ``sirius check``.
+    progress
+        Called with (trials done, trials in all) as results come in.
+
+    Returns
+    -------
+    list[TrialResult]
+        One row per trial in spec order, the same for every executor and worker count.
+
+    Raises
+    ------
+    BadInputError
+        A recording cannot be read or fails the check, a controller name is unknown, the
+        worker count is below one, or Dask is not installed.
+    """
+    specs, chunks = _prepare(recordings, scenarios, controllers, workers, seed, keep_logs,
+                             config or SiriusConfig(), force)
+    report = progress or (lambda done, total: None)
+    if executor == "dask":
+        results = _run_dask(chunks, workers, scheduler, report, len(specs))
+    elif executor == "process":
+        results = _run_processes(chunks, workers, report, len(specs))
+    else:
+        raise BadInputError(f"unknown executor {executor!r} (known: process, dask)")
+    return sorted(results, key=lambda r: r.index)
+
+
+def _prepare(
+    recordings: Sequence[str | Path], scenarios: Sequence[Scenario] | None,
+    controllers: Sequence[str], workers: int, seed: int, keep_logs: str | Path | None,
+    config: SiriusConfig, force: bool,
+) -> tuple[list[TrialSpec], list[Chunk]]:
+    if workers < 1:
+        raise BadInputError(f"--workers must be at least 1, not {workers}")
+    for name in controllers:
+        make_controller(name, config.gains)  # unknown names fail before any work
+    if not recordings:
+        raise BadInputError("no recordings given")
+    sources = load_sources(recordings, config, force)
+    log_dir = None
+    if keep_logs is not None:
+        Path(keep_logs).mkdir(parents=True, exist_ok=True)
+        log_dir = str(keep_logs)
+    specs = plan_specs(len(sources), scenarios or [default_scenario(seed=seed)], controllers)
+    size = max(1, math.ceil(len(specs) / (4 * workers)))
+    return specs, make_chunks(sources, specs, config, size, log_dir)
+
+
+def _run_processes(chunks: Sequence[Chunk], workers: int, report: Progress,
+                   total: int) -> list[TrialResult]:
+    results: list[TrialResult] = []
+    if workers == 1:
+        for chunk in chunks:
+            results.extend(run_chunk(chunk))
+            report(len(results), total)
+        return results
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["sirius_cli.batch"])
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        futures: list[Future[list[TrialResult]]] = [pool.submit(run_chunk, c) for c in chunks]
+        for future in as_completed(futures):
+            results.extend(future.result())
+            report(len(results), total)
+    return results
+
+
+def _run_dask(chunks: Sequence[Chunk], workers: int, scheduler: str | None, report: Progress,
+              total: int) -> list[TrialResult]:
+    """The chunks on a Dask cluster: ``scheduler``'s, or a LocalCluster closed afterwards."""
+    try:
+        dd: Any = importlib.import_module("dask.distributed")  # the optional extra
+    except ImportError:
+        raise BadInputError(
+            "--executor dask needs dask.distributed: pip install 'sirius[dask]'"
+        ) from None
+    results: list[TrialResult] = []
+    with ExitStack() as stack:
+        if scheduler is None:
+            cluster = stack.enter_context(dd.LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=workers > 1,
+                dashboard_address=None))
+            client = stack.enter_context(dd.Client(cluster))
+        else:
+            client = stack.enter_context(_connect(dd.Client, scheduler))
+        futures = [client.submit(run_chunk, chunk, pure=False) for chunk in chunks]
+        for future in dd.as_completed(futures):
+            results.extend(future.result())
+            report(len(results), total)
+    return results
+
+
+def _connect(client: Any, scheduler: str) -> Any:
+    try:
+        return client(scheduler, timeout="10s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise BadInputError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
+
+
+# -- export and summary ----------------------------------------------------------------------------
+
+
+def rows(results: Iterable[TrialResult]) -> list[dict[str, Any]]:
+    """The results as flat dicts (:meth:`TrialResult.to_dict`)."""
+    return [r.to_dict() for r in results]
+
+
+def _columns(table: Sequence[Mapping[str, Any]]) -> list[str]:
+    return list(dict.fromkeys(key for row in table for key in row))
+
+
+def write_csv(results: Iterable[TrialResult], path: str | Path) -> Path:
+    """Write the rows as CSV (one column per parameter and metric); returns the path."""
+    table = rows(results)
+    out = Path(path)
+    try:
+        with out.open("w", newline="", encoding="utf-8") as stream:
+            writer = csv.DictWriter(stream, fieldnames=_columns(table), restval="")
+            writer.writeheader()
+            writer.writerows(table)
+    except OSError as exc:
+        raise BadInputError(f"{out}: cannot write results: {exc.strerror or exc}") from None
+    return out
+
+
+def write_json(results: Iterable[TrialResult], path: str | Path) -> Path:
+    """Write the rows as a JSON array (NaN as null); returns the path."""
+    table = [{k: _json_value(v) for k, v in row.items()} for row in rows(results)]
+    out = Path(path)
+    try:
+        out.write_text(json.dumps(table, indent=1) + "\n", encoding="utf-8")
+    except OSError as exc:
+        raise BadInputError(f"{out}: cannot write results: {exc.strerror or exc}") from None
+    return out
+
+
+def _json_value(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+SUMMARY_METRICS: tuple[tuple[str, str], ...] = (
+    ("max_e_y", "max"), ("rms_e_y", "max"), ("max_e_phi", "max"), ("duration", "max"),
+    ("jumps", "max"), ("mean_speed", "min"), ("end_distance_odometry", "max"),
+    ("end_distance_true", "max"), ("max_deviation", "max"),
+)
+"""Metrics the summary shows, each with the direction that is worse."""
+
+
+@dataclass(frozen=True)
+class ControllerSummary:
+    """Median and worst of each metric over one controller's trials."""
+
+    controller: str
+    trials: int
+    completed: int
+    median: dict[str, float]
+    worst: dict[str, float]
+
+
+def summarise(results: Iterable[TrialResult]) -> list[ControllerSummary]:
+    """Per controller (in first-seen order): trials, completions, median and worst."""
+    groups: dict[str, list[TrialResult]] = {}
+    for result in results:
+        groups.setdefault(result.controller, []).append(result)
+    return [_summary(name, group) for name, group in groups.items()]
+
+
+def _summary(name: str, group: Sequence[TrialResult]) -> ControllerSummary:
+    median: dict[str, float] = {}
+    worst: dict[str, float] = {}
+    for metric, direction in SUMMARY_METRICS:
+        values = [float(getattr(r, metric)) for r in group]
+        finite = [v for v in values if math.isfinite(v)]
+        median[metric] = statistics.median(finite) if finite else math.nan
+        pick = max if direction == "max" else min
+        worst[metric] = pick(finite) if finite else math.nan
+    completed = sum(1 for r in group if r.outcome == COMPLETED)
+    return ControllerSummary(name, len(group), completed, median, worst)
