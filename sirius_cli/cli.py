@@ -57,15 +57,26 @@ def _root(
 
 
 def _register_commands() -> None:
-    """Attach each subcommand module's command to the app (one line per command)."""
-    from sirius_cli.commands import check, drive, plot, record, replay, sim  # noqa: PLC0415  (commands import lazily)
+    """Attach each subcommand module's command to the app, in the order a user meets them."""
+    from sirius_cli.commands import (  # noqa: PLC0415  (commands import lazily)
+        batch,
+        check,
+        demo,
+        drive,
+        plot,
+        record,
+        replay,
+        sim,
+    )
 
-    app.command("sim")(sim.command)
-    app.command("drive")(drive.command)
+    app.command("demo")(demo.command)
+    app.command("record")(record.command)
     app.command("check")(check.command)
     app.command("replay")(replay.command)
-    app.command("record")(record.command)
     app.command("plot")(plot.command)
+    app.command("sim")(sim.command)
+    app.command("drive")(drive.command)
+    app.command("batch")(batch.command)
 
 
 _register_commands()
