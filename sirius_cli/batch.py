@@ -82,6 +82,8 @@ CONTROLLERS = ("pf", "kanayama", "pure-pursuit")
 """Controller names: the paper's path follower and its two peers (:mod:`sirius_cli.peers`)."""
 ERROR = "error"
 """Outcome of a trial that raised (the reason names the exception); the batch goes on."""
+REFUSED = "refused"
+"""Outcome of the trials of a recording that fails ``sirius check`` (without ``force``)."""
 NO_TRUE_PATH = "path model (the recording carries no true path)"
 Executor = Literal["process", "dask"]
 
@@ -410,6 +412,8 @@ class Source:
     sha256: str
     samples: tuple[EncoderSample, ...]
     geometry: RobotGeometry
+    refusal: str | None = None
+    """Why ``sirius check`` refuses the recording (its trials are not run), else None."""
 
     def model(self) -> PathModel:
         """Its path model (built the same way as :func:`load_path` builds it)."""
@@ -534,10 +538,8 @@ def run_trial(chunk: Chunk, spec: TrialSpec, model: PathModel, reference: PathRe
         with RunLogWriter(path, _log_meta(chunk.source, spec, config)) as writer:
             return _finish(spec, chunk.source, plan, TrialLog(writer), reference, codec)
     except Exception as exc:  # a trial's failure is a row, not the end of the batch
-        nan = math.nan
-        metrics = TrialMetrics(ERROR, f"{type(exc).__name__}: {exc}", 0, 0.0, 0, nan, nan, nan,
-                               nan, nan, nan, nan, reference.label)
-        return _result(spec, chunk.source, metrics)
+        failed = _no_trial(ERROR, f"{type(exc).__name__}: {exc}", reference)
+        return _result(spec, chunk.source, failed)
 
 
 def _finish(spec: TrialSpec, source: Source, plan: TrialPlan, log: TrialLog,
@@ -554,8 +556,17 @@ def run_chunk(chunk: Chunk) -> list[TrialResult]:
     """Run a chunk's trials in order (the function executors call; picklable)."""
     model = chunk.source.model()
     reference = PathReference.from_model(model)
+    if chunk.source.refusal is not None:
+        refused = _no_trial(REFUSED, chunk.source.refusal, reference)
+        return [_result(spec, chunk.source, refused) for spec in chunk.specs]
     codec = ChairCodec(chunk.config.can)
     return [run_trial(chunk, spec, model, reference, codec) for spec in chunk.specs]
+
+
+def _no_trial(outcome: str, reason: str, reference: PathReference) -> TrialMetrics:
+    nan = math.nan
+    return TrialMetrics(outcome, reason, 0, 0.0, 0, nan, nan, nan, nan, nan, nan, nan,
+                        reference.label)
 
 
 # -- the sweep -------------------------------------------------------------------------------------
@@ -564,14 +575,22 @@ def run_chunk(chunk: Chunk) -> list[TrialResult]:
 def load_sources(
     recordings: Sequence[str | Path], config: SiriusConfig, force: bool = False
 ) -> list[Source]:
-    """Read and check each recording once (BadInputError for a bad or failing one)."""
+    """Read and check each recording once (BadInputError for one that cannot be read).
+
+    A recording that fails ``sirius check`` is kept with its :attr:`Source.refusal` (its
+    trials become ``refused`` rows) unless ``force``.
+    """
     sources = []
     for item in recordings:
         path = Path(item)
         loaded = load_path(path, config)
-        refuse_failing(loaded.model, loaded.config, str(path), force)
+        refusal = None
+        try:
+            refuse_failing(loaded.model, loaded.config, str(path), force)
+        except BadInputError as exc:
+            refusal = str(exc)
         sources.append(Source(str(path), sha256_file(path), loaded.recording.samples,
-                              loaded.config.geometry))
+                              loaded.config.geometry, refusal))
     return sources
 
 
@@ -639,7 +658,7 @@ def evaluate(
     config
         Base settings (``load_config``); defaults when ``None``.
     force
-        Run recordings that fail ``sirius check``.
+        Run recordings that fail ``sirius check`` (else their rows are ``refused``).
     progress
         Called with (trials done, trials in all) as results come in.
 
@@ -651,8 +670,8 @@ def evaluate(
     Raises
     ------
     BadInputError
-        A recording cannot be read or fails the check, a controller name is unknown, the
-        worker count is below one, or Dask is not installed.
+        A recording cannot be read, a controller name is unknown, the worker count is
+        below one, or Dask is not installed.
     """
     specs, chunks = _prepare(recordings, scenarios, controllers, workers, seed, keep_logs,
                              config or SiriusConfig(), force)
@@ -800,10 +819,15 @@ class ControllerSummary:
 
 
 def summarise(results: Iterable[TrialResult]) -> list[ControllerSummary]:
-    """Per controller (in first-seen order): trials, completions, median and worst."""
+    """Per controller (in first-seen order): trials, completions, median and worst.
+
+    ``refused`` rows (recordings that fail the check) are not trials of the controller and
+    are left out.
+    """
     groups: dict[str, list[TrialResult]] = {}
     for result in results:
-        groups.setdefault(result.controller, []).append(result)
+        if result.outcome != REFUSED:
+            groups.setdefault(result.controller, []).append(result)
     return [_summary(name, group) for name, group in groups.items()]
 
 

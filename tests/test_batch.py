@@ -20,6 +20,7 @@ from sirius_cli.batch import (
     CONTROLLERS,
     ERROR,
     NO_TRUE_PATH,
+    REFUSED,
     PathReference,
     TrialLog,
     TrialResult,
@@ -260,14 +261,18 @@ def test_controllers_and_bad_input(recording: Path, tmp_path: Path) -> None:
         evaluate([recording], executor="mpi")  # type: ignore[arg-type]
 
 
-def test_a_recording_that_fails_check_needs_force(tmp_path: Path) -> None:
+def test_a_recording_that_fails_check_needs_force(tmp_path: Path, recording: Path) -> None:
     wiggle = [EncoderSample(0.1 * k, 300 * k + (120 if k % 2 else 0), 300 * k)
               for k in range(30)]  # sharp curvature reversals at every sample
     bad = write_recording(tmp_path / "bad.mcap", wiggle)
-    with pytest.raises(BadInputError, match="fails sirius check"):
-        evaluate([bad], controllers=("pf",))
+    refused, fine = evaluate([bad, recording], controllers=("pf",))
+    assert refused.outcome == REFUSED and "fails sirius check" in refused.reason
+    assert refused.steps == 0 and math.isnan(refused.max_e_y)
+    assert fine.outcome == COMPLETED  # the batch went on
+    (summary,) = summarise([refused, fine])
+    assert summary.trials == summary.completed == 1  # refused rows are no trials
     (row,) = evaluate([bad], controllers=("pf",), force=True)
-    assert row.recording == str(bad)
+    assert row.recording == str(bad) and row.outcome != REFUSED and row.steps > 0
 
 
 @settings(max_examples=200, deadline=None)

@@ -9,9 +9,10 @@ the end a summary table gives, per controller, the median and the worst of each 
 trial (``sirius plot`` reads them). ``--executor dask`` runs the trials on a Dask cluster
 (``--scheduler ADDRESS``; without it a LocalCluster of ``--workers`` workers).
 
-Exit codes: 0 the batch ran (aborted trials are results, not failures); 2 bad input (a
-recording, scenario file, option or configuration; a recording that fails ``sirius check``
-unless ``--force``); 130 interrupted.
+Exit codes: 0 the batch ran (aborted trials are results, not failures; so are the
+``refused`` rows of a recording that fails ``sirius check``, which ``--force`` runs anyway);
+2 bad input (a recording that cannot be read, a scenario file, an option or the
+configuration); 130 interrupted.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from sirius_cli.batch import (
     CONTROLLERS,
     ERROR,
     NO_TRUE_PATH,
+    REFUSED,
     ControllerSummary,
     TrialResult,
     evaluate,
@@ -91,6 +93,9 @@ def render(console: Console, results: Sequence[TrialResult], seconds: float) -> 
                   f"({rate:,.0f} steps/s)")
     console.print(summary_table(summarise(results)))
     console.print(f"deviation measured against the {NO_TRUE_PATH}")
+    refused = {r.recording: r.reason for r in results if r.outcome == REFUSED}
+    for reason in refused.values():
+        console.print(f"not run: {reason}")
     errors = [r for r in results if r.outcome == ERROR]
     if errors:
         console.print(f"[bold red]{len(errors)} trial(s) raised[/]: first: {errors[0].reason}")
@@ -169,7 +174,10 @@ def command(
         results = evaluate(recordings, sweep, names, workers,
                            "dask" if executor == "dask" else "process", scheduler, seed,
                            keep_logs, config=settings, force=force, progress=progress)
-    render(Console(), results, time.perf_counter() - started)
+    console = Console()
+    if not console.is_terminal:
+        console = Console(width=120)  # a log file or pipe: room for three controllers
+    render(console, results, time.perf_counter() - started)
     if output is not None:
         typer.echo(f"results: {_write(results, output)}")
     if keep_logs is not None:

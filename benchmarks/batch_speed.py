@@ -1,0 +1,103 @@
+"""Benchmark: simulated control steps per second of the batch engine (DESIGN §9, issue 9).
+
+Target: at least 1,000,000 simulated control steps per second on this 2-core machine, and at
+least 30× a plain per-step Python loop of the same math.
+
+Measured, side by side in one run:
+
+* **engine** — :func:`sirius_cli.batch.evaluate` on ``sample_logs/bathroom.mcap`` with the
+  path follower, ``--trials`` seeds × two initial errors, ``--workers`` processes: the total
+  control steps of all rows over the wall time of the call (process start-up, recording
+  check and path builds included);
+* **plain loop** — the same trials' math stepped one control period at a time in this
+  process, without the chair node, the link or the guards: the chair model advanced 10 ms,
+  its encoders read, the odometry updated, one recovery step, the command applied (the loop
+  anyone would write first with the same modules).
+
+Printed: both rates, their ratio, and whether the targets are met.
+
+Run: ``.venv/bin/python benchmarks/batch_speed.py [--trials N] [--workers W]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+from pathlib import Path
+
+from sirius_cli.batch import evaluate, load_path, make_controller, plan_trial
+from sirius_cli.config import SiriusConfig
+from sirius_cli.odometry import Odometer
+from sirius_cli.scenarios import Scenario
+from sirius_drivers.chair import Chair
+
+RECORDING = Path(__file__).resolve().parent.parent / "sample_logs" / "bathroom.mcap"
+ERRORS = ((0.0, 0.02, 0.0), (0.0, -0.02, 0.05))
+PERIOD = 0.01  # s, the chair's encoder period (100 Hz)
+TARGET_RATE = 1_000_000.0
+TARGET_RATIO = 30.0
+
+
+def engine(trials: int, workers: int) -> tuple[int, float, int]:
+    """(control steps, wall seconds, completed trials) of one evaluate() call."""
+    scenario = Scenario("bench", initial_errors=ERRORS, seeds=tuple(range(trials)))
+    start = time.perf_counter()
+    rows = evaluate([RECORDING], [scenario], controllers=("pf",), workers=workers)
+    wall = time.perf_counter() - start
+    return sum(r.steps for r in rows), wall, sum(r.outcome == "completed" for r in rows)
+
+
+def plain_loop(trials: int) -> tuple[int, float]:
+    """(control steps, wall seconds) of the same trials stepped by a plain Python loop."""
+    loaded = load_path(RECORDING, SiriusConfig())
+    steps, start = 0, time.perf_counter()
+    for seed in range(trials):
+        for error in ERRORS:
+            steps += _one_trial(loaded.model, loaded.config, error, seed)
+    return steps, time.perf_counter() - start
+
+
+def _one_trial(model: object, config: SiriusConfig, error: tuple[float, float, float],
+               seed: int) -> int:
+    plan = plan_trial(model, config, make_controller("pf", config.gains),  # type: ignore[arg-type]
+                      error, seed=seed)
+    chair = Chair(plan.chair.params, config.geometry, plan.start, seed=seed)
+    odometer = Odometer(config.geometry, plan.start, *chair.read_encoders())
+    t, steps = 0.0, 0
+    while True:
+        steps += 1
+        out = plan.recovery.step(t, odometer.update(*chair.read_encoders()))
+        if out.done or t > 120.0:
+            return steps
+        chair.command(out.wheel_right, out.wheel_left)
+        t = steps * PERIOD
+        chair.advance_to(t)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--trials", type=int, default=16, help="seeds per initial error")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--baseline-trials", type=int, default=4)
+    args = parser.parse_args()
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, "
+          f"Python {platform.python_version()}")
+    print(f"recording: {RECORDING.name}, path follower, {len(ERRORS)} initial errors")
+    base_steps, base_wall = plain_loop(args.baseline_trials)
+    steps, wall, done = engine(args.trials, args.workers)
+    rate, base_rate = steps / wall, base_steps / base_wall
+    print(f"engine     ({args.workers} workers, {len(ERRORS) * args.trials} trials, {done} "
+          f"completed): {steps:>9,} steps in {wall:6.2f} s = {rate:>11,.0f} steps/s")
+    print(f"plain loop (1 process, {len(ERRORS) * args.baseline_trials} trials):"
+          f"{'':>16}{base_steps:>9,} steps in {base_wall:6.2f} s = {base_rate:>11,.0f} steps/s")
+    ratio = rate / base_rate
+    print(f"ratio engine / plain loop: {ratio:.2f}x")
+    met = rate >= TARGET_RATE and ratio >= TARGET_RATIO
+    print(f"target >= {TARGET_RATE:,.0f} steps/s and >= {TARGET_RATIO:.0f}x: "
+          f"{'met' if met else 'MISSED'}")
+
+
+if __name__ == "__main__":
+    main()
