@@ -16,9 +16,8 @@ whether run by ``sirius replay --seed S`` or here with seed S (tested to 1e-9).
 Python API::
 
     from sirius_cli.batch import evaluate, write_csv
-    from sirius_cli.scenarios import load_scenario
 
-    rows = evaluate(["drive.mcap"], [load_scenario("sweep.toml")],
+    rows = evaluate(["drive.mcap"], ["sweep.toml"],  # or Scenario objects (load_scenario)
                     controllers=("pf", "kanayama", "pure-pursuit"), workers=2)
     write_csv(rows, "results.csv")
     worst = max(r.max_e_y for r in rows if r.controller == "pf")
@@ -33,8 +32,10 @@ says so in every row.
 
 Executors: ``process`` (``workers`` processes; ``workers=1`` runs in this process) and
 ``dask`` (dask.distributed — an optional extra — on the cluster at ``scheduler``, or a
-``LocalCluster`` of ``workers`` workers). Trials are independent and seeded, so every
-executor returns the same rows in the same order.
+``LocalCluster`` of ``workers`` workers; its workers need sirius installed). Trials are
+independent and seeded, so every executor returns the same rows in the same order. A script
+that runs more than one worker needs the usual ``if __name__ == "__main__":`` guard, as with
+any :mod:`multiprocessing` program (worker processes import the main module).
 """
 
 from __future__ import annotations
@@ -70,7 +71,7 @@ from sirius_cli.peers import Kanayama, KanayamaGains, PurePursuit, PursuitParams
 from sirius_cli.records import EncoderSample, Event, ReplayState, TruthPose
 from sirius_cli.recovery import Recovery
 from sirius_cli.replay import COMPLETED, Reading, ReplayOutcome, ReplaySink, run_link
-from sirius_cli.scenarios import Scenario, ScenarioPoint, default_scenario
+from sirius_cli.scenarios import Scenario, ScenarioPoint, default_scenario, load_scenario
 from sirius_drivers.chair import ChairParams
 from sirius_drivers.codec import ChairCodec, wrap_int32
 from sirius_drivers.simbus import ChairNode, ChairReport, SimOptions, chair_node
@@ -622,7 +623,7 @@ Progress = Callable[[int, int], None]
 
 def evaluate(
     recordings: Sequence[str | Path],
-    scenarios: Sequence[Scenario] | None = None,
+    scenarios: Sequence[Scenario | str | Path] | None = None,
     controllers: Sequence[str] = CONTROLLERS,
     workers: int = 1,
     executor: Executor = "process",
@@ -641,8 +642,9 @@ def evaluate(
     recordings
         Recording files (``sirius record``).
     scenarios
-        Parsed scenario sweeps (:func:`sirius_cli.scenarios.load_scenario`); ``None``: one
-        trial per recording with the default settings and chair seed ``seed``.
+        Scenario sweeps: parsed (:func:`sirius_cli.scenarios.load_scenario`) or TOML files
+        (read with base seed ``seed``); ``None``: one trial per recording with the default
+        settings and chair seed ``seed``.
     controllers
         Names from :data:`CONTROLLERS`.
     workers
@@ -686,7 +688,7 @@ def evaluate(
 
 
 def _prepare(
-    recordings: Sequence[str | Path], scenarios: Sequence[Scenario] | None,
+    recordings: Sequence[str | Path], scenarios: Sequence[Scenario | str | Path] | None,
     controllers: Sequence[str], workers: int, seed: int, keep_logs: str | Path | None,
     config: SiriusConfig, force: bool,
 ) -> tuple[list[TrialSpec], list[Chunk]]:
@@ -701,7 +703,9 @@ def _prepare(
     if keep_logs is not None:
         Path(keep_logs).mkdir(parents=True, exist_ok=True)
         log_dir = str(keep_logs)
-    specs = plan_specs(len(sources), scenarios or [default_scenario(seed=seed)], controllers)
+    sweeps = [s if isinstance(s, Scenario) else load_scenario(s, seed=seed)
+              for s in scenarios or ()] or [default_scenario(seed=seed)]
+    specs = plan_specs(len(sources), sweeps, controllers)
     size = max(1, math.ceil(len(specs) / (4 * workers)))
     return specs, make_chunks(sources, specs, config, size, log_dir)
 

@@ -111,6 +111,14 @@ def test_the_same_seed_gives_the_same_rows(recording: Path,
     assert a.end_distance_true != c.end_distance_true  # another seed, another slip
 
 
+def test_scenario_files_are_read_with_the_base_seed(recording: Path, tmp_path: Path) -> None:
+    spec = tmp_path / "s.toml"
+    spec.write_text("[scenario]\ntrials = 2\n[chair]\nslip = 6e-4\n", encoding="utf-8")
+    rows = evaluate([recording], [spec], controllers=("pf",), seed=20)
+    assert [(r.seed, r.scenario, dict(r.settings)) for r in rows] == [
+        (20, "s", {"chair.slip": 6e-4}), (21, "s", {"chair.slip": 6e-4})]
+
+
 def test_workers_and_dask_give_identical_results(recording: Path,
                                                  sweep_rows: list[TrialResult]) -> None:
     small = replace(SWEEP, axes=(SWEEP.axes[0], ("chair.motor_tau", (0.1,))))
