@@ -656,7 +656,9 @@ def evaluate(
     seed
         Base seed of the default scenario (scenario files carry their own seeds).
     keep_logs
-        Directory for one run log per trial; ``None`` keeps none.
+        Directory for one run log per trial (``NAME.CONTROLLER.INDEX.run.mcap``, written by
+        the worker, so on a remote Dask cluster on the workers' file system); ``None``
+        keeps none.
     config
         Base settings (``load_config``); defaults when ``None``.
     force
