@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sirius_cli.config import RecoveryTuning, SiriusConfig
-from sirius_cli.control import Controller, ControllerState, StepResult
+from sirius_cli.control import Controller, ControllerState, Status, StepResult
 from sirius_cli.kinematics import wheel_speeds
 from sirius_cli.path import FloatArray, PathModel, Piece
 from sirius_cli.records import Event, ReplayState
@@ -207,7 +207,7 @@ class Recovery:
         leg = self._leg
         assert leg is not None
         state = self._state(t, q, result, k_mov)
-        if not result.ok:
+        if result.status not in (Status.OK, Status.END):
             status = result.status.name.lower().replace("_", " ")
             where = f"r = {result.r:.3f} on piece {leg.piece.index}"
             return self._abort(t, state, events, f"projection failed ({status}) at {where}")
@@ -215,8 +215,8 @@ class Recovery:
         if breach is not None:
             return self._abort(t, state, events, f"{breach} on piece {leg.piece.index}")
         near = leg.remaining(result.r) <= self.tuning.jump_distance
-        if near and speed <= self.tuning.jump_speed:
-            return self._arrive(t, q, state, events)
+        if result.status is Status.END or (near and speed <= self.tuning.jump_speed):
+            return self._arrive(t, q, state, events)  # END: a peer says it reached the end
         return StepOutput(state.wheel_right, state.wheel_left, state, tuple(events))
 
     def _arrive(self, t: float, q: Pose, state: ReplayState, events: list[Event]) -> StepOutput:

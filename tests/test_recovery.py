@@ -12,6 +12,7 @@ from sirius_cli.config import Gains, Limits, RecoveryTuning, RobotGeometry, Siri
 from sirius_cli.control import PathFollower, StepResult
 from sirius_cli.kinematics import body_speeds, offset_pose, rk2_step
 from sirius_cli.path import PathModel, build_path
+from sirius_cli.peers import PurePursuit, PursuitParams
 from sirius_cli.recovery import (
     Recovery,
     StepOutput,
@@ -170,3 +171,14 @@ def test_limit_breach_names_the_error() -> None:
     assert limit_breach(ok, CONFIG) is None
     assert "e_phi" in (limit_breach(ok._replace(e_phi=-0.3), CONFIG) or "")
     assert "e_x" in (limit_breach(ok._replace(e_x=0.2), CONFIG) or "")
+
+
+def test_a_peer_reaching_the_end_of_the_path_completes() -> None:
+    # pure pursuit reports Status.END at its goal: that is arrival, not a failure
+    geometry = RobotGeometry()
+    path = build_path(segment_samples(geometry, [("line", 2.0, 200)]), geometry)
+    recovery = Recovery(path, PurePursuit(PursuitParams()), CONFIG)
+    outputs, q = drive(recovery, path.end_pose)
+    assert events(outputs)[-1] == "end"
+    assert outputs[-1].abort is None
+    assert math.hypot(q[0], q[1]) < 0.1

@@ -26,8 +26,9 @@ A script is a list of segments, each holding a joystick position for a while::
     duration = 4.0
 
 Each segment sets the joystick target (ν*, ω*); the command follows it at the acceleration
-limits, both axes together along a straight line (one stick), sampled at ``rate``. A ramp up at the start of a segment is mirrored by the ramp down
-after it, so a segment that starts and ends at rest, and is long enough to reach its speed,
+limits, both axes together along a straight line (one stick), sampled at ``rate``. A ramp
+up at the start of a segment is mirrored by the ramp down after it, so a segment that
+starts and ends at rest, and is long enough to reach its speed,
 covers its distance (or angle) exactly. Segment durations are rounded to whole command periods
 and their speeds scaled by the same small factor, which keeps the distances and angles. The
 commands end at rest.
