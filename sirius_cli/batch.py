@@ -41,7 +41,6 @@ any :mod:`multiprocessing` program (worker processes import the main module).
 from __future__ import annotations
 
 import csv
-import hashlib
 import importlib
 import json
 import math
@@ -60,12 +59,18 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from sirius_cli.bound import CheckSettings, check_path
-from sirius_cli.commands.check import recording_geometry
 from sirius_cli.config import Gains, RobotGeometry, SiriusConfig
 from sirius_cli.control import Controller, PathFollower
 from sirius_cli.errors import BadInputError
 from sirius_cli.kinematics import offset_pose
-from sirius_cli.logs import Recording, RunLog, RunLogWriter, read_recording
+from sirius_cli.logs import (
+    Recording,
+    RunLog,
+    RunLogWriter,
+    file_sha256,
+    read_recording,
+    recording_geometry,
+)
 from sirius_cli.path import PathModel, build_path
 from sirius_cli.peers import Kanayama, KanayamaGains, PurePursuit, PursuitParams
 from sirius_cli.records import EncoderSample, Event, ReplayState, TruthPose
@@ -155,15 +160,6 @@ def refuse_failing(model: PathModel, config: SiriusConfig, source: str, force: b
     raise BadInputError(
         f"{source}: fails sirius check: {listed}{more}; use --force to replay anyway"
     )
-
-
-def sha256_file(path: Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    digest = hashlib.sha256()
-    with path.open("rb") as stream:
-        for block in iter(lambda: stream.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 @dataclass(frozen=True)
@@ -590,7 +586,7 @@ def load_sources(
             refuse_failing(loaded.model, loaded.config, str(path), force)
         except BadInputError as exc:
             refusal = str(exc)
-        sources.append(Source(str(path), sha256_file(path), loaded.recording.samples,
+        sources.append(Source(str(path), file_sha256(path), loaded.recording.samples,
                               loaded.config.geometry, refusal))
     return sources
 

@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import hashlib
 import json
 import math
 import mmap
@@ -74,7 +75,8 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from sirius_cli import __version__
-from sirius_cli.errors import BadInputError, FileFormatError
+from sirius_cli.config import RobotGeometry
+from sirius_cli.errors import BadInputError, ConfigError, FileFormatError
 from sirius_cli.records import EVENT_KINDS, EncoderSample, Event, ReplayState, TruthPose
 
 PROFILE: Final = "sirius"
@@ -1042,3 +1044,32 @@ __all__ = [
     "read_run_log",
     "read_truth",
 ]
+
+
+def recording_geometry(recording: Recording, fallback: RobotGeometry) -> RobotGeometry:
+    """The geometry stored in the recording's metadata (``geometry`` table), else ``fallback``.
+
+    Raises
+    ------
+    FileFormatError
+        The metadata has a ``geometry`` entry that is not a valid geometry.
+    """
+    stored = recording.meta.get("geometry")
+    if stored is None:
+        return fallback
+    if not isinstance(stored, Mapping):
+        raise FileFormatError(recording.path, "metadata 'geometry' is not a table")
+    known = {"wheel_radius", "half_track", "counts_per_rev"}
+    try:
+        return RobotGeometry.from_mapping({k: v for k, v in stored.items() if k in known})
+    except (ConfigError, TypeError) as exc:
+        raise FileFormatError(recording.path, f"metadata geometry: {exc}") from None
+
+
+def file_sha256(path: str | os.PathLike[str]) -> str:
+    """Hex SHA-256 of a file's bytes (run logs name their source recording by it)."""
+    digest = hashlib.sha256()
+    with Path(path).open("rb") as stream:
+        for block in iter(lambda: stream.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()

@@ -28,9 +28,8 @@ from can.interfaces.udp_multicast import UdpMulticastBus
 from typer.testing import CliRunner
 
 from sirius_cli.cli import app, run
-from sirius_cli.commands.check import recording_geometry
 from sirius_cli.config import RobotGeometry
-from sirius_cli.logs import RawFrameReader, read_recording, read_truth
+from sirius_cli.logs import RawFrameReader, read_recording, read_truth, recording_geometry
 from sirius_cli.path import PathModel, build_path
 from sirius_drivers.codec import ChairCodec
 from sirius_drivers.script import sample_script

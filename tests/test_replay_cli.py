@@ -17,9 +17,8 @@ from can.interfaces.udp_multicast import UdpMulticastBus
 from mcap.reader import make_reader
 
 from sirius_cli.cli import run
-from sirius_cli.commands.check import recording_geometry
 from sirius_cli.config import RobotGeometry
-from sirius_cli.logs import RunLog, read_recording, read_run_log
+from sirius_cli.logs import RunLog, read_recording, read_run_log, recording_geometry
 from sirius_cli.path import PathModel, build_path
 from sirius_drivers.codec import ChairCodec
 

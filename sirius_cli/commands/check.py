@@ -25,29 +25,9 @@ from rich.table import Table
 
 from sirius_cli.bound import CheckReport, CheckSettings, PieceStats, check_path
 from sirius_cli.config import RobotGeometry, load_config
-from sirius_cli.errors import BadInputError, ConfigError, FileFormatError, ViolationError
-from sirius_cli.logs import Recording, read_recording
+from sirius_cli.errors import BadInputError, ViolationError
+from sirius_cli.logs import Recording, read_recording, recording_geometry
 from sirius_cli.path import build_path
-
-
-def recording_geometry(recording: Recording, fallback: RobotGeometry) -> RobotGeometry:
-    """The geometry stored in the recording's metadata (``geometry`` table), else ``fallback``.
-
-    Raises
-    ------
-    FileFormatError
-        The metadata has a ``geometry`` entry that is not a valid geometry.
-    """
-    stored = recording.meta.get("geometry")
-    if stored is None:
-        return fallback
-    if not isinstance(stored, Mapping):
-        raise FileFormatError(recording.path, "metadata 'geometry' is not a table")
-    known = {"wheel_radius", "half_track", "counts_per_rev"}
-    try:
-        return RobotGeometry.from_mapping({k: v for k, v in stored.items() if k in known})
-    except (ConfigError, TypeError) as exc:
-        raise FileFormatError(recording.path, f"metadata geometry: {exc}") from None
 
 
 def check_recording(

@@ -20,7 +20,6 @@ Exit codes: 0 the files were written (also for an aborted run or a path with vio
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,10 +28,17 @@ from typing import TYPE_CHECKING, Annotated, Final
 import typer
 
 from sirius_cli.bound import CheckReport, CheckSettings
-from sirius_cli.commands.check import check_recording, recording_geometry
+from sirius_cli.commands.check import check_recording
 from sirius_cli.config import SiriusConfig, load_config
 from sirius_cli.errors import BadInputError, ConfigError, FileFormatError
-from sirius_cli.logs import Recording, RunLog, read_recording, read_run_log
+from sirius_cli.logs import (
+    Recording,
+    RunLog,
+    file_sha256,
+    read_recording,
+    read_run_log,
+    recording_geometry,
+)
 from sirius_cli.path import PathModel, build_path
 
 if TYPE_CHECKING:
@@ -93,15 +99,6 @@ def load_input(path: Path) -> RunLog | Recording:
                 path, f"not a sirius run log ({as_log.problem}) nor a recording"
                 f" ({as_recording.problem})"
             ) from None
-
-
-def file_sha256(path: Path) -> str:
-    """Hex sha256 of a file's bytes."""
-    digest = hashlib.sha256()
-    with path.open("rb") as stream:
-        for block in iter(lambda: stream.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def source_candidates(log: RunLog) -> list[Path]:

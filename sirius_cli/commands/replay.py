@@ -23,12 +23,12 @@ from typing import Annotated, Any
 import can
 import typer
 
-from sirius_cli.batch import TrialPlan, load_path, plan_trial, refuse_failing, sha256_file
+from sirius_cli.batch import TrialPlan, load_path, plan_trial, refuse_failing
 from sirius_cli.bus import open_bus, python_can_configured, sigterm_interrupts
 from sirius_cli.config import SiriusConfig, load_config
 from sirius_cli.control import PathFollower
 from sirius_cli.errors import EXIT_INTERRUPTED, BadInputError, ViolationError
-from sirius_cli.logs import RunLogWriter
+from sirius_cli.logs import RunLogWriter, file_sha256
 from sirius_cli.records import TruthPose
 from sirius_cli.recovery import Recovery
 from sirius_cli.replay import ABORTED, COMPLETED, ReplayOutcome, run_replay
@@ -93,7 +93,7 @@ def _open(request: ReplayRequest, plan: TrialPlan) -> tuple[can.BusABC, bool]:
 def _meta(request: ReplayRequest) -> dict[str, Any]:
     return {
         "source_recording": str(request.recording),
-        "source_sha256": sha256_file(request.recording),
+        "source_sha256": file_sha256(request.recording),
         "settings": request.config.to_dict(),
         "initial_error": list(request.initial_error),
         "bus": {"interface": request.interface, "channel": request.channel},
