@@ -33,7 +33,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sirius_cli.config import RecoveryTuning, SiriusConfig
-from sirius_cli.control import Controller, ControllerState, Status, StepResult
+from sirius_cli.control import (
+    Controller,
+    ControllerState,
+    PathFollower,
+    SolverSettings,
+    Status,
+    StepResult,
+    distance,
+    project,
+)
 from sirius_cli.kinematics import wheel_speeds
 from sirius_cli.path import FloatArray, PathModel, Piece
 from sirius_cli.records import Event, ReplayState
@@ -110,6 +119,7 @@ class _Leg:
     metres: FloatArray
     started: float
     ramping: bool = False
+    judge_r: float | None = None
 
     def remaining(self, r: float) -> float:
         """Motion distance from r to the piece's start (r = 0), m; negative past it."""
@@ -173,9 +183,31 @@ class Recovery:
         speed = self._measured_speed(t, q)
         dt = t - self._t_prev
         k_mov = self._k_mov(leg, prev, t, events)
-        result = self.controller.step(leg.piece, q, prev, dt, SIGMA, k_mov)
+        result = self._judged(leg, q, self.controller.step(leg.piece, q, prev, dt, SIGMA, k_mov))
         self._t_prev, self._pose_prev, self._prev = t, q, result.state
         return self._after(t, q, result, k_mov, speed, events)
+
+    def _judged(self, leg: _Leg, q: Pose, result: StepResult) -> StepResult:
+        """The step with its errors as the supervisor judges them: by the projection (7).
+
+        The path follower's step *is* that projection. A peer reports errors from its own
+        reference point (Kanayama's moving target; pure pursuit's nearest XY point, whose
+        heading on a turn on the spot is arbitrary). The error limits are a tube around the
+        path, so a peer is judged — and logged — by the minimal-distance projection too,
+        tracked from the peer's own r; where that projection fails, by its own errors.
+        """
+        if isinstance(self.controller, PathFollower) or result.status not in (
+            Status.OK, Status.END
+        ):
+            return result
+        k_phi = self.config.gains.k_phi
+        seed = result.r if leg.judge_r is None else leg.judge_r
+        proj = project(leg.piece, q, seed, k_phi, SolverSettings())
+        if proj.status is not Status.OK:
+            return result
+        leg.judge_r = proj.r
+        d_q = distance(proj.e_x, proj.e_y, proj.e_phi, k_phi)
+        return result._replace(e_x=proj.e_x, e_y=proj.e_y, e_phi=proj.e_phi, d_q=d_q)
 
     def _k_mov(self, leg: _Leg, prev: ControllerState, t: float, events: list[Event]) -> float:
         k_nom = self.config.gains.k_mov

@@ -182,3 +182,16 @@ def test_a_peer_reaching_the_end_of_the_path_completes() -> None:
     assert events(outputs)[-1] == "end"
     assert outputs[-1].abort is None
     assert math.hypot(q[0], q[1]) < 0.1
+
+
+def test_peers_are_judged_by_the_projection_not_their_own_reference(
+    three_pieces: PathModel,
+) -> None:
+    # on the turn on the spot pure pursuit's nearest-XY point has an arbitrary heading; the
+    # supervisor measures the peer by the minimal-distance projection (7), where e_φ ≈ 0
+    recovery = Recovery(three_pieces, PurePursuit(PursuitParams()), CONFIG)
+    outputs, _ = drive(recovery, three_pieces.end_pose)
+    spin = [o.state for o in outputs if o.state is not None and o.state.piece == 1]
+    assert spin, "pure pursuit never reached the turn"
+    assert max(abs(s.e_phi) for s in spin) < 0.05
+    assert "jump" in events(outputs)
