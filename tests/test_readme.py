@@ -55,7 +55,8 @@ def test_quick_start_is_two_commands_and_ci_runs_the_second() -> None:
 
 def test_every_documented_subcommand_exists() -> None:
     group = get_command(app)
-    names = set(group.commands)  # type: ignore[attr-defined]
+    commands = group.commands  # type: ignore[attr-defined]
+    names = {name for name, command in commands.items() if not command.hidden}
     documented = set(re.findall(r"^\| `sirius (\w+)`", README, re.M))
     assert documented == names
 
