@@ -699,7 +699,11 @@ def _prepare(
     sources = load_sources(recordings, config, force)
     log_dir = None
     if keep_logs is not None:
-        Path(keep_logs).mkdir(parents=True, exist_ok=True)
+        try:
+            Path(keep_logs).mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise BadInputError(f"{keep_logs}: cannot make the folder for run logs: "
+                                f"{exc.strerror or exc}") from None
         log_dir = str(keep_logs)
     sweeps = [s if isinstance(s, Scenario) else load_scenario(s, seed=seed)
               for s in scenarios or ()] or [default_scenario(seed=seed)]

@@ -68,6 +68,26 @@ def sigterm_interrupts() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+@contextmanager
+def signals_held() -> Iterator[None]:
+    """Within the block, SIGINT and SIGTERM are ignored (in the main thread; elsewhere a no-op).
+
+    For the last command of a replay: a second Ctrl-C while the zero goes out must not skip
+    it. Signals that arrive meanwhile are dropped, not deferred; the caller is ending anyway.
+    """
+    try:
+        previous = [(sig, signal.signal(sig, signal.SIG_IGN))
+                    for sig in (signal.SIGINT, signal.SIGTERM)]
+    except ValueError:  # not the main thread: no handlers to hold
+        yield
+        return
+    try:
+        yield
+    finally:
+        for sig, handler in previous:
+            signal.signal(sig, handler)
+
+
 class StopFlag:
     """Set by SIGTERM while installed (``with StopFlag() as stop``); ``stop()`` tells."""
 

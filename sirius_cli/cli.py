@@ -1,8 +1,9 @@
 """The ``sirius`` command line: parse options, call one core function, render the result.
 
-Errors are turned into exit codes in exactly one place, :func:`main` (DESIGN §10):
+Errors are turned into exit codes in exactly one place, :func:`run` (DESIGN §10):
 0 success, 1 violations found / replay aborted, 2 bad input or usage, 130 interrupted.
-``--debug`` re-raises so the traceback shows.
+An unexpected exception (a bug) is one line too, with exit 2. ``--debug`` re-raises so the
+traceback shows.
 """
 
 from __future__ import annotations
@@ -101,6 +102,11 @@ def run(argv: list[str] | None = None) -> int:
     except click_exceptions.ClickException as exc:
         exc.show()
         return EXIT_BAD_INPUT
+    except Exception as exc:  # a bug: one line, never a traceback; --debug shows it
+        if STATE.debug:
+            raise
+        return _fail(f"internal error: {type(exc).__name__}: {exc} (--debug shows where)",
+                     EXIT_BAD_INPUT)
     # In non-standalone mode typer returns the code of an Exit, and turns Ctrl-C into 130.
     code = result if isinstance(result, int) else 0
     if code == EXIT_INTERRUPTED:

@@ -27,6 +27,7 @@ ball of Theorem 2), or when the projection loses uniqueness or fails to converge
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -97,6 +98,9 @@ def ramp_up(elapsed: float, k_nom: float, tuning: RecoveryTuning) -> float:
 def limit_breach(step: StepResult, config: SiriusConfig) -> str | None:
     """Why the errors of ``step`` are unsafe (DESIGN §8), or ``None``."""
     lim, k_phi = config.limits, config.gains.k_phi
+    errors = (step.e_x, step.e_y, step.e_phi, step.d_q, step.nu, step.omega)
+    if not all(math.isfinite(v) for v in errors):  # NaN passes every comparison below
+        return "non-finite errors or command (" + ", ".join(f"{v:g}" for v in errors) + ")"
     for name, value, limit, unit in (
         ("e_x", step.e_x, lim.e_x_max, "m"),
         ("e_y", step.e_y, lim.e_y_max, "m"),
@@ -194,7 +198,8 @@ class Recovery:
         reference point (Kanayama's moving target; pure pursuit's nearest XY point, whose
         heading on a turn on the spot is arbitrary). The error limits are a tube around the
         path, so a peer is judged — and logged — by the minimal-distance projection too,
-        tracked from the peer's own r; where that projection fails, by its own errors.
+        tracked from the peer's own r; where that projection fails the step fails, as the
+        follower's would (loss of uniqueness is a guard for every controller).
         """
         if isinstance(self.controller, PathFollower) or result.status not in (
             Status.OK, Status.END
@@ -204,7 +209,7 @@ class Recovery:
         seed = result.r if leg.judge_r is None else leg.judge_r
         proj = project(leg.piece, q, seed, k_phi, SolverSettings())
         if proj.status is not Status.OK:
-            return result
+            return result._replace(status=proj.status)  # the same guard as the follower's
         leg.judge_r = proj.r
         d_q = distance(proj.e_x, proj.e_y, proj.e_phi, k_phi)
         return result._replace(e_x=proj.e_x, e_y=proj.e_y, e_phi=proj.e_phi, d_q=d_q)
@@ -256,6 +261,7 @@ class Recovery:
         assert leg is not None
         if self._is_last(leg):
             self.finished = True
+            state = _halted(state)
             detail = f"reached the start of the recording after {self.jumps} jump(s)"
             events.append(Event(t, "end", detail))
             return StepOutput(0.0, 0.0, state, tuple(events), done=True)
@@ -269,6 +275,7 @@ class Recovery:
 
     def _abort(self, t: float, state: ReplayState, events: list[Event], reason: str) -> StepOutput:
         self.finished = True
+        state = _halted(state)
         events.append(Event(t, "abort", reason))
         return StepOutput(0.0, 0.0, state, tuple(events), done=True, abort=reason)
 
@@ -284,3 +291,8 @@ class Recovery:
             x=q[0], y=q[1], phi=q[2], x_des=des.x, y_des=des.y, phi_des=des.phi,
             wheel_right=wr, wheel_left=wl,
         )
+
+
+def _halted(state: ReplayState) -> ReplayState:
+    """The state as logged when the step commands zero (an end or an abort)."""
+    return dataclasses.replace(state, nu=0.0, omega=0.0, wheel_right=0.0, wheel_left=0.0)

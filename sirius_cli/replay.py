@@ -24,6 +24,7 @@ bus-free link to the simulated chair.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -32,6 +33,7 @@ from typing import NamedTuple, Protocol
 
 import can
 
+from sirius_cli.bus import signals_held
 from sirius_cli.decimate import Unwrapper
 from sirius_cli.errors import FrameError
 from sirius_cli.odometry import Odometer
@@ -169,12 +171,15 @@ class _Loop:
         o = self.outcome
         o.steps += 1
         o.pose, o.duration, o.jumps = pose, t, self.recovery.jumps
-        if out.state is not None:
+        finite = out.state is not None and all(
+            math.isfinite(v) for v in dataclasses.astuple(out.state)
+        )
+        if out.state is not None and finite:
             o.max_e_y = max(o.max_e_y, abs(out.state.e_y))
         o.events.extend(out.events)
         if self.sink is None:
             return
-        if out.state is not None:
+        if out.state is not None and finite:  # a non-finite state aborted; its event says so
             self.sink.add_state(out.state)
         for event in out.events:
             self.sink.add_event(event)
@@ -226,8 +231,8 @@ def run_replay(
     Returns
     -------
     ReplayOutcome
-        Never raises for a bus failure or an interruption: they are outcomes. Other
-        exceptions propagate after the zero command was sent.
+        Never raises: a bus failure, an interruption and an unexpected exception are
+        outcomes (the last an abort naming the exception), each after the zero command.
     """
     return run_link(BusLink(bus, codec), recovery, start_pose, sink, truth=truth, clock=clock)
 
@@ -250,8 +255,11 @@ def run_link(
         loop.event("abort", "interrupted by a signal")
     except can.CanError as exc:
         loop.abort(f"CAN bus failed: {exc}")
+    except Exception as exc:  # a bug or a failed log write must still stop the chair, and say so
+        loop.abort(f"internal error: {type(exc).__name__}: {exc}")
     finally:
-        loop.outcome.zero_sent = link.stop()
+        with signals_held():  # a second Ctrl-C must not skip the zero
+            loop.outcome.zero_sent = link.stop()
     return loop.outcome
 
 

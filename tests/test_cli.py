@@ -74,6 +74,11 @@ def test_debug_shows_the_traceback() -> None:
         run(["--debug", "raise-for-test", "bad"])
 
 
-def test_a_bug_is_not_swallowed() -> None:
+def test_a_bug_is_one_line_and_debug_shows_it(capsys: pytest.CaptureFixture[str]) -> None:
+    assert run(["raise-for-test", "bug"]) == 2
+    err = capsys.readouterr().err
+    assert err.strip() == (
+        "sirius: error: internal error: ZeroDivisionError: bug (--debug shows where)"
+    )
     with pytest.raises(ZeroDivisionError):
-        run(["raise-for-test", "bug"])
+        run(["--debug", "raise-for-test", "bug"])

@@ -195,3 +195,20 @@ def test_peers_are_judged_by_the_projection_not_their_own_reference(
     assert spin, "pure pursuit never reached the turn"
     assert max(abs(s.e_phi) for s in spin) < 0.05
     assert "jump" in events(outputs)
+
+
+def test_non_finite_errors_trip_the_guard() -> None:
+    fields = dict.fromkeys(StepResult._fields, 0.0)
+    ok = StepResult(**fields)  # type: ignore[arg-type]
+    for name in ("e_x", "e_y", "e_phi", "d_q", "nu", "omega"):
+        reason = limit_breach(ok._replace(**{name: math.nan}), CONFIG)
+        assert reason is not None and "non-finite" in reason, name
+
+
+def test_the_logged_end_state_shows_the_zero_sent(three_pieces: PathModel) -> None:
+    recovery = Recovery(three_pieces, PathFollower(CONFIG.gains), CONFIG)
+    outputs, _ = drive(recovery, three_pieces.end_pose)
+    final = outputs[-1].state
+    assert final is not None and outputs[-1].done
+    assert (final.nu, final.omega, final.wheel_right, final.wheel_left) == (0, 0, 0, 0)
+    assert any(o.state is not None and o.state.wheel_right != 0 for o in outputs[:-1])

@@ -8,11 +8,15 @@ fails when the guard is removed from :mod:`sirius_cli.replay`.
 from __future__ import annotations
 
 import math
+import os
+import signal
+import time
 from collections.abc import Callable
 
 import can
 import pytest
 
+from sirius_cli.bus import signals_held
 from sirius_cli.config import SiriusConfig
 from sirius_cli.control import PathFollower
 from sirius_cli.path import PathModel
@@ -128,21 +132,26 @@ def test_ctrl_c_and_sigterm_end_with_zero(three_pieces: PathModel) -> None:
     assert_ends_with_zero(tap)
 
 
-def test_an_exception_still_ends_with_zero(three_pieces: PathModel) -> None:
+def test_an_exception_aborts_and_still_ends_with_zero(three_pieces: PathModel) -> None:
     class BoomError(Exception):
         pass
 
     def explode(tap: Tap) -> can.Message | None:
-        raise BoomError
+        raise BoomError("sensor fell off")
 
-    x, y, phi = three_pieces.end_pose
-    sim = SimChairBus(pose=f"{x},{y},{phi}")
-    tap = Tap(sim, 200, explode)
-    recovery = Recovery(three_pieces, PathFollower(CONFIG.gains), CONFIG)
-    with pytest.raises(BoomError):
-        run_replay(tap, CODEC, recovery, three_pieces.end_pose,  # type: ignore[arg-type]
-                   clock=lambda: sim.now)
+    outcome, tap = replay(three_pieces, after=200, fault=explode)
+    assert outcome.outcome == ABORTED
+    assert outcome.reason == "internal error: BoomError: sensor fell off"
     assert_ends_with_zero(tap)
+
+
+def test_a_second_signal_cannot_skip_the_zero() -> None:
+    with signals_held():
+        os.kill(os.getpid(), signal.SIGINT)  # ignored while the zero goes out
+        time.sleep(0.05)
+    with pytest.raises(KeyboardInterrupt):  # and back to normal afterwards
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(1.0)
 
 
 def test_a_lost_bus_aborts_and_still_commands_zero(three_pieces: PathModel) -> None:

@@ -232,3 +232,36 @@ def test_killing_the_chair_mid_replay_aborts_within_200_ms(
     assert 0.19 <= commands[-1][0] - last_encoder <= 0.2 + 0.05  # abort within 200 ms
     log = read_run_log(tmp_path / "run.mcap")
     assert log.meta["outcome"] == "aborted"
+
+
+def test_initial_error_is_refused_on_a_real_bus(recordings: dict[str, Path], tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    # only the simulated chair is really placed off the path; on a bus the odometry would
+    # start from a pose the chair is not at and steer it off the path
+    code, _ = replay(recordings["straight"], tmp_path, "-i", "virtual", "-c", "sirius-test",
+                     "--initial-error", "0,0.05,0")
+    err = capsys.readouterr().err
+    assert code == 2 and "--initial-error" in err and "real bus" in err
+    assert not (tmp_path / "straight.run.mcap").exists()
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 130), (signal.SIGINT, 130)])
+def test_a_signal_ends_a_real_time_replay_cleanly(recordings: dict[str, Path], tmp_path: Path,
+                                                  sig: int, code: int) -> None:
+    log = tmp_path / "run.mcap"
+    proc = subprocess.Popen([*SIRIUS, "replay", str(recordings["straight"]), "--realtime",
+                             "-o", str(log)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        wait_for(lambda: log.exists() and log.stat().st_size > 2000, timeout=60)  # under way
+        time.sleep(1.0)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == code, err
+    assert "interrupted" in err and "Traceback" not in err
+    run_log = read_run_log(log)
+    assert run_log.meta["outcome"] == "interrupted" and not run_log.recovered
+    assert run_log.events[-1].kind == "abort" and len(run_log.states) > 50

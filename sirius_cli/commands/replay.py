@@ -111,6 +111,10 @@ def replay(request: ReplayRequest) -> ReplayReport:
                       request.chair, request.seed)
     codec = ChairCodec(config.can)
     bus, simulated = _open(request, plan)
+    if not simulated and any(request.initial_error):
+        bus.shutdown()  # odometry would start off a pose the real chair is not at
+        raise BadInputError("--initial-error places the simulated chair off the path; on a "
+                            "real bus the chair is where it is: leave it out")
     try:
         with RunLogWriter(request.output, _meta(request)) as log, sigterm_interrupts():
             outcome = _run(bus, codec, plan.recovery, plan.start, log)
