@@ -17,9 +17,9 @@ import time
 
 import can
 
-from sirius_cli.commands.drive import drive_frames
 from sirius_cli.config import RobotGeometry
 from sirius_drivers.chair import Chair
+from sirius_drivers.driving import drive_frames
 from sirius_drivers.script import load_script, sample_script, script_commands
 
 TARGET = 100.0

@@ -61,13 +61,13 @@ from typing import Any, Final, Self
 import can
 from can.io.blf import BLFParseError
 
-from sirius_cli.commands.drive import drive_frames
 from sirius_cli.config import SiriusConfig
 from sirius_cli.decimate import Decimator
 from sirius_cli.errors import BadInputError, BusError, FileFormatError, FrameError
 from sirius_cli.logs import FLUSH_INTERVAL_S, RecordingWriter
 from sirius_cli.records import EncoderSample, TruthPose
 from sirius_drivers.codec import ChairCodec, ChairStatus
+from sirius_drivers.driving import drive_frames
 from sirius_drivers.script import CommandSeries, DriveScript, script_commands
 from sirius_drivers.simbus import SimChairBus
 

@@ -10,12 +10,12 @@ from pathlib import Path
 import can
 import pytest
 
-from sirius_cli.commands.drive import drive_in_sim
 from sirius_cli.config import RobotGeometry
 from sirius_cli.errors import BadInputError, ConfigError
 from sirius_cli.kinematics import wheel_speeds
 from sirius_drivers.chair import Chair, ChairParams
 from sirius_drivers.codec import ChairCodec, ChairState, wrap_int32
+from sirius_drivers.driving import drive_in_sim
 from sirius_drivers.script import parse_script
 from sirius_drivers.simbus import ChairNode, SimChairBus, parse_pose
 

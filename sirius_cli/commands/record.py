@@ -54,7 +54,7 @@ import can.util
 import typer
 
 from sirius_cli.bus import open_bus, python_can_configured
-from sirius_cli.commands.drive import live_line
+from sirius_cli.commands.rendering import live_line
 from sirius_cli.config import SiriusConfig, load_config
 from sirius_cli.errors import EXIT_INTERRUPTED, BadInputError, SiriusError
 from sirius_cli.recorder import (

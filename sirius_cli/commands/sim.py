@@ -25,7 +25,7 @@ import can
 import typer
 
 from sirius_cli.bus import StopFlag, open_bus
-from sirius_cli.commands.drive import live_line
+from sirius_cli.commands.rendering import live_line
 from sirius_cli.config import SiriusConfig, load_config
 from sirius_cli.errors import BadInputError, BusError
 from sirius_cli.logs import TruthWriter
