@@ -97,6 +97,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize_scalar
 
 from sirius_cli.config import SiriusConfig
+from sirius_cli.kinematics import body_speeds
 from sirius_cli.path import PathArrays, PathModel, Piece
 
 FloatArray = NDArray[np.float64]
@@ -441,8 +442,9 @@ def max_turn_rate(piece: Piece) -> float:
     rate and the spline would amplify that jitter.
     """
     geometry = piece.geometry
-    turn = 0.5 * geometry.wheel_radius / geometry.half_track
-    dphi = turn * np.abs(np.diff(piece.theta_right - piece.theta_left))
+    _, turned = body_speeds(np.diff(piece.theta_right), np.diff(piece.theta_left),
+                            geometry.wheel_radius, geometry.half_track)
+    dphi = np.abs(turned)
     dt = np.diff(piece.t)
     with np.errstate(divide="ignore", invalid="ignore"):
         rate = np.where(dt > 0.0, dphi / dt, 0.0)

@@ -10,14 +10,25 @@ R and half-track d (both m), wheel angular speeds θ̇_R, θ̇_L (rad/s) give (p
 from __future__ import annotations
 
 import math
+from typing import TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
 
 _SMALL_TURN = 1e-6  # rad: below this |Δφ| the arc formula switches to its series
 
 
+Wheels = TypeVar("Wheels", float, "NDArray[np.float64]")
+
+
 def body_speeds(
-    wheel_right: float, wheel_left: float, wheel_radius: float, half_track: float
-) -> tuple[float, float]:
-    """(ν, ω) in m/s and rad/s from wheel angular speeds in rad/s."""
+    wheel_right: Wheels, wheel_left: Wheels, wheel_radius: float, half_track: float
+) -> tuple[Wheels, Wheels]:
+    """(ν, ω) in m/s and rad/s from wheel angular speeds in rad/s (the paper's matrix D).
+
+    The map is linear, so it turns wheel *angles* (rad) into the arc travelled by P_o (m)
+    and the heading turned (rad) just as well; floats or numpy arrays alike.
+    """
     nu = 0.5 * wheel_radius * (wheel_right + wheel_left)
     omega = 0.5 * wheel_radius * (wheel_right - wheel_left) / half_track
     return nu, omega

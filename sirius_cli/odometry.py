@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from sirius_cli.config import RobotGeometry
-from sirius_cli.kinematics import arc_step
+from sirius_cli.kinematics import arc_step, body_speeds
 
 Pose = tuple[float, float, float]
 
@@ -21,9 +21,8 @@ def odometry_step(
     pose: Pose, d_right: float, d_left: float, geometry: RobotGeometry
 ) -> Pose:
     """The pose after the wheels turned ``d_right``, ``d_left`` counts (m, m, rad)."""
-    scale = geometry.wheel_radius / geometry.counts_per_rad
-    ds = 0.5 * scale * (d_right + d_left)
-    dphi = 0.5 * scale * (d_right - d_left) / geometry.half_track
+    c = geometry.counts_per_rad
+    ds, dphi = body_speeds(d_right / c, d_left / c, geometry.wheel_radius, geometry.half_track)
     return arc_step(pose[0], pose[1], pose[2], ds, dphi)
 
 

@@ -47,7 +47,7 @@ from scipy.interpolate import CubicSpline
 
 from sirius_cli.config import RobotGeometry
 from sirius_cli.errors import BadInputError
-from sirius_cli.kinematics import arc_step
+from sirius_cli.kinematics import arc_step, body_speeds
 from sirius_cli.records import EncoderSample
 
 FloatArray = NDArray[np.float64]
@@ -167,8 +167,7 @@ class Piece:
         r = chord_knots(self.theta_right, self.theta_left)
         object.__setattr__(self, "knots", r)
         object.__setattr__(self, "_knot_list", r.tolist())
-        arc = 0.5 * radius * (self.theta_right + self.theta_left)
-        turn = 0.5 * radius / half * (self.theta_right - self.theta_left)
+        arc, turn = body_speeds(self.theta_right, self.theta_left, radius, half)
         object.__setattr__(self, "_s", _spline_table(r, arc - arc[0]))
         object.__setattr__(self, "_p", _spline_table(r, turn - turn[0]))
         object.__setattr__(self, "_phi0", float(self.start_pose[2]))
