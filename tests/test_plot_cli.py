@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
 import os
 import shutil
@@ -13,6 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from mcap.reader import make_reader
+from mcap.writer import Writer
 from numpy.testing import assert_allclose
 from PIL import Image
 from typer.testing import CliRunner
@@ -23,7 +26,7 @@ from sirius_cli.commands import plot as command
 from sirius_cli.config import RobotGeometry
 from sirius_cli.errors import EXIT_BAD_INPUT, BadInputError, SiriusError
 from sirius_cli.logs import RecordingWriter, RunLogWriter, TruthWriter, read_run_log
-from sirius_cli.records import TruthPose
+from sirius_cli.records import EncoderSample, TruthPose
 from tests.conftest import segment_samples
 
 GEOMETRY = RobotGeometry()
@@ -272,3 +275,36 @@ def test_files_are_identical_across_processes(inputs: Inputs, tmp_path: Path) ->
                         "xy", "-o", str(out)], check=True, env=env, capture_output=True)
         outputs.append(out.read_bytes())
     assert outputs[0] == outputs[1]
+
+
+def test_a_damaged_recording_reports_its_own_problem(tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    """Not 'is a recording, not a run log': the recording reader's own complaint."""
+    good = tmp_path / "good.mcap"
+    with RecordingWriter(good, {"geometry": {"wheel_radius": 0.165, "half_track": 0.28,
+                                             "counts_per_rev": 15872}}) as writer:
+        for k in range(6):
+            writer.add(EncoderSample(0.1 * k, 150 * k, 150 * k))
+    bad = tmp_path / "nan.mcap"
+    with good.open("rb") as src, bad.open("wb") as out:
+        reader = make_reader(src)
+        summary = reader.get_summary()
+        assert summary is not None
+        mcap = Writer(out)
+        mcap.start(profile=reader.get_header().profile, library="test")
+        for meta in reader.iter_metadata():
+            mcap.add_metadata(meta.name, meta.metadata)
+        schemas = {i: mcap.register_schema(s.name, s.encoding, s.data)
+                   for i, s in summary.schemas.items()}
+        channels = {i: mcap.register_channel(c.topic, c.message_encoding, schemas[c.schema_id],
+                                             c.metadata) for i, c in summary.channels.items()}
+        for n, (_, channel, message) in enumerate(reader.iter_messages()):
+            data = json.loads(message.data)
+            if n == 3:
+                data["t"] = float("nan")
+            mcap.add_message(channels[channel.id], message.log_time, json.dumps(data).encode(),
+                             message.publish_time)
+        mcap.finish()
+    assert run(["plot", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "field 't' is not finite" in err and "not a run log" not in err

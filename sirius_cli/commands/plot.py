@@ -93,6 +93,8 @@ def load_input(path: Path) -> RunLog | Recording:
         except FileFormatError as as_recording:
             if as_recording.problem == as_log.problem:
                 raise as_log from None
+            if as_log.problem.startswith("is a sirius recording"):  # a damaged recording
+                raise as_recording from None
             if as_log.problem.endswith(", not a run log"):  # a sirius file of a third kind
                 raise FileFormatError(path, f"{as_log.problem} or a recording") from None
             raise FileFormatError(
