@@ -110,6 +110,7 @@ BOUND_SIMPLIFIED = "simplified"
 BOUND_EQ13 = "eq13"
 BOUND_UNIQUENESS = "uniqueness"
 BOUND_FIXED_POINT = "fixed_point"
+BOUND_WHEEL_SPEED = "wheel_speed"
 
 KIND_STOP = "stop"
 KIND_STANDSTILL = "standstill"
@@ -279,6 +280,9 @@ class CheckSettings:
         general margin alone.
     fixed_point_tol
         |u_des| below this fraction of the piece's median |u_des| is a fixed point.
+    max_wheel_speed
+        rad/s: a recorded wheel faster than this (5 m/s at the rim of a 0.165 m wheel) is
+        not a wheelchair's drive but a corrupt or foreign recording.
     """
 
     epsilon: float = 0.1
@@ -289,6 +293,7 @@ class CheckSettings:
     per_sample: int = 8
     k_form_limit: float = 2.0
     fixed_point_tol: float = 1e-3
+    max_wheel_speed: float = 30.0
 
     @classmethod
     def from_config(cls, config: SiriusConfig) -> CheckSettings:
@@ -611,6 +616,7 @@ def check_piece(piece: Piece, settings: CheckSettings) -> PieceCheck:
     singular = [_interior_point(piece, KIND_FIXED_POINT, r) for r in cusps]
     singular += _jump_points(piece, violations)
     violations += [_fixed_point_violation(piece, r) for r in cusps]
+    violations += _wheel_speed_violations(piece, settings)
     warnings = []
     if stats.max_abs_omega > settings.omega_limit:
         warnings.append(
@@ -618,6 +624,25 @@ def check_piece(piece: Piece, settings: CheckSettings) -> PieceCheck:
             f"K_mov/b_φ = {settings.omega_limit:.2f} rad/s (the drive may have slipped)"
         )
     return PieceCheck(stats, singular, violations, warnings)
+
+
+def _wheel_speed_violations(piece: Piece, settings: CheckSettings) -> list[Violation]:
+    """Sample intervals in which a wheel turned faster than ``max_wheel_speed``."""
+    dt = np.diff(piece.t)
+    turned = np.maximum(np.abs(np.diff(piece.theta_right)), np.abs(np.diff(piece.theta_left)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        speed = np.where(dt > 0.0, turned / dt, np.where(turned > 0.0, np.inf, 0.0))
+    out = []
+    for k in np.flatnonzero(speed > settings.max_wheel_speed).tolist():
+        r0, r1 = float(piece.knots[k]), float(piece.knots[k + 1])
+        out.append(Violation(
+            bound=BOUND_WHEEL_SPEED, piece=piece.index, r_start=r0, r_end=r1,
+            index_start=piece.sample_indices[k], index_end=piece.sample_indices[k + 1],
+            t_start=float(piece.t[k]), t_end=float(piece.t[k + 1]), r_worst=r1,
+            pose=piece.pose(r1), k=None, dk=None, limit=settings.max_wheel_speed,
+            margin=float(1.0 - speed[k] / settings.max_wheel_speed),
+        ))
+    return out
 
 
 # -- boundaries between pieces ----------------------------------------------------------------

@@ -15,6 +15,7 @@ from sirius_cli.bound import (
     BOUND_FIXED_POINT,
     BOUND_SIMPLIFIED,
     BOUND_UNIQUENESS,
+    BOUND_WHEEL_SPEED,
     KIND_CURVATURE_JUMP,
     KIND_FIXED_POINT,
     KIND_STANDSTILL,
@@ -450,3 +451,18 @@ def test_settings_from_config() -> None:
     s = CheckSettings.from_config(config)
     assert (s.epsilon, s.delta, s.k_phi) == (0.05, 2.0, 0.25)
     assert_allclose(s.omega_limit, 2.0)
+
+
+def test_an_impossible_wheel_speed_is_a_violation() -> None:
+    """A 10⁹-count jump in 10 ms is no wheelchair drive: a corrupt or foreign recording."""
+    samples = [EncoderSample(0.01 * k, 150 * k, 150 * k) for k in range(40)]
+    samples.append(EncoderSample(0.40, 150 * 39 + 10**9, 150 * 39 + 10**9))
+    samples += [EncoderSample(0.40 + 0.01 * k, 150 * (39 + k) + 10**9, 150 * (39 + k) + 10**9)
+                for k in range(1, 20)]
+    model = build_path(samples, RobotGeometry())
+    report = check_path(model, SETTINGS)
+    speeding = [v for v in report.violations if v.bound == BOUND_WHEEL_SPEED]
+    assert len(speeding) == 1 and speeding[0].index_start == 39
+    assert not report.ok
+    fine = check_path(build_path(samples[:40], RobotGeometry()), SETTINGS)
+    assert not [v for v in fine.violations if v.bound == BOUND_WHEEL_SPEED]
