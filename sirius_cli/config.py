@@ -193,6 +193,7 @@ class RecoveryTuning(_Section):
     jump_speed: float = _num(0.1, Range(0, 3, "m/s", lo_open=True), "jump below this speed")
     ramp_up_time: float = _num(1.0, Range(0, 30, "s"), "K_mov ramp-up after start/jump")
     encoder_timeout: float = _num(0.2, Range(0, 5, "s", lo_open=True), "abort without encoders")
+    stall_time: float = _num(10.0, Range(0, 600, "s", lo_open=True), "abort without progress")
 
 
 @dataclass(frozen=True)

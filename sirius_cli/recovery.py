@@ -22,7 +22,9 @@ each jump, K_mov rises linearly from ``k_mov_min`` to its nominal value in ``ram
 
 **Guards** (the safety supervisor's share that needs the path): the step aborts when an
 error leaves its limit (|e_x|, |e_y|, |e_φ| maxima), when d_q reaches 2K_φ (the convergence
-ball of Theorem 2), or when the projection loses uniqueness or fails to converge.
+ball of Theorem 2), when the projection loses uniqueness or fails to converge, or when the
+chair made no progress (1 cm of motion distance) along the piece for ``stall_time`` — a
+blocked chair, or a run that will never arrive, must not drive on for ever.
 """
 
 from __future__ import annotations
@@ -51,6 +53,8 @@ from sirius_cli.records import Event, ReplayState
 Pose = tuple[float, float, float]
 SIGMA = -1
 """Recovery follows every piece towards decreasing r."""
+PROGRESS = 0.01
+"""m of motion distance that counts as progress for the stall guard (``stall_time``)."""
 
 
 @dataclass(frozen=True)
@@ -124,6 +128,14 @@ class _Leg:
     started: float
     ramping: bool = False
     judge_r: float | None = None
+    best: float = math.inf
+    progressed: float = 0.0
+
+    def progress(self, t: float, remaining: float) -> float:
+        """Seconds since the chair last got ``PROGRESS`` metres nearer the piece's start."""
+        if remaining <= self.best - PROGRESS:  # the first call too: inf − 1 cm is inf
+            self.best, self.progressed = remaining, t
+        return t - self.progressed
 
     def remaining(self, r: float) -> float:
         """Motion distance from r to the piece's start (r = 0), m; negative past it."""
@@ -251,6 +263,10 @@ class Recovery:
         breach = limit_breach(result, self.config)
         if breach is not None:
             return self._abort(t, state, events, f"{breach} on piece {leg.piece.index}")
+        stalled = leg.progress(t, leg.remaining(result.r))
+        if stalled > self.tuning.stall_time:
+            return self._abort(t, state, events, f"no progress along piece {leg.piece.index} "
+                               f"for {stalled:.1f} s (blocked?)")
         near = leg.remaining(result.r) <= self.tuning.jump_distance
         if result.status is Status.END or (near and speed <= self.tuning.jump_speed):
             return self._arrive(t, q, state, events)  # END: a peer says it reached the end

@@ -212,3 +212,16 @@ def test_the_logged_end_state_shows_the_zero_sent(three_pieces: PathModel) -> No
     assert final is not None and outputs[-1].done
     assert (final.nu, final.omega, final.wheel_right, final.wheel_left) == (0, 0, 0, 0)
     assert any(o.state is not None and o.state.wheel_right != 0 for o in outputs[:-1])
+
+
+def test_a_blocked_chair_aborts_after_the_stall_time(three_pieces: PathModel) -> None:
+    # the wheels are commanded but the chair does not move (against an obstacle)
+    recovery = Recovery(three_pieces, PathFollower(CONFIG.gains), CONFIG)
+    q = three_pieces.end_pose
+    t, out = 0.0, recovery.step(0.0, q)
+    while not out.done and t < 60.0:
+        t += 0.01
+        out = recovery.step(t, q)
+    assert out.abort is not None and "no progress" in out.abort
+    assert t == pytest.approx(TUNING.stall_time, abs=0.05)
+    assert (out.wheel_right, out.wheel_left) == (0.0, 0.0)
