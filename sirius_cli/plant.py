@@ -43,6 +43,7 @@ from sirius_cli.control import (
 )
 from sirius_cli.kinematics import body_speeds, rk2_step
 from sirius_cli.path import Piece
+from sirius_drivers.chair import motor_response
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -94,12 +95,15 @@ class SimResult(NamedTuple):
 
 
 def lag_step(current: float, command: float, dt: float, lag: float) -> tuple[float, float]:
-    """(end value, step mean) of a first-order lag driven by a constant ``command`` for dt."""
+    """(end value, step mean) of a first-order lag driven by a constant ``command`` for dt.
+
+    The simulated chair's own motor law (:func:`sirius_drivers.chair.motor_response`) with
+    no acceleration limit and no brake, so tests and replay share one motor model.
+    """
     if lag <= 0.0:
         return command, command
-    decay = math.exp(-dt / lag)
-    gap = current - command
-    return command + gap * decay, command + gap * lag * (1.0 - decay) / dt
+    speed, angle = motor_response(current, command, dt, lag, math.inf, 0.0)
+    return speed, angle / dt
 
 
 def plant_step(
