@@ -7,11 +7,50 @@ import subprocess
 import uuid
 from collections.abc import Iterator
 
+import numpy as np
 import pytest
 
 from sirius_cli.config import RobotGeometry
-from sirius_cli.path import PathModel, build_path
+from sirius_cli.path import PathModel, Piece, build_path
 from sirius_cli.records import EncoderSample
+
+GEOMETRY = RobotGeometry()
+
+
+def piece_from(
+    t: np.ndarray, right: np.ndarray, left: np.ndarray, geo: RobotGeometry = GEOMETRY
+) -> Piece:
+    """The single piece of encoder samples θ·c at times t (wheel angles in rad)."""
+    c = geo.counts_per_rad
+    samples = [EncoderSample(float(tk), round(rk * c), round(lk * c))
+               for tk, rk, lk in zip(t, right, left, strict=True)]
+    (piece,) = build_path(samples, geo).pieces
+    return piece
+
+
+def line_piece(length: float = 12.0, speed: float = 0.5, geo: RobotGeometry = GEOMETRY) -> Piece:
+    """Straight along +X from the origin at ``speed`` m/s, samples at 10 Hz."""
+    t = np.arange(0.0, length / speed + 1e-9, 0.1)
+    angle = speed * t / geo.wheel_radius
+    return piece_from(t, angle, angle, geo)
+
+
+def spin_piece(
+    turn: float = 4 * math.pi, rate: float = 1.0, geo: RobotGeometry = GEOMETRY
+) -> Piece:
+    """A zero-radius turn about P_o at the origin: θ_R = −θ_L, ``rate`` rad/s."""
+    t = np.arange(0.0, turn / rate + 1e-9, 0.1)
+    angle = geo.half_track * rate * t / geo.wheel_radius
+    return piece_from(t, angle, -angle, geo)
+
+
+def circle_piece(radius: float, speed: float = 0.5, geo: RobotGeometry = GEOMETRY) -> Piece:
+    """A full left circle of ``radius`` m centred at (0, radius)."""
+    t = np.arange(0.0, 2 * math.pi * radius / speed + 1e-9, 0.1)
+    w = speed / radius
+    right = (speed + geo.half_track * w) * t / geo.wheel_radius
+    left = (speed - geo.half_track * w) * t / geo.wheel_radius
+    return piece_from(t, right, left, geo)
 
 
 def segment_samples(

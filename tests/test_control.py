@@ -34,9 +34,9 @@ from sirius_cli.control import (
     projection_slope,
     r_rate,
 )
-from sirius_cli.path import PathPoint, Piece, build_path
+from sirius_cli.path import PathPoint, Piece
 from sirius_cli.plant import SimResult, simulate
-from sirius_cli.records import EncoderSample
+from tests.conftest import circle_piece, line_piece, piece_from, spin_piece
 
 GEO = RobotGeometry()
 FINE = RobotGeometry(counts_per_rev=2**22)
@@ -46,38 +46,6 @@ K_PHI = PAPER.k_phi
 
 
 # -- paths from analytic wheel-angle histories, through the path model -----------------------------
-
-
-def piece_from(t: np.ndarray, right: np.ndarray, left: np.ndarray, geo: RobotGeometry) -> Piece:
-    """The single piece of encoder samples θ·c at times t (wheel angles in rad)."""
-    c = geo.counts_per_rad
-    samples = [EncoderSample(float(tk), round(rk * c), round(lk * c))
-               for tk, rk, lk in zip(t, right, left, strict=True)]
-    (piece,) = build_path(samples, geo).pieces
-    return piece
-
-
-def line_piece(length: float = 12.0, speed: float = 0.5, geo: RobotGeometry = GEO) -> Piece:
-    """Straight along +X from the origin at ``speed`` m/s, samples at 10 Hz."""
-    t = np.arange(0.0, length / speed + 1e-9, 0.1)
-    angle = speed * t / geo.wheel_radius
-    return piece_from(t, angle, angle, geo)
-
-
-def spin_piece(turn: float = 4 * math.pi, rate: float = 1.0, geo: RobotGeometry = GEO) -> Piece:
-    """A zero-radius turn about P_o at the origin: θ_R = −θ_L, ``rate`` rad/s."""
-    t = np.arange(0.0, turn / rate + 1e-9, 0.1)
-    angle = geo.half_track * rate * t / geo.wheel_radius
-    return piece_from(t, angle, -angle, geo)
-
-
-def circle_piece(radius: float, speed: float = 0.5, geo: RobotGeometry = FINE) -> Piece:
-    """A full left circle of ``radius`` m centred at (0, radius)."""
-    t = np.arange(0.0, 2 * math.pi * radius / speed + 1e-9, 0.1)
-    w = speed / radius
-    right = (speed + geo.half_track * w) * t / geo.wheel_radius
-    left = (speed - geo.half_track * w) * t / geo.wheel_radius
-    return piece_from(t, right, left, geo)
 
 
 def smooth_piece(v: tuple[float, float, float], k: tuple[float, float, float, float],
@@ -247,7 +215,7 @@ def test_newton_converges_fast_and_polishes_the_residual() -> None:
 
 def test_uniqueness_lost_past_the_second_convergence_solution() -> None:
     # circle K = 2/m, e_φ = 0: D = ν²(1 − K e_y + K²K_φ²) vanishes at e_y = K_φ²K + 1/K
-    piece = circle_piece(0.5)
+    piece = circle_piece(0.5, geo=FINE)
     des = piece.point(30.0)
     inside = pose_at(des, 0.0, 0.5, 0.0)  # the centre: projection fine (e_φ = 0)
     res = control_step(piece, inside, ControllerState(30.0), 0.0, PAPER, 1, 0.5)
@@ -281,7 +249,7 @@ def test_fixed_point_and_zero_motion() -> None:
 
 @pytest.mark.parametrize("sigma", [1, -1])
 def test_on_the_path_the_command_is_the_path_direction(sigma: int) -> None:
-    line, circle, spin = line_piece(), circle_piece(0.5), spin_piece()
+    line, circle, spin = line_piece(), circle_piece(0.5, geo=FINE), spin_piece()
     res = control_step(line, line.pose(30.0), ControllerState(30.0), 0.0, PAPER, sigma, 0.5)
     assert res.law is Law.LIMIT_14B
     assert_allclose((res.nu, res.omega), (sigma * 0.5, 0.0), atol=1e-12)

@@ -10,7 +10,7 @@ from numpy.testing import assert_allclose
 
 from sirius_cli.config import Gains, RobotGeometry
 from sirius_cli.control import Controller, Law, PathFollower, Status
-from sirius_cli.path import PathPoint, Piece, build_path
+from sirius_cli.path import PathPoint, Piece
 from sirius_cli.peers import (
     Kanayama,
     KanayamaGains,
@@ -24,33 +24,16 @@ from sirius_cli.peers import (
     robot_frame_errors,
 )
 from sirius_cli.plant import SimResult, path_errors_along, simulate
-from sirius_cli.records import EncoderSample
+from tests.conftest import line_piece, spin_piece
 
 GEO = RobotGeometry()
 PAPER = Gains(k_mov=0.5, tau_xy=0.5, tau_phi=0.5)
 
 
-def piece_from(t: np.ndarray, right: np.ndarray, left: np.ndarray) -> Piece:
-    """The single piece of encoder samples θ·c at times t (wheel angles in rad)."""
-    c = GEO.counts_per_rad
-    samples = [EncoderSample(float(tk), round(rk * c), round(lk * c))
-               for tk, rk, lk in zip(t, right, left, strict=True)]
-    (piece,) = build_path(samples, GEO).pieces
-    return piece
 
 
-def line_piece(length: float = 12.0, speed: float = 0.5) -> Piece:
-    """Straight along +X from the origin, samples at 10 Hz (0.05 m apart)."""
-    t = np.arange(0.0, length / speed + 1e-9, 0.1)
-    angle = speed * t / GEO.wheel_radius
-    return piece_from(t, angle, angle)
 
 
-def spin_piece(turn: float = 4 * math.pi, rate: float = 1.0) -> Piece:
-    """A zero-radius turn about P_o = origin (two full turns)."""
-    t = np.arange(0.0, turn / rate + 1e-9, 0.1)
-    angle = GEO.half_track * rate * t / GEO.wheel_radius
-    return piece_from(t, angle, -angle)
 
 
 LINE = line_piece()

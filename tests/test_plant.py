@@ -12,7 +12,7 @@ from numpy.testing import assert_allclose
 from sirius_cli.config import Gains, RobotGeometry
 from sirius_cli.control import ControllerState, Law, PathFollower, Status, StepResult
 from sirius_cli.kinematics import arc_step, rk2_step, wheel_speeds
-from sirius_cli.path import Piece, build_path
+from sirius_cli.path import Piece
 from sirius_cli.plant import (
     PlantSettings,
     lag_step,
@@ -20,32 +20,16 @@ from sirius_cli.plant import (
     plant_step,
     simulate,
 )
-from sirius_cli.records import EncoderSample
+from tests.conftest import circle_piece, line_piece, piece_from
 
 GEO = RobotGeometry()
 PAPER = Gains(k_mov=0.5, tau_xy=0.5, tau_phi=0.5)
 
 
-def piece_from(t: np.ndarray, right: np.ndarray, left: np.ndarray) -> Piece:
-    """The single piece of encoder samples θ·c at times t (wheel angles in rad)."""
-    c = GEO.counts_per_rad
-    samples = [EncoderSample(float(tk), round(rk * c), round(lk * c))
-               for tk, rk, lk in zip(t, right, left, strict=True)]
-    (piece,) = build_path(samples, GEO).pieces
-    return piece
 
 
-def line_piece(length: float = 12.0, speed: float = 0.5) -> Piece:
-    t = np.arange(0.0, length / speed + 1e-9, 0.1)
-    angle = speed * t / GEO.wheel_radius
-    return piece_from(t, angle, angle)
 
 
-def circle_piece(radius: float, speed: float = 0.5) -> Piece:
-    t = np.arange(0.0, 2 * math.pi * radius / speed + 1e-9, 0.1)
-    w = speed / radius
-    return piece_from(t, (speed + GEO.half_track * w) * t / GEO.wheel_radius,
-                      (speed - GEO.half_track * w) * t / GEO.wheel_radius)
 
 
 LINE = line_piece()
