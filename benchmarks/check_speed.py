@@ -22,9 +22,9 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
 
 import numpy as np
+from timing import best_of
 
 from sirius_cli.bound import SIMPLIFIED_FACTOR, CheckSettings, check_path
 from sirius_cli.config import Decimation, RobotGeometry
@@ -86,14 +86,6 @@ def baseline(model: PathModel, settings: CheckSettings) -> float:
                 worst = min(worst, 1.0 - math.sqrt(cross2 / m2) / d0)
     return worst
 
-
-def best_of(repeats: int, work: Callable[[], object]) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        work()
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 def main() -> None:

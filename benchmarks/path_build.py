@@ -10,10 +10,10 @@ Run: ``.venv/bin/python benchmarks/path_build.py``
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 from scipy.interpolate import CubicSpline
+from timing import best_of
 
 from sirius_cli.config import RobotGeometry
 from sirius_cli.path import build_path
@@ -35,15 +35,6 @@ def synthetic_recording(geometry: RobotGeometry) -> list[EncoderSample]:
         for i in range(N_SAMPLES)
     ]
 
-
-def best_of(repeats: int, work: object) -> float:
-    assert callable(work)
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        work()
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 def main() -> None:

@@ -204,6 +204,11 @@ def projected_slack(
     return np.sqrt(slack2)
 
 
+def path_denominator(nu: ArrayLike, omega: ArrayLike, k_phi: float) -> FloatArray:
+    """D₀ = ν_des² + K_φ² ω_des²: the denominator of eq. (8) with no error, on the path."""
+    return _arr(nu) ** 2 + k_phi**2 * _arr(omega) ** 2
+
+
 def min_denominator(
     nu: ArrayLike,
     omega: ArrayLike,
@@ -213,8 +218,9 @@ def min_denominator(
     axes: tuple[float, float, float],
 ) -> FloatArray:
     """min of D (eq. 8 denominator) over the errors on the projection plane in the ellipsoid."""
-    d0 = _arr(nu) ** 2 + k_phi**2 * _arr(omega) ** 2
-    return d0 - projected_slack(nu, omega, dnu, domega, k_phi, axes)
+    return path_denominator(nu, omega, k_phi) - projected_slack(
+        nu, omega, dnu, domega, k_phi, axes
+    )
 
 
 def uniqueness_margin(
@@ -226,7 +232,7 @@ def uniqueness_margin(
     axes: tuple[float, float, float],
 ) -> FloatArray:
     """General margin min D / D₀ = 1 − sqrt(fᵀPf)/(ν² + K_φ²ω²); nan at u_des = 0."""
-    d0 = _arr(nu) ** 2 + k_phi**2 * _arr(omega) ** 2
+    d0 = path_denominator(nu, omega, k_phi)
     slack = projected_slack(nu, omega, dnu, domega, k_phi, axes)
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(d0 > 0.0, 1.0 - slack / d0, np.nan)
