@@ -1,0 +1,116 @@
+"""Elementwise functions for formulas written once for floats and for numpy arrays.
+
+Every formula of sirius (the path, the projection, the law, the chair, the odometry) is one
+function that runs on plain floats — one replay, at the speed of :mod:`math` — and on numpy
+arrays — the batch engine, many trials in lock step (:mod:`sirius_cli.fleet`). The functions
+here dispatch on their first argument: a float (or numpy scalar) goes to :mod:`math`, an
+array to the numpy ufunc. :func:`select` is the branch of such a formula: ``a if cond else
+b`` for a float, ``numpy.where`` for arrays; both branches are evaluated, so a formula must
+keep both finite (guard its denominators with :func:`select` too).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, TypeVar, overload
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+Num = TypeVar("Num", float, FloatArray)
+"""A float, or an array of floats (one per trial)."""
+
+
+def is_array(value: object) -> bool:
+    """Whether ``value`` is a numpy array (not a float or numpy scalar)."""
+    return isinstance(value, np.ndarray)
+
+
+def cos(x: Num) -> Num:
+    """cos x."""
+    return np.cos(x) if isinstance(x, np.ndarray) else math.cos(x)
+
+
+def sin(x: Num) -> Num:
+    """sin x."""
+    return np.sin(x) if isinstance(x, np.ndarray) else math.sin(x)
+
+
+def sqrt(x: Num) -> Num:
+    """√x (x ≥ 0)."""
+    return np.sqrt(x) if isinstance(x, np.ndarray) else math.sqrt(x)
+
+
+def exp(x: Num) -> Num:
+    """eˣ."""
+    return np.exp(x) if isinstance(x, np.ndarray) else math.exp(x)
+
+
+def log(x: Num) -> Num:
+    """ln x (x > 0)."""
+    return np.log(x) if isinstance(x, np.ndarray) else math.log(x)
+
+
+def fabs(x: Num) -> Num:
+    """|x|."""
+    return np.abs(x) if isinstance(x, np.ndarray) else abs(x)
+
+
+def floor(x: Num) -> Num:
+    """⌊x⌋ as a float (or array of floats)."""
+    return np.floor(x) if isinstance(x, np.ndarray) else float(math.floor(x))
+
+
+def hypot(x: Num, y: Num) -> Num:
+    """√(x² + y²) without overflow."""
+    if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+        return np.hypot(x, y)  # type: ignore[no-any-return]
+    return math.hypot(x, y)
+
+
+def copysign(x: Num, y: Num) -> Num:
+    """|x| with the sign of y."""
+    if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+        return np.copysign(x, y)  # type: ignore[no-any-return]
+    return math.copysign(x, y)
+
+
+def minimum(x: Num, y: Num) -> Num:
+    """The smaller of x and y, elementwise."""
+    if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+        return np.minimum(x, y)  # type: ignore[no-any-return]
+    return x if x <= y else y
+
+
+def maximum(x: Num, y: Num) -> Num:
+    """The larger of x and y, elementwise."""
+    if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+        return np.maximum(x, y)  # type: ignore[no-any-return]
+    return x if x >= y else y
+
+
+def clip(x: Num, lo: Num | float, hi: Num | float) -> Num:
+    """x limited to [lo, hi]."""
+    if isinstance(x, np.ndarray):
+        return np.minimum(np.maximum(x, lo), hi)
+    return min(max(x, lo), hi)  # type: ignore[type-var, return-value]
+
+
+def isfinite(x: Num) -> Any:
+    """Whether x is finite (a bool, or a bool array)."""
+    return np.isfinite(x) if isinstance(x, np.ndarray) else math.isfinite(x)
+
+
+@overload
+def select(cond: bool, a: float, b: float) -> float: ...
+@overload
+def select(cond: Any, a: Any, b: Any) -> Any: ...
+
+
+def select(cond: Any, a: Any, b: Any) -> Any:
+    """``a`` where ``cond`` else ``b``: the branch of a formula, for floats and arrays alike."""
+    if isinstance(cond, np.ndarray) or isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.where(cond, a, b)
+    return a if cond else b
