@@ -15,10 +15,13 @@ from typing import TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-_SMALL_TURN = 1e-6  # rad: below this |Δφ| the arc formula switches to its series
+from sirius_cli import elementwise as ew
 
+_SMALL_TURN = 1e-6  # rad: below this |Δφ| the arc formula switches to its series
+_TWO_PI = 2.0 * math.pi
 
 Wheels = TypeVar("Wheels", float, "NDArray[np.float64]")
+Real = ew.Real
 
 
 def body_speeds(
@@ -35,28 +38,25 @@ def body_speeds(
 
 
 def wheel_speeds(
-    nu: float, omega: float, wheel_radius: float, half_track: float
-) -> tuple[float, float]:
-    """Wheel angular speeds (θ̇_R, θ̇_L) in rad/s: θ̇ = (ν ± d ω) / R."""
+    nu: Wheels, omega: Wheels, wheel_radius: float, half_track: float
+) -> tuple[Wheels, Wheels]:
+    """Wheel angular speeds (θ̇_R, θ̇_L) in rad/s: θ̇ = (ν ± d ω) / R (floats or arrays)."""
     return (nu + half_track * omega) / wheel_radius, (nu - half_track * omega) / wheel_radius
 
 
-def arc_step(
-    x: float, y: float, phi: float, ds: float, dphi: float
-) -> tuple[float, float, float]:
+def arc_step(x: Real, y: Real, phi: Real, ds: Real, dphi: Real) -> tuple[Real, Real, Real]:
     """Exact pose after travelling ``ds`` (m) while turning ``dphi`` (rad) at constant curvature.
 
     This is eq. (1) integrated in closed form for constant (ν, ω) over one step: the chord
     of the arc has length ds·sinc(Δφ/2) and direction φ + Δφ/2. It is exact for straight
-    lines (Δφ = 0), circles and zero-radius turns (ds = 0).
+    lines (Δφ = 0), circles and zero-radius turns (ds = 0). Floats or arrays (one per chair).
     """
     half = 0.5 * dphi
-    if abs(half) < _SMALL_TURN:
-        chord = ds * (1.0 - half * half / 6.0)
-    else:
-        chord = ds * math.sin(half) / half
+    small = ew.fabs(half) < _SMALL_TURN
+    sinc = ew.select(small, 1.0 - half * half / 6.0, ew.sin(half) / ew.select(small, 1.0, half))
+    chord = ds * sinc
     heading = phi + half
-    return x + chord * math.cos(heading), y + chord * math.sin(heading), phi + dphi
+    return x + chord * ew.cos(heading), y + chord * ew.sin(heading), phi + dphi
 
 
 def rk2_step(
@@ -67,10 +67,15 @@ def rk2_step(
     return x + dt * nu * math.cos(mid), y + dt * nu * math.sin(mid), phi + dt * omega
 
 
-def wrap_angle(angle: float) -> float:
-    """``angle`` wrapped to (−π, π]."""
-    wrapped = math.remainder(angle, 2.0 * math.pi)
-    return math.pi if wrapped == -math.pi else wrapped
+def wrap_angle(angle: Real) -> Real:
+    """``angle`` wrapped to (−π, π], rad; floats or arrays.
+
+    An angle already in (−π, π] is returned as it is (exactly); otherwise the floored
+    remainder m = angle mod 2π ∈ [0, 2π), less 2π where m > π.
+    """
+    wrapped = angle % _TWO_PI
+    inside = (angle > -math.pi) & (angle <= math.pi)
+    return ew.select(inside, angle, wrapped - _TWO_PI * (wrapped > math.pi))
 
 
 def offset_pose(

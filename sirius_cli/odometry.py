@@ -10,17 +10,33 @@ the turn dφ = R/(2d)(Δθ_R − Δθ_L), integrated exactly by
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 from sirius_cli.config import RobotGeometry
+from sirius_cli.elementwise import Real
 from sirius_cli.kinematics import arc_step, body_speeds
 
 Pose = tuple[float, float, float]
 
 
+class GeometryLike(Protocol):
+    """Wheel radius (m), half-track (m), counts per wheel radian: floats or one per chair."""
+
+    @property
+    def wheel_radius(self) -> Any: ...
+    @property
+    def half_track(self) -> Any: ...
+    @property
+    def counts_per_rad(self) -> Any: ...
+
+
 def odometry_step(
-    pose: Pose, d_right: float, d_left: float, geometry: RobotGeometry
-) -> Pose:
-    """The pose after the wheels turned ``d_right``, ``d_left`` counts (m, m, rad)."""
+    pose: tuple[Real, Real, Real], d_right: Real, d_left: Real, geometry: GeometryLike
+) -> tuple[Real, Real, Real]:
+    """The pose after the wheels turned ``d_right``, ``d_left`` counts (m, m, rad).
+
+    Floats (one chair) or arrays (one value per chair, geometry too).
+    """
     c = geometry.counts_per_rad
     ds, dphi = body_speeds(d_right / c, d_left / c, geometry.wheel_radius, geometry.half_track)
     return arc_step(pose[0], pose[1], pose[2], ds, dphi)

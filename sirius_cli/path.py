@@ -45,7 +45,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
 
+from sirius_cli import elementwise as ew
 from sirius_cli.config import RobotGeometry
+from sirius_cli.elementwise import Real
 from sirius_cli.errors import BadInputError
 from sirius_cli.kinematics import arc_step, body_speeds
 from sirius_cli.records import EncoderSample
@@ -93,18 +95,15 @@ def _spline_table(r: FloatArray, values: FloatArray) -> FloatArray:
     return np.ascontiguousarray(spline.c.T)
 
 
-def _cubic(c: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Value, first and second derivative of per-row cubics ``c`` at local coordinates u."""
-    a, b, cc, dd = c[..., 0], c[..., 1], c[..., 2], c[..., 3]
-    value = ((a * u + b) * u + cc) * u + dd
-    slope = (3.0 * a * u + 2.0 * b) * u + cc
+def _cubic(a: Real, b: Real, c: Real, d: Real, u: Real) -> tuple[Real, Real, Real]:
+    """Value, first and second derivative of the cubic a u³ + b u² + c u + d at u."""
+    value = ((a * u + b) * u + c) * u + d
+    slope = (3.0 * a * u + 2.0 * b) * u + c
     curve = 6.0 * a * u + 2.0 * b
     return value, slope, curve
 
 
-def _hermite(
-    p0: FloatArray, p1: FloatArray, m0: FloatArray, m1: FloatArray, u: FloatArray
-) -> FloatArray:
+def _hermite(p0: Real, p1: Real, m0: Real, m1: Real, u: Real) -> Real:
     """Cubic Hermite interpolation on [0, 1] with end values p and end slopes m (per unit u)."""
     u2 = u * u
     u3 = u2 * u
@@ -114,6 +113,56 @@ def _hermite(
         + (-2 * u3 + 3 * u2) * p1
         + (u3 - u2) * m1
     )
+
+
+def _sub_interval(u: Real, width: Real) -> tuple[Real, Real]:
+    """The Hermite sub-interval k ∈ [0, SUB) of local coordinate u in an interval of
+    ``width``, and the coordinate v ∈ [0, 1] within it (as floats)."""
+    h = width / SUB
+    k = ew.minimum(ew.floor(u / h), float(SUB - 1))
+    return k, u / h - k
+
+
+def _evaluate(
+    s: tuple[Real, Real, Real, Real],
+    p: tuple[Real, Real, Real, Real],
+    xy: tuple[Real, ...],
+    phi0: Real,
+    u: Real,
+    width: Real,
+    v: Real,
+) -> tuple[Real, Real, Real, Real, Real, Real, Real]:
+    """(x, y, φ, ν, ω, ν', ω') at local coordinate u of an interval of ``width``.
+
+    ``s``, ``p``: the interval's cubic coefficients of s(r) and p(r); ``xy``: the Hermite
+    end rows (X, Y, X', Y') of the sub-interval holding u, eight values; ``v`` the
+    coordinate within it. Floats (one point) or arrays (many points) alike.
+    """
+    _, nu, dnu = _cubic(*s, u)
+    turn, omega, domega = _cubic(*p, u)
+    h = width / SUB
+    x = _hermite(xy[0], xy[4], h * xy[2], h * xy[6], v)
+    y = _hermite(xy[1], xy[5], h * xy[3], h * xy[7], v)
+    return x, y, phi0 + turn, nu, omega, dnu, domega
+
+
+def _columns(
+    table: FloatArray, rows: NDArray[np.intp]
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The four columns of a table (cubic coefficients, or X, Y, X', Y') at ``rows``."""
+    picked = table[rows]
+    return picked[..., 0], picked[..., 1], picked[..., 2], picked[..., 3]
+
+
+def _prolong_arrays(values: tuple[FloatArray, ...], beyond: FloatArray) -> PathArrays:
+    """The constant-curvature continuation ``beyond`` units of r past the evaluated ends."""
+    x, y, phi, nu, omega, dnu, domega = values
+    outside = beyond != 0.0
+    if np.any(outside):
+        x, y, phi = arc_step(x, y, phi, nu * beyond, omega * beyond)
+        dnu = np.where(outside, 0.0, dnu)
+        domega = np.where(outside, 0.0, domega)
+    return PathArrays(x, y, phi, nu, omega, dnu, domega)
 
 
 @dataclass(frozen=True, eq=False)
@@ -183,8 +232,8 @@ class Piece:
     def _body(self, r: FloatArray) -> tuple[FloatArray, FloatArray]:
         """(φ_des, ν_des) at r inside the piece (r ∈ [0, r_max])."""
         i, u = self._interval(r)
-        _, nu, _ = _cubic(self._s[i], u)
-        p, _, _ = _cubic(self._p[i], u)
+        _, nu, _ = _cubic(*_columns(self._s, i), u)
+        p, _, _ = _cubic(*_columns(self._p, i), u)
         return self._phi0 + p, nu
 
     def _subdivide(self, steps: int) -> tuple[FloatArray, FloatArray]:
@@ -259,28 +308,13 @@ class Piece:
         knots = self._knot_list
         i = min(max(bisect_right(knots, r) - 1, 0), len(knots) - 2)
         u = r - knots[i]
-        sa, sb, sc, _ = self._s[i].tolist()
-        pa, pb, pc, pd = self._p[i].tolist()
-        nu = (3.0 * sa * u + 2.0 * sb) * u + sc
-        omega = (3.0 * pa * u + 2.0 * pb) * u + pc
-        phi = self._phi0 + ((pa * u + pb) * u + pc) * u + pd
-        x, y = self._xy_at(i, u)
-        return PathPoint(x, y, phi, nu, omega, 6.0 * sa * u + 2.0 * sb, 6.0 * pa * u + 2.0 * pb)
-
-    def _xy_at(self, i: int, u: float) -> tuple[float, float]:
-        """Hermite X, Y at local coordinate u of interval i."""
-        h = (self._knot_list[i + 1] - self._knot_list[i]) / SUB
-        k = min(int(u / h), SUB - 1)
-        j = i * SUB + k
-        u = u / h - k
-        x0, y0, dx0, dy0 = self._xy[j].tolist()
-        x1, y1, dx1, dy1 = self._xy[j + 1].tolist()
-        u2 = u * u
-        u3 = u2 * u
-        h00, h10, h01, h11 = 2 * u3 - 3 * u2 + 1, u3 - 2 * u2 + u, -2 * u3 + 3 * u2, u3 - u2
-        x = h00 * x0 + h10 * h * dx0 + h01 * x1 + h11 * h * dx1
-        y = h00 * y0 + h10 * h * dy0 + h01 * y1 + h11 * h * dy1
-        return x, y
+        width = knots[i + 1] - knots[i]
+        k, v = _sub_interval(u, width)
+        j = i * SUB + int(k)
+        xy = self._xy[j : j + 2].ravel().tolist()
+        s, p = self._s[i].tolist(), self._p[i].tolist()
+        return PathPoint(*_evaluate((s[0], s[1], s[2], s[3]), (p[0], p[1], p[2], p[3]),
+                                    tuple(xy), self._phi0, u, width, v))
 
     def _prolong(self, r_end: float, beyond: float) -> PathPoint:
         """Constant-curvature continuation ``beyond`` units of r past the end at ``r_end``."""
@@ -293,23 +327,13 @@ class Piece:
         r = np.asarray(r, dtype=np.float64)
         inside = np.clip(r, 0.0, self.r_max)
         i, u = self._interval(inside)
-        _, nu, dnu = _cubic(self._s[i], u)
-        p, omega, domega = _cubic(self._p[i], u)
-        phi = self._phi0 + p
-        h = (self.knots[i + 1] - self.knots[i]) / SUB
-        k = np.minimum(np.floor(u / h).astype(np.intp), SUB - 1)
-        j = i * SUB + k
-        v = u / h - k
-        lo, hi = self._xy[j], self._xy[j + 1]
-        x = _hermite(lo[..., 0], hi[..., 0], h * lo[..., 2], h * hi[..., 2], v)
-        y = _hermite(lo[..., 1], hi[..., 1], h * lo[..., 3], h * hi[..., 3], v)
-        beyond = r - inside
-        outside = beyond != 0.0
-        if np.any(outside):
-            x, y, phi = _arc_arrays(x, y, phi, nu * beyond, omega * beyond)
-            dnu = np.where(outside, 0.0, dnu)
-            domega = np.where(outside, 0.0, domega)
-        return PathArrays(x, y, phi, nu, omega, dnu, domega)
+        width = self.knots[i + 1] - self.knots[i]
+        k, v = _sub_interval(u, width)
+        j = i * SUB + k.astype(np.intp)
+        xy = (*_columns(self._xy, j), *_columns(self._xy, j + 1))
+        values = _evaluate(_columns(self._s, i), _columns(self._p, i),
+                           xy, np.full_like(u, self._phi0), u, width, v)
+        return _prolong_arrays(values, r - inside)
 
     def dense(self, per_sample: int = 8) -> tuple[FloatArray, PathArrays]:
         """``per_sample`` equal steps in every sample interval (every knot is on the grid)."""
@@ -341,14 +365,69 @@ def chord_knots(theta_right: FloatArray, theta_left: FloatArray) -> FloatArray:
     return np.concatenate(([0.0], np.cumsum(chords / scale)))
 
 
-def _arc_arrays(
-    x: FloatArray, y: FloatArray, phi: FloatArray, ds: FloatArray, dphi: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Vectorised :func:`sirius_cli.kinematics.arc_step` (same formula, sinc form)."""
-    half = 0.5 * dphi
-    chord = ds * np.sinc(half / math.pi)
-    heading = phi + half
-    return x + chord * np.cos(heading), y + chord * np.sin(heading), phi + dphi
+@dataclass(frozen=True, eq=False)
+class PieceStack:
+    """Several pieces' spline tables stacked, to evaluate many (piece, r) pairs at once.
+
+    The batch engine (:mod:`sirius_cli.fleet`) steps many trials in lock step, each on its
+    own piece; :meth:`points` evaluates them in one pass with the same formulas as
+    :meth:`Piece.point` (:func:`_evaluate`, and the constant-curvature prolongation).
+
+    Parameters
+    ----------
+    pieces
+        The pieces, numbered 0 … n − 1 in :meth:`points` (e.g. the recovery order).
+    """
+
+    pieces: tuple[Piece, ...]
+    _knots: FloatArray = field(init=False, repr=False)
+    _keys: FloatArray = field(init=False, repr=False)
+    _base: FloatArray = field(init=False, repr=False)
+    _first: NDArray[np.intp] = field(init=False, repr=False)
+    _count: NDArray[np.intp] = field(init=False, repr=False)
+    _xy_first: NDArray[np.intp] = field(init=False, repr=False)
+    _s: FloatArray = field(init=False, repr=False)
+    _p: FloatArray = field(init=False, repr=False)
+    _xy: FloatArray = field(init=False, repr=False)
+    r_max: FloatArray = field(init=False, repr=False)
+    _phi0: FloatArray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        pieces = self.pieces
+        r_max = np.array([p.r_max for p in pieces])
+        base = np.concatenate(([0.0], np.cumsum(r_max + 1.0)[:-1]))  # gaps keep keys apart
+        sizes = np.array([len(p.knots) for p in pieces])
+        put = object.__setattr__
+        put(self, "r_max", r_max)
+        put(self, "_base", base)
+        put(self, "_knots", np.concatenate([p.knots for p in pieces]))
+        put(self, "_keys", np.concatenate([p.knots + b for p, b in zip(pieces, base,
+                                                                        strict=True)]))
+        put(self, "_first", np.concatenate(([0], np.cumsum(sizes)[:-1])).astype(np.intp))
+        put(self, "_count", (sizes - 1).astype(np.intp))
+        xy_sizes = np.array([len(p._xy) for p in pieces])
+        put(self, "_xy_first", np.concatenate(([0], np.cumsum(xy_sizes)[:-1])).astype(np.intp))
+        put(self, "_s", np.concatenate([p._s for p in pieces]))
+        put(self, "_p", np.concatenate([p._p for p in pieces]))
+        put(self, "_xy", np.concatenate([p._xy for p in pieces]))
+        put(self, "_phi0", np.array([p._phi0 for p in pieces]))
+
+    def points(self, piece: NDArray[np.intp], r: FloatArray) -> PathArrays:
+        """The path at r on the given pieces (arrays of one shape): :meth:`Piece.points`."""
+        inside = np.clip(r, 0.0, self.r_max[piece])
+        first = self._first[piece]
+        found = np.searchsorted(self._keys, inside + self._base[piece], side="right") - 1
+        local = np.clip(found - first, 0, self._count[piece] - 1)
+        knot = first + local
+        u = inside - self._knots[knot]
+        width = self._knots[knot + 1] - self._knots[knot]
+        row = knot - piece  # each piece has one interval fewer than knots
+        k, v = _sub_interval(u, width)
+        j = self._xy_first[piece] + local * SUB + k.astype(np.intp)
+        xy = (*_columns(self._xy, j), *_columns(self._xy, j + 1))
+        values = _evaluate(_columns(self._s, row), _columns(self._p, row), xy,
+                           self._phi0[piece], u, width, v)
+        return _prolong_arrays(values, r - inside)
 
 
 @dataclass(frozen=True, eq=False)
