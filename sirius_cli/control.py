@@ -51,17 +51,35 @@ Commands are always on the circle (or zero when K_mov = 0): never outside the el
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
+from sirius_cli import elementwise as ew
 from sirius_cli.config import Gains, RobotGeometry
+from sirius_cli.elementwise import Real
 from sirius_cli.kinematics import wheel_speeds, wrap_angle
-from sirius_cli.path import PathPoint, Piece
+from sirius_cli.path import PathArrays, PathPoint, Piece
 
 Pose = tuple[float, float, float]
+Point = PathPoint | PathArrays
+"""The path at one r (floats) or at one r per trial (arrays)."""
+
+
+class GainsLike(Protocol):
+    """K_φ, b_φ, τ_xy, τ_φ: floats (:class:`~sirius_cli.config.Gains`) or one per trial."""
+
+    @property
+    def k_phi(self) -> Any: ...
+    @property
+    def b_phi(self) -> Any: ...
+    @property
+    def tau_xy(self) -> Any: ...
+    @property
+    def tau_phi(self) -> Any: ...
 
 
 class Status(IntEnum):
@@ -202,50 +220,48 @@ class Controller(Protocol):
         ...
 
 
-# -- pure formulas over floats ------------------------------------------------------------------
+# -- pure formulas, over floats (one replay) or arrays (one value per batch trial) ---------------
 
 
-def path_errors(x: float, y: float, phi: float, des: PathPoint) -> tuple[float, float, float]:
+def path_errors(x: Any, y: Any, phi: Any, des: Point) -> tuple[Any, Any, Any]:
     """e = R(φ_des)(q − q_des) (paper section 2), e_φ wrapped to (−π, π]; m, m, rad."""
-    c, s = math.cos(des.phi), math.sin(des.phi)
+    c, s = ew.cos(des.phi), ew.sin(des.phi)
     dx, dy = x - des.x, y - des.y
     return c * dx + s * dy, c * dy - s * dx, wrap_angle(phi - des.phi)
 
 
-def distance(e_x: float, e_y: float, e_phi: float, k_phi: float) -> float:
+def distance(e_x: Real, e_y: Real, e_phi: Real, k_phi: Real) -> Real:
     """d_q = sqrt(e_x² + e_y² + K_φ² e_φ²), eq. (6), m."""
-    return math.sqrt(e_x * e_x + e_y * e_y + k_phi * k_phi * e_phi * e_phi)
+    return ew.sqrt(e_x * e_x + e_y * e_y + k_phi * k_phi * e_phi * e_phi)
 
 
-def projection_residual(
-    e_x: float, e_phi: float, nu_des: float, omega_des: float, k_phi: float
-) -> float:
+def projection_residual(e_x: Any, e_phi: Any, nu_des: Any, omega_des: Any, k_phi: Any) -> Any:
     """g = e_x ν_des + K_φ² e_φ ω_des: zero on the projection (7); g = −∂(½ d_q²)/∂r."""
     return e_x * nu_des + k_phi * k_phi * e_phi * omega_des
 
 
-def projection_slope(e_x: float, e_y: float, e_phi: float, des: PathPoint, k_phi: float) -> float:
+def projection_slope(e_x: Any, e_y: Any, e_phi: Any, des: Point, k_phi: Any) -> Any:
     """D = −dg/dr, the denominator of (8): ν² − ω ν e_y + K_φ²ω² − K_φ² e_φ ω' − e_x ν'."""
     k2 = k_phi * k_phi
     nu, om = des.nu, des.omega
     return nu * nu - om * nu * e_y + k2 * om * om - k2 * e_phi * des.domega - e_x * des.dnu
 
 
-def r_rate(nu: float, omega: float, e_phi: float, des: PathPoint, D: float, k_phi: float) -> float:
+def r_rate(nu: Any, omega: Any, e_phi: Any, des: Point, D: Any, k_phi: Any) -> Any:
     """ṙ = (ν ν_des cos e_φ + K_φ² ω ω_des) / D, eq. (8), in units of r per second."""
-    return (nu * des.nu * math.cos(e_phi) + k_phi * k_phi * omega * des.omega) / D
+    return (nu * des.nu * ew.cos(e_phi) + k_phi * k_phi * omega * des.omega) / D
 
 
 def law_line(
-    e_x: float, e_y: float, e_phi: float, k_phi: float, tau_xy: float, tau_phi: float
-) -> tuple[float, float, float]:
+    e_x: Any, e_y: Any, e_phi: Any, k_phi: Any, tau_xy: Any, tau_phi: Any
+) -> tuple[Any, Any, Any]:
     """(a, b, c) of the control law (14a) a ν + b ω = c; a in m, b in m² , c in m²/s."""
-    a = e_x * math.cos(e_phi) + e_y * math.sin(e_phi)
+    a = e_x * ew.cos(e_phi) + e_y * ew.sin(e_phi)
     b = k_phi * k_phi * e_phi
     return a, b, -(a * a / tau_xy + b * e_phi / tau_phi)
 
 
-def limit_line(e_y: float, nu_des: float, omega_des: float, k_phi: float) -> tuple[float, float]:
+def limit_line(e_y: Any, nu_des: Any, omega_des: Any, k_phi: Any) -> tuple[Any, Any]:
     """(a, b) of the limit law (14b) (ν_des e_y − K_φ² ω_des) ν + K_φ² ν_des ω = 0."""
     k2 = k_phi * k_phi
     return nu_des * e_y - k2 * omega_des, k2 * nu_des
@@ -264,35 +280,41 @@ def exigency(nu: float, omega: float, b_phi: float) -> float:
     return math.hypot(nu, b_phi * omega)
 
 
+def circle_cut(a: Any, b: Any, c: Any, radius: Any) -> tuple[Any, Any, Any, Any, Any]:
+    """Where a p_1 + b p_2 = c meets the circle |p| = radius: (p0_1, p0_2, t, ‖(a, b)‖, hit).
+
+    p0 is the foot of the line and t the half chord, so the points are p0 ± t T with
+    T = (−b, a)/‖(a, b)‖; ``hit`` is False where the line misses the circle (or (a, b) = 0),
+    and the other values are then meaningless (but finite). Floats or arrays.
+    """
+    nn = a * a + b * b
+    hit = (nn != 0.0) & (c * c <= radius * radius * nn)
+    k = c / ew.select(nn != 0.0, nn, 1.0)
+    t = ew.sqrt(ew.maximum(radius * radius - c * k, 0.0))
+    return k * a, k * b, t, ew.sqrt(nn), hit
+
+
 def line_circle(
     a: float, b: float, c: float, radius: float
 ) -> tuple[tuple[float, float, float], float] | None:
-    """Intersections of a p_1 + b p_2 = c with the circle |p| = radius.
-
-    Returns ``((p0_1, p0_2, t), …)``: the foot p0 of the line and the half chord t, so the
-    points are p0 ± t T with T = (−b, a)/‖(a, b)‖; the second item is ‖(a, b)‖. ``None``
-    when the line misses the circle (or (a, b) = 0).
-    """
-    nn = a * a + b * b
-    if nn == 0.0 or c * c > radius * radius * nn:
-        return None
-    k = c / nn
-    return (k * a, k * b, math.sqrt(max(radius * radius - c * k, 0.0))), math.sqrt(nn)
+    """:func:`circle_cut` for floats: ``((p0_1, p0_2, t), ‖(a, b)‖)``, ``None`` on a miss."""
+    x0, y0, t, norm, hit = circle_cut(a, b, c, radius)
+    return ((x0, y0, t), norm) if hit else None
 
 
 def pick_on_circle(
-    normal: tuple[float, float, float],
-    radius: float,
-    progress: tuple[float, float],
-    previous: tuple[float, float],
+    normal: tuple[Any, Any, Any],
+    radius: Any,
+    progress: tuple[Any, Any],
+    previous: tuple[Any, Any],
     band: float,
-) -> tuple[float, float, bool]:
+) -> tuple[Any, Any, Any]:
     """The command p = (ν, b_φ ω) on the circle for the line N·p = c (module docstring).
 
     Parameters
     ----------
     normal
-        (N_1, N_2, c): the line in the (ν, b_φ ω) plane.
+        (N_1, N_2, c): the line in the (ν, b_φ ω) plane, N ≠ 0.
     radius
         K_mov, m/s.
     progress
@@ -305,26 +327,26 @@ def pick_on_circle(
     Returns
     -------
     (p_1, p_2, hit): the point and whether the line met the circle (else steepest descent).
+    Floats, or arrays of one value per trial.
     """
     n1, n2, c = normal
-    cut = line_circle(n1, n2, c, radius)
-    if cut is None:
-        norm = math.hypot(n1, n2)
-        return -radius * n1 / norm, -radius * n2 / norm, False
-    (x0, y0, t), norm = cut
-    tx, ty = -n2 / norm, n1 / norm
+    x0, y0, t, norm, hit = circle_cut(n1, n2, c, radius)
+    safe = ew.select(norm != 0.0, norm, 1.0)
+    tx, ty = -n2 / safe, n1 / safe
     q = progress[0] * tx + progress[1] * ty
-    if abs(q) <= band * math.hypot(*progress):
-        side = previous[0] * tx + previous[1] * ty
-        q = side if side != 0.0 else q
-    sign = -1.0 if q < 0.0 else 1.0
-    return x0 + sign * t * tx, y0 + sign * t * ty, True
+    side = previous[0] * tx + previous[1] * ty
+    ambiguous = ew.fabs(q) <= band * ew.hypot(progress[0], progress[1])
+    q = ew.select(ambiguous & (side != 0.0), side, q)
+    sign = ew.select(q < 0.0, -1.0, 1.0)
+    p1 = ew.select(hit, x0 + sign * t * tx, -radius * n1 / safe)
+    p2 = ew.select(hit, y0 + sign * t * ty, -radius * n2 / safe)
+    return p1, p2, hit
 
 
 # -- the projection ------------------------------------------------------------------------------
 
 
-def _uniqueness_floor(des: PathPoint, k_phi: float, settings: SolverSettings) -> float:
+def _uniqueness_floor(des: Point, k_phi: Any, settings: SolverSettings) -> Any:
     scale = des.nu * des.nu + k_phi * k_phi * des.omega * des.omega
     return settings.d_min_rel * scale + settings.d_min_abs
 
@@ -339,27 +361,56 @@ def project(
     errors are evaluated once more at the final r, so their residual is O(r_tol²) (rounding):
     the direction of (14a) near e_x = e_φ = 0 depends on e_x to that precision.
     """
-    r, converged = r_seed, False
+    values = newton(piece.point, q, r_seed, k_phi, settings)
+    return Projection._make((*values[:7], Status(values[7]), values[8]))
+
+
+_RUNNING = -1
+
+
+def newton(
+    evaluate: Callable[[Any], Point], q: tuple[Any, Any, Any], r_seed: Any, k_phi: Any,
+    settings: SolverSettings,
+) -> tuple[Any, ...]:
+    """:func:`project` over floats or arrays (one projection per trial, in lock step).
+
+    ``evaluate`` gives the path at r (:meth:`Piece.point` for a float, a stacked table for
+    arrays of r). Returns the fields of :class:`Projection` (r, des, e_x, e_y, e_φ, g, D,
+    status as an int, iterations), each a float or an array.
+    """
+    r, converged = r_seed, ew.fabs(r_seed) < 0.0  # all False (NaN too), of the shape of r
+    status: Any = ew.select(converged, _RUNNING, _RUNNING)
+    kept: tuple[Any, ...] = ()
     for it in range(1, settings.max_iter + 2):
-        proj = _evaluate(piece, q, r, k_phi, it)
-        floor = _uniqueness_floor(proj.des, k_phi, settings)
-        if floor >= proj.D:  # D at or below the floor: uniqueness lost
-            return proj._replace(status=Status.UNIQUENESS_LOST)
-        if converged:
-            return proj
-        step = proj.g / proj.D
-        converged = abs(step) <= settings.r_tol
-        r += step
-    return proj._replace(status=Status.NO_CONVERGENCE)
+        des = evaluate(r)
+        e_x, e_y, e_phi = path_errors(q[0], q[1], q[2], des)
+        g = projection_residual(e_x, e_phi, des.nu, des.omega, k_phi)
+        d = projection_slope(e_x, e_y, e_phi, des, k_phi)
+        running = status == _RUNNING
+        lost = running & (_uniqueness_floor(des, k_phi, settings) >= d)
+        finished = lost | (running & converged)
+        fresh = (r, des, e_x, e_y, e_phi, g, d, it)
+        if not ew.is_array(running):
+            kept = fresh if running else kept
+        else:
+            kept = tuple(_keep(running, new, old) for new, old in zip(fresh, kept, strict=True))
+        status = ew.select(lost, int(Status.UNIQUENESS_LOST),
+                           ew.select(finished, int(Status.OK), status))
+        going = status == _RUNNING
+        if not ew.any_true(going):
+            return (*kept[:7], status, kept[7])
+        step = g / ew.select(going, d, 1.0)
+        converged = ew.select(going, ew.fabs(step) <= settings.r_tol, converged)
+        r = ew.select(going, r + step, r)
+    return (*kept[:7], ew.select(status == _RUNNING, int(Status.NO_CONVERGENCE), status),
+            kept[7])
 
 
-def _evaluate(piece: Piece, q: Pose, r: float, k_phi: float, iterations: int) -> Projection:
-    """Errors, g and D of pose q against the piece at r (status OK)."""
-    des = piece.point(r)
-    e_x, e_y, e_phi = path_errors(q[0], q[1], q[2], des)
-    g = projection_residual(e_x, e_phi, des.nu, des.omega, k_phi)
-    d = projection_slope(e_x, e_y, e_phi, des, k_phi)
-    return Projection(r, des, e_x, e_y, e_phi, g, d, Status.OK, iterations)
+def _keep(take: Any, new: Any, old: Any) -> Any:
+    """``new`` where ``take``, else ``old``; path points field by field."""
+    if isinstance(new, tuple):
+        return type(new)(*(ew.select(take, n, o) for n, o in zip(new, old, strict=True)))
+    return ew.select(take, new, old)
 
 
 def initial_projection(
@@ -379,33 +430,49 @@ def initial_projection(
     lo, hi = r_range if r_range is not None else (0.0, piece.r_max)
     r = np.linspace(lo, hi, max(int(per_sample * (hi - lo)), 1) + 1)
     p = piece.points(r)
-    x, y, phi = q
-    c, s = np.cos(p.phi), np.sin(p.phi)
-    dx, dy = x - p.x, y - p.y
-    e_phi = np.remainder(phi - p.phi + math.pi, 2.0 * math.pi) - math.pi
-    d2 = (c * dx + s * dy) ** 2 + (c * dy - s * dx) ** 2 + (k_phi * e_phi) ** 2
+    n = len(r)
+    e_x, e_y, e_phi = path_errors(np.full(n, q[0]), np.full(n, q[1]), np.full(n, q[2]), p)
+    d2 = distance(e_x, e_y, e_phi, k_phi)
     return project(piece, q, float(r[int(np.argmin(d2))]), k_phi, settings)
 
 
 # -- the law ---------------------------------------------------------------------------------------
 
 
-def _zero_command(proj: Projection, status: Status, k_phi: float) -> StepResult:
-    d_q = distance(proj.e_x, proj.e_y, proj.e_phi, k_phi)
-    return StepResult(proj.r, 0.0, proj.e_x, proj.e_y, proj.e_phi, d_q, 0.0, 0.0, proj.D,
-                      status, Law.HOLD, proj.des)
+def law_normal(
+    e_x: Any, e_y: Any, e_phi: Any, des: Point, gains: GainsLike, settings: SolverSettings
+) -> tuple[Any, Any, Any, Any]:
+    """The line N·(ν, b_φ ω) = c to intersect: (14a), or (14b) near e_x = e_φ = 0.
 
-
-def _law_normal(
-    proj: Projection, gains: Gains, settings: SolverSettings
-) -> tuple[float, float, float, Law]:
-    """The line N·(ν, b_φ ω) = c to intersect: (14a), or (14b) near e_x = e_φ = 0."""
-    a, b, c = law_line(proj.e_x, proj.e_y, proj.e_phi, gains.k_phi, gains.tau_xy, gains.tau_phi)
+    Returns (N_1, N_2, c, law) with ``law`` a :class:`Law` value (int).
+    """
+    a, b, c = law_line(e_x, e_y, e_phi, gains.k_phi, gains.tau_xy, gains.tau_phi)
     nb = b / gains.b_phi
-    if a * a + nb * nb >= settings.n_min * settings.n_min:
-        return a, nb, c, Law.LINE_14A
-    a, b = limit_line(proj.e_y, proj.des.nu, proj.des.omega, gains.k_phi)
-    return a, b / gains.b_phi, 0.0, Law.LIMIT_14B
+    strong = a * a + nb * nb >= settings.n_min * settings.n_min
+    la, lb = limit_line(e_y, des.nu, des.omega, gains.k_phi)
+    return (ew.select(strong, a, la), ew.select(strong, nb, lb / gains.b_phi),
+            ew.select(strong, c, 0.0), ew.select(strong, int(Law.LINE_14A), int(Law.LIMIT_14B)))
+
+
+def command_values(
+    e_x: Any, e_y: Any, e_phi: Any, des: Point, gains: GainsLike, sigma: int, k_mov: Any,
+    prev: tuple[Any, Any], settings: SolverSettings,
+) -> tuple[Any, Any, Any, Any]:
+    """:func:`command` over floats or arrays: (ν, ω, law, status) with law, status as ints.
+
+    ``prev`` is the previous command (ν, ω).
+    """
+    n1, n2, c, law = law_normal(e_x, e_y, e_phi, des, gains, settings)
+    b_phi, k_phi = gains.b_phi, gains.k_phi
+    hold = k_mov <= 0.0
+    fixed = ~hold & (n1 == 0.0) & (n2 == 0.0)
+    progress = (sigma * des.nu * ew.cos(e_phi), sigma * k_phi * k_phi * des.omega / b_phi)
+    nu, w, hit = pick_on_circle((n1, ew.select(fixed, 1.0, n2), c), k_mov, progress,
+                                (prev[0], b_phi * prev[1]), settings.choice_band)
+    zero = hold | fixed
+    law = ew.select(zero, int(Law.HOLD), ew.select(hit, law, int(Law.DESCENT)))
+    status = ew.select(fixed, int(Status.FIXED_POINT), int(Status.OK))
+    return ew.select(zero, 0.0, nu), ew.select(zero, 0.0, w / b_phi), law, status
 
 
 def command(
@@ -417,17 +484,30 @@ def command(
     settings: SolverSettings,
 ) -> tuple[float, float, Law, Status]:
     """(ν, ω) from the motion exigency (5) ∩ law (14a)/(14b) at a converged projection."""
-    if k_mov <= 0.0:
-        return 0.0, 0.0, Law.HOLD, Status.OK
-    n1, n2, c, law = _law_normal(proj, gains, settings)
-    if n1 == 0.0 and n2 == 0.0:
-        return 0.0, 0.0, Law.HOLD, Status.FIXED_POINT
-    b_phi, des = gains.b_phi, proj.des
-    progress = (sigma * des.nu * math.cos(proj.e_phi),
-                sigma * gains.k_phi * gains.k_phi * des.omega / b_phi)
-    nu, w, hit = pick_on_circle((n1, n2, c), k_mov, progress, (prev.nu, b_phi * prev.omega),
-                                settings.choice_band)
-    return nu, w / b_phi, law if hit else Law.DESCENT, Status.OK
+    nu, omega, law, status = command_values(proj.e_x, proj.e_y, proj.e_phi, proj.des, gains,
+                                            sigma, k_mov, (prev.nu, prev.omega), settings)
+    return nu, omega, Law(law), Status(status)
+
+
+def step_values(
+    proj: tuple[Any, ...], gains: GainsLike, sigma: int, k_mov: Any, prev: tuple[Any, Any],
+    settings: SolverSettings,
+) -> tuple[Any, ...]:
+    """:func:`control_step` after the projection, over floats or arrays.
+
+    ``proj``: the fields of :func:`newton`. Returns the fields of :class:`StepResult`
+    (status and law as ints): a zero command wherever the projection or the law failed.
+    """
+    r, des, e_x, e_y, e_phi, _g, d, status, _it = proj
+    nu, omega, law, law_status = command_values(e_x, e_y, e_phi, des, gains, sigma, k_mov,
+                                                prev, settings)
+    status = ew.select(status == int(Status.OK), law_status, status)
+    ok = status == int(Status.OK)
+    nu, omega = ew.select(ok, nu, 0.0), ew.select(ok, omega, 0.0)
+    law = ew.select(ok, law, int(Law.HOLD))
+    r_dot = ew.select(ok, r_rate(nu, omega, e_phi, des, ew.select(ok, d, 1.0), gains.k_phi), 0.0)
+    d_q = distance(e_x, e_y, e_phi, gains.k_phi)
+    return r, r_dot, e_x, e_y, e_phi, d_q, nu, omega, d, status, law, des
 
 
 def control_step(
@@ -468,16 +548,11 @@ def control_step(
         convergence, fixed point).
     """
     cfg = settings if settings is not None else SolverSettings()
-    proj = project(piece, q, prev.r + prev.r_dot * dt, gains.k_phi, cfg)
-    if proj.status is not Status.OK:
-        return _zero_command(proj, proj.status, gains.k_phi)
-    nu, omega, law, status = command(proj, gains, sigma, k_mov, prev, cfg)
-    if status is not Status.OK:
-        return _zero_command(proj, status, gains.k_phi)
-    r_dot = r_rate(nu, omega, proj.e_phi, proj.des, proj.D, gains.k_phi)
-    d_q = distance(proj.e_x, proj.e_y, proj.e_phi, gains.k_phi)
-    return StepResult(proj.r, r_dot, proj.e_x, proj.e_y, proj.e_phi, d_q, nu, omega, proj.D,
-                      Status.OK, law, proj.des)
+    proj = newton(piece.point, q, prev.r + prev.r_dot * dt, gains.k_phi, cfg)
+    values = step_values(proj, gains, sigma, k_mov, (prev.nu, prev.omega), cfg)
+    r, r_dot, e_x, e_y, e_phi, d_q, nu, omega, d, status, law, des = values
+    return StepResult(r, r_dot, e_x, e_y, e_phi, d_q, nu, omega, d, Status(status), Law(law),
+                      des)
 
 
 @dataclass(frozen=True)

@@ -12,15 +12,17 @@ keep both finite (guard its denominators with :func:`select` too).
 from __future__ import annotations
 
 import math
-from typing import Any, TypeVar, overload
+from typing import Any, TypeAlias, overload
 
 import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
-Num = TypeVar("Num", float, FloatArray)
-"""A float, or an array of floats (one per trial)."""
+Real: TypeAlias = Any
+"""A float, or an array of floats (one per trial). ``Any`` to the type checker: the formulas
+take both, and numpy's operator stubs cannot express "float in, float out; array in, array
+out" for a whole expression."""
 
 
 def is_array(value: object) -> bool:
@@ -28,77 +30,77 @@ def is_array(value: object) -> bool:
     return isinstance(value, np.ndarray)
 
 
-def cos(x: Num) -> Num:
+def cos(x: Real) -> Real:
     """cos x."""
     return np.cos(x) if isinstance(x, np.ndarray) else math.cos(x)
 
 
-def sin(x: Num) -> Num:
+def sin(x: Real) -> Real:
     """sin x."""
     return np.sin(x) if isinstance(x, np.ndarray) else math.sin(x)
 
 
-def sqrt(x: Num) -> Num:
+def sqrt(x: Real) -> Real:
     """√x (x ≥ 0)."""
     return np.sqrt(x) if isinstance(x, np.ndarray) else math.sqrt(x)
 
 
-def exp(x: Num) -> Num:
+def exp(x: Real) -> Real:
     """eˣ."""
     return np.exp(x) if isinstance(x, np.ndarray) else math.exp(x)
 
 
-def log(x: Num) -> Num:
+def log(x: Real) -> Real:
     """ln x (x > 0)."""
     return np.log(x) if isinstance(x, np.ndarray) else math.log(x)
 
 
-def fabs(x: Num) -> Num:
+def fabs(x: Real) -> Real:
     """|x|."""
     return np.abs(x) if isinstance(x, np.ndarray) else abs(x)
 
 
-def floor(x: Num) -> Num:
+def floor(x: Real) -> Real:
     """⌊x⌋ as a float (or array of floats)."""
     return np.floor(x) if isinstance(x, np.ndarray) else float(math.floor(x))
 
 
-def hypot(x: Num, y: Num) -> Num:
+def hypot(x: Real, y: Real) -> Real:
     """√(x² + y²) without overflow."""
     if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
-        return np.hypot(x, y)  # type: ignore[no-any-return]
+        return np.hypot(x, y)
     return math.hypot(x, y)
 
 
-def copysign(x: Num, y: Num) -> Num:
+def copysign(x: Real, y: Real) -> Real:
     """|x| with the sign of y."""
     if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
-        return np.copysign(x, y)  # type: ignore[no-any-return]
+        return np.copysign(x, y)
     return math.copysign(x, y)
 
 
-def minimum(x: Num, y: Num) -> Num:
+def minimum(x: Real, y: Real) -> Real:
     """The smaller of x and y, elementwise."""
     if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
-        return np.minimum(x, y)  # type: ignore[no-any-return]
+        return np.minimum(x, y)
     return x if x <= y else y
 
 
-def maximum(x: Num, y: Num) -> Num:
+def maximum(x: Real, y: Real) -> Real:
     """The larger of x and y, elementwise."""
     if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
-        return np.maximum(x, y)  # type: ignore[no-any-return]
+        return np.maximum(x, y)
     return x if x >= y else y
 
 
-def clip(x: Num, lo: Num | float, hi: Num | float) -> Num:
+def clip(x: Real, lo: Real | float, hi: Real | float) -> Real:
     """x limited to [lo, hi]."""
     if isinstance(x, np.ndarray):
         return np.minimum(np.maximum(x, lo), hi)
-    return min(max(x, lo), hi)  # type: ignore[type-var, return-value]
+    return min(max(x, lo), hi)
 
 
-def isfinite(x: Num) -> Any:
+def isfinite(x: Real) -> Any:
     """Whether x is finite (a bool, or a bool array)."""
     return np.isfinite(x) if isinstance(x, np.ndarray) else math.isfinite(x)
 
@@ -110,7 +112,15 @@ def select(cond: Any, a: Any, b: Any) -> Any: ...
 
 
 def select(cond: Any, a: Any, b: Any) -> Any:
-    """``a`` where ``cond`` else ``b``: the branch of a formula, for floats and arrays alike."""
-    if isinstance(cond, np.ndarray) or isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+    """``a`` where ``cond`` else ``b``: the branch of a formula, for floats and arrays alike.
+
+    A single condition (a bool) picks ``a`` or ``b`` whole, as ``if`` does.
+    """
+    if isinstance(cond, np.ndarray):
         return np.where(cond, a, b)
     return a if cond else b
+
+
+def any_true(cond: Any) -> bool:
+    """Whether ``cond`` holds anywhere (a bool, or any element of a bool array)."""
+    return bool(cond.any()) if isinstance(cond, np.ndarray) else bool(cond)
