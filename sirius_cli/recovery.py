@@ -32,9 +32,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Any, Protocol
 
 import numpy as np
 
+from sirius_cli import elementwise as ew
 from sirius_cli.config import RecoveryTuning, SiriusConfig
 from sirius_cli.control import (
     Controller,
@@ -46,11 +49,42 @@ from sirius_cli.control import (
     distance,
     project,
 )
+from sirius_cli.elementwise import Real
 from sirius_cli.kinematics import wheel_speeds
 from sirius_cli.path import FloatArray, PathModel, Piece
 from sirius_cli.records import Event, ReplayState
 
 Pose = tuple[float, float, float]
+
+
+class TuningLike(Protocol):
+    """:class:`~sirius_cli.config.RecoveryTuning`'s thresholds: floats, or one per trial."""
+
+    @property
+    def ramp_distance(self) -> Any: ...
+    @property
+    def k_mov_min(self) -> Any: ...
+    @property
+    def jump_distance(self) -> Any: ...
+    @property
+    def jump_speed(self) -> Any: ...
+    @property
+    def ramp_up_time(self) -> Any: ...
+    @property
+    def stall_time(self) -> Any: ...
+
+
+class LimitsLike(Protocol):
+    """The error limits of :class:`~sirius_cli.config.Limits`: floats, or one per trial."""
+
+    @property
+    def e_x_max(self) -> Any: ...
+    @property
+    def e_y_max(self) -> Any: ...
+    @property
+    def e_phi_max(self) -> Any: ...
+
+
 SIGMA = -1
 """Recovery follows every piece towards decreasing r."""
 PROGRESS = 0.01
@@ -84,25 +118,94 @@ def motion_distance(
     return r, np.concatenate(([0.0], np.cumsum(steps)))
 
 
-def ramp_down(remaining: float, k_nom: float, tuning: RecoveryTuning) -> float:
+def ramp_down(remaining: Real, k_nom: Real, tuning: TuningLike) -> Real:
     """K_mov at ``remaining`` metres (motion distance) before a fixed point, m/s."""
-    k_min = min(tuning.k_mov_min, k_nom)
-    share = min(max(remaining, 0.0) / tuning.ramp_distance, 1.0)
-    return math.sqrt(k_min * k_min + (k_nom * k_nom - k_min * k_min) * share)
+    k_min = ew.minimum(tuning.k_mov_min, k_nom)
+    share = ew.minimum(ew.maximum(remaining, 0.0) / tuning.ramp_distance, 1.0)
+    return ew.sqrt(k_min * k_min + (k_nom * k_nom - k_min * k_min) * share)
 
 
-def ramp_up(elapsed: float, k_nom: float, tuning: RecoveryTuning) -> float:
-    """K_mov ``elapsed`` seconds after a start or a jump, m/s."""
-    k_min = min(tuning.k_mov_min, k_nom)
-    if tuning.ramp_up_time <= 0.0:
-        return k_nom
-    return k_min + (k_nom - k_min) * min(max(elapsed, 0.0) / tuning.ramp_up_time, 1.0)
+def ramp_up(elapsed: Real, k_nom: Real, tuning: TuningLike) -> Real:
+    """K_mov ``elapsed`` seconds after a start or a jump, m/s (k_nom at once if no ramp)."""
+    k_min = ew.minimum(tuning.k_mov_min, k_nom)
+    ramp = tuning.ramp_up_time > 0.0
+    share = ew.minimum(ew.maximum(elapsed, 0.0) / ew.select(ramp, tuning.ramp_up_time, 1.0), 1.0)
+    return ew.select(ramp, k_min + (k_nom - k_min) * share, k_nom)
+
+
+def k_mov_at(remaining: Real, elapsed: Real, k_nom: Real, tuning: TuningLike) -> Real:
+    """The whole motion of a step: the ramp down before the point and the ramp up after
+    the start or jump, whichever is lower, m/s."""
+    return ew.minimum(ramp_down(remaining, k_nom, tuning), ramp_up(elapsed, k_nom, tuning))
+
+
+def motion_remaining(r: Real, grid: FloatArray, metres: FloatArray) -> Real:
+    """Motion distance from r to the piece's start (r = 0), m; negative past it (linear)."""
+    slope = float(metres[1] / grid[1]) if len(grid) > 1 else 1.0
+    return ew.select(r <= 0.0, r * slope, np.interp(r, grid, metres))
+
+
+def measured_speed(q: tuple[Real, Real, Real], before: tuple[Real, Real, Real], dt: Real,
+                   b_phi: Real) -> Real:
+    """√(ν² + b_φ²ω²) of the chair from two odometry poses ``dt`` seconds apart, m/s."""
+    ds = ew.hypot(q[0] - before[0], q[1] - before[1])
+    return ew.hypot(ds, b_phi * (q[2] - before[2])) / dt
+
+
+def progress_mark(best: Real, since: Real, t: Real, remaining: Real) -> tuple[Real, Real]:
+    """The stall guard's record: (nearest remaining distance, time it was reached).
+
+    Updated when the chair got ``PROGRESS`` metres nearer the piece's start (the first call
+    too: inf − 1 cm is inf).
+    """
+    better = remaining <= best - PROGRESS
+    return ew.select(better, remaining, best), ew.select(better, t, since)
+
+
+def breached(e_x: Real, e_y: Real, e_phi: Real, d_q: Real, nu: Real, omega: Real,
+             limits: LimitsLike, k_phi: Real) -> Real:
+    """Whether errors or command are unsafe (DESIGN §8): non-finite, out of a limit, or
+    d_q ≥ 2K_φ (the convergence ball of Theorem 2). A bool, or one per trial."""
+    finite = (ew.isfinite(e_x) & ew.isfinite(e_y) & ew.isfinite(e_phi) & ew.isfinite(d_q)
+              & ew.isfinite(nu) & ew.isfinite(omega))
+    inside = ((ew.fabs(e_x) <= limits.e_x_max) & (ew.fabs(e_y) <= limits.e_y_max)
+              & (ew.fabs(e_phi) <= limits.e_phi_max) & (d_q < 2.0 * k_phi))
+    return ~(finite & inside) if ew.is_array(finite) else not (finite and inside)
+
+
+class Verdict(IntEnum):
+    """What the supervisor makes of a step (checked in this order)."""
+
+    GO = 0
+    """Pass the command on."""
+    FAILED = 1
+    """The projection failed (uniqueness lost, no convergence): abort."""
+    BREACH = 2
+    """An error left its limit (:func:`breached`): abort."""
+    STALLED = 3
+    """No progress for ``stall_time``: abort."""
+    ARRIVED = 4
+    """At the fixed point and slow enough (or a peer reached its end): jump, or end."""
+
+
+def verdict(status: Real, breach: Real, stalled_for: Real, remaining: Real, speed: Real,
+            tuning: TuningLike) -> Real:
+    """The :class:`Verdict` (an int, or one per trial) of a step with controller ``status``."""
+    failed = (status != int(Status.OK)) & (status != int(Status.END))
+    near = (remaining <= tuning.jump_distance) & (speed <= tuning.jump_speed)
+    arrived = (status == int(Status.END)) | near
+    return ew.select(failed, int(Verdict.FAILED), ew.select(
+        breach, int(Verdict.BREACH), ew.select(
+            stalled_for > tuning.stall_time, int(Verdict.STALLED),
+            ew.select(arrived, int(Verdict.ARRIVED), int(Verdict.GO)))))
 
 
 def limit_breach(step: StepResult, config: SiriusConfig) -> str | None:
     """Why the errors of ``step`` are unsafe (DESIGN §8), or ``None``."""
     lim, k_phi = config.limits, config.gains.k_phi
     errors = (step.e_x, step.e_y, step.e_phi, step.d_q, step.nu, step.omega)
+    if not breached(*errors, lim, k_phi):
+        return None
     if not all(math.isfinite(v) for v in errors):  # NaN passes every comparison below
         return "non-finite errors or command (" + ", ".join(f"{v:g}" for v in errors) + ")"
     for name, value, limit, unit in (
@@ -112,9 +215,7 @@ def limit_breach(step: StepResult, config: SiriusConfig) -> str | None:
     ):
         if abs(value) > limit:
             return f"{name} = {value:+.3f} {unit} left its limit ±{limit:g} {unit}"
-    if step.d_q >= 2.0 * k_phi:
-        return f"d_q = {step.d_q:.3f} m reached 2K_φ = {2.0 * k_phi:g} m"
-    return None
+    return f"d_q = {step.d_q:.3f} m reached 2K_φ = {2.0 * k_phi:g} m"
 
 
 @dataclass
@@ -133,15 +234,12 @@ class _Leg:
 
     def progress(self, t: float, remaining: float) -> float:
         """Seconds since the chair last got ``PROGRESS`` metres nearer the piece's start."""
-        if remaining <= self.best - PROGRESS:  # the first call too: inf − 1 cm is inf
-            self.best, self.progressed = remaining, t
+        self.best, self.progressed = progress_mark(self.best, self.progressed, t, remaining)
         return t - self.progressed
 
     def remaining(self, r: float) -> float:
         """Motion distance from r to the piece's start (r = 0), m; negative past it."""
-        if r <= 0.0:
-            return r * float(self.metres[1] / self.grid[1]) if len(self.grid) > 1 else r
-        return float(np.interp(r, self.grid, self.metres))
+        return float(motion_remaining(r, self.grid, self.metres))
 
 
 @dataclass
@@ -233,8 +331,7 @@ class Recovery:
             leg.ramping = True
             kind = "the start of the recording" if self._is_last(leg) else "a fixed point"
             events.append(Event(t, "ramp", f"K_mov ramps down before {kind}"))
-        down = ramp_down(remaining, k_nom, self.tuning)
-        return min(down, ramp_up(t - leg.started, k_nom, self.tuning))
+        return float(k_mov_at(remaining, t - leg.started, k_nom, self.tuning))
 
     def _is_last(self, leg: _Leg) -> bool:
         return leg.number == len(self._legs) - 1
@@ -243,10 +340,8 @@ class Recovery:
         """√(ν² + b_φ²ω²) of the chair from the last two odometry poses, m/s."""
         if self._pose_prev is None or t <= self._t_prev:
             return math.inf
-        dt = t - self._t_prev
-        ds = math.hypot(q[0] - self._pose_prev[0], q[1] - self._pose_prev[1])
-        dphi = q[2] - self._pose_prev[2]
-        return math.hypot(ds, self.config.gains.b_phi * dphi) / dt
+        return float(measured_speed(q, self._pose_prev, t - self._t_prev,
+                                    self.config.gains.b_phi))
 
     def _after(
         self, t: float, q: Pose, result: StepResult, k_mov: float, speed: float,
@@ -256,19 +351,19 @@ class Recovery:
         leg = self._leg
         assert leg is not None
         state = self._state(t, q, result, k_mov)
-        if result.status not in (Status.OK, Status.END):
-            status = result.status.name.lower().replace("_", " ")
-            where = f"r = {result.r:.3f} on piece {leg.piece.index}"
-            return self._abort(t, state, events, f"projection failed ({status}) at {where}")
+        remaining = leg.remaining(result.r)
+        stalled = leg.progress(t, remaining)
         breach = limit_breach(result, self.config)
-        if breach is not None:
+        code = Verdict(verdict(int(result.status), breach is not None, stalled, remaining, speed,
+                               self.tuning))
+        if code is Verdict.FAILED:
+            reason = failure_reason(result.status, result.r, leg.piece.index)
+            return self._abort(t, state, events, reason)
+        if code is Verdict.BREACH:
             return self._abort(t, state, events, f"{breach} on piece {leg.piece.index}")
-        stalled = leg.progress(t, leg.remaining(result.r))
-        if stalled > self.tuning.stall_time:
-            return self._abort(t, state, events, f"no progress along piece {leg.piece.index} "
-                               f"for {stalled:.1f} s (blocked?)")
-        near = leg.remaining(result.r) <= self.tuning.jump_distance
-        if result.status is Status.END or (near and speed <= self.tuning.jump_speed):
+        if code is Verdict.STALLED:
+            return self._abort(t, state, events, stall_reason(leg.piece.index, stalled))
+        if code is Verdict.ARRIVED:
             return self._arrive(t, q, state, events)  # END: a peer says it reached the end
         return StepOutput(state.wheel_right, state.wheel_left, state, tuple(events))
 
@@ -307,6 +402,17 @@ class Recovery:
             x=q[0], y=q[1], phi=q[2], x_des=des.x, y_des=des.y, phi_des=des.phi,
             wheel_right=wr, wheel_left=wl,
         )
+
+
+def stall_reason(piece: int, stalled: float) -> str:
+    """The abort reason of the stall guard."""
+    return f"no progress along piece {piece} for {stalled:.1f} s (blocked?)"
+
+
+def failure_reason(status: Status, r: float, piece: int) -> str:
+    """The abort reason of a failed projection."""
+    name = status.name.lower().replace("_", " ")
+    return f"projection failed ({name}) at r = {r:.3f} on piece {piece}"
 
 
 def _halted(state: ReplayState) -> ReplayState:
