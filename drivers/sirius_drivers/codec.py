@@ -27,6 +27,8 @@ from typing import Any
 import can
 import cantools
 import cantools.database
+import numpy as np
+from numpy.typing import NDArray
 
 from sirius_cli.config import CanLayout
 from sirius_cli.errors import ConfigError, FrameError
@@ -185,6 +187,34 @@ class ChairCodec:
             raw = conversion.numeric_scaled_to_raw(value)
             out.append(float(conversion.raw_to_scaled(raw, decode_choices=False)))
         return out[0], out[1]
+
+    def quantise_commands(
+        self, right: NDArray[np.float64], left: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+        """:meth:`quantise_command` for arrays of commands (one per chair of a batch).
+
+        The signals' linear conversions, raw = round((v − offset)/scale) half to even as
+        Python's ``round``, then v = raw·scale + offset. Returns the quantised speeds and
+        whether each pair is inside the signals' ranges (outside, :meth:`encode_command`
+        raises; the caller decides). A DBC with a non-linear speed signal raises
+        :class:`ValueError`: use :meth:`quantise_command`.
+        """
+        lay = self.layout
+        out: list[NDArray[np.float64]] = []
+        ok = np.ones(np.shape(right), dtype=bool)
+        for name, value in ((lay.speed_right, right), (lay.speed_left, left)):
+            signal = self._cmd.get_signal_by_name(name)
+            conversion = signal.conversion
+            if type(conversion).__name__ != "LinearConversion":
+                raise ValueError(f"signal {name} has a {type(conversion).__name__}")
+            low = signal.minimum if signal.minimum is not None else -math.inf
+            high = signal.maximum if signal.maximum is not None else math.inf
+            ok &= (value >= low) & (value <= high)
+            raw = (value - conversion.offset) / conversion.scale
+            if not conversion.is_float:
+                raw = np.round(raw)
+            out.append(raw * conversion.scale + conversion.offset)
+        return out[0], out[1], ok
 
     def encode_status(self, status: ChairStatus, timestamp: float = 0.0) -> can.Message:
         """A chair-status frame."""
