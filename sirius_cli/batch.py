@@ -62,6 +62,8 @@ from sirius_cli.bound import CheckSettings, check_path
 from sirius_cli.config import Gains, RobotGeometry, SiriusConfig
 from sirius_cli.control import Controller, PathFollower
 from sirius_cli.errors import BadInputError
+from sirius_cli.fleet import Fleet, FleetOutcome, FleetTrial
+from sirius_cli.fleet import supported as fleet_supports
 from sirius_cli.kinematics import offset_pose
 from sirius_cli.logs import (
     Recording,
@@ -92,6 +94,10 @@ REFUSED = "refused"
 """Outcome of the trials of a recording that fails ``sirius check`` (without ``force``)."""
 NO_TRUE_PATH = "path model (the recording carries no true path)"
 Executor = Literal["process", "dask"]
+Engine = Literal["fleet", "loop"]
+ENGINES = ("fleet", "loop")
+"""``fleet``: the lock-step engine (:mod:`sirius_cli.fleet`) where it models the trial, the
+per-trial loop elsewhere; ``loop``: the per-trial loop for every trial (the reference)."""
 
 
 # -- controllers --------------------------------------------------------------------------------
@@ -491,6 +497,7 @@ class Chunk:
     config: SiriusConfig
     specs: tuple[TrialSpec, ...]
     log_dir: str | None = None
+    engine: Engine = "fleet"
 
 
 def trial_config(base: SiriusConfig, geometry: RobotGeometry,
@@ -550,14 +557,70 @@ def _finish(spec: TrialSpec, source: Source, plan: TrialPlan, log: TrialLog,
 
 
 def run_chunk(chunk: Chunk) -> list[TrialResult]:
-    """Run a chunk's trials in order (the function executors call; picklable)."""
+    """Run a chunk's trials (the function executors call; picklable); rows in spec order.
+
+    With the ``fleet`` engine the path follower's trials go through :class:`Fleet` (one per
+    b_φ), and the rest — peers, run logs, what the fleet does not model — through
+    :func:`run_trial`; both give the same rows (tested).
+    """
     model = chunk.source.model()
     reference = PathReference.from_model(model)
     if chunk.source.refusal is not None:
         refused = _no_trial(REFUSED, chunk.source.refusal, reference)
         return [_result(spec, chunk.source, refused) for spec in chunk.specs]
     codec = ChairCodec(chunk.config.can)
-    return [run_trial(chunk, spec, model, reference, codec) for spec in chunk.specs]
+    done = _run_fleets(chunk, model, reference, codec) if chunk.engine == "fleet" else {}
+    return [done.get(spec.index) or run_trial(chunk, spec, model, reference, codec)
+            for spec in chunk.specs]
+
+
+def _fleet_trial(chunk: Chunk, spec: TrialSpec, model: PathModel) -> FleetTrial | None:
+    """The trial as the fleet runs it, or None when the per-trial loop must run it."""
+    if spec.controller != "pf" or chunk.log_dir is not None:
+        return None
+    try:
+        config = trial_config(chunk.config, chunk.source.geometry, spec.point.settings)
+        chair = spec.point.chair_params()
+        start = offset_pose(model.end_pose, spec.point.initial_error)
+    except Exception:  # the per-trial loop words the error row
+        return None
+    trial = FleetTrial(config, start, chair, spec.point.seed)
+    return trial if fleet_supports(trial) else None
+
+
+def _run_fleets(chunk: Chunk, model: PathModel, reference: PathReference,
+                codec: ChairCodec) -> dict[int, TrialResult]:
+    """The chunk's trials that the fleet models, run in fleets of one b_φ each."""
+    groups: dict[float, list[tuple[TrialSpec, FleetTrial]]] = {}
+    for spec in chunk.specs:
+        trial = _fleet_trial(chunk, spec, model)
+        if trial is not None:
+            groups.setdefault(trial.config.gains.b_phi, []).append((spec, trial))
+    results: dict[int, TrialResult] = {}
+    for group in groups.values():
+        fleet = Fleet(model, [trial for _, trial in group], codec, reference)
+        for (spec, _), out in zip(group, fleet.run(), strict=True):
+            if out.supported:
+                results[spec.index] = _result(spec, chunk.source, fleet_metrics(out, reference))
+    return results
+
+
+def fleet_metrics(out: FleetOutcome, reference: PathReference) -> TrialMetrics:
+    """:func:`trial_metrics` of a fleet trial (from its accumulated sums, not its states)."""
+    if out.states == 0:
+        return replace(_no_trial(out.outcome, out.reason, reference), jumps=out.jumps)
+    x0, y0, _ = reference.start
+    return TrialMetrics(
+        out.outcome, out.reason, out.states, out.duration, out.jumps,
+        max_e_y=out.max_e_y,
+        rms_e_y=math.sqrt(out.sum_e_y2 / out.states),
+        max_e_phi=out.max_e_phi,
+        mean_speed=out.travelled / out.duration if out.duration > 0.0 else 0.0,
+        end_distance_odometry=math.hypot(out.last_odometry[0] - x0, out.last_odometry[1] - y0),
+        end_distance_true=math.hypot(out.last_truth[0] - x0, out.last_truth[1] - y0),
+        max_deviation=out.max_deviation,
+        deviation_reference=reference.label,
+    )
 
 
 def _no_trial(outcome: str, reason: str, reference: PathReference) -> TrialMetrics:
@@ -604,14 +667,27 @@ def plan_specs(n_sources: int, scenarios: Sequence[Scenario],
 
 
 def make_chunks(sources: Sequence[Source], specs: Sequence[TrialSpec], config: SiriusConfig,
-                size: int, log_dir: str | None) -> list[Chunk]:
+                size: int, log_dir: str | None, engine: Engine = "fleet") -> list[Chunk]:
     """Specs grouped by recording, at most ``size`` trials a chunk."""
     chunks: list[Chunk] = []
     for number, source in enumerate(sources):
         own = [s for s in specs if s.source == number]
         for k in range(0, len(own), size):
-            chunks.append(Chunk(source, config, tuple(own[k:k + size]), log_dir))
+            chunks.append(Chunk(source, config, tuple(own[k:k + size]), log_dir, engine))
     return chunks
+
+
+FLEET_CHUNK = 4096
+"""Trials a fleet chunk may grow to: big enough to vectorise, small enough to report."""
+
+
+def chunk_size(trials: int, workers: int, engine: Engine) -> int:
+    """Trials per chunk: four chunks per worker (progress, balance), but fleets of up to
+    :data:`FLEET_CHUNK` trials rather than one chunk per worker."""
+    size = math.ceil(trials / (4 * workers))
+    if engine == "fleet":
+        size = max(size, min(FLEET_CHUNK, math.ceil(trials / workers)))
+    return max(1, size)
 
 
 Progress = Callable[[int, int], None]
@@ -630,6 +706,7 @@ def evaluate(
     config: SiriusConfig | None = None,
     force: bool = False,
     progress: Progress | None = None,
+    engine: Engine = "fleet",
 ) -> list[TrialResult]:
     """Run every recording × scenario point × controller on the simulated chair.
 
@@ -661,6 +738,10 @@ def evaluate(
         Run recordings that fail ``sirius check`` (else their rows are ``refused``).
     progress
         Called with (trials done, trials in all) as results come in.
+    engine
+        ``"fleet"`` (default): the path follower's trials in lock step
+        (:mod:`sirius_cli.fleet`), everything else per trial; ``"loop"``: every trial
+        through the per-trial loop. Both give the same rows.
 
     Returns
     -------
@@ -674,7 +755,7 @@ def evaluate(
         below one, or Dask is not installed.
     """
     specs, chunks = _prepare(recordings, scenarios, controllers, workers, seed, keep_logs,
-                             config or SiriusConfig(), force)
+                             config or SiriusConfig(), force, engine)
     report = progress or (lambda done, total: None)
     if executor == "dask":
         results = _run_dask(chunks, workers, scheduler, report, len(specs))
@@ -688,8 +769,10 @@ def evaluate(
 def _prepare(
     recordings: Sequence[str | Path], scenarios: Sequence[Scenario | str | Path] | None,
     controllers: Sequence[str], workers: int, seed: int, keep_logs: str | Path | None,
-    config: SiriusConfig, force: bool,
+    config: SiriusConfig, force: bool, engine: Engine,
 ) -> tuple[list[TrialSpec], list[Chunk]]:
+    if engine not in ENGINES:
+        raise BadInputError(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})")
     if workers < 1:
         raise BadInputError(f"--workers must be at least 1, not {workers}")
     for name in controllers:
@@ -708,8 +791,8 @@ def _prepare(
     sweeps = [s if isinstance(s, Scenario) else load_scenario(s, seed=seed)
               for s in scenarios or ()] or [default_scenario(seed=seed)]
     specs = plan_specs(len(sources), sweeps, controllers)
-    size = max(1, math.ceil(len(specs) / (4 * workers)))
-    return specs, make_chunks(sources, specs, config, size, log_dir)
+    size = chunk_size(len(specs), workers, engine)
+    return specs, make_chunks(sources, specs, config, size, log_dir, engine)
 
 
 def _run_processes(chunks: Sequence[Chunk], workers: int, report: Progress,

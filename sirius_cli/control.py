@@ -390,8 +390,12 @@ def newton(
         lost = running & (_uniqueness_floor(des, k_phi, settings) >= d)
         finished = lost | (running & converged)
         fresh = (r, des, e_x, e_y, e_phi, g, d, it)
-        if not ew.is_array(running):
+        if not kept:
+            kept = fresh
+        elif not ew.is_array(running):
             kept = fresh if running else kept
+        elif running.all():
+            kept = fresh
         else:
             kept = tuple(_keep(running, new, old) for new, old in zip(fresh, kept, strict=True))
         status = ew.select(lost, int(Status.UNIQUENESS_LOST),

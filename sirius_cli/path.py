@@ -36,10 +36,10 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -103,16 +103,23 @@ def _cubic(a: Real, b: Real, c: Real, d: Real, u: Real) -> tuple[Real, Real, Rea
     return value, slope, curve
 
 
-def _hermite(p0: Real, p1: Real, m0: Real, m1: Real, u: Real) -> Real:
-    """Cubic Hermite interpolation on [0, 1] with end values p and end slopes m (per unit u)."""
+def _hermite_basis(u: Real) -> tuple[Real, Real, Real, Real]:
+    """The cubic Hermite basis on [0, 1] at u: weights of p0, m0, p1, m1."""
     u2 = u * u
     u3 = u2 * u
-    return (
-        (2 * u3 - 3 * u2 + 1) * p0
-        + (u3 - 2 * u2 + u) * m0
-        + (-2 * u3 + 3 * u2) * p1
-        + (u3 - u2) * m1
-    )
+    return 2 * u3 - 3 * u2 + 1, u3 - 2 * u2 + u, -2 * u3 + 3 * u2, u3 - u2
+
+
+def _hermite(p0: Real, p1: Real, m0: Real, m1: Real, u: Real) -> Real:
+    """Cubic Hermite interpolation on [0, 1] with end values p and end slopes m (per unit u)."""
+    return _hermite_at(_hermite_basis(u), p0, p1, m0, m1)
+
+
+def _hermite_at(basis: tuple[Real, Real, Real, Real], p0: Real, p1: Real, m0: Real,
+                m1: Real) -> Real:
+    """Cubic Hermite interpolation with a basis from :func:`_hermite_basis`."""
+    h00, h10, h01, h11 = basis
+    return h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1
 
 
 def _sub_interval(u: Real, width: Real) -> tuple[Real, Real]:
@@ -141,8 +148,9 @@ def _evaluate(
     _, nu, dnu = _cubic(*s, u)
     turn, omega, domega = _cubic(*p, u)
     h = width / SUB
-    x = _hermite(xy[0], xy[4], h * xy[2], h * xy[6], v)
-    y = _hermite(xy[1], xy[5], h * xy[3], h * xy[7], v)
+    basis = _hermite_basis(v)
+    x = _hermite_at(basis, xy[0], xy[4], h * xy[2], h * xy[6])
+    y = _hermite_at(basis, xy[1], xy[5], h * xy[3], h * xy[7])
     return x, y, phi0 + turn, nu, omega, dnu, domega
 
 
@@ -380,17 +388,15 @@ class PieceStack:
     """
 
     pieces: tuple[Piece, ...]
-    _knots: FloatArray = field(init=False, repr=False)
+    r_max: FloatArray = field(init=False, repr=False)
     _keys: FloatArray = field(init=False, repr=False)
+    _knots: FloatArray = field(init=False, repr=False)
+    _widths: FloatArray = field(init=False, repr=False)
+    _table: FloatArray = field(init=False, repr=False)
     _base: FloatArray = field(init=False, repr=False)
     _first: NDArray[np.intp] = field(init=False, repr=False)
     _count: NDArray[np.intp] = field(init=False, repr=False)
-    _xy_first: NDArray[np.intp] = field(init=False, repr=False)
-    _s: FloatArray = field(init=False, repr=False)
-    _p: FloatArray = field(init=False, repr=False)
-    _xy: FloatArray = field(init=False, repr=False)
-    r_max: FloatArray = field(init=False, repr=False)
-    _phi0: FloatArray = field(init=False, repr=False)
+    _sub_first: NDArray[np.intp] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         pieces = self.pieces
@@ -400,34 +406,70 @@ class PieceStack:
         put = object.__setattr__
         put(self, "r_max", r_max)
         put(self, "_base", base)
-        put(self, "_knots", np.concatenate([p.knots for p in pieces]))
         put(self, "_keys", np.concatenate([p.knots + b for p, b in zip(pieces, base,
                                                                         strict=True)]))
+        put(self, "_knots", np.concatenate([p.knots for p in pieces]))
+        put(self, "_widths", np.concatenate([np.append(np.diff(p.knots), 0.0) for p in pieces]))
         put(self, "_first", np.concatenate(([0], np.cumsum(sizes)[:-1])).astype(np.intp))
         put(self, "_count", (sizes - 1).astype(np.intp))
-        xy_sizes = np.array([len(p._xy) for p in pieces])
-        put(self, "_xy_first", np.concatenate(([0], np.cumsum(xy_sizes)[:-1])).astype(np.intp))
-        put(self, "_s", np.concatenate([p._s for p in pieces]))
-        put(self, "_p", np.concatenate([p._p for p in pieces]))
-        put(self, "_xy", np.concatenate([p._xy for p in pieces]))
-        put(self, "_phi0", np.array([p._phi0 for p in pieces]))
+        subs = SUB * (sizes - 1)
+        put(self, "_sub_first", np.concatenate(([0], np.cumsum(subs)[:-1])).astype(np.intp))
+        put(self, "_table", np.ascontiguousarray(np.concatenate([_sub_rows(p) for p in pieces]).T))
+
+    def at(self, piece: NDArray[np.intp]) -> Callable[[FloatArray], PathArrays]:
+        """The path of each trial's piece as a function of r (arrays of the shape of
+        ``piece``): :meth:`points` with the per-piece lookups done once."""
+        r_max, base, first = self.r_max[piece], self._base[piece], self._first[piece]
+        last, sub_first = self._count[piece] - 1, self._sub_first[piece]
+
+        cache: dict[str, Any] = {}
+
+        def points(r: FloatArray) -> PathArrays:
+            inside = np.minimum(np.maximum(r, 0.0), r_max)
+            found = np.searchsorted(self._keys, inside + base, side="right") - 1
+            local = np.minimum(np.maximum(found - first, 0), last)
+            # inside + base is rounded: settle on the interval bisect would give
+            local -= (self._knots[first + local] > inside) & (local > 0)
+            local += (self._knots[first + local + 1] <= inside) & (local < last)
+            knot = first + local
+            u, width = inside - self._knots[knot], self._widths[knot]
+            k, v = _sub_interval(u, width)
+            row = sub_first + local * SUB + k.astype(np.intp)
+            g = _gather(self._table, row, cache)
+            values = _evaluate((g[0], g[1], g[2], g[3]), (g[4], g[5], g[6], g[7]),
+                               tuple(g[8:16]), g[16], u, width, v)
+            return _prolong_arrays(values, r - inside)
+
+        return points
 
     def points(self, piece: NDArray[np.intp], r: FloatArray) -> PathArrays:
         """The path at r on the given pieces (arrays of one shape): :meth:`Piece.points`."""
-        inside = np.clip(r, 0.0, self.r_max[piece])
-        first = self._first[piece]
-        found = np.searchsorted(self._keys, inside + self._base[piece], side="right") - 1
-        local = np.clip(found - first, 0, self._count[piece] - 1)
-        knot = first + local
-        u = inside - self._knots[knot]
-        width = self._knots[knot + 1] - self._knots[knot]
-        row = knot - piece  # each piece has one interval fewer than knots
-        k, v = _sub_interval(u, width)
-        j = self._xy_first[piece] + local * SUB + k.astype(np.intp)
-        xy = (*_columns(self._xy, j), *_columns(self._xy, j + 1))
-        values = _evaluate(_columns(self._s, row), _columns(self._p, row), xy,
-                           self._phi0[piece], u, width, v)
-        return _prolong_arrays(values, r - inside)
+        return self.at(piece)(r)
+
+
+def _gather(table: FloatArray, row: NDArray[np.intp], cache: dict[str, Any]) -> FloatArray:
+    """``table[:, row]``, re-gathering only the columns whose row changed since the last
+    call with this ``cache`` (Newton's iterates mostly stay in their sub-interval)."""
+    before = cache.get("row")
+    if before is None or len(before) != len(row):
+        g = np.take(table, row, axis=1)
+    else:
+        g = cache["g"]
+        moved = np.flatnonzero(row != before)
+        if len(moved):
+            g = g.copy()
+            g[:, moved] = table[:, row[moved]]
+    cache["row"], cache["g"] = row, g
+    return g
+
+
+def _sub_rows(piece: Piece) -> FloatArray:
+    """One row per Hermite sub-interval of a piece: its interval's cubics s and p, the
+    sub-interval's two (X, Y, X', Y') ends and φ_0; shape (SUB (n − 1), 17)."""
+    xy = piece._xy
+    n = len(piece._s)
+    return np.column_stack((np.repeat(piece._s, SUB, axis=0), np.repeat(piece._p, SUB, axis=0),
+                            xy[:-1], xy[1:], np.full(n * SUB, piece._phi0)))
 
 
 @dataclass(frozen=True, eq=False)
