@@ -426,12 +426,16 @@ class PieceStack:
 
         def points(r: FloatArray) -> PathArrays:
             inside = np.minimum(np.maximum(r, 0.0), r_max)
-            found = np.searchsorted(self._keys, inside + base, side="right") - 1
-            local = np.minimum(np.maximum(found - first, 0), last)
-            # inside + base is rounded: settle on the interval bisect would give
-            local -= (self._knots[first + local] > inside) & (local > 0)
-            local += (self._knots[first + local + 1] <= inside) & (local < last)
+            local = _interval_of(inside, cache)
+            if local is None:
+                found = np.searchsorted(self._keys, inside + base, side="right") - 1
+                local = np.minimum(np.maximum(found - first, 0), last)
+                # inside + base is rounded: settle on the interval bisect would give
+                local -= (self._knots[first + local] > inside) & (local > 0)
+                local += (self._knots[first + local + 1] <= inside) & (local < last)
             knot = first + local
+            cache["local"], cache["lo"] = local, self._knots[knot]
+            cache["hi"] = np.where(local < last, self._knots[knot + 1], np.inf)
             u, width = inside - self._knots[knot], self._widths[knot]
             k, v = _sub_interval(u, width)
             row = sub_first + local * SUB + k.astype(np.intp)
@@ -445,6 +449,16 @@ class PieceStack:
     def points(self, piece: NDArray[np.intp], r: FloatArray) -> PathArrays:
         """The path at r on the given pieces (arrays of one shape): :meth:`Piece.points`."""
         return self.at(piece)(r)
+
+
+def _interval_of(inside: FloatArray, cache: dict[str, Any]) -> NDArray[np.intp] | None:
+    """The intervals of the last call with this ``cache``, if every r is still in its own
+    (knot ≤ r < next knot; the last interval holds its end too); else None."""
+    local = cache.get("local")
+    if local is None or len(local) != len(inside):
+        return None
+    still = (cache["lo"] <= inside) & (inside < cache["hi"])
+    return local if still.all() else None
 
 
 def _gather(table: FloatArray, row: NDArray[np.intp], cache: dict[str, Any]) -> FloatArray:
