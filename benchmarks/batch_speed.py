@@ -6,9 +6,10 @@ least 30× a plain per-step Python loop of the same math.
 Measured, side by side in one run:
 
 * **engine** — :func:`sirius_cli.batch.evaluate` on ``sample_logs/bathroom.mcap`` with the
-  path follower, ``--trials`` seeds × two initial errors, ``--workers`` processes: the total
-  control steps of all rows over the wall time of the call (process start-up, recording
-  check and path builds included);
+  path follower, ``--trials`` seeds × two initial errors, ``--workers`` processes, the lock-
+  step engine (:mod:`sirius_cli.fleet`, fleets of up to 4096 trials): the total control
+  steps of all rows over the wall time of the call (process start-up, recording check, path
+  builds and metrics included);
 * **plain loop** — the same trials' math stepped one control period at a time in this
   process, without the chair node, the link or the guards: the chair model advanced 10 ms,
   its encoders read, the odometry updated, one recovery step, the command applied (the loop
@@ -78,7 +79,7 @@ def _one_trial(model: object, config: SiriusConfig, error: tuple[float, float, f
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--trials", type=int, default=16, help="seeds per initial error")
+    parser.add_argument("--trials", type=int, default=4096, help="seeds per initial error")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--baseline-trials", type=int, default=4)
     args = parser.parse_args()

@@ -111,6 +111,25 @@ def test_batch_agrees_with_sirius_replay_seed(
             assert row[key] == str(value), key
 
 
+def test_engine_loop_gives_the_fleets_rows(
+    recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    files = []
+    for engine in ("fleet", "loop"):
+        out_csv = tmp_path / f"{engine}.csv"
+        code, _, _ = sirius(["batch", str(recording), "--trials", "3", "--controller", "pf",
+                             "--engine", engine, "-o", str(out_csv)], capsys)
+        assert code == 0
+        files.append(read_rows(out_csv))
+    assert len(files[0]) == 3
+    for mine, theirs in zip(*files, strict=True):
+        for key, value in theirs.items():
+            try:
+                assert float(mine[key]) == pytest.approx(float(value), abs=1e-9, nan_ok=True)
+            except ValueError:
+                assert mine[key] == value, key
+
+
 def test_dask_executor_matches_processes(
     recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -132,6 +151,7 @@ def test_dask_executor_matches_processes(
         (["--executor", "mpi"], "--executor must be process or dask"),
         (["--scheduler", "tcp://127.0.0.1:1"], "--scheduler needs --executor dask"),
         (["--workers", "0"], "--workers must be at least 1"),
+        (["--engine", "gpu"], "--engine must be fleet or loop, not 'gpu'"),
         (["--trials", "0"], "--trials = 0"),
     ],
 )
@@ -162,5 +182,5 @@ def test_help_lists_the_options(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = sirius(["batch", "--help"], capsys)
     assert code == 0
     for option in ("--scenarios", "--trials", "--controller", "--workers", "--seed",
-                   "--output", "--keep-logs", "--executor", "--scheduler"):
+                   "--output", "--keep-logs", "--executor", "--scheduler", "--engine"):
         assert option in out

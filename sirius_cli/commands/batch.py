@@ -7,7 +7,9 @@ guards as ``sirius replay`` (:mod:`sirius_cli.batch`). A progress bar runs on a 
 the end a summary table gives, per controller, the median and the worst of each metric, and
 ``-o results.csv`` (or ``.json``) writes every row. ``--keep-logs DIR`` keeps one run log per
 trial (``sirius plot`` reads them). ``--executor dask`` runs the trials on a Dask cluster
-(``--scheduler ADDRESS``; without it a LocalCluster of ``--workers`` workers).
+(``--scheduler ADDRESS``; without it a LocalCluster of ``--workers`` workers). The path
+follower's trials run in lock step (:mod:`sirius_cli.fleet`, about 50× faster);
+``--engine loop`` runs every trial on its own (the same rows, as a cross-check).
 
 Exit codes: 0 the batch ran (aborted trials are results, not failures; so are the
 ``refused`` rows of a recording that fails ``sirius check``, which ``--force`` runs anyway);
@@ -31,6 +33,7 @@ from rich.table import Table
 
 from sirius_cli.batch import (
     CONTROLLERS,
+    ENGINES,
     ERROR,
     NO_TRUE_PATH,
     REFUSED,
@@ -158,6 +161,9 @@ def command(
     force: Annotated[
         bool, typer.Option("--force", help="Replay recordings that fail check.")
     ] = False,
+    engine: Annotated[
+        str, typer.Option("--engine", help="fleet (lock step, default) or loop (per trial).")
+    ] = "fleet",
 ) -> None:
     """Replay recordings × scenarios × controllers on the simulated chair; summarise."""
     if executor not in ("process", "dask"):
@@ -166,6 +172,8 @@ def command(
         raise BadInputError("--scheduler needs --executor dask")
     if workers < 1:
         raise BadInputError(f"--workers must be at least 1, not {workers}")
+    if engine not in ENGINES:
+        raise BadInputError(f"--engine must be {' or '.join(ENGINES)}, not {engine!r}")
     names = parse_controllers(controller)
     sweep = scenarios_from(scenarios or [], trials, seed)
     settings = load_config(config)
@@ -173,7 +181,8 @@ def command(
     with _progress_bar() as progress:
         results = evaluate(recordings, sweep, names, workers,
                            "dask" if executor == "dask" else "process", scheduler, seed,
-                           keep_logs, config=settings, force=force, progress=progress)
+                           keep_logs, config=settings, force=force, progress=progress,
+                           engine="loop" if engine == "loop" else "fleet")
     console = Console()
     if not console.is_terminal:
         console = Console(width=120)  # a log file or pipe: room for three controllers
