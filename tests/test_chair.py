@@ -1,21 +1,33 @@
-"""The pure chair model: exact motors, watchdog, e-stop, encoders, true pose, slip."""
+"""The pure chair model: exact motors, watchdog, e-stop, encoders, true pose, slip; and the
+fleet of chairs in lock step, which must equal as many scalar chairs draw for draw."""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
 
 from sirius_cli.config import RobotGeometry
 from sirius_cli.errors import BadInputError, ConfigError
 from sirius_cli.kinematics import wheel_speeds
-from sirius_drivers.chair import Chair, ChairParams, limit_command, motor_response
-from sirius_drivers.codec import ChairState, wrap_int32
+from sirius_cli.records import TruthPose
+from sirius_drivers.chair import (
+    Chair,
+    ChairFleet,
+    ChairParams,
+    encoder_count,
+    limit_command,
+    motor_response,
+    slip_update,
+)
+from sirius_drivers.codec import ChairCodec, ChairState, wrap_int32
 from sirius_drivers.script import commanded_end, parse_script, script_commands
+from sirius_drivers.simbus import ChairNode
 
 GEOM = RobotGeometry()
 R, D = GEOM.wheel_radius, GEOM.half_track
@@ -279,3 +291,327 @@ def test_bad_inputs_raise_sirius_errors() -> None:
         Chair().command(math.nan, 0.0)
     with pytest.raises(BadInputError, match="pose"):
         Chair(pose=(0.0, math.inf, 0.0))
+
+
+# ----------------------------------------------------------------------- generic formulas
+
+
+
+def no_float_errors() -> np.errstate:
+    """Raise on division by zero, overflow and NaN: both branches of a formula run."""
+    return np.errstate(divide="raise", over="raise", invalid="raise")
+
+
+motor_rows = st.tuples(
+    speeds | st.sampled_from([0.0, 0.01, -0.2, 0.2]),  # speed, rad/s
+    speeds | st.sampled_from([0.0, 0.004, -0.004]),  # target, rad/s
+    st.floats(0.0, 1.0),  # dt, s
+    st.floats(0.01, 2.0),  # tau, s
+    st.floats(0.05, 100.0) | st.just(math.inf),  # accel, rad/s²
+    st.sampled_from([0.0, 0.01, 0.2]),  # brake, rad/s
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(rows=st.lists(motor_rows, min_size=1, max_size=12))
+def test_motor_response_on_arrays_is_motor_response_of_each_element(
+    rows: list[tuple[float, ...]],
+) -> None:
+    """Arrays of any length give, element for element, what the float formula gives."""
+    columns = [np.array(col) for col in zip(*rows, strict=True)]
+    columns[2][np.isinf(columns[4])] += 1e-3  # no limit (inf) wants dt > 0 on arrays
+    rows = [tuple(float(col[i]) for col in columns) for i in range(len(rows))]
+    with no_float_errors():  # both branches computed: none may divide by zero
+        speed, angle = motor_response(*columns)
+    expected = np.array([motor_response(*row) for row in rows])
+    assert speed.shape == angle.shape == (len(rows),)
+    assert_allclose(speed, expected[:, 0], rtol=1e-13, atol=1e-13)
+    assert_allclose(angle, expected[:, 1], rtol=1e-13, atol=1e-13)
+
+
+@settings(max_examples=60, deadline=None)
+@given(rows=st.lists(motor_rows.filter(lambda row: row[4] < math.inf), min_size=1, max_size=8))
+def test_motor_response_broadcasts_wheels_against_per_chair_params(
+    rows: list[tuple[float, ...]],
+) -> None:
+    """Wheels (N, 2) against one τ, a_max, brake and dt per chair (N, 1), as the fleet runs."""
+    columns = [np.array(col) for col in zip(*rows, strict=True)]
+    wheels = np.stack([columns[0], -0.5 * columns[0]], axis=1)
+    targets = np.stack([columns[1], columns[1][::-1]], axis=1)
+    params = [col[:, None] for col in columns[2:]]
+    with no_float_errors():
+        speed, angle = motor_response(wheels, targets, *params)
+    for i, row in enumerate(rows):
+        for w in (0, 1):
+            one = motor_response(float(wheels[i, w]), float(targets[i, w]), *row[2:])
+            assert_allclose((speed[i, w], angle[i, w]), one, rtol=1e-13, atol=1e-13)
+
+
+@settings(max_examples=150, deadline=None)
+@given(pairs=st.lists(st.tuples(st.floats(-50, 50), st.floats(-50, 50), st.floats(0.5, 20.0)),
+                      min_size=1, max_size=12))
+def test_limit_command_on_arrays_is_limit_command_of_each_element(
+    pairs: list[tuple[float, float, float]],
+) -> None:
+    right, left, top = (np.array(col) for col in zip(*pairs, strict=True))
+    with no_float_errors():
+        limited = np.stack(limit_command(right, left, top), axis=1)
+    assert_array_equal(limited, [limit_command(*pair) for pair in pairs])  # exact arithmetic
+    assert np.all(np.abs(limited) <= top[:, None] * (1.0 + 1e-15))  # to rounding
+
+
+def test_slip_update_and_encoder_count_take_floats_and_arrays() -> None:
+    eps, kick = np.array([[1e-3, -2e-3], [0.0, 5e-4]]), np.array([[0.3, -1.2], [2.0, 0.1]])
+    h, sigma, tau = np.array([[0.01], [0.003]]), np.array([[6e-4], [0.01]]), 2.0
+    updated = slip_update(eps, kick, h, sigma, tau)
+    for i, w in np.ndindex(eps.shape):
+        one = slip_update(float(eps[i, w]), float(kick[i, w]), float(h[i, 0]),
+                          float(sigma[i, 0]), tau)
+        assert_allclose(updated[i, w], one, rtol=1e-15)
+    theta = np.array([[1.0, -1.0], [1e3, -1e-9]])
+    c = GEOM.counts_per_rad
+    counts = encoder_count(np.array([[0, 5], [2**31 - 1, -(2**40)]]), theta, c)
+    assert counts.dtype == np.int64
+    assert counts.tolist() == [[math.floor(c), 5 + math.floor(-c)],
+                               [2**31 - 1 + math.floor(1e3 * c), -(2**40) - 1]]
+    assert encoder_count(7, -1e-9, c) == 6 and isinstance(encoder_count(7, 0.5, c), int)
+
+
+# ----------------------------------------------------------------------- the fleet
+
+CODEC = ChairCodec()
+TICK_RATE = 100.0  # Hz: the node's encoder ticks
+
+
+def fleet_params(i: int) -> ChairParams:
+    """Chair i of a varied fleet: each fault and each odd step length on some chairs."""
+    return ChairParams(
+        motor_tau=(0.2, 0.1, 0.35)[i % 3],
+        max_wheel_accel=(15.0, 4.0, 60.0)[(i // 3) % 3],
+        max_wheel_speed=(10.0, 6.0)[(i // 2) % 2],
+        brake_speed=(0.01, 0.0, 0.05)[(i // 4) % 3],
+        slip=(0.0, 6e-4, 0.01)[i % 3],
+        encoder_noise=(0.0, 2.0)[(i // 2) % 2],
+        drop_rate=(0.0, 0.3)[(i // 3) % 2],
+        max_step=(0.01, 0.003, 0.02, 0.007)[i % 4],
+        watchdog=(0.2, 0.05)[(i // 6) % 2],
+    )
+
+
+@dataclass
+class FleetRun:
+    """What a fleet of chairs did at each tick k (after advancing to k / rate, before commands)."""
+
+    t: np.ndarray  # (K, N)
+    pose: np.ndarray  # (K, N, 3)
+    speed: np.ndarray  # (K, N, 2)
+    theta: np.ndarray  # (K, N, 2)
+    counts: np.ndarray  # (K, N, 2), 0 where lost
+    lost: np.ndarray  # (K, N)
+    state: np.ndarray  # (K, N)
+
+
+@dataclass
+class FleetCase:
+    """Chairs, their start and the commands of each tick (a command only where ``given``)."""
+
+    params: list[ChairParams]
+    geometry: list[RobotGeometry]
+    poses: np.ndarray
+    counts: np.ndarray
+    seeds: list[int]
+    right: np.ndarray  # (K, N) rad/s
+    left: np.ndarray
+    given: np.ndarray  # (K, N) bool
+
+
+def make_case(n: int = 12, seconds: float = 15.0) -> FleetCase:
+    rng = np.random.default_rng(20)
+    ticks = round(seconds * TICK_RATE) + 1
+    geometry = [RobotGeometry(), RobotGeometry(wheel_radius=0.2, half_track=0.3,
+                                               counts_per_rev=4096)]
+    right = rng.uniform(-12.0, 12.0, (ticks, n))  # some above max_wheel_speed
+    left = np.clip(right + rng.normal(0.0, 2.0, (ticks, n)), -12.0, 12.0)
+    for arr in (right, left):  # hold commands for a while, as a path follower does
+        arr[:] = arr[(np.arange(ticks) // 40 * 40)[:, None], np.arange(n)]
+    stop = rng.random((ticks, n)) < 0.1
+    right[stop] = left[stop] = 0.0
+    crawl = rng.random((ticks, n)) < 0.05  # inside the brake's dead band on some chairs
+    right[crawl], left[crawl] = 0.004, -0.03
+    given = rng.random((ticks, n)) < 0.8
+    given[(np.arange(ticks) // 120) % 5 == 4] = False  # silences: the watchdog trips
+    return FleetCase(
+        params=[fleet_params(i) for i in range(n)],
+        geometry=[geometry[(i // 5) % 2] for i in range(n)],
+        poses=np.column_stack([rng.uniform(-5, 5, n), rng.uniform(-5, 5, n),
+                               rng.uniform(-4, 4, n)]),
+        counts=rng.integers(-(2**31), 2**31, (n, 2)),
+        seeds=[1000 + 7 * i for i in range(n)],
+        right=right, left=left, given=given,
+    )
+
+
+def empty_run(ticks: int, n: int) -> FleetRun:
+    return FleetRun(np.zeros((ticks, n)), np.zeros((ticks, n, 3)), np.zeros((ticks, n, 2)),
+                    np.zeros((ticks, n, 2)), np.zeros((ticks, n, 2), dtype=np.int64),
+                    np.zeros((ticks, n), dtype=bool), np.zeros((ticks, n), dtype=np.int64))
+
+
+def run_scalar(case: FleetCase) -> FleetRun:
+    """Each chair on its own ChairNode (the scalar path), commanded after each tick's frame."""
+    ticks, n = case.given.shape
+    out = empty_run(ticks, n)
+    for i in range(n):
+        chair = Chair(case.params[i], case.geometry[i], tuple(case.poses[i]),
+                      (int(case.counts[i, 0]), int(case.counts[i, 1])), case.seeds[i])
+        node = ChairNode(chair, CODEC, rate=TICK_RATE, status_rate=10.0, seed=case.seeds[i])
+        for k in range(ticks):
+            frames = [r.counts for r in node.advance_reports(k / TICK_RATE) if r.counts]
+            out.lost[k, i] = not frames
+            out.counts[k, i] = frames[0] if frames else (0, 0)
+            out.t[k, i], out.state[k, i] = chair.t, chair.state
+            out.pose[k, i] = chair.x, chair.y, chair.phi
+            out.speed[k, i], out.theta[k, i] = chair.speed, chair.theta
+            if case.given[k, i]:
+                chair.command(float(case.right[k, i]), float(case.left[k, i]))
+    return out
+
+
+def run_fleet(case: FleetCase, block: int = 512) -> FleetRun:
+    """The same chairs as one ChairFleet, in the node's order: advance, drop, read, command."""
+    ticks, n = case.given.shape
+    out = empty_run(ticks, n)
+    fleet = ChairFleet(case.params, case.geometry, case.poses, case.seeds, case.counts,
+                       block=block)
+    for k in range(ticks):
+        fleet.advance_to(k / TICK_RATE)
+        out.lost[k] = fleet.frame_lost(np.ones(n, dtype=bool))
+        counts = fleet.read_encoders(~out.lost[k])
+        out.counts[k] = np.where(out.lost[k][:, None], 0, counts)
+        out.t[k], out.state[k] = fleet.t, fleet.states()
+        out.pose[k] = fleet.poses()
+        out.speed[k], out.theta[k] = fleet.speed, fleet.theta
+        fleet.command(case.right[k], case.left[k], case.given[k])
+    return out
+
+
+@pytest.fixture(scope="module")
+def case() -> FleetCase:
+    return make_case()
+
+
+@pytest.fixture(scope="module")
+def scalar_run(case: FleetCase) -> FleetRun:
+    return run_scalar(case)
+
+
+def assert_same_run(fleet: FleetRun, scalar: FleetRun) -> None:
+    assert_array_equal(fleet.t, scalar.t)  # the same substeps end at the same times
+    assert_array_equal(fleet.lost, scalar.lost)
+    assert_array_equal(fleet.counts, scalar.counts)
+    assert_array_equal(fleet.state, scalar.state)
+    assert_allclose(fleet.pose, scalar.pose, rtol=0, atol=1e-12)
+    assert_allclose(fleet.speed, scalar.speed, rtol=0, atol=1e-12)
+    assert_allclose(fleet.theta, scalar.theta, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("block", [512, 5])  # 5: refills often, with variates left over
+def test_fleet_equals_scalar_chairs_on_their_nodes(
+    case: FleetCase, scalar_run: FleetRun, block: int
+) -> None:
+    assert_same_run(run_fleet(case, block), scalar_run)
+    lost, states = scalar_run.lost, scalar_run.state
+    assert 0.2 < lost[:, [p.drop_rate > 0 for p in case.params]].mean() < 0.4
+    assert not lost[:, [p.drop_rate == 0 for p in case.params]].any()
+    assert {int(s) for s in np.unique(states)} == {ChairState.IDLE, ChairState.DRIVING,
+                                                  ChairState.WATCHDOG}
+    assert np.ptp(scalar_run.pose[:, :, 0]) > 1.0  # the chairs really drove
+    assert (scalar_run.speed[400:] == 0.0).all(axis=2).any()  # and braked to rest in a silence
+
+
+class CountingChair(Chair):
+    """A chair that counts its substeps."""
+
+    substeps = 0
+
+    def _advance(self, end: float) -> None:
+        self.substeps += 1
+        super()._advance(end)
+
+
+def test_fleet_draws_stay_aligned_through_extra_substeps() -> None:
+    """Slip draws one pair per substep: the ulp-short substeps a 10 ms step leaves at some
+    100 Hz ticks and the watchdog splits must take theirs, or the poses part at once."""
+    params = [ChairParams(slip=0.01, slip_tau=0.5, max_step=0.01, watchdog=0.055),
+              ChairParams(slip=0.01, slip_tau=0.5, max_step=0.003, watchdog=0.055)]
+    chairs = [CountingChair(p, seed=5 + i) for i, p in enumerate(params)]
+    shifted = Chair(params[0], seed=5)
+    shifted._slip_rng.standard_normal(2)  # one pair out of step
+    fleet = ChairFleet(params, [GEOM, GEOM], np.zeros((2, 3)), [5, 6], block=7)
+    ticks = 300
+    for k in range(ticks):
+        t = k / TICK_RATE
+        for chair in [*chairs, shifted]:
+            chair.advance_to(t)
+            if k % 20 < 12:  # then 80 ms of silence: the watchdog trips 55 ms on
+                chair.command(4.0, 3.0)
+        fleet.advance_to(t)
+        fleet.command(np.full(2, 4.0), np.full(2, 3.0), np.full(2, k % 20 < 12))
+    silences = ticks // 20
+    assert chairs[0].substeps > ticks - 1 + silences + 20  # + watchdog splits + ulp-short
+    assert chairs[1].substeps >= 4 * (ticks - 1)  # four pairs of slip draws a tick
+    for i, chair in enumerate(chairs):
+        assert_allclose(fleet.poses()[i], (chair.x, chair.y, chair.phi), rtol=0, atol=1e-12)
+        assert_allclose(fleet.slip[i], chair._slip, rtol=0, atol=1e-15)
+    assert abs(shifted.y - chairs[0].y) > 1e-6  # what a one-pair misalignment would do
+
+
+def test_fleet_reads_noise_only_for_masked_chairs() -> None:
+    params = [ChairParams(encoder_noise=3.0)] * 3
+    fleet = ChairFleet(params, [GEOM] * 3, np.zeros((3, 3)), [1, 2, 3])
+    chairs = [Chair(p, seed=s) for p, s in zip(params, [1, 2, 3], strict=True)]
+    masks = np.random.default_rng(0).random((50, 3)) < 0.5
+    for mask in masks:
+        got = fleet.read_encoders(mask)
+        for i, chair in enumerate(chairs):
+            assert tuple(got[i]) == (chair.read_encoders() if mask[i] else chair.counts())
+
+
+def test_fleet_snapshot_truth_and_states() -> None:
+    fleet = ChairFleet([ChairParams()] * 2, [GEOM] * 2, [(1.0, 2.0, 0.5), (0.0, 0.0, 0.0)],
+                       [None, 3], counts=(10, -10))
+    chair = Chair(pose=(1.0, 2.0, 0.5), counts=(10, -10))
+    assert fleet.states().tolist() == [ChairState.IDLE] * 2
+    fleet.command([2.0, 1.0], [1.5, 1.0], [True, False])
+    chair.command(2.0, 1.5)
+    fleet.advance_to(0.15)
+    chair.advance_to(0.15)
+    assert fleet.states().tolist() == [ChairState.DRIVING, ChairState.IDLE]
+    snap, want = fleet.snapshot(0), chair.snapshot()
+    assert_allclose([getattr(snap, f) for f in ("t", "x", "y", "phi", "speed_right",
+                                                "theta_left")],
+                    [getattr(want, f) for f in ("t", "x", "y", "phi", "speed_right",
+                                                "theta_left")], rtol=0, atol=1e-12)
+    assert (snap.counts_right, snap.counts_left, snap.state) == (
+        want.counts_right, want.counts_left, want.state)
+    assert fleet.truth(1) == TruthPose(t=0.15, x=0.0, y=0.0, phi=0.0)
+    fleet.advance_to(0.3, active=[False, True])
+    assert fleet.t.tolist() == [0.15, 0.3]
+    fleet.advance_to(0.3)
+    assert fleet.states().tolist() == [ChairState.WATCHDOG, ChairState.IDLE]
+
+
+def test_fleet_refuses_what_it_cannot_run() -> None:
+    with pytest.raises(ValueError, match=r"chair 1 has delay_rate = 0\.1"):
+        ChairFleet([ChairParams(), ChairParams(delay_rate=0.1)], [GEOM] * 2,
+                   np.zeros((2, 3)), [1, 2])
+    with pytest.raises(ValueError, match="wanted N, N, N and"):
+        ChairFleet([ChairParams()] * 2, [GEOM], np.zeros((2, 3)), [1, 2])
+    with pytest.raises(BadInputError, match=r"pose .* of chair 1 must be finite"):
+        ChairFleet([ChairParams()] * 2, [GEOM] * 2, [(0, 0, 0), (0, math.nan, 0)], [1, 2])
+    fleet = ChairFleet([ChairParams()] * 2, [GEOM] * 2, np.zeros((2, 3)), [1, 2])
+    with pytest.raises(BadInputError, match="of chair 1 must be finite"):
+        fleet.command([1.0, math.inf], [1.0, 1.0], [True, True])
+    fleet.command([1.0, math.inf], [1.0, 1.0], [True, False])  # unmasked: not read
+    with pytest.raises(ValueError, match="mask of shape"):
+        fleet.frame_lost(np.ones(3, dtype=bool))

@@ -19,24 +19,36 @@ encoders say, as the paper saw on the chair.
 
 Commands are watched: when none arrived for ``watchdog`` seconds (200 ms, DESIGN §4) the
 motors are told to stop; an e-stop does the same until it is released. This module has no
-I/O and no bus: :mod:`sirius_drivers.simbus` puts frames around it, and a batch engine can
-step many chairs directly with :meth:`Chair.step`.
+I/O and no bus: :mod:`sirius_drivers.simbus` puts frames around it.
+
+Each formula (:func:`motor_response`, :func:`limit_command`, :func:`slip_update`,
+:func:`encoder_count`) is written once, for floats — one :class:`Chair`, at the speed of
+:mod:`math` — and for numpy arrays — :class:`ChairFleet`, thousands of chairs in lock step
+for the batch engine, giving the same states as as many :class:`Chair` objects on their
+:class:`~sirius_drivers.simbus.ChairNode` schedule, draw for draw from the same seeds.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
+from sirius_cli import elementwise as ew
 from sirius_cli.config import Range, RobotGeometry, _num, _Section
+from sirius_cli.elementwise import BoolArray, FloatArray, Real
 from sirius_cli.errors import BadInputError
 from sirius_cli.kinematics import arc_step, body_speeds
 from sirius_cli.records import TruthPose
 from sirius_drivers.codec import ChairState
 
 Pose = tuple[float, float, float]
+IntArray = NDArray[np.int64]
+Index = NDArray[np.intp]
 
 
 @dataclass(frozen=True)
@@ -110,51 +122,98 @@ class ChairSnapshot:
     estop: bool
 
 
+# ----------------------------------------------------------------------- formulas (float or array)
+
+
 def motor_response(
-    speed: float, target: float, dt: float, tau: float, accel: float, brake: float
-) -> tuple[float, float]:
+    speed: Real, target: Real, dt: Real, tau: Real, accel: Real, brake: Real
+) -> tuple[Real, Real]:
     """Exact wheel speed (rad/s) and angle travelled (rad) after ``dt`` seconds.
 
     The motor follows dθ̇/dt = sat_accel((target − θ̇)/τ): a constant-acceleration ramp while
-    |target − θ̇| > accel·τ, then the exponential approach θ̇ = target − e·exp(−t/τ). With a
-    zero target a wheel no faster than ``brake`` stops dead.
+    |target − θ̇| > accel·τ, then the exponential approach θ̇ = target − e·exp(−t/τ). A
+    target slower than ``brake`` is zero; with a zero target a wheel no faster than
+    ``brake`` stops dead (when accel·τ ≥ brake, as for any real motor; else after its
+    ramp), and a faster one is braked to zero once it has slowed to ``brake``.
+
+    Parameters
+    ----------
+    speed, target
+        Wheel speed now and commanded wheel speed, rad/s.
+    dt
+        Duration, s (≥ 0).
+    tau
+        Motor time constant τ, s (> 0).
+    accel
+        Acceleration limit, rad/s² (> 0; ``math.inf``: none — for arrays only with dt > 0,
+        as inf·0 is NaN there).
+    brake
+        Brake and dead-band speed, rad/s (≥ 0).
+
+    Returns
+    -------
+    tuple
+        (speed after ``dt``, rad/s; angle travelled, rad).
+
+    Floats, or numpy arrays of any broadcastable shapes (e.g. wheels (N, 2) with one τ per
+    chair (N, 1)): both branches of each choice are computed (no division can fail), and
+    :func:`~sirius_cli.elementwise.select` keeps the right one.
     """
-    if abs(target) < brake:
-        target = 0.0
-    if target == 0.0 and abs(speed) <= brake:
-        return 0.0, 0.0
-    angle = 0.0
+    target = ew.select(abs(target) < brake, 0.0, target)
     error = target - speed
-    knee = accel * tau
-    if abs(error) > knee:
-        sign = math.copysign(1.0, error)
-        ramp = (abs(error) - knee) / accel
-        if dt <= ramp:
-            return speed + sign * accel * dt, speed * dt + 0.5 * sign * accel * dt * dt
-        angle = speed * ramp + 0.5 * sign * accel * ramp * ramp
-        speed, error, dt = target - sign * knee, sign * knee, dt - ramp
-    return _exponential(speed, target, error, dt, tau, brake, angle)
+    gain = ew.clip(abs(error) - accel * tau, 0.0, accel * dt)  # rad/s gained on the ramp
+    ramp = gain / accel  # s at full acceleration (0: none)
+    jump = ew.copysign(gain, error)
+    angle = (speed + 0.5 * jump) * ramp
+    # then the exponential phase, from speed + jump = target − (error − jump)
+    speed, error, dt = speed + jump, error - jump, dt - ramp
+    decay = ew.exp(-dt / tau)
+    braked = (target == 0.0) & (abs(speed) * decay <= brake)  # stops within dt
+    return (
+        ew.select(braked, 0.0, target - error * decay),
+        ew.select(braked, angle + tau * (speed - ew.clip(speed, -brake, brake)),
+                  angle + target * dt - error * tau * (1.0 - decay)),
+    )
 
 
-def _exponential(
-    speed: float, target: float, error: float, dt: float, tau: float, brake: float, angle: float
-) -> tuple[float, float]:
-    """The exponential phase of :func:`motor_response`, with the brake on a zero target."""
-    if target == 0.0 and brake > 0.0 and abs(speed) > brake:
-        t_brake = tau * math.log(abs(speed) / brake)
-        if t_brake <= dt:
-            return 0.0, angle + speed * tau * (1.0 - brake / abs(speed))
-    decay = math.exp(-dt / tau)
-    return target - error * decay, angle + target * dt - error * tau * (1.0 - decay)
+def limit_command(right: Real, left: Real, max_speed: Real) -> tuple[Real, Real]:
+    """Scale a wheel-speed pair (rad/s) so neither exceeds ``max_speed`` (> 0), keeping its ratio.
 
-
-def limit_command(right: float, left: float, max_speed: float) -> tuple[float, float]:
-    """Scale a wheel-speed pair (rad/s) so neither exceeds ``max_speed``, keeping its ratio."""
-    largest = max(abs(right), abs(left))
-    if largest <= max_speed:
-        return right, left
-    scale = max_speed / largest
+    Floats or broadcastable arrays; a pair within the limit is returned exactly.
+    """
+    scale = max_speed / ew.maximum(ew.maximum(abs(right), abs(left)), max_speed)
     return right * scale, left * scale
+
+
+def slip_update(slip: Real, kick: Real, dt: Real, sigma: Real, tau: Real) -> Real:
+    """Exact Ornstein–Uhlenbeck update of the relative slip ε over ``dt`` seconds.
+
+    Parameters
+    ----------
+    slip
+        ε now (dimensionless).
+    kick
+        A standard normal variate (one per ε).
+    dt
+        Duration, s.
+    sigma, tau
+        Stationary standard deviation of ε (dimensionless) and its correlation time, s.
+
+    Floats or broadcastable arrays.
+    """
+    keep = ew.exp(-dt / tau)
+    return slip * keep + sigma * ew.sqrt(1.0 - keep * keep) * kick
+
+
+def encoder_count(offset: Any, theta: Real, counts_per_rad: Real) -> Any:
+    """Unwrapped encoder count offset + ⌊θ c⌋ of a wheel at angle θ (rad), c in counts/rad.
+
+    An int for a float θ (``offset`` an int); an int64 array for an array θ.
+    """
+    scaled = theta * counts_per_rad
+    if isinstance(scaled, np.ndarray):  # an integer elementwise.floor
+        return offset + np.floor(scaled).astype(np.int64)
+    return offset + math.floor(scaled)
 
 
 class Chair:
@@ -191,8 +250,10 @@ class Chair:
         self.theta = [0.0, 0.0]
         self.speed = [0.0, 0.0]
         self._offset = (int(counts[0]), int(counts[1]))
+        self._counts_per_rad = self.geometry.counts_per_rad
         self._command = (0.0, 0.0)
         self._last_command: float | None = None
+        self._watch = -math.inf  # last command + watchdog, s (−∞: no command yet)
         self.estop = False
         self._slip = [0.0, 0.0]
         slip_seq, noise_seq = np.random.SeedSequence(seed).spawn(2)
@@ -205,6 +266,7 @@ class Chair:
             raise BadInputError(f"wheel-speed command ({right}, {left}) must be finite")
         self._command = limit_command(right, left, self.params.max_wheel_speed)
         self._last_command = self.t
+        self._watch = self.t + self.params.watchdog
 
     def set_estop(self, engaged: bool) -> None:
         """Press (True) or release (False) the e-stop; while pressed the motors stop.
@@ -223,13 +285,13 @@ class Chair:
             return ChairState.ESTOP
         if self._last_command is None:
             return ChairState.IDLE
-        if self.t >= self._last_command + self.params.watchdog:
+        if self.t >= self._watch:
             return ChairState.WATCHDOG
         return ChairState.DRIVING
 
     def target(self) -> tuple[float, float]:
         """The wheel speeds (rad/s) the motors are told to reach at this instant."""
-        if self.state is ChairState.DRIVING:
+        if self.t < self._watch and not self.estop:  # DRIVING
             return self._command
         return 0.0, 0.0
 
@@ -242,50 +304,41 @@ class Chair:
 
     def advance_to(self, t: float) -> None:
         """Run up to time ``t`` (s), splitting steps at the watchdog deadline."""
+        max_step = self.params.max_step
         while self.t < t:
-            end = min(t, self.t + self.params.max_step)
-            deadline = self._deadline()
-            if self.t < deadline < end:
-                end = deadline
+            end = min(t, self.t + max_step)
+            if self.t < self._watch < end:
+                end = self._watch
             self._advance(end)
-
-    def _deadline(self) -> float:
-        if self._last_command is None:
-            return math.inf
-        return self._last_command + self.params.watchdog
 
     def _advance(self, end: float) -> None:
         """One step to time ``end`` at constant targets (exact motors, arc-step pose)."""
         p = self.params
         h = end - self.t
-        travel = [0.0, 0.0]
-        for i, goal in enumerate(self.target()):
-            self.speed[i], travel[i] = motor_response(
-                self.speed[i], goal, h, p.motor_tau, p.max_wheel_accel, p.brake_speed
-            )
-            self.theta[i] += travel[i]
-        ground_r = travel[0] * (1.0 + self._slip[0])
-        ground_l = travel[1] * (1.0 + self._slip[1])
+        goal_r, goal_l = self.target()
+        speed_r, travel_r = motor_response(self.speed[0], goal_r, h, p.motor_tau,
+                                           p.max_wheel_accel, p.brake_speed)
+        speed_l, travel_l = motor_response(self.speed[1], goal_l, h, p.motor_tau,
+                                           p.max_wheel_accel, p.brake_speed)
+        self.speed[0], self.speed[1] = speed_r, speed_l
+        self.theta[0] += travel_r
+        self.theta[1] += travel_l
+        ground_r = travel_r * (1.0 + self._slip[0])
+        ground_l = travel_l * (1.0 + self._slip[1])
         ds, dphi = body_speeds(ground_r, ground_l, self.geometry.wheel_radius,
                                self.geometry.half_track)
         self.x, self.y, self.phi = arc_step(self.x, self.y, self.phi, ds, dphi)
         self.t = end
         if p.slip > 0.0:
-            self._update_slip(h)
-
-    def _update_slip(self, h: float) -> None:
-        """Exact Ornstein–Uhlenbeck update of the two wheels' slip ε over ``h`` seconds."""
-        keep = math.exp(-h / self.params.slip_tau)
-        spread = self.params.slip * math.sqrt(1.0 - keep * keep)
-        kicks = self._slip_rng.standard_normal(2)
-        self._slip = [self._slip[0] * keep + spread * kicks[0],
-                      self._slip[1] * keep + spread * kicks[1]]
+            kicks = self._slip_rng.standard_normal(2).tolist()
+            self._slip = [slip_update(self._slip[i], kicks[i], h, p.slip, p.slip_tau)
+                          for i in (0, 1)]
 
     def counts(self) -> tuple[int, int]:
         """True unwrapped encoder counts (N_R, N_L) = offset + ⌊θ c⌋, without noise."""
-        c = self.geometry.counts_per_rad
-        return (self._offset[0] + math.floor(self.theta[0] * c),
-                self._offset[1] + math.floor(self.theta[1] * c))
+        c = self._counts_per_rad
+        return (encoder_count(self._offset[0], self.theta[0], c),
+                encoder_count(self._offset[1], self.theta[1], c))
 
     def read_encoders(self) -> tuple[int, int]:
         """The counts an encoder frame reports: :meth:`counts` plus seeded noise, unwrapped."""
@@ -309,3 +362,356 @@ class Chair:
             theta_right=self.theta[0], theta_left=self.theta[1],
             counts_right=n_r, counts_left=n_l, state=self.state, estop=self.estop,
         )
+
+
+# ----------------------------------------------------------------------- many chairs
+
+
+class _Draws:
+    """Variates drawn ahead from one generator per chair, handed out in each one's own order.
+
+    A numpy ``Generator`` gives the same numbers whether asked for k and then m variates or
+    for k + m at once, so drawing a block ahead per chair and handing it out in order is the
+    same stream as the scalar chair's draw-as-you-go.
+
+    Parameters
+    ----------
+    rngs
+        One generator per row (the chairs that draw).
+    draw
+        ``draw(rng, out)``: fill ``out`` with the next variates of ``rng``.
+    block
+        Variates held per row.
+    """
+
+    def __init__(
+        self,
+        rngs: Sequence[np.random.Generator],
+        draw: Callable[[np.random.Generator, FloatArray], object],
+        block: int,
+    ) -> None:
+        self._rngs = list(rngs)
+        self._draw = draw
+        self._buffer = np.empty((len(self._rngs), block))
+        self._flat = self._buffer.reshape(-1)
+        self._base = np.arange(len(self._rngs), dtype=np.intp) * block
+        self._next = np.full(len(self._rngs), block, dtype=np.intp)  # first unused, per row
+        self._refill(np.arange(len(self._rngs)))
+
+    def take(self, rows: Index | slice, k: int) -> FloatArray:
+        """The next ``k`` variates of each of ``rows`` (distinct; a slice: all), (rows, k)."""
+        start = self._next[rows]
+        short = start > self._buffer.shape[1] - k
+        if short.any():
+            self._refill(np.flatnonzero(short) if isinstance(rows, slice) else rows[short])
+            start = self._next[rows]
+        taken: FloatArray = self._flat.take((self._base[rows] + start)[:, None] + np.arange(k))
+        self._next[rows] = start + k  # after the read: with a slice, start is a view
+        return taken
+
+    def _refill(self, rows: Index) -> None:
+        """Move each row's unused variates to its front and draw the rest of its block."""
+        block = self._buffer.shape[1]
+        for row in rows.tolist():
+            line, used = self._buffer[row], int(self._next[row])
+            line[:block - used] = line[used:]
+            self._draw(self._rngs[row], line[block - used:])
+        self._next[rows] = 0
+
+
+def _normals(rng: np.random.Generator, out: FloatArray) -> object:
+    return rng.standard_normal(out=out)
+
+
+def _uniforms(rng: np.random.Generator, out: FloatArray) -> object:
+    return rng.random(out=out)
+
+
+@dataclass(frozen=True)
+class _Stream:
+    """One random stream of the fleet: which chairs draw, their rows, their variates."""
+
+    chairs: Index
+    rows: Index
+    draws: _Draws
+
+    @classmethod
+    def build(
+        cls,
+        users: BoolArray,
+        rngs: Callable[[int], np.random.Generator],
+        draw: Callable[[np.random.Generator, FloatArray], object],
+        block: int,
+    ) -> _Stream:
+        """The stream of the chairs ``users``, chair i drawing from ``rngs(i)``."""
+        chairs = np.flatnonzero(users)
+        rows = np.full(users.size, -1, dtype=np.intp)
+        rows[chairs] = np.arange(chairs.size)
+        return cls(chairs, rows, _Draws([rngs(int(i)) for i in chairs], draw, block))
+
+    def take(self, chairs: Index | slice, k: int) -> FloatArray:
+        """The next ``k`` variates of each of ``chairs`` (distinct users), (len(chairs), k).
+
+        A slice stands for all chairs, when all are users.
+        """
+        return self.draws.take(slice(None) if isinstance(chairs, slice) else self.rows[chairs], k)
+
+
+def _column(values: Sequence[float]) -> FloatArray:
+    """Per-chair values as a column (N, 1), to broadcast against (N, 2) wheel arrays."""
+    return np.array(values, dtype=float)[:, None]
+
+
+class ChairFleet:
+    """N simulated chairs in lock step: N :class:`Chair` objects, stepped with numpy.
+
+    Chair i gives the states of a :class:`Chair` built from its params, geometry, pose,
+    counts and seed, run by a :class:`~sirius_drivers.simbus.ChairNode` of the same seed —
+    the same substeps and the same slip, encoder-noise and lost-frame draws (to rounding of
+    exp/sin: 1e-12) — when the fleet is driven in the node's order: at each encoder tick
+    :meth:`advance_to` it, :meth:`frame_lost`, :meth:`read_encoders` of the frames not lost,
+    then :meth:`command`. The watchdog is modelled, the e-stop is not; nor are delayed
+    frames, so a chair with ``delay_rate > 0`` is refused (run it on the scalar path).
+
+    Parameters
+    ----------
+    params, geometry
+        One per chair.
+    poses
+        Initial true poses, (N, 3): x m, y m, φ rad.
+    seeds
+        One per chair: seeds its slip, encoder-noise and frame-fault streams as
+        :class:`Chair` and :class:`~sirius_drivers.simbus.ChairNode` do.
+    counts
+        Initial unwrapped encoder counts (N_R, N_L), for all chairs or per chair (N, 2).
+    block
+        Variates drawn ahead per chair and random stream (memory: 8·block bytes per chair
+        and stream used; a chair without slip, noise or drops has no such stream).
+
+    Attributes
+    ----------
+    t
+        (N,) each chair's time, s.
+    x, y, phi
+        (N,) true pose, m, m, rad (φ continuous).
+    speed, theta
+        (N, 2) wheel speeds, rad/s, and angles, rad (right, left).
+    slip
+        (N, 2) the wheels' relative slip ε.
+
+    The arrays are the fleet's state: read them, do not write them.
+    """
+
+    def __init__(
+        self,
+        params: Sequence[ChairParams],
+        geometry: Sequence[RobotGeometry],
+        poses: ArrayLike,
+        seeds: Sequence[int | None],
+        counts: ArrayLike = (0, 0),
+        block: int = 512,
+    ) -> None:
+        n = len(params)
+        start = np.array(poses, dtype=float)
+        _check_fleet(params, geometry, start, seeds, block)
+        self.size = n
+        self.t = np.zeros(n)
+        self.x, self.y, self.phi = (start[:, i].copy() for i in range(3))
+        self.speed = np.zeros((n, 2))
+        self.theta = np.zeros((n, 2))
+        self.slip = np.zeros((n, 2))
+        self._offset = np.broadcast_to(np.asarray(counts, dtype=np.int64), (n, 2)).copy()
+        self._command = np.zeros((n, 2))
+        self._deadline = np.full(n, -math.inf)  # last command + watchdog; −∞: none yet
+        self._set_params(params, geometry)
+        self._set_streams(seeds, block)
+
+    def _set_params(self, params: Sequence[ChairParams], geometry: Sequence[RobotGeometry]) -> None:
+        self._tau = _column([p.motor_tau for p in params])
+        self._accel = _column([p.max_wheel_accel for p in params])
+        self._brake = _column([p.brake_speed for p in params])
+        self._max_speed = np.array([p.max_wheel_speed for p in params])
+        self._watchdog = np.array([p.watchdog for p in params])
+        self._max_step = np.array([p.max_step for p in params])
+        self._sigma = _column([p.slip for p in params])
+        self._slip_tau = _column([p.slip_tau for p in params])
+        self._noise = _column([p.encoder_noise for p in params])
+        self._drop = np.array([p.drop_rate for p in params])
+        self._radius = np.array([g.wheel_radius for g in geometry])
+        self._half_track = np.array([g.half_track for g in geometry])
+        self._counts_per_rad = _column([g.counts_per_rad for g in geometry])
+
+    def _set_streams(self, seeds: Sequence[int | None], block: int) -> None:
+        """Slip, noise and fault generators as :class:`Chair` and the node seed them."""
+        sequences = [np.random.SeedSequence(seed).spawn(3) for seed in seeds]
+
+        def rng(kind: int) -> Callable[[int], np.random.Generator]:
+            return lambda i: np.random.default_rng(sequences[i][kind])
+
+        self._slip_stream = _Stream.build(self._sigma[:, 0] > 0.0, rng(0), _normals, block)
+        self._noise_stream = _Stream.build(self._noise[:, 0] > 0.0, rng(1), _normals, block)
+        self._fault_stream = _Stream.build(self._drop > 0.0, rng(2), _uniforms, block)
+
+    def __len__(self) -> int:
+        return self.size
+
+    def _mask(self, mask: ArrayLike | None) -> BoolArray:
+        if mask is None:
+            return np.ones(self.size, dtype=bool)
+        chosen = np.asarray(mask, dtype=bool)
+        if chosen.shape != (self.size,):
+            raise ValueError(f"ChairFleet: mask of shape {chosen.shape}, wanted ({self.size},)")
+        return chosen
+
+    def command(self, right: ArrayLike, left: ArrayLike, mask: ArrayLike) -> None:
+        """:meth:`Chair.command` for the chairs in ``mask`` (N,), at each one's time.
+
+        ``right``, ``left``: (N,) wheel-speed commands, rad/s (only masked ones are read);
+        a non-finite one raises BadInputError and changes nothing.
+        """
+        chosen = self._whole(np.flatnonzero(self._mask(mask)))
+        shape = (self.size,)
+        wheel_r = np.broadcast_to(np.asarray(right, dtype=float), shape)[chosen]
+        wheel_l = np.broadcast_to(np.asarray(left, dtype=float), shape)[chosen]
+        bad = ~(np.isfinite(wheel_r) & np.isfinite(wheel_l))
+        if bad.any():
+            i = int(np.argmax(bad))
+            chair = np.arange(self.size)[chosen][i]
+            raise BadInputError(f"wheel-speed command ({wheel_r[i]}, {wheel_l[i]}) of chair "
+                                f"{chair} must be finite")
+        limited = limit_command(wheel_r, wheel_l, self._max_speed[chosen])
+        self._command[chosen] = np.stack(limited, axis=1)
+        self._deadline[chosen] = self.t[chosen] + self._watchdog[chosen]
+
+    def advance_to(self, t: float, active: ArrayLike | None = None) -> None:
+        """Run each chair of ``active`` (default: all) up to time ``t`` (s).
+
+        Each takes exactly the substeps :meth:`Chair.advance_to` would: up to its own
+        ``max_step`` long, split at its watchdog deadline; the loop runs while any is short.
+        """
+        running = self._mask(active)
+        while True:
+            going = np.flatnonzero(running & (self.t < t))
+            if going.size == 0:
+                return
+            self._advance(self._whole(going), t)
+
+    def _advance(self, sel: slice | Index, t: float) -> None:
+        """One substep of the chairs ``sel`` towards ``t`` (s): :meth:`Chair._advance`."""
+        now = self.t[sel]
+        deadline = self._deadline[sel]
+        end = np.minimum(t, now + self._max_step[sel])
+        end = np.where((now < deadline) & (deadline < end), deadline, end)
+        h = end - now
+        goal = np.where((now < deadline)[:, None], self._command[sel], 0.0)
+        speed, travel = motor_response(self.speed[sel], goal, h[:, None], self._tau[sel],
+                                       self._accel[sel], self._brake[sel])
+        self.speed[sel] = speed
+        self.theta[sel] += travel
+        ground = travel * (1.0 + self.slip[sel])
+        radius, half_track = self._radius[sel], self._half_track[sel]  # one R, d per chair
+        ds, dphi = body_speeds(ground[:, 0], ground[:, 1], radius, half_track)  # type: ignore[arg-type]
+        self.x[sel], self.y[sel], self.phi[sel] = arc_step(self.x[sel], self.y[sel],
+                                                           self.phi[sel], ds, dphi)
+        self.t[sel] = end
+        self._update_slip(sel, h)
+
+    def _update_slip(self, sel: slice | Index, h: FloatArray) -> None:
+        """:func:`slip_update` of the chairs ``sel`` that slip, after a step of ``h`` (s)."""
+        if isinstance(sel, slice):  # h of every chair
+            slipping = self._slip_stream.chairs
+            h = h[self._whole(slipping)]
+        else:  # h of the chairs sel
+            keep = self._sigma[sel, 0] > 0.0
+            slipping, h = sel[keep], h[keep]
+        if slipping.size == 0:
+            return
+        chairs = self._whole(slipping)
+        kicks = self._slip_stream.take(chairs, 2)
+        self.slip[chairs] = slip_update(self.slip[chairs], kicks, h[:, None],
+                                        self._sigma[chairs], self._slip_tau[chairs])
+
+    def _whole(self, chairs: Index) -> Index | slice:
+        """``chairs`` (distinct), as a slice when they are all the fleet: views, not copies."""
+        return slice(None) if chairs.size == self.size else chairs
+
+    def counts(self) -> IntArray:
+        """True unwrapped encoder counts (N, 2) = offset + ⌊θ c⌋, without noise."""
+        counts: IntArray = encoder_count(self._offset, self.theta, self._counts_per_rad)
+        return counts
+
+    def read_encoders(self, mask: ArrayLike) -> IntArray:
+        """(N, 2) counts: :meth:`Chair.read_encoders` for the chairs in ``mask``.
+
+        Noise is drawn only for those with ``encoder_noise > 0``; other rows are the
+        noiseless :meth:`counts`.
+        """
+        counts = self.counts()
+        noisy = np.flatnonzero(self._mask(mask) & (self._noise[:, 0] > 0.0))
+        if noisy.size:
+            chairs = self._whole(noisy)
+            normal = 0.0 + self._noise[chairs] * self._noise_stream.take(chairs, 2)
+            counts[chairs] += np.rint(normal).astype(np.int64)  # Generator.normal(0, σ)
+        return counts
+
+    def frame_lost(self, mask: ArrayLike) -> BoolArray:
+        """(N,) whether the encoder frame of each chair in ``mask`` is lost now.
+
+        The decision of :class:`~sirius_drivers.simbus.ChairNode` for one encoder tick: one
+        uniform variate of the chair's fault stream, only where ``drop_rate > 0``.
+        """
+        lost = np.zeros(self.size, dtype=bool)
+        faulty = np.flatnonzero(self._mask(mask) & (self._drop > 0.0))
+        if faulty.size:
+            chairs = self._whole(faulty)
+            lost[chairs] = self._fault_stream.take(chairs, 1)[:, 0] < self._drop[chairs]
+        return lost
+
+    def states(self) -> NDArray[np.int8]:
+        """(N,) :class:`~sirius_drivers.codec.ChairState` values: IDLE, DRIVING, WATCHDOG."""
+        states = np.where(self.t < self._deadline, ChairState.DRIVING, ChairState.WATCHDOG)
+        states[np.isneginf(self._deadline)] = ChairState.IDLE
+        return states.astype(np.int8)
+
+    def poses(self) -> FloatArray:
+        """(N, 3) true poses: x m, y m, φ rad (continuous)."""
+        return np.stack([self.x, self.y, self.phi], axis=1)
+
+    def truth(self, i: int) -> TruthPose:
+        """Chair ``i``'s true pose now, as :meth:`Chair.truth`."""
+        return TruthPose(t=float(self.t[i]), x=float(self.x[i]), y=float(self.y[i]),
+                         phi=float(self.phi[i]))
+
+    def snapshot(self, i: int) -> ChairSnapshot:
+        """Everything about chair ``i`` now, as :meth:`Chair.snapshot` (never in e-stop)."""
+        n_r, n_l = (int(n) for n in self.counts()[i])
+        return ChairSnapshot(
+            t=float(self.t[i]), x=float(self.x[i]), y=float(self.y[i]),
+            phi=float(self.phi[i]), speed_right=float(self.speed[i, 0]),
+            speed_left=float(self.speed[i, 1]), theta_right=float(self.theta[i, 0]),
+            theta_left=float(self.theta[i, 1]), counts_right=n_r, counts_left=n_l,
+            state=ChairState(int(self.states()[i])), estop=False,
+        )
+
+
+def _check_fleet(
+    params: Sequence[ChairParams],
+    geometry: Sequence[RobotGeometry],
+    poses: FloatArray,
+    seeds: Sequence[int | None],
+    block: int,
+) -> None:
+    """ValueError on mismatched sizes or a chair the fleet cannot run; BadInputError on poses."""
+    n = len(params)
+    if len(geometry) != n or len(seeds) != n or poses.shape != (n, 3):
+        raise ValueError(f"ChairFleet: {n} params, {len(geometry)} geometries, {len(seeds)} "
+                         f"seeds and poses of shape {poses.shape}: wanted N, N, N and (N, 3)")
+    if block < 2:
+        raise ValueError(f"ChairFleet: block = {block} must be at least 2")
+    for i, p in enumerate(params):
+        if p.delay_rate > 0.0:
+            raise ValueError(f"ChairFleet: chair {i} has delay_rate = {p.delay_rate} > 0 "
+                             "(delayed frames): run it on the scalar path")
+    if not np.isfinite(poses).all():
+        i = int(np.argmin(np.isfinite(poses).all(axis=1)))
+        raise BadInputError(f"initial pose {tuple(poses[i])} of chair {i} must be finite")
