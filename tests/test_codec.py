@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import can
+import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -102,3 +103,18 @@ def test_not_a_dbc(tmp_path: Path) -> None:
     bad.write_text("this is not a dbc file {{{")
     with pytest.raises(ConfigError, match=r"junk\.dbc: not a valid DBC file"):
         ChairCodec(CanLayout(dbc=str(bad)))
+
+
+@given(st.lists(st.floats(-250.0, 250.0), min_size=1, max_size=40),
+       st.lists(st.floats(-250.0, 250.0), min_size=1, max_size=40))
+def test_quantise_commands_equals_quantise_command(right: list[float], left: list[float]) -> None:
+    """The batch engine's array quantisation is the frame's, element by element."""
+    codec = ChairCodec(CanLayout())
+    n = min(len(right), len(left))
+    r, lf = np.array(right[:n]), np.array(left[:n])
+    qr, ql, ok = codec.quantise_commands(r, lf)
+    for i in range(n):
+        inside = -200.0 <= r[i] <= 200.0 and -200.0 <= lf[i] <= 200.0
+        assert bool(ok[i]) == inside
+        if inside:
+            assert (qr[i], ql[i]) == codec.quantise_command(float(r[i]), float(lf[i]))

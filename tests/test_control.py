@@ -27,14 +27,16 @@ from sirius_cli.control import (
     limit_line,
     line_circle,
     lyapunov_rate,
+    newton,
     path_errors,
     pick_on_circle,
     project,
     projection_residual,
     projection_slope,
     r_rate,
+    step_values,
 )
-from sirius_cli.path import PathPoint, Piece
+from sirius_cli.path import PathPoint, Piece, PieceStack
 from sirius_cli.plant import SimResult, simulate
 from tests.conftest import circle_piece, line_piece, piece_from, spin_piece
 
@@ -382,3 +384,42 @@ def test_sampled_control_settles_at_its_hold_floor() -> None:
     assert sampled.final is Status.OK and paper.final is Status.OK
     assert sampled.d_q[-1] < 1e-3
     assert np.median(paper.d_q[-200:]) < 0.2 * np.median(sampled.d_q[-200:])
+
+
+# -- one implementation: the same formulas over arrays (the batch engine) -------------------------
+
+
+def test_a_step_over_arrays_equals_one_step_per_trial() -> None:
+    """newton + step_values on arrays give control_step's result for every element: the
+    batch engine (sirius_cli.fleet) and a replay share these functions."""
+    rng = np.random.default_rng(3)
+    n = 400
+    r0 = rng.uniform(5.0, 140.0, n)
+    errors = rng.normal(0.0, [0.05, 0.05, 0.3], (n, 3))
+    errors[:20] = rng.normal(0.0, 1.5, (20, 3))  # far off: uniqueness lost, descent
+    errors[20:40] *= 1e-9  # on the path: the limit law (14b)
+    poses = np.array([pose_at(SMOOTH.point(float(r)), *e) for r, e in zip(r0, errors,
+                                                                              strict=True)])
+    prev = np.column_stack((r0 + rng.normal(0, 0.2, n), rng.normal(0, 1.0, n),
+                            rng.normal(0, 0.3, n), rng.normal(0, 0.5, n)))
+    k_mov = rng.uniform(0.0, 0.5, n)
+    k_mov[40:50] = 0.0  # hold
+    sigma = -1
+    dt = 0.01
+    path = PieceStack((SMOOTH,)).at(np.zeros(n, dtype=np.intp))
+    q = (poses[:, 0], poses[:, 1], poses[:, 2])
+    proj = newton(path, q, prev[:, 0] + prev[:, 1] * dt, K_PHI, CFG)
+    got = step_values(proj, PAPER, sigma, k_mov, (prev[:, 2], prev[:, 3]), CFG)
+    statuses, laws = set(), set()
+    for i in range(n):
+        state = ControllerState(*map(float, prev[i]))
+        want = control_step(SMOOTH, tuple(poses[i]), state, dt, PAPER, sigma, float(k_mov[i]),
+                            CFG)
+        mine = [float(np.asarray(v)[i]) for k, v in enumerate(got) if k != 11]
+        theirs = [float(v) for k, v in enumerate(want) if k != 11]
+        assert_allclose(mine, theirs, rtol=0, atol=1e-12, err_msg=f"trial {i}")
+        assert_allclose([float(c[i]) for c in got[11]], list(want.des), rtol=0, atol=1e-12)
+        statuses.add(want.status)
+        laws.add(want.law)
+    assert Status.UNIQUENESS_LOST in statuses and Status.OK in statuses
+    assert {Law.HOLD, Law.LINE_14A, Law.LIMIT_14B, Law.DESCENT} <= laws

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from sirius_cli.config import RobotGeometry
+from sirius_cli.kinematics import wrap_angle
 from sirius_cli.odometry import Odometer, odometry_step
 
 GEOMETRY = RobotGeometry()
@@ -51,3 +53,21 @@ def test_odometer_tracks_counts() -> None:
     odo.update(100 + int(C), -100 + int(C))
     assert odo.n_right == 100 + int(C)
     assert_allclose(odo.pose[0], int(C) * R / C, rtol=1e-12)
+
+
+@settings(max_examples=50)
+@given(st.lists(st.tuples(st.floats(-30.0, 30.0), st.floats(-3.0, 3.0), st.floats(-3.0, 3.0),
+                          st.integers(-3000, 3000), st.integers(-3000, 3000)),
+                min_size=1, max_size=30))
+def test_odometry_and_angles_over_arrays_equal_them_per_chair(
+    cases: list[tuple[float, float, float, int, int]],
+) -> None:
+    """odometry_step and wrap_angle take arrays (the batch engine) with the same results."""
+    geometry = RobotGeometry()
+    a = np.array(cases, dtype=np.float64)
+    x, y, phi = odometry_step((a[:, 1], a[:, 2], a[:, 0]), a[:, 3], a[:, 4], geometry)
+    wrapped = wrap_angle(a[:, 0])
+    for i, (angle, px, py, dr, dl) in enumerate(cases):
+        assert (x[i], y[i], phi[i]) == odometry_step((px, py, angle), dr, dl, geometry)
+        assert wrapped[i] == wrap_angle(angle)
+        assert -math.pi < wrapped[i] <= math.pi

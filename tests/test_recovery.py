@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
@@ -16,10 +17,15 @@ from sirius_cli.peers import PurePursuit, PursuitParams
 from sirius_cli.recovery import (
     Recovery,
     StepOutput,
+    Verdict,
+    breached,
+    k_mov_at,
     limit_breach,
     motion_distance,
+    progress_mark,
     ramp_down,
     ramp_up,
+    verdict,
 )
 from tests.conftest import segment_samples
 
@@ -225,3 +231,34 @@ def test_a_blocked_chair_aborts_after_the_stall_time(three_pieces: PathModel) ->
     assert out.abort is not None and "no progress" in out.abort
     assert t == pytest.approx(TUNING.stall_time, abs=0.05)
     assert (out.wheel_right, out.wheel_left) == (0.0, 0.0)
+
+
+# -- the same formulas over arrays (the batch engine) --------------------------------------------
+
+
+def test_ramps_verdicts_and_limits_over_arrays_equal_them_per_trial() -> None:
+    rng = np.random.default_rng(5)
+    n = 500
+    tuning = RecoveryTuning(ramp_up_time=0.5)
+    remaining = rng.uniform(-0.1, 0.6, n)
+    elapsed = rng.uniform(-0.1, 2.0, n)
+    k_nom = rng.uniform(0.01, 0.6, n)
+    errors = rng.normal(0.0, [0.06, 0.06, 0.15, 0.2, 0.3, 1.0], (n, 6))
+    errors[:5, 1] = np.nan
+    status = rng.integers(0, 5, n)
+    stalled = rng.uniform(0.0, 12.0, n)
+    speed = rng.uniform(0.0, 0.2, n)
+    limits = Limits()
+    k_mov = k_mov_at(remaining, elapsed, k_nom, tuning)
+    breach = breached(*errors.T, limits, 0.25)
+    code = verdict(status, breach, stalled, remaining, speed, tuning)
+    best, since = progress_mark(np.full(n, 0.3), np.zeros(n), 1.0, remaining)
+    for i in range(n):
+        assert k_mov[i] == k_mov_at(float(remaining[i]), float(elapsed[i]), float(k_nom[i]),
+                                    tuning)
+        one = breached(*map(float, errors[i]), limits, 0.25)
+        assert bool(breach[i]) == one
+        assert code[i] == verdict(int(status[i]), one, float(stalled[i]), float(remaining[i]),
+                                  float(speed[i]), tuning)
+        assert (best[i], since[i]) == progress_mark(0.3, 0.0, 1.0, float(remaining[i]))
+    assert set(np.unique(code)) == {int(v) for v in Verdict}
