@@ -13,6 +13,13 @@ reads the chair node's reports directly — same node, same schedule, same seede
 same command quantisation, no bus and no per-step I/O. So a trial gives the same states
 whether run by ``sirius replay --seed S`` or here with seed S (tested to 1e-9).
 
+That per-trial loop costs a few dozen microseconds of Python per control step. The path
+follower's trials therefore run, by default, in the lock-step engine of
+:mod:`sirius_cli.fleet`: the same formulas over arrays with one element per trial, the same
+schedule and the same seeded draws, so the same rows (``engine="loop"`` runs every trial
+per trial instead; tests compare the two). Peers, run logs (``keep_logs``) and chairs with
+delayed frames always take the per-trial loop.
+
 Python API::
 
     from sirius_cli.batch import evaluate, write_csv
