@@ -373,24 +373,10 @@ class Fleet:
     def _control(self, live: _Live, chairs: ChairFleet, rows: IntArray, s: Settings,
                  t: float, tr: FloatArray, q: tuple[FloatArray, FloatArray, FloatArray]) -> None:
         """:meth:`Recovery.step` for every trial at ``rows`` (recovery time ``tr``)."""
-        leg, t_prev = live.leg[rows], live.t_prev[rows]
-        moving = live.has_prev[rows] & (tr > t_prev)
-        before = (live.px[rows], live.py[rows], live.pphi[rows])
-        speed = np.where(moving, measured_speed(q, before, np.where(moving, tr - t_prev, 1.0),
-                                                s.b_phi), np.inf)
-        r, r_dot = live.r[rows], live.r_dot[rows]
-        k_mov = k_mov_at(self._metres.remaining(leg, r), tr - live.leg_start[rows], s.k_mov, s)
-        proj = newton(self._path(leg), q, r + r_dot * (tr - t_prev), s.k_phi, self.settings)
-        values = step_values(proj, s, SIGMA, k_mov, (live.nu[rows], live.omega[rows]),
-                             self.settings)
-        r, r_dot, e_x, e_y, e_phi, d_q, nu, omega, _d, status, _law, _des = values
-        live.put(rows, t_prev=tr, px=q[0], py=q[1], pphi=q[2], has_prev=True, r=r,
-                 r_dot=r_dot, nu=nu, omega=omega)
-        remaining = self._metres.remaining(leg, r)
-        best, since = progress_mark(live.best[rows], live.since[rows], tr, remaining)
-        live.put(rows, best=best, since=since)
-        breach = breached(e_x, e_y, e_phi, d_q, nu, omega, s, s.k_phi)
-        code = verdict(status, breach, tr - since, remaining, speed, s)
+        leg = live.leg[rows]
+        speed, k_mov = self._inputs(live, rows, s, tr, q)
+        values = self._follow(live, rows, s, tr, q, k_mov)
+        code, stalled = self._supervise(live, rows, s, tr, values, speed)
         last = leg == len(self._stack.pieces) - 1
         done = (code != int(Verdict.GO)) & ((code != int(Verdict.ARRIVED)) | last)
         self._log(live, chairs, rows, s, tr, q, values, k_mov, done)
@@ -398,12 +384,46 @@ class Fleet:
         if np.any(jump):
             live.put(rows[jump], jumps=live.jumps[rows[jump]] + 1)
             self._open(live, rows[jump], leg[jump] + 1, tr[jump])
+        nu, omega = values[6], values[7]
         refused = self._command(live, chairs, rows[~done], s.take(~done), nu[~done],
                                 omega[~done], t)
         reasons = {int(rows[j]): self._reason(live, int(rows[j]), int(leg[j]), int(code[j]),
-                                              values, int(j), float(tr[j] - since[j]))
+                                              values, int(j), float(stalled[j]))
                    for j in np.flatnonzero(done)}
         self._finish(live, reasons, refused)
+
+    def _inputs(self, live: _Live, rows: IntArray, s: Settings, tr: FloatArray,
+                q: tuple[FloatArray, FloatArray, FloatArray]) -> tuple[FloatArray, FloatArray]:
+        """The measured speed (m/s; inf at the first step) and K_mov (m/s) of each step."""
+        t_prev = live.t_prev[rows]
+        moving = live.has_prev[rows] & (tr > t_prev)
+        before = (live.px[rows], live.py[rows], live.pphi[rows])
+        speed = np.where(moving, measured_speed(q, before, np.where(moving, tr - t_prev, 1.0),
+                                                s.b_phi), np.inf)
+        remaining = self._metres.remaining(live.leg[rows], live.r[rows])
+        return speed, k_mov_at(remaining, tr - live.leg_start[rows], s.k_mov, s)
+
+    def _follow(self, live: _Live, rows: IntArray, s: Settings, tr: FloatArray,
+                q: tuple[FloatArray, FloatArray, FloatArray], k_mov: FloatArray,
+                ) -> tuple[Any, ...]:
+        """The path follower's step (:func:`control_step`'s fields); kept as the next prev."""
+        r, r_dot, dt = live.r[rows], live.r_dot[rows], tr - live.t_prev[rows]
+        proj = newton(self._path(live.leg[rows]), q, r + r_dot * dt, s.k_phi, self.settings)
+        values = step_values(proj, s, SIGMA, k_mov, (live.nu[rows], live.omega[rows]),
+                             self.settings)
+        live.put(rows, t_prev=tr, px=q[0], py=q[1], pphi=q[2], has_prev=True, r=values[0],
+                 r_dot=values[1], nu=values[6], omega=values[7])
+        return values
+
+    def _supervise(self, live: _Live, rows: IntArray, s: Settings, tr: FloatArray,
+                   values: tuple[Any, ...], speed: FloatArray) -> tuple[IntArray, FloatArray]:
+        """Each step's :class:`Verdict` and the seconds since its last progress."""
+        r, _, e_x, e_y, e_phi, d_q, nu, omega, _d, status, _law, _des = values
+        remaining = self._metres.remaining(live.leg[rows], r)
+        best, since = progress_mark(live.best[rows], live.since[rows], tr, remaining)
+        live.put(rows, best=best, since=since)
+        breach = breached(e_x, e_y, e_phi, d_q, nu, omega, s, s.k_phi)
+        return verdict(status, breach, tr - since, remaining, speed, s), tr - since
 
     def _path(self, leg: IntArray) -> Callable[[FloatArray], PathArrays]:
         return self._stack.at(leg)
