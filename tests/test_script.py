@@ -115,8 +115,8 @@ def test_commands_respect_the_joystick_and_end_at_rest(parts: list[str], rate: i
 @given(speed=st.floats(0.05, 1.5), distance=st.floats(0.5, 5.0))
 def test_distance_is_kept_when_the_segment_reaches_its_speed(speed: float,
                                                              distance: float) -> None:
-    if distance / speed < speed / Joystick().linear_accel:
-        return  # too short to reach its speed: the ramp cannot be mirrored
+    if distance / speed < speed / Joystick().linear_accel + 2 / 50:
+        return  # too short to reach its speed (within a period or two): no mirrored ramp
     series = commands(f"[[segment]]\nlinear = {speed}\ndistance = {distance}\n", rate=50)
     assert commanded_end(series)[0] == pytest.approx(distance, abs=1e-9)
 
