@@ -195,6 +195,15 @@ class RecoveryTuning(_Section):
     encoder_timeout: float = _num(0.2, Range(0, 5, "s", lo_open=True), "abort without encoders")
     stall_time: float = _num(10.0, Range(0, 600, "s", lo_open=True), "abort without progress")
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.k_mov_min >= self.jump_speed:  # the chair would never be slow enough to jump
+            raise ConfigError(
+                f"recovery.k_mov_min = {self.k_mov_min:g} m/s must be below recovery.jump_speed"
+                f" = {self.jump_speed:g} m/s: the chair slows to K_mov_min at a fixed point and"
+                " jumps (or ends) only below jump_speed"
+            )
+
 
 @dataclass(frozen=True)
 class SiriusConfig:

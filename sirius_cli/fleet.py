@@ -51,6 +51,7 @@ from sirius_cli.recovery import (
     limit_breach,
     measured_speed,
     motion_distance,
+    overshoot_reason,
     progress_mark,
     stall_reason,
     verdict,
@@ -423,7 +424,8 @@ class Fleet:
         best, since = progress_mark(live.best[rows], live.since[rows], tr, remaining)
         live.put(rows, best=best, since=since)
         breach = breached(e_x, e_y, e_phi, d_q, nu, omega, s, s.k_phi)
-        return verdict(status, breach, tr - since, remaining, speed, s), tr - since
+        code = verdict(status, breach, tr - since, remaining, speed, s, s.e_x_max)
+        return code, tr - since
 
     def _path(self, leg: IntArray) -> Callable[[FloatArray], PathArrays]:
         return self._stack.at(leg)
@@ -477,6 +479,10 @@ class Fleet:
             return ABORTED, failure_reason(Status(int(values[9][j])), float(values[0][j]), piece)
         if kind is Verdict.STALLED:
             return ABORTED, stall_reason(piece, stalled)
+        if kind is Verdict.OVERSHOT:
+            remaining = self._metres.remaining(np.array([leg]), np.array([float(values[0][j])]))
+            limit = float(live.settings.e_x_max[row])
+            return ABORTED, overshoot_reason(piece, -float(remaining[0]), limit)
         step = StepResult._make(float(v[j]) if k != 11 else None for k, v in enumerate(values))
         config = self.trials[int(live.ids[row])].config
         return ABORTED, f"{limit_breach(step, config)} on piece {piece}"

@@ -184,20 +184,28 @@ class Verdict(IntEnum):
     """An error left its limit (:func:`breached`): abort."""
     STALLED = 3
     """No progress for ``stall_time``: abort."""
-    ARRIVED = 4
+    OVERSHOT = 4
+    """Past the fixed point by more than the e_x limit (motion distance): abort."""
+    ARRIVED = 5
     """At the fixed point and slow enough (or a peer reached its end): jump, or end."""
 
 
 def verdict(status: Real, breach: Real, stalled_for: Real, remaining: Real, speed: Real,
-            tuning: TuningLike) -> Real:
-    """The :class:`Verdict` (an int, or one per trial) of a step with controller ``status``."""
+            tuning: TuningLike, overshoot: Real) -> Real:
+    """The :class:`Verdict` (an int, or one per trial) of a step with controller ``status``.
+
+    ``remaining``: motion distance to the piece's start (m, negative past it); ``speed``:
+    the measured √(ν² + b_φ²ω²) (m/s); ``overshoot``: how far past the start the chair may
+    get (m; the e_x limit), beyond which it is not slowing down to jump and must stop.
+    """
     failed = (status != int(Status.OK)) & (status != int(Status.END))
     near = (remaining <= tuning.jump_distance) & (speed <= tuning.jump_speed)
     arrived = (status == int(Status.END)) | near
     return ew.select(failed, int(Verdict.FAILED), ew.select(
         breach, int(Verdict.BREACH), ew.select(
-            stalled_for > tuning.stall_time, int(Verdict.STALLED),
-            ew.select(arrived, int(Verdict.ARRIVED), int(Verdict.GO)))))
+            stalled_for > tuning.stall_time, int(Verdict.STALLED), ew.select(
+                remaining < -overshoot, int(Verdict.OVERSHOT),
+                ew.select(arrived, int(Verdict.ARRIVED), int(Verdict.GO))))))
 
 
 def limit_breach(step: StepResult, config: SiriusConfig) -> str | None:
@@ -355,7 +363,7 @@ class Recovery:
         stalled = leg.progress(t, remaining)
         breach = limit_breach(result, self.config)
         code = Verdict(verdict(int(result.status), breach is not None, stalled, remaining, speed,
-                               self.tuning))
+                               self.tuning, self.config.limits.e_x_max))
         if code is Verdict.FAILED:
             reason = failure_reason(result.status, result.r, leg.piece.index)
             return self._abort(t, state, events, reason)
@@ -363,6 +371,9 @@ class Recovery:
             return self._abort(t, state, events, f"{breach} on piece {leg.piece.index}")
         if code is Verdict.STALLED:
             return self._abort(t, state, events, stall_reason(leg.piece.index, stalled))
+        if code is Verdict.OVERSHOT:
+            reason = overshoot_reason(leg.piece.index, -remaining, self.config.limits.e_x_max)
+            return self._abort(t, state, events, reason)
         if code is Verdict.ARRIVED:
             return self._arrive(t, q, state, events)  # END: a peer says it reached the end
         return StepOutput(state.wheel_right, state.wheel_left, state, tuple(events))
@@ -407,6 +418,12 @@ class Recovery:
 def stall_reason(piece: int, stalled: float) -> str:
     """The abort reason of the stall guard."""
     return f"no progress along piece {piece} for {stalled:.1f} s (blocked?)"
+
+
+def overshoot_reason(piece: int, beyond: float, limit: float) -> str:
+    """The abort reason of a chair that drove past its fixed point."""
+    return (f"drove {beyond:.3f} m past the fixed point of piece {piece} "
+            f"(more than e_x_max = {limit:g} m) without slowing to jump")
 
 
 def failure_reason(status: Status, r: float, piece: int) -> str:

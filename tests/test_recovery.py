@@ -11,6 +11,7 @@ from numpy.testing import assert_allclose
 
 from sirius_cli.config import Gains, Limits, RecoveryTuning, RobotGeometry, SiriusConfig
 from sirius_cli.control import PathFollower, StepResult
+from sirius_cli.errors import ConfigError
 from sirius_cli.kinematics import body_speeds, offset_pose, rk2_step
 from sirius_cli.path import PathModel, build_path
 from sirius_cli.peers import PurePursuit, PursuitParams
@@ -233,6 +234,30 @@ def test_a_blocked_chair_aborts_after_the_stall_time(three_pieces: PathModel) ->
     assert (out.wheel_right, out.wheel_left) == (0.0, 0.0)
 
 
+def test_a_chair_that_does_not_slow_down_stops_past_the_fixed_point() -> None:
+    # the motors ignore the ramp: the chair rolls on at 0.3 m/s (above jump_speed) along a
+    # 1 m line and past its start; it is never slow enough to arrive, and passing the point
+    # counts as progress, so only the overshoot guard stops it
+    geo = CONFIG.geometry
+    line = build_path(segment_samples(geo, [("line", 1.0, 40)], dt=0.1), geo)
+    recovery = Recovery(line, PathFollower(CONFIG.gains), CONFIG)
+    x, y, phi = line.end_pose
+    out, t = recovery.step(0.0, (x, y, phi)), 0.0
+    while not out.done and t < 30.0:
+        t += 0.01
+        back = 0.3 * t  # metres rolled towards (and past) the start
+        out = recovery.step(t, (x - back * math.cos(phi), y - back * math.sin(phi), phi))
+    assert out.abort is not None and "past the fixed point of piece 0" in out.abort, out.abort
+    assert 0.3 * t == pytest.approx(line.length + CONFIG.limits.e_x_max, abs=0.01)
+    assert (out.wheel_right, out.wheel_left) == (0.0, 0.0)
+
+
+def test_k_mov_min_must_be_below_the_jump_speed() -> None:
+    with pytest.raises(ConfigError, match=r"k_mov_min = 0\.12 m/s must be below"):
+        RecoveryTuning(k_mov_min=0.12)
+    assert RecoveryTuning(k_mov_min=0.12, jump_speed=0.2).k_mov_min == 0.12
+
+
 # -- the same formulas over arrays (the batch engine) --------------------------------------------
 
 
@@ -251,7 +276,7 @@ def test_ramps_verdicts_and_limits_over_arrays_equal_them_per_trial() -> None:
     limits = Limits()
     k_mov = k_mov_at(remaining, elapsed, k_nom, tuning)
     breach = breached(*errors.T, limits, 0.25)
-    code = verdict(status, breach, stalled, remaining, speed, tuning)
+    code = verdict(status, breach, stalled, remaining, speed, tuning, 0.05)
     best, since = progress_mark(np.full(n, 0.3), np.zeros(n), 1.0, remaining)
     for i in range(n):
         assert k_mov[i] == k_mov_at(float(remaining[i]), float(elapsed[i]), float(k_nom[i]),
@@ -259,6 +284,6 @@ def test_ramps_verdicts_and_limits_over_arrays_equal_them_per_trial() -> None:
         one = breached(*map(float, errors[i]), limits, 0.25)
         assert bool(breach[i]) == one
         assert code[i] == verdict(int(status[i]), one, float(stalled[i]), float(remaining[i]),
-                                  float(speed[i]), tuning)
+                                  float(speed[i]), tuning, 0.05)
         assert (best[i], since[i]) == progress_mark(0.3, 0.0, 1.0, float(remaining[i]))
     assert set(np.unique(code)) == {int(v) for v in Verdict}
