@@ -469,7 +469,7 @@ def command_values(
     n1, n2, c, law = law_normal(e_x, e_y, e_phi, des, gains, settings)
     b_phi, k_phi = gains.b_phi, gains.k_phi
     hold = k_mov <= 0.0
-    fixed = ~hold & (n1 == 0.0) & (n2 == 0.0)
+    fixed = ew.negate(hold) & (n1 == 0.0) & (n2 == 0.0)
     progress = (sigma * des.nu * ew.cos(e_phi), sigma * k_phi * k_phi * des.omega / b_phi)
     nu, w, hit = pick_on_circle((n1, ew.select(fixed, 1.0, n2), c), k_mov, progress,
                                 (prev[0], b_phi * prev[1]), settings.choice_band)

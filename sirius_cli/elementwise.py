@@ -46,13 +46,13 @@ def sqrt(x: Real) -> Real:
 
 
 def exp(x: Real) -> Real:
-    """eˣ."""
-    return np.exp(x) if isinstance(x, np.ndarray) else math.exp(x)
+    """eˣ (numpy's for floats too: :mod:`math`'s differs from it in the last bit)."""
+    return np.exp(x) if isinstance(x, np.ndarray) else float(np.exp(x))
 
 
 def log(x: Real) -> Real:
-    """ln x (x > 0)."""
-    return np.log(x) if isinstance(x, np.ndarray) else math.log(x)
+    """ln x (x > 0; numpy's for floats too, as :func:`exp`)."""
+    return np.log(x) if isinstance(x, np.ndarray) else float(np.log(x))
 
 
 def fabs(x: Real) -> Real:
@@ -69,7 +69,7 @@ def hypot(x: Real, y: Real) -> Real:
     """√(x² + y²) without overflow."""
     if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
         return np.hypot(x, y)
-    return math.hypot(x, y)
+    return float(np.hypot(x, y))  # math.hypot differs from numpy's in the last bit
 
 
 def copysign(x: Real, y: Real) -> Real:
@@ -80,24 +80,27 @@ def copysign(x: Real, y: Real) -> Real:
 
 
 def minimum(x: Real, y: Real) -> Real:
-    """The smaller of x and y, elementwise."""
+    """The smaller of x and y, elementwise; NaN if either is NaN (as numpy)."""
     if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
         return np.minimum(x, y)
-    return x if x <= y else y
+    return x if (x <= y or math.isnan(x)) else y
 
 
 def maximum(x: Real, y: Real) -> Real:
-    """The larger of x and y, elementwise."""
+    """The larger of x and y, elementwise; NaN if either is NaN (as numpy)."""
     if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
         return np.maximum(x, y)
-    return x if x >= y else y
+    return x if (x >= y or math.isnan(x)) else y
 
 
-def clip(x: Real, lo: Real | float, hi: Real | float) -> Real:
-    """x limited to [lo, hi]."""
-    if isinstance(x, np.ndarray):
-        return np.minimum(np.maximum(x, lo), hi)
-    return min(max(x, lo), hi)
+def clip(x: Real, lo: Real, hi: Real) -> Real:
+    """x limited to [lo, hi]; NaN stays NaN."""
+    return minimum(maximum(x, lo), hi)
+
+
+def negate(cond: Any) -> Any:
+    """Logical not of a bool, or of a bool array."""
+    return ~cond if isinstance(cond, np.ndarray) else not cond
 
 
 def isfinite(x: Real) -> Any:

@@ -170,7 +170,7 @@ def breached(e_x: Real, e_y: Real, e_phi: Real, d_q: Real, nu: Real, omega: Real
               & ew.isfinite(nu) & ew.isfinite(omega))
     inside = ((ew.fabs(e_x) <= limits.e_x_max) & (ew.fabs(e_y) <= limits.e_y_max)
               & (ew.fabs(e_phi) <= limits.e_phi_max) & (d_q < 2.0 * k_phi))
-    return ~(finite & inside) if ew.is_array(finite) else not (finite and inside)
+    return ew.negate(finite & inside)
 
 
 class Verdict(IntEnum):
