@@ -605,8 +605,11 @@ def _run_fleets(chunk: Chunk, model: PathModel, reference: PathReference,
             groups.setdefault(trial.config.gains.b_phi, []).append((spec, trial))
     results: dict[int, TrialResult] = {}
     for group in groups.values():
-        fleet = Fleet(model, [trial for _, trial in group], codec, reference)
-        for (spec, _), out in zip(group, fleet.run(), strict=True):
+        try:
+            outcomes = Fleet(model, [trial for _, trial in group], codec, reference).run()
+        except Exception:  # the per-trial loop runs these trials, and words any error row
+            continue
+        for (spec, _), out in zip(group, outcomes, strict=True):
             if out.supported:
                 results[spec.index] = _result(spec, chunk.source, fleet_metrics(out, reference))
     return results

@@ -37,7 +37,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from sirius_cli.config import SiriusConfig
+from sirius_cli.config import Gains, SiriusConfig
 from sirius_cli.control import SolverSettings, Status, StepResult, newton, step_values
 from sirius_cli.kinematics import wheel_speeds
 from sirius_cli.odometry import odometry_step
@@ -260,7 +260,8 @@ class Fleet:
     trials
         The trials; they must share b_φ (the motion-distance tables depend on it).
     codec
-        The chair's frame layout (command quantisation).
+        The chair's frame layout (command quantisation); :class:`ValueError` when its speed
+        signals are not linear (the per-trial loop handles any DBC).
     reference
         The recorded path's polyline (vertices ``per_sample`` per sample interval of each
         piece in driving order) and the distance of true positions from it, m.
@@ -286,7 +287,8 @@ class Fleet:
         b_phi = {t.config.gains.b_phi for t in self.trials}
         if len(b_phi) > 1:
             raise ValueError(f"trials of one fleet must share b_phi, not {sorted(b_phi)}")
-        self._metres = _Metres.of(self._stack, b_phi.pop() if b_phi else 0.25)
+        self._metres = _Metres.of(self._stack, b_phi.pop() if b_phi else Gains().b_phi)
+        self.codec.quantise_commands(np.zeros(1), np.zeros(1))  # ValueError: not linear
         self.outcomes = [FleetOutcome(supported=supported(t)) for t in self.trials]
         self._vertices = _Vertices.of(self.model, self.reference, self.per_sample)
         self._worst = np.full(len(self.trials), -np.inf)

@@ -118,3 +118,23 @@ def test_quantise_commands_equals_quantise_command(right: list[float], left: lis
         assert bool(ok[i]) == inside
         if inside:
             assert (qr[i], ql[i]) == codec.quantise_command(float(r[i]), float(lf[i]))
+
+
+@pytest.mark.parametrize(("scale", "kind"), [("1,0", "Identity"), ("2,1", "LinearInteger"),
+                                             ("0.01,0.5", "Linear")])
+def test_quantise_commands_with_other_linear_scales(tmp_path: Path, scale: str,
+                                                    kind: str) -> None:
+    """A chair's own DBC may scale the speeds by 1 or by whole numbers (other cantools
+    conversions): the array quantisation follows each, as the frame round trip does."""
+    text = default_dbc_path().read_text().replace("(0.0001,0) [-200|200]", f"({scale}) [-99|99]")
+    dbc = tmp_path / "scaled.dbc"
+    dbc.write_text(text)
+    codec = ChairCodec(CanLayout(dbc=str(dbc)))
+    assert kind in type(codec._cmd.get_signal_by_name("SpeedRight").conversion).__name__
+    values = np.linspace(-120.0, 120.0, 997)
+    qr, ql, ok = codec.quantise_commands(values, -values)
+    for i, v in enumerate(values):
+        assert bool(ok[i]) == (abs(v) <= 99.0)
+        if ok[i]:
+            frame = codec.decode_command(codec.encode_command(float(v), float(-v)))
+            assert (qr[i], ql[i]) == frame

@@ -7,6 +7,7 @@ import functools
 import math
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
+from sirius_cli import batch
 from sirius_cli.batch import PathReference, TrialResult, evaluate, load_path
 from sirius_cli.config import RobotGeometry, SiriusConfig
 from sirius_cli.fleet import Fleet, FleetTrial, _Vertices
@@ -37,7 +39,7 @@ SWEEP = Scenario(
     initial_errors=((0.0, 0.02, 0.0), (0.02, -0.03, 0.1), (0.0, 0.15, 0.0)),
     seeds=(1, 2),
 )
-"""96 trials per initial error: completions, and e_y beyond its 0.1 m limit (aborts)."""
+"""192 trials: completions, and e_y beyond its 0.1 m limit (aborts)."""
 
 GUARDS = Scenario(
     "guards",
@@ -158,3 +160,32 @@ def test_the_deviation_bound_is_never_below_the_reference_distance(
 @functools.cache
 def build_model() -> PathModel:
     return build_path(segment_samples(GEOMETRY, LEGS, dt=0.1), GEOMETRY)
+
+
+def test_nothing_falls_back_to_the_loop_that_the_fleet_models(
+    recording: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The equality tests above compare the fleet, not the loop with itself."""
+    calls: list[str] = []
+    real = batch.run_trial
+
+    def counting(chunk: Any, spec: Any, *args: Any) -> TrialResult:
+        calls.append(spec.controller)
+        return real(chunk, spec, *args)
+
+    monkeypatch.setattr(batch, "run_trial", counting)
+    rows = evaluate([recording], [GUARDS], controllers=("pf", "kanayama"), engine="fleet")
+    assert len(rows) == 2 * GUARDS.size and calls == ["kanayama"] * GUARDS.size
+
+
+def test_a_fleet_that_fails_leaves_its_trials_to_the_loop(
+    recording: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    scenario = Scenario("few", initial_errors=((0.0, 0.02, 0.0),), seeds=(1, 2))
+    loop = evaluate([recording], [scenario], controllers=("pf",), engine="loop")
+
+    def broken(self: Fleet) -> None:
+        raise ValueError("signal SpeedRight has a NamedSignalConversion")
+
+    monkeypatch.setattr(Fleet, "__post_init__", broken)
+    assert_same_rows(evaluate([recording], [scenario], controllers=("pf",)), loop)

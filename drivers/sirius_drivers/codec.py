@@ -193,27 +193,21 @@ class ChairCodec:
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
         """:meth:`quantise_command` for arrays of commands (one per chair of a batch).
 
-        The signals' linear conversions, raw = round((v − offset)/scale) half to even as
-        Python's ``round``, then v = raw·scale + offset. Returns the quantised speeds and
-        whether each pair is inside the signals' ranges (outside, :meth:`encode_command`
-        raises; the caller decides). A DBC with a non-linear speed signal raises
-        :class:`ValueError`: use :meth:`quantise_command`.
+        cantools' linear conversions (identity, integer and float scales) applied to arrays:
+        scaled → raw (rounded half to even, as Python's ``round``) → scaled. Returns the
+        quantised speeds and whether each pair is inside the signals' ranges (outside,
+        :meth:`encode_command` raises; the caller decides). A speed signal with another
+        conversion raises :class:`ValueError`: use :meth:`quantise_command`.
         """
         lay = self.layout
         out: list[NDArray[np.float64]] = []
         ok = np.ones(np.shape(right), dtype=bool)
         for name, value in ((lay.speed_right, right), (lay.speed_left, left)):
             signal = self._cmd.get_signal_by_name(name)
-            conversion = signal.conversion
-            if type(conversion).__name__ != "LinearConversion":
-                raise ValueError(f"signal {name} has a {type(conversion).__name__}")
             low = signal.minimum if signal.minimum is not None else -math.inf
             high = signal.maximum if signal.maximum is not None else math.inf
             ok &= (value >= low) & (value <= high)
-            raw = (value - conversion.offset) / conversion.scale
-            if not conversion.is_float:
-                raw = np.round(raw)
-            out.append(raw * conversion.scale + conversion.offset)
+            out.append(_linear_round_trip(signal.conversion, name, value))
         return out[0], out[1], ok
 
     def encode_status(self, status: ChairStatus, timestamp: float = 0.0) -> can.Message:
@@ -280,3 +274,23 @@ def _load_dbc(path: Path) -> Any:
         raise ConfigError(f"{path}: cannot read DBC file: {exc.strerror or exc}") from exc
     except Exception as exc:  # cantools raises parser-specific errors
         raise ConfigError(f"{path}: not a valid DBC file: {exc}") from exc
+
+
+def _linear_round_trip(conversion: Any, name: str, value: NDArray[np.float64],
+                       ) -> NDArray[np.float64]:
+    """``raw_to_scaled(numeric_scaled_to_raw(v))`` of a cantools linear conversion, on
+    arrays, step for step as cantools computes it for one value."""
+    kind = type(conversion).__name__
+    if kind not in ("IdentityConversion", "LinearConversion", "LinearIntegerConversion"):
+        raise ValueError(f"signal {name} has a {kind}, not a linear conversion")
+    scale, offset = conversion.scale, conversion.offset
+    raw = value - offset
+    if kind == "LinearIntegerConversion":  # cantools keeps an exact quotient exact
+        quotient, remainder = np.divmod(raw, scale)
+        raw = np.where(remainder == 0, quotient, raw / scale)
+    elif kind == "LinearConversion":
+        raw = raw / scale
+    if not conversion.is_float:
+        raw = np.round(raw)
+    result: NDArray[np.float64] = raw * scale + offset
+    return result
