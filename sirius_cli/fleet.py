@@ -41,7 +41,7 @@ from sirius_cli.config import Gains, SiriusConfig
 from sirius_cli.control import SolverSettings, Status, StepResult, newton, step_values
 from sirius_cli.kinematics import wheel_speeds
 from sirius_cli.odometry import odometry_step
-from sirius_cli.path import PathArrays, PathModel, PieceStack
+from sirius_cli.path import PathArrays, PathModel, PieceStack, StackedGrids
 from sirius_cli.recovery import (
     SIGMA,
     Verdict,
@@ -53,6 +53,7 @@ from sirius_cli.recovery import (
     motion_distance,
     overshoot_reason,
     progress_mark,
+    remaining_in,
     stall_reason,
     verdict,
 )
@@ -224,29 +225,29 @@ def _live(trials: Sequence[FleetTrial], rows: IntArray) -> _Live:
 
 @dataclass
 class _Metres:
-    """Every leg's motion-distance table m(r), stacked (:func:`motion_distance`)."""
+    """Every leg's motion-distance table m(r) (:func:`motion_distance`), stacked."""
 
-    grid: FloatArray
+    grids: StackedGrids
     metres: FloatArray
-    base: FloatArray
-    r_max: FloatArray
     slope: FloatArray
+    end: FloatArray
 
     @classmethod
     def of(cls, stack: PieceStack, b_phi: float) -> _Metres:
         """The tables of the stack's pieces for exigency weight b_φ (m)."""
         tables = [motion_distance(piece, b_phi) for piece in stack.pieces]
-        base = np.concatenate(([0.0], np.cumsum([g[-1] + 1.0 for g, _ in tables])[:-1]))
-        grid = np.concatenate([g + b for (g, _), b in zip(tables, base, strict=True)])
-        metres = np.concatenate([m for _, m in tables])
-        slope = np.array([float(m[1] / g[1]) if len(g) > 1 else 1.0 for g, m in tables])
-        return cls(grid, metres, base, np.array([g[-1] for g, _ in tables]), slope)
+        slope = np.array([m[1] / g[1] for g, m in tables])
+        return cls(StackedGrids(tuple(g for g, _ in tables)),
+                   np.concatenate([m for _, m in tables]), slope,
+                   np.array([m[-1] for _, m in tables]))
 
     def remaining(self, leg: IntArray, r: FloatArray) -> FloatArray:
         """:func:`~sirius_cli.recovery.motion_remaining` of each trial on its leg, m."""
-        inside = np.interp(np.minimum(r, self.r_max[leg]) + self.base[leg], self.grid,
-                           self.metres)
-        return np.where(r <= 0.0, r * self.slope[leg], inside)
+        k = self.grids.first[leg] + self.grids.interval(leg, r)
+        g, m = self.grids.values, self.metres
+        value: FloatArray = remaining_in(r, (g[k], g[k + 1]), (m[k], m[k + 1]), self.slope[leg],
+                                         (self.grids.end[leg], self.end[leg]))
+        return value
 
 
 @dataclass
@@ -557,34 +558,25 @@ class _Vertices:
     not be measured (the maximum stays exact).
     """
 
-    keys: FloatArray
-    base: FloatArray
-    first: NDArray[np.intp]
-    last: NDArray[np.intp]
-    r_max: FloatArray
+    grids: StackedGrids
     points: FloatArray
 
     @classmethod
     def of(cls, model: PathModel, reference: Reference, per_sample: int) -> _Vertices | None:
         """The lookup for the legs of ``model``; None when ``reference`` is not its polyline
         of ``per_sample`` vertices per sample interval (no bound then)."""
-        grids = [piece.dense(per_sample) for piece in model.pieces]
-        sizes = np.array([len(r) for r, _ in grids])
+        grids = [piece.dense(per_sample)[0] for piece in model.pieces]
+        sizes = np.array([len(r) for r in grids])
         if sizes.sum() != len(reference.points):
             return None
         offsets = np.concatenate(([0], np.cumsum(sizes)[:-1])).astype(np.intp)
         legs = list(reversed(range(len(grids))))  # the recovery order
-        r_max = np.array([grids[i][0][-1] for i in legs])
-        base = np.concatenate(([0.0], np.cumsum(r_max + 1.0)[:-1]))
-        keys = np.concatenate([grids[i][0] + b for i, b in zip(legs, base, strict=True)])
-        starts = np.concatenate(([0], np.cumsum(sizes[legs])[:-1])).astype(np.intp)
         order = np.concatenate([np.arange(sizes[i]) + offsets[i] for i in legs])
-        return cls(keys, base, starts, starts + sizes[legs] - 1, r_max, reference.points[order])
+        return cls(StackedGrids(tuple(grids[i] for i in legs)), reference.points[order])
 
     def bound(self, leg: IntArray, r: FloatArray, x: FloatArray, y: FloatArray) -> FloatArray:
         """An upper bound of each position's reference distance, m (inf off the piece)."""
-        inside = (r >= 0.0) & (r <= self.r_max[leg])
-        at = np.searchsorted(self.keys, np.clip(r, 0.0, self.r_max[leg]) + self.base[leg])
-        lo, hi = self.first[leg], self.last[leg]
-        v = self.points[np.minimum(np.maximum(at, lo), hi)]
+        end = self.grids.end[leg]
+        inside = (r >= 0.0) & (r <= end)
+        v = self.points[self.grids.first[leg] + self.grids.interval(leg, np.clip(r, 0.0, end))]
         return np.where(inside, np.hypot(x - v[:, 0], y - v[:, 1]), np.inf)

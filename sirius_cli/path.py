@@ -374,6 +374,53 @@ def chord_knots(theta_right: FloatArray, theta_left: FloatArray) -> FloatArray:
 
 
 @dataclass(frozen=True, eq=False)
+class StackedGrids:
+    """Several increasing grids end to end, to find many (grid, x) intervals at once.
+
+    :meth:`interval` gives, for each x, the i of its own grid with grid[i] ≤ x < grid[i+1]
+    (clipped to the grid's first and last interval) — what :func:`bisect.bisect_right` − 1
+    gives one value — with one search over the stacked grids.
+
+    Parameters
+    ----------
+    grids
+        The grids, numbered 0 … n − 1; each increasing, of two values or more.
+    """
+
+    grids: tuple[FloatArray, ...]
+    values: FloatArray = field(init=False, repr=False)
+    first: NDArray[np.intp] = field(init=False, repr=False)
+    last: NDArray[np.intp] = field(init=False, repr=False)
+    end: FloatArray = field(init=False, repr=False)
+    _keys: FloatArray = field(init=False, repr=False)
+    _base: FloatArray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        ends = np.array([g[-1] - g[0] for g in self.grids])
+        base = np.concatenate(([0.0], np.cumsum(ends + 1.0)[:-1]))  # gaps keep grids apart
+        sizes = np.array([len(g) for g in self.grids])
+        put = object.__setattr__
+        put(self, "values", np.concatenate(self.grids))
+        put(self, "_keys", np.concatenate([g - g[0] + b for g, b in zip(self.grids, base,
+                                                                          strict=True)]))
+        put(self, "_base", base - np.array([g[0] for g in self.grids]))
+        put(self, "first", np.concatenate(([0], np.cumsum(sizes)[:-1])).astype(np.intp))
+        put(self, "last", (sizes - 2).astype(np.intp))
+        put(self, "end", np.array([g[-1] for g in self.grids]))
+
+    def interval(self, which: NDArray[np.intp], x: FloatArray) -> NDArray[np.intp]:
+        """The interval of each x in grid ``which`` (an index local to that grid)."""
+        first, last = self.first[which], self.last[which]
+        found = np.searchsorted(self._keys, x + self._base[which], side="right") - 1
+        local = np.minimum(np.maximum(found - first, 0), last)
+        # x + base is rounded: settle on the interval bisect gives on the grid itself
+        local -= (self.values[first + local] > x) & (local > 0)
+        local += (self.values[first + local + 1] <= x) & (local < last)
+        found_interval: NDArray[np.intp] = local.astype(np.intp)
+        return found_interval
+
+
+@dataclass(frozen=True, eq=False)
 class PieceStack:
     """Several pieces' spline tables stacked, to evaluate many (piece, r) pairs at once.
 
@@ -389,54 +436,38 @@ class PieceStack:
 
     pieces: tuple[Piece, ...]
     r_max: FloatArray = field(init=False, repr=False)
-    _keys: FloatArray = field(init=False, repr=False)
-    _knots: FloatArray = field(init=False, repr=False)
+    _knots: StackedGrids = field(init=False, repr=False)
     _widths: FloatArray = field(init=False, repr=False)
     _table: FloatArray = field(init=False, repr=False)
-    _base: FloatArray = field(init=False, repr=False)
-    _first: NDArray[np.intp] = field(init=False, repr=False)
-    _count: NDArray[np.intp] = field(init=False, repr=False)
     _sub_first: NDArray[np.intp] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         pieces = self.pieces
-        r_max = np.array([p.r_max for p in pieces])
-        base = np.concatenate(([0.0], np.cumsum(r_max + 1.0)[:-1]))  # gaps keep keys apart
-        sizes = np.array([len(p.knots) for p in pieces])
         put = object.__setattr__
-        put(self, "r_max", r_max)
-        put(self, "_base", base)
-        put(self, "_keys", np.concatenate([p.knots + b for p, b in zip(pieces, base,
-                                                                        strict=True)]))
-        put(self, "_knots", np.concatenate([p.knots for p in pieces]))
+        put(self, "r_max", np.array([p.r_max for p in pieces]))
+        put(self, "_knots", StackedGrids(tuple(p.knots for p in pieces)))
         put(self, "_widths", np.concatenate([np.append(np.diff(p.knots), 0.0) for p in pieces]))
-        put(self, "_first", np.concatenate(([0], np.cumsum(sizes)[:-1])).astype(np.intp))
-        put(self, "_count", (sizes - 1).astype(np.intp))
-        subs = SUB * (sizes - 1)
+        subs = np.array([SUB * (len(p.knots) - 1) for p in pieces])
         put(self, "_sub_first", np.concatenate(([0], np.cumsum(subs)[:-1])).astype(np.intp))
         put(self, "_table", np.ascontiguousarray(np.concatenate([_sub_rows(p) for p in pieces]).T))
 
     def at(self, piece: NDArray[np.intp]) -> Callable[[FloatArray], PathArrays]:
         """The path of each trial's piece as a function of r (arrays of the shape of
         ``piece``): :meth:`points` with the per-piece lookups done once."""
-        r_max, base, first = self.r_max[piece], self._base[piece], self._first[piece]
-        last, sub_first = self._count[piece] - 1, self._sub_first[piece]
-
+        grids = self._knots
+        r_max, first, last = self.r_max[piece], grids.first[piece], grids.last[piece]
+        sub_first = self._sub_first[piece]
         cache: dict[str, Any] = {}
 
         def points(r: FloatArray) -> PathArrays:
             inside = np.minimum(np.maximum(r, 0.0), r_max)
             local = _interval_of(inside, cache)
             if local is None:
-                found = np.searchsorted(self._keys, inside + base, side="right") - 1
-                local = np.minimum(np.maximum(found - first, 0), last)
-                # inside + base is rounded: settle on the interval bisect would give
-                local -= (self._knots[first + local] > inside) & (local > 0)
-                local += (self._knots[first + local + 1] <= inside) & (local < last)
+                local = grids.interval(piece, inside)
             knot = first + local
-            cache["local"], cache["lo"] = local, self._knots[knot]
-            cache["hi"] = np.where(local < last, self._knots[knot + 1], np.inf)
-            u, width = inside - self._knots[knot], self._widths[knot]
+            cache["local"], cache["lo"] = local, grids.values[knot]
+            cache["hi"] = np.where(local < last, grids.values[knot + 1], np.inf)
+            u, width = inside - grids.values[knot], self._widths[knot]
             k, v = _sub_interval(u, width)
             row = sub_first + local * SUB + k.astype(np.intp)
             g = _gather(self._table, row, cache)

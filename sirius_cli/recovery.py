@@ -31,8 +31,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from bisect import bisect_right
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import IntEnum
+from functools import cached_property
 from typing import Any, Protocol
 
 import numpy as np
@@ -139,10 +142,21 @@ def k_mov_at(remaining: Real, elapsed: Real, k_nom: Real, tuning: TuningLike) ->
     return ew.minimum(ramp_down(remaining, k_nom, tuning), ramp_up(elapsed, k_nom, tuning))
 
 
-def motion_remaining(r: Real, grid: FloatArray, metres: FloatArray) -> Real:
-    """Motion distance from r to the piece's start (r = 0), m; negative past it (linear)."""
-    slope = float(metres[1] / grid[1]) if len(grid) > 1 else 1.0
-    return ew.select(r <= 0.0, r * slope, np.interp(r, grid, metres))
+def remaining_in(r: Real, grid: tuple[Real, Real], metres: tuple[Real, Real], start_slope: Real,
+                 end: tuple[Real, Real]) -> Real:
+    """Motion distance from r to the piece's start (r = 0), m, from the table interval
+    ``grid`` (r's, m's ``metres``) holding r: linear inside, the table's last m at and past
+    the end (r, m of ``end``), and extrapolated with ``start_slope`` (m per unit r) before
+    the start, so negative past it. Floats or arrays."""
+    along = metres[0] + (metres[1] - metres[0]) / (grid[1] - grid[0]) * (r - grid[0])
+    return ew.select(r <= 0.0, r * start_slope, ew.select(r >= end[0], end[1], along))
+
+
+def motion_remaining(r: float, grid: Sequence[float], metres: Sequence[float]) -> float:
+    """:func:`remaining_in` on the table (grid, metres) of :func:`motion_distance`, m."""
+    i = min(max(bisect_right(grid, r) - 1, 0), len(grid) - 2)
+    return float(remaining_in(r, (grid[i], grid[i + 1]), (metres[i], metres[i + 1]),
+                              metres[1] / grid[1], (grid[-1], metres[-1])))
 
 
 def measured_speed(q: tuple[Real, Real, Real], before: tuple[Real, Real, Real], dt: Real,
@@ -247,7 +261,12 @@ class _Leg:
 
     def remaining(self, r: float) -> float:
         """Motion distance from r to the piece's start (r = 0), m; negative past it."""
-        return float(motion_remaining(r, self.grid, self.metres))
+        return motion_remaining(r, self.table[0], self.table[1])
+
+    @cached_property
+    def table(self) -> tuple[list[float], list[float]]:
+        """The motion-distance table as lists (fast to search one value)."""
+        return self.grid.tolist(), self.metres.tolist()
 
 
 @dataclass

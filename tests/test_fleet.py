@@ -14,7 +14,7 @@ import pytest
 from conftest import segment_samples
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from numpy.testing import assert_allclose
+from numpy.testing import assert_array_equal
 
 from sirius_cli import batch
 from sirius_cli.batch import PathReference, TrialResult, evaluate, load_path
@@ -132,7 +132,7 @@ def test_piece_stack_evaluates_as_piece_point(recording: Path) -> None:
     r[600:620] = stack.r_max[piece[600:620]]
     got = stack.points(piece, r)
     want = np.array([tuple(legs[p].point(float(x))) for p, x in zip(piece, r, strict=True)])
-    assert_allclose(np.column_stack(got), want, rtol=0, atol=1e-12)
+    assert_array_equal(np.column_stack(got), want)  # the same operations, bit for bit
 
 
 @settings(max_examples=30, deadline=None)
