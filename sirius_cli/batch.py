@@ -381,26 +381,62 @@ def trial_metrics(
     """The metrics of a trial from its states, events and true poses (a run log's content)."""
     jumps = sum(1 for e in events if e.kind == "jump")
     if not states:
-        nan = math.nan
-        return TrialMetrics(outcome, reason, 0, 0.0, jumps, nan, nan, nan, nan, nan, nan, nan,
-                            reference.label)
+        return metrics_of(outcome, reason, Sums(jumps=jumps), reference)
     e_y = np.array([s.e_y for s in states])
     odo = np.array([(s.x, s.y) for s in states])
-    duration = states[-1].t
-    travelled = float(np.sum(np.hypot(*np.diff(odo, axis=0).T)))
-    x0, y0, _ = reference.start
     true_xy = np.array([(p.x, p.y) for p in truth]).reshape(-1, 2)
     deviation = reference.distances(true_xy)
-    return TrialMetrics(
-        outcome, reason, len(states), duration, jumps,
-        max_e_y=float(np.max(np.abs(e_y))),
-        rms_e_y=float(np.sqrt(np.mean(e_y * e_y))),
+    sums = Sums(
+        jumps=jumps, states=len(states), duration=states[-1].t,
+        sum_e_y2=float(np.sum(e_y * e_y)), max_e_y=float(np.max(np.abs(e_y))),
         max_e_phi=max(abs(s.e_phi) for s in states),
-        mean_speed=travelled / duration if duration > 0.0 else 0.0,
-        end_distance_odometry=math.hypot(odo[-1, 0] - x0, odo[-1, 1] - y0),
-        end_distance_true=(math.hypot(true_xy[-1, 0] - x0, true_xy[-1, 1] - y0)
-                           if len(true_xy) else math.nan),
+        travelled=float(np.sum(np.hypot(*np.diff(odo, axis=0).T))),
+        last_odometry=(float(odo[-1, 0]), float(odo[-1, 1])),
+        last_truth=((float(true_xy[-1, 0]), float(true_xy[-1, 1])) if len(true_xy)
+                    else (math.nan, math.nan)),
         max_deviation=float(np.max(deviation)) if len(deviation) else math.nan,
+    )
+    return metrics_of(outcome, reason, sums, reference)
+
+
+@dataclass(frozen=True)
+class Sums:
+    """What a trial's metrics are made of: counts, sums and extremes over its logged steps.
+
+    The per-trial loop takes them from the run log's records (:func:`trial_metrics`), the
+    lock-step engine accumulates them step by step (:class:`sirius_cli.fleet.FleetOutcome`).
+    ``states``: finite logged steps; ``duration``: the last one's t, s; ``sum_e_y2``: Σ e_y²,
+    m²; ``travelled``: odometry path length, m; positions in m.
+    """
+
+    jumps: int = 0
+    states: int = 0
+    duration: float = 0.0
+    sum_e_y2: float = 0.0
+    max_e_y: float = 0.0
+    max_e_phi: float = 0.0
+    travelled: float = 0.0
+    last_odometry: tuple[float, float] = (math.nan, math.nan)
+    last_truth: tuple[float, float] = (math.nan, math.nan)
+    max_deviation: float = math.nan
+
+
+def metrics_of(outcome: str, reason: str, sums: Sums, reference: PathReference) -> TrialMetrics:
+    """The metrics of a trial (NaN where there was no logged step)."""
+    if sums.states == 0:
+        nan = math.nan
+        return TrialMetrics(outcome, reason, 0, 0.0, sums.jumps, nan, nan, nan, nan, nan, nan,
+                            nan, reference.label)
+    x0, y0, _ = reference.start
+    return TrialMetrics(
+        outcome, reason, sums.states, sums.duration, sums.jumps,
+        max_e_y=sums.max_e_y,
+        rms_e_y=math.sqrt(sums.sum_e_y2 / sums.states),
+        max_e_phi=sums.max_e_phi,
+        mean_speed=sums.travelled / sums.duration if sums.duration > 0.0 else 0.0,
+        end_distance_odometry=math.hypot(sums.last_odometry[0] - x0, sums.last_odometry[1] - y0),
+        end_distance_true=math.hypot(sums.last_truth[0] - x0, sums.last_truth[1] - y0),
+        max_deviation=sums.max_deviation,
         deviation_reference=reference.label,
     )
 
@@ -616,27 +652,14 @@ def _run_fleets(chunk: Chunk, model: PathModel, reference: PathReference,
 
 
 def fleet_metrics(out: FleetOutcome, reference: PathReference) -> TrialMetrics:
-    """:func:`trial_metrics` of a fleet trial (from its accumulated sums, not its states)."""
-    if out.states == 0:
-        return replace(_no_trial(out.outcome, out.reason, reference), jumps=out.jumps)
-    x0, y0, _ = reference.start
-    return TrialMetrics(
-        out.outcome, out.reason, out.states, out.duration, out.jumps,
-        max_e_y=out.max_e_y,
-        rms_e_y=math.sqrt(out.sum_e_y2 / out.states),
-        max_e_phi=out.max_e_phi,
-        mean_speed=out.travelled / out.duration if out.duration > 0.0 else 0.0,
-        end_distance_odometry=math.hypot(out.last_odometry[0] - x0, out.last_odometry[1] - y0),
-        end_distance_true=math.hypot(out.last_truth[0] - x0, out.last_truth[1] - y0),
-        max_deviation=out.max_deviation,
-        deviation_reference=reference.label,
-    )
+    """:func:`trial_metrics` of a fleet trial, from the sums it accumulated."""
+    sums = Sums(out.jumps, out.states, out.duration, out.sum_e_y2, out.max_e_y, out.max_e_phi,
+                out.travelled, out.last_odometry, out.last_truth, out.max_deviation)
+    return metrics_of(out.outcome, out.reason, sums, reference)
 
 
 def _no_trial(outcome: str, reason: str, reference: PathReference) -> TrialMetrics:
-    nan = math.nan
-    return TrialMetrics(outcome, reason, 0, 0.0, 0, nan, nan, nan, nan, nan, nan, nan,
-                        reference.label)
+    return metrics_of(outcome, reason, Sums(), reference)
 
 
 # -- the sweep -------------------------------------------------------------------------------------

@@ -57,19 +57,20 @@ from sirius_cli.recovery import (
     stall_reason,
     verdict,
 )
-from sirius_cli.replay import ABORTED, COMPLETED
+from sirius_cli.replay import ABORTED, ARRIVED, COMPLETED, timeout_reason
 from sirius_drivers.chair import ChairFleet, ChairParams
 from sirius_drivers.codec import ChairCodec
+from sirius_drivers.simbus import SimOptions
 
 Pose = tuple[float, float, float]
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 BoolArray = NDArray[np.bool_]
 
-RATE = 100.0
-"""Hz: the simulated chair's encoder frames (its default, :class:`SimOptions`)."""
-STATUS_EVERY = 10
-"""Encoder ticks per status frame (10 Hz): the status ticks coincide with encoder ticks."""
+RATE = SimOptions().rate
+"""Hz: the simulated chair's encoder frames, as batch runs it (:class:`SimOptions`)."""
+STATUS_EVERY = round(RATE / SimOptions().status_rate)
+"""Encoder ticks per status frame: the status ticks coincide with encoder ticks."""
 FLUSH_EVERY = 8
 """Ticks between measurements of the buffered true positions' deviation from the path."""
 
@@ -346,7 +347,7 @@ class Fleet:
     @staticmethod
     def _timeout_reasons(live: _Live) -> Callable[[int], tuple[str, str]]:
         timeout = live.settings.encoder_timeout
-        return lambda row: (ABORTED, f"no encoder frame for {timeout[row] * 1e3:.0f} ms")
+        return lambda row: (ABORTED, timeout_reason(float(timeout[row])))
 
     def _status(self, live: _Live, t: float) -> None:
         """A status frame at t: the loop checks its clock and waits again (no e-stop here)."""
@@ -452,7 +453,7 @@ class Fleet:
         wr, wl = wheel_speeds(nu, omega, s.wheel_radius, s.half_track)
         logged = (tr, r, e_x, e_y, e_phi, d_q, nu, omega, k_mov, *q, des.x, des.y, des.phi, wr,
                   wl)
-        finite = np.isfinite(sum(np.abs(v) for v in logged))  # all finite (none near 1e308)
+        finite = np.logical_and.reduce([np.isfinite(v) for v in logged])
         keep = rows[finite]
         step = np.hypot(q[0] - live.last_x[rows], q[1] - live.last_y[rows])
         add = np.where(live.has_state[rows], step, 0.0)[finite]
@@ -477,7 +478,7 @@ class Fleet:
         kind = Verdict(code)
         piece = self._stack.pieces[leg].index
         if kind is Verdict.ARRIVED:
-            return COMPLETED, "reached the start of the recording"
+            return COMPLETED, ARRIVED
         if kind is Verdict.FAILED:
             return ABORTED, failure_reason(Status(int(values[9][j])), float(values[0][j]), piece)
         if kind is Verdict.STALLED:
@@ -517,8 +518,6 @@ class Fleet:
         rows[list(reasons)] = True
         rows[refused] = True
         self._end(live, rows, lambda row: reasons.get(row, ("", "")))
-
-    # -- ends ----------------------------------------------------------------------------------
 
     def _end(self, live: _Live, rows: BoolArray,
              ending: Callable[[int], tuple[str, str]]) -> None:

@@ -46,6 +46,13 @@ Pose = tuple[float, float, float]
 COMPLETED = "completed"
 ABORTED = "aborted"
 INTERRUPTED = "interrupted"
+ARRIVED = "reached the start of the recording"
+"""The reason of a completed replay."""
+
+
+def timeout_reason(timeout: float) -> str:
+    """The abort reason of the encoder timeout (``timeout`` in s)."""
+    return f"no encoder frame for {timeout * 1e3:.0f} ms"
 
 
 class ReplaySink(Protocol):
@@ -270,7 +277,7 @@ def _serve(loop: _Loop) -> None:
     while True:
         reading = loop.link.receive(max(deadline - loop.clock(), 0.0))
         if reading is None or loop.clock() > deadline:
-            loop.abort(f"no encoder frame for {timeout * 1e3:.0f} ms")
+            loop.abort(timeout_reason(timeout))
             return
         if reading.malformed:
             loop.outcome.malformed += 1
@@ -284,7 +291,7 @@ def _serve(loop: _Loop) -> None:
         deadline = loop.clock() + timeout
         if out.done:
             loop.outcome.outcome = ABORTED if out.abort else COMPLETED
-            loop.outcome.reason = out.abort or "reached the start of the recording"
+            loop.outcome.reason = out.abort or ARRIVED
             return
         loop.link.command(out.wheel_right, out.wheel_left)
 
