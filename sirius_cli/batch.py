@@ -700,13 +700,19 @@ def plan_specs(n_sources: int, scenarios: Sequence[Scenario],
 
 
 def make_chunks(sources: Sequence[Source], specs: Sequence[TrialSpec], config: SiriusConfig,
-                size: int, log_dir: str | None, engine: Engine = "fleet") -> list[Chunk]:
-    """Specs grouped by recording, at most ``size`` trials a chunk."""
+                workers: int, log_dir: str | None, engine: Engine = "fleet") -> list[Chunk]:
+    """Specs grouped by recording, and by engine: the fleet's trials (the path follower's,
+    without run logs) in big chunks, the per-trial loop's in small ones (:func:`chunk_size`)."""
     chunks: list[Chunk] = []
     for number, source in enumerate(sources):
         own = [s for s in specs if s.source == number]
-        for k in range(0, len(own), size):
-            chunks.append(Chunk(source, config, tuple(own[k:k + size]), log_dir, engine))
+        fleet = engine == "fleet" and log_dir is None
+        lockstep = [s for s in own if fleet and s.controller == "pf"]
+        looped = [s for s in own if not (fleet and s.controller == "pf")]
+        for group, kind in ((lockstep, "fleet"), (looped, "loop")):
+            size = chunk_size(len(group), workers, "fleet" if kind == "fleet" else "loop")
+            for k in range(0, len(group), size):
+                chunks.append(Chunk(source, config, tuple(group[k:k + size]), log_dir, engine))
     return chunks
 
 
@@ -824,8 +830,7 @@ def _prepare(
     sweeps = [s if isinstance(s, Scenario) else load_scenario(s, seed=seed)
               for s in scenarios or ()] or [default_scenario(seed=seed)]
     specs = plan_specs(len(sources), sweeps, controllers)
-    size = chunk_size(len(specs), workers, engine)
-    return specs, make_chunks(sources, specs, config, size, log_dir, engine)
+    return specs, make_chunks(sources, specs, config, workers, log_dir, engine)
 
 
 def _run_processes(chunks: Sequence[Chunk], workers: int, report: Progress,

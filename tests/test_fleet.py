@@ -51,6 +51,16 @@ GUARDS = Scenario(
 """Lost frames against a 30 ms timeout, a stall guard too short to let the chair start."""
 
 
+ENDS = Scenario(
+    "ends",
+    axes=(("gains.k_phi", (0.04, 0.25)), ("chair.drop_rate", (0.0, 0.95)),
+          ("recovery.encoder_timeout", (0.03,))),
+    initial_errors=((0.0, 0.099, 0.0), (0.0, 0.0, 0.19)),
+    seeds=(1, 2, 3),
+)
+"""d_q beyond 2K_φ (K_φ = 4 cm) inside the e_y limit; frames lost before the first one."""
+
+
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """0.5 m straight, stop, a 60° turn on the spot, stop, 0.3 m."""
@@ -92,6 +102,17 @@ def test_timeouts_and_stalls_end_trials_as_the_loop_does(recording: Path) -> Non
     assert_same_rows(fleet, loop)
     reasons = " ".join(r.reason for r in fleet)
     assert "no encoder frame for 30 ms" in reasons and "no progress along piece" in reasons
+
+
+def test_the_distance_ball_and_a_first_frame_never_seen_end_trials_alike(
+    recording: Path,
+) -> None:
+    fleet = evaluate([recording], [ENDS], controllers=("pf",), engine="fleet")
+    assert_same_rows(fleet, evaluate([recording], [ENDS], controllers=("pf",), engine="loop"))
+    assert any(r.reason.startswith("d_q = ") and "2K_φ = 0.08 m" in r.reason for r in fleet)
+    unseen = [r for r in fleet if r.steps == 0]
+    assert unseen and all(r.reason == "no encoder frame for 30 ms" and math.isnan(r.max_e_y)
+                          for r in unseen)
 
 
 def test_peers_and_delayed_frames_are_left_to_the_loop(recording: Path) -> None:
