@@ -440,6 +440,12 @@ def initial_projection(
     return project(piece, q, float(r[int(np.argmin(d2))]), k_phi, settings)
 
 
+def start_r(r: Real, status: Real, r_guess: Real) -> Real:
+    """Where a follower starts from a Newton projection seeded at ``r_guess``: its r, or
+    ``r_guess`` itself where it failed (the first step's guards then decide)."""
+    return ew.select(status == int(Status.OK), r, r_guess)
+
+
 # -- the law ---------------------------------------------------------------------------------------
 
 
@@ -575,9 +581,9 @@ class PathFollower:
             proj = initial_projection(piece, q, k_phi, self.settings)
         else:
             proj = project(piece, q, r_guess, k_phi, self.settings)
-        if proj.status is not Status.OK:
-            return ControllerState(proj.r if r_guess is None else r_guess)
-        return ControllerState(proj.r)
+        if r_guess is None:
+            return ControllerState(proj.r)
+        return ControllerState(float(start_r(proj.r, int(proj.status), r_guess)))
 
     def step(
         self, piece: Piece, q: Pose, prev: ControllerState, dt: float, sigma: int, k_mov: float

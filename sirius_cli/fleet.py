@@ -38,7 +38,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sirius_cli.config import Gains, SiriusConfig
-from sirius_cli.control import SolverSettings, Status, StepResult, newton, step_values
+from sirius_cli.control import (
+    SolverSettings,
+    Status,
+    StepResult,
+    newton,
+    start_r,
+    step_values,
+)
 from sirius_cli.kinematics import wheel_speeds
 from sirius_cli.odometry import odometry_step
 from sirius_cli.path import PathArrays, PathModel, PieceStack, StackedGrids
@@ -440,7 +447,7 @@ class Fleet:
         r_end = self._stack.r_max[legs]
         q = (live.x[rows], live.y[rows], live.phi[rows])
         proj = newton(self._path(legs), q, r_end, s.k_phi, self.settings)
-        r = np.where(proj[7] == int(Status.OK), proj[0], r_end)
+        r = start_r(proj[0], proj[7], r_end)
         live.put(rows, leg=legs, r=r, r_dot=0.0, nu=0.0, omega=0.0, leg_start=tr,
                  best=np.inf, since=0.0)
 

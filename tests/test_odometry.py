@@ -71,3 +71,16 @@ def test_odometry_and_angles_over_arrays_equal_them_per_chair(
         assert (x[i], y[i], phi[i]) == odometry_step((px, py, angle), dr, dl, geometry)
         assert wrapped[i] == wrap_angle(angle)
         assert -math.pi < wrapped[i] <= math.pi
+
+
+@given(st.one_of(st.floats(-1e4, 1e4), st.sampled_from([math.pi, -math.pi, 3 * math.pi, 0.0])))
+def test_wrap_angle_is_the_ieee_remainder_into_the_half_open_interval(angle: float) -> None:
+    """(−π, π], and within rounding of math.remainder (the definition it replaced)."""
+    wrapped = wrap_angle(angle)
+    reference = math.remainder(angle, 2.0 * math.pi)
+    reference = math.pi if reference == -math.pi else reference
+    assert -math.pi < wrapped <= math.pi
+    gap = abs(wrapped - reference)
+    assert min(gap, abs(gap - 2.0 * math.pi)) <= 1e-15 * max(1.0, abs(angle))
+    if -math.pi < angle <= math.pi:
+        assert wrapped == angle
