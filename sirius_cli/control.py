@@ -155,16 +155,20 @@ class ControllerState(NamedTuple):
 
 
 class Projection(NamedTuple):
-    """The projection (7) of a pose on a piece: r, q_des(r), the errors, g, D and status."""
+    """The projection (7) of a pose on a piece: r, q_des(r), the errors, g, D and status.
 
-    r: float
-    des: PathPoint
-    e_x: float
-    e_y: float
-    e_phi: float
-    g: float
-    D: float
-    status: Status
+    Floats (and a :class:`Status`) for one pose; from :func:`newton` over arrays, one array
+    element per trial (the status an int array) — hence the :data:`Real` fields.
+    """
+
+    r: Real
+    des: Point
+    e_x: Real
+    e_y: Real
+    e_phi: Real
+    g: Real
+    D: Real
+    status: Any
     iterations: int
 
 
@@ -173,21 +177,22 @@ class StepResult(NamedTuple):
 
     Errors in m, m, rad; ``d_q`` eq. (6) in m; ``nu, omega`` the command (m/s, rad/s);
     ``r_dot`` from (8) with that command; ``D`` the denominator of (8) (NaN for peers that do
-    not project); ``des`` the path point q_des(r), u_des(r).
+    not project); ``des`` the path point q_des(r), u_des(r). Floats for one step; arrays of
+    one element per trial from :func:`step_values` (status and law as int arrays).
     """
 
-    r: float
-    r_dot: float
-    e_x: float
-    e_y: float
-    e_phi: float
-    d_q: float
-    nu: float
-    omega: float
-    D: float
-    status: Status
-    law: Law
-    des: PathPoint
+    r: Real
+    r_dot: Real
+    e_x: Real
+    e_y: Real
+    e_phi: Real
+    d_q: Real
+    nu: Real
+    omega: Real
+    D: Real
+    status: Any
+    law: Any
+    des: Point
 
     @property
     def ok(self) -> bool:
@@ -361,8 +366,8 @@ def project(
     errors are evaluated once more at the final r, so their residual is O(r_tol²) (rounding):
     the direction of (14a) near e_x = e_φ = 0 depends on e_x to that precision.
     """
-    values = newton(piece.point, q, r_seed, k_phi, settings)
-    return Projection._make((*values[:7], Status(values[7]), values[8]))
+    proj = newton(piece.point, q, r_seed, k_phi, settings)
+    return proj._replace(status=Status(proj.status))
 
 
 _RUNNING = -1
@@ -371,12 +376,12 @@ _RUNNING = -1
 def newton(
     evaluate: Callable[[Any], Point], q: tuple[Any, Any, Any], r_seed: Any, k_phi: Any,
     settings: SolverSettings,
-) -> tuple[Any, ...]:
+) -> Projection:
     """:func:`project` over floats or arrays (one projection per trial, in lock step).
 
     ``evaluate`` gives the path at r (:meth:`Piece.point` for a float, a stacked table for
-    arrays of r). Returns the fields of :class:`Projection` (r, des, e_x, e_y, e_φ, g, D,
-    status as an int, iterations), each a float or an array.
+    arrays of r). Returns a :class:`Projection` whose fields are floats or arrays, its
+    status an int (or an int array) of :class:`Status`.
     """
     r, converged = r_seed, ew.fabs(r_seed) < 0.0  # all False (NaN too), of the shape of r
     status: Any = ew.select(converged, _RUNNING, _RUNNING)
@@ -402,12 +407,12 @@ def newton(
                            ew.select(finished, int(Status.OK), status))
         going = status == _RUNNING
         if not ew.any_true(going):
-            return (*kept[:7], status, kept[7])
+            return Projection._make((*kept[:7], status, kept[7]))
         step = g / ew.select(going, d, 1.0)
         converged = ew.select(going, ew.fabs(step) <= settings.r_tol, converged)
         r = ew.select(going, r + step, r)
-    return (*kept[:7], ew.select(status == _RUNNING, int(Status.NO_CONVERGENCE), status),
-            kept[7])
+    return Projection._make((*kept[:7], ew.select(status == _RUNNING,
+                                                  int(Status.NO_CONVERGENCE), status), kept[7]))
 
 
 def _keep(take: Any, new: Any, old: Any) -> Any:
@@ -500,13 +505,13 @@ def command(
 
 
 def step_values(
-    proj: tuple[Any, ...], gains: GainsLike, sigma: int, k_mov: Any, prev: tuple[Any, Any],
+    proj: Projection, gains: GainsLike, sigma: int, k_mov: Any, prev: tuple[Any, Any],
     settings: SolverSettings,
-) -> tuple[Any, ...]:
+) -> StepResult:
     """:func:`control_step` after the projection, over floats or arrays.
 
-    ``proj``: the fields of :func:`newton`. Returns the fields of :class:`StepResult`
-    (status and law as ints): a zero command wherever the projection or the law failed.
+    ``proj``: from :func:`newton`. Returns a :class:`StepResult` of floats or arrays (status
+    and law as ints): a zero command wherever the projection or the law failed.
     """
     r, des, e_x, e_y, e_phi, _g, d, status, _it = proj
     nu, omega, law, law_status = command_values(e_x, e_y, e_phi, des, gains, sigma, k_mov,
@@ -517,7 +522,7 @@ def step_values(
     law = ew.select(ok, law, int(Law.HOLD))
     r_dot = ew.select(ok, r_rate(nu, omega, e_phi, des, ew.select(ok, d, 1.0), gains.k_phi), 0.0)
     d_q = distance(e_x, e_y, e_phi, gains.k_phi)
-    return r, r_dot, e_x, e_y, e_phi, d_q, nu, omega, d, status, law, des
+    return StepResult._make((r, r_dot, e_x, e_y, e_phi, d_q, nu, omega, d, status, law, des))
 
 
 def control_step(
@@ -559,10 +564,8 @@ def control_step(
     """
     cfg = settings if settings is not None else SolverSettings()
     proj = newton(piece.point, q, prev.r + prev.r_dot * dt, gains.k_phi, cfg)
-    values = step_values(proj, gains, sigma, k_mov, (prev.nu, prev.omega), cfg)
-    r, r_dot, e_x, e_y, e_phi, d_q, nu, omega, d, status, law, des = values
-    return StepResult(r, r_dot, e_x, e_y, e_phi, d_q, nu, omega, d, Status(status), Law(law),
-                      des)
+    result = step_values(proj, gains, sigma, k_mov, (prev.nu, prev.omega), cfg)
+    return result._replace(status=Status(result.status), law=Law(result.law))
 
 
 @dataclass(frozen=True)

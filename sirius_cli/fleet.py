@@ -78,6 +78,8 @@ RATE = SimOptions().rate
 """Hz: the simulated chair's encoder frames, as batch runs it (:class:`SimOptions`)."""
 STATUS_EVERY = round(RATE / SimOptions().status_rate)
 """Encoder ticks per status frame: the status ticks coincide with encoder ticks."""
+_ERRORS = ("e_x", "e_y", "e_phi", "d_q", "nu", "omega")
+"""The step fields :func:`~sirius_cli.recovery.limit_breach` words its reason from."""
 FLUSH_EVERY = 8
 """Ticks between measurements of the buffered true positions' deviation from the path."""
 
@@ -396,7 +398,7 @@ class Fleet:
         if np.any(jump):
             live.put(rows[jump], jumps=live.jumps[rows[jump]] + 1)
             self._open(live, rows[jump], leg[jump] + 1, tr[jump])
-        nu, omega = values[6], values[7]
+        nu, omega = values.nu, values.omega
         refused = self._command(live, chairs, rows[~done], s.take(~done), nu[~done],
                                 omega[~done], t)
         reasons = {int(rows[j]): self._reason(live, int(rows[j]), int(leg[j]), int(code[j]),
@@ -417,25 +419,26 @@ class Fleet:
 
     def _follow(self, live: _Live, rows: IntArray, s: Settings, tr: FloatArray,
                 q: tuple[FloatArray, FloatArray, FloatArray], k_mov: FloatArray,
-                ) -> tuple[Any, ...]:
-        """The path follower's step (:func:`control_step`'s fields); kept as the next prev."""
+                ) -> StepResult:
+        """The path follower's step (:func:`control_step`, over arrays), kept as the next
+        step's previous state."""
         r, r_dot, dt = live.r[rows], live.r_dot[rows], tr - live.t_prev[rows]
         proj = newton(self._path(live.leg[rows]), q, r + r_dot * dt, s.k_phi, self.settings)
         values = step_values(proj, s, SIGMA, k_mov, (live.nu[rows], live.omega[rows]),
                              self.settings)
-        live.put(rows, t_prev=tr, px=q[0], py=q[1], pphi=q[2], has_prev=True, r=values[0],
-                 r_dot=values[1], nu=values[6], omega=values[7])
+        live.put(rows, t_prev=tr, px=q[0], py=q[1], pphi=q[2], has_prev=True, r=values.r,
+                 r_dot=values.r_dot, nu=values.nu, omega=values.omega)
         return values
 
     def _supervise(self, live: _Live, rows: IntArray, s: Settings, tr: FloatArray,
-                   values: tuple[Any, ...], speed: FloatArray) -> tuple[IntArray, FloatArray]:
+                   values: StepResult, speed: FloatArray) -> tuple[IntArray, FloatArray]:
         """Each step's :class:`Verdict` and the seconds since its last progress."""
-        r, _, e_x, e_y, e_phi, d_q, nu, omega, _d, status, _law, _des = values
-        remaining = self._metres.remaining(live.leg[rows], r)
+        v = values
+        remaining = self._metres.remaining(live.leg[rows], v.r)
         best, since = progress_mark(live.best[rows], live.since[rows], tr, remaining)
         live.put(rows, best=best, since=since)
-        breach = breached(e_x, e_y, e_phi, d_q, nu, omega, s, s.k_phi)
-        code = verdict(status, breach, tr - since, remaining, speed, s, s.e_x_max)
+        breach = breached(v.e_x, v.e_y, v.e_phi, v.d_q, v.nu, v.omega, s, s.k_phi)
+        code = verdict(v.status, breach, tr - since, remaining, speed, s, s.e_x_max)
         return code, tr - since
 
     def _path(self, leg: IntArray) -> Callable[[FloatArray], PathArrays]:
@@ -447,16 +450,18 @@ class Fleet:
         r_end = self._stack.r_max[legs]
         q = (live.x[rows], live.y[rows], live.phi[rows])
         proj = newton(self._path(legs), q, r_end, s.k_phi, self.settings)
-        r = start_r(proj[0], proj[7], r_end)
+        r = start_r(proj.r, proj.status, r_end)
         live.put(rows, leg=legs, r=r, r_dot=0.0, nu=0.0, omega=0.0, leg_start=tr,
                  best=np.inf, since=0.0)
 
     def _log(self, live: _Live, chairs: ChairFleet, rows: IntArray, s: Settings,
              tr: FloatArray, q: tuple[FloatArray, FloatArray, FloatArray],
-             values: tuple[Any, ...], k_mov: FloatArray, done: BoolArray) -> None:
+             values: StepResult, k_mov: FloatArray, done: BoolArray) -> None:
         """What the run log would hold: the finite states' metrics, every true pose."""
-        r, _, e_x, e_y, e_phi, d_q, nu, omega, _d, _st, _law, des = values
-        nu, omega = np.where(done, 0.0, nu), np.where(done, 0.0, omega)  # halted at the end
+        r, e_x, e_y, e_phi, d_q, des = values.r, values.e_x, values.e_y, values.e_phi, \
+            values.d_q, values.des
+        nu = np.where(done, 0.0, values.nu)  # halted at the end
+        omega = np.where(done, 0.0, values.omega)
         wr, wl = wheel_speeds(nu, omega, s.wheel_radius, s.half_track)
         logged = (tr, r, e_x, e_y, e_phi, d_q, nu, omega, k_mov, *q, des.x, des.y, des.phi, wr,
                   wl)
@@ -479,7 +484,7 @@ class Fleet:
             ids, tx, ty = ids[maybe], tx[maybe], ty[maybe]
         self._buffer.append((ids, np.column_stack((tx, ty))))
 
-    def _reason(self, live: _Live, row: int, leg: int, code: int, values: tuple[Any, ...],
+    def _reason(self, live: _Live, row: int, leg: int, code: int, values: StepResult,
                 j: int, stalled: float) -> tuple[str, str]:
         """(outcome, reason) of a trial whose step ended it, worded as :class:`Recovery`."""
         kind = Verdict(code)
@@ -487,14 +492,16 @@ class Fleet:
         if kind is Verdict.ARRIVED:
             return COMPLETED, ARRIVED
         if kind is Verdict.FAILED:
-            return ABORTED, failure_reason(Status(int(values[9][j])), float(values[0][j]), piece)
+            r = float(values.r[j])
+            return ABORTED, failure_reason(Status(int(values.status[j])), r, piece)
         if kind is Verdict.STALLED:
             return ABORTED, stall_reason(piece, stalled)
         if kind is Verdict.OVERSHOT:
-            remaining = self._metres.remaining(np.array([leg]), np.array([float(values[0][j])]))
+            remaining = self._metres.remaining(np.array([leg]), np.array([float(values.r[j])]))
             limit = float(live.settings.e_x_max[row])
             return ABORTED, overshoot_reason(piece, -float(remaining[0]), limit)
-        step = StepResult._make(float(v[j]) if k != 11 else None for k, v in enumerate(values))
+        e_x, e_y, e_phi, d_q, nu, omega = (float(getattr(values, k)[j]) for k in _ERRORS)
+        step = values._replace(e_x=e_x, e_y=e_y, e_phi=e_phi, d_q=d_q, nu=nu, omega=omega)
         config = self.trials[int(live.ids[row])].config
         return ABORTED, f"{limit_breach(step, config)} on piece {piece}"
 

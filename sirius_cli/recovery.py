@@ -429,7 +429,8 @@ class Recovery:
         return ReplayState(
             t=t, piece=leg.piece.index, r=result.r, e_x=result.e_x, e_y=result.e_y,
             e_phi=result.e_phi, d_q=result.d_q, nu=result.nu, omega=result.omega, k_mov=k_mov,
-            x=q[0], y=q[1], phi=q[2], x_des=des.x, y_des=des.y, phi_des=des.phi,
+            x=q[0], y=q[1], phi=q[2],
+            x_des=float(des.x), y_des=float(des.y), phi_des=float(des.phi),
             wheel_right=wr, wheel_left=wl,
         )
 
