@@ -179,7 +179,8 @@ class Settings:
 _STATE = ("ids", "started", "t0", "deadline", "chain", "n_right", "n_left", "x", "y", "phi",
           "leg", "r", "r_dot", "nu", "omega", "leg_start", "t_prev", "has_prev", "px", "py",
           "pphi", "best", "since", "jumps", "states", "sum_e_y2", "max_e_y", "max_e_phi",
-          "travelled", "has_state", "last_t", "last_x", "last_y", "truth_x", "truth_y")
+          "travelled", "has_state", "last_t", "last_x", "last_y", "truth_x", "truth_y",
+          "remaining")
 
 
 @dataclass
@@ -414,7 +415,7 @@ class Fleet:
         before = (live.px[rows], live.py[rows], live.pphi[rows])
         speed = np.where(moving, measured_speed(q, before, np.where(moving, tr - t_prev, 1.0),
                                                 s.b_phi), np.inf)
-        remaining = self._metres.remaining(live.leg[rows], live.r[rows])
+        remaining = live.remaining[rows]  # of the previous step's r (or the leg's start)
         return speed, k_mov_at(remaining, tr - live.leg_start[rows], s.k_mov, s)
 
     def _follow(self, live: _Live, rows: IntArray, s: Settings, tr: FloatArray,
@@ -436,7 +437,7 @@ class Fleet:
         v = values
         remaining = self._metres.remaining(live.leg[rows], v.r)
         best, since = progress_mark(live.best[rows], live.since[rows], tr, remaining)
-        live.put(rows, best=best, since=since)
+        live.put(rows, best=best, since=since, remaining=remaining)
         breach = breached(v.e_x, v.e_y, v.e_phi, v.d_q, v.nu, v.omega, s, s.k_phi)
         code = verdict(v.status, breach, tr - since, remaining, speed, s, s.e_x_max)
         return code, tr - since
@@ -452,7 +453,7 @@ class Fleet:
         proj = newton(self._path(legs), q, r_end, s.k_phi, self.settings)
         r = start_r(proj.r, proj.status, r_end)
         live.put(rows, leg=legs, r=r, r_dot=0.0, nu=0.0, omega=0.0, leg_start=tr,
-                 best=np.inf, since=0.0)
+                 best=np.inf, since=0.0, remaining=self._metres.remaining(legs, r))
 
     def _log(self, live: _Live, chairs: ChairFleet, rows: IntArray, s: Settings,
              tr: FloatArray, q: tuple[FloatArray, FloatArray, FloatArray],
@@ -591,5 +592,5 @@ class _Vertices:
         """An upper bound of each position's reference distance, m (inf off the piece)."""
         end = self.grids.end[leg]
         inside = (r >= 0.0) & (r <= end)
-        v = self.points[self.grids.first[leg] + self.grids.interval(leg, np.clip(r, 0.0, end))]
+        v = self.points[self.grids.near(leg, np.clip(r, 0.0, end))]  # any vertex bounds
         return np.where(inside, np.hypot(x - v[:, 0], y - v[:, 1]), np.inf)

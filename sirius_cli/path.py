@@ -408,6 +408,14 @@ class StackedGrids:
         put(self, "last", (sizes - 2).astype(np.intp))
         put(self, "end", np.array([g[-1] for g in self.grids]))
 
+    def near(self, which: NDArray[np.intp], x: FloatArray) -> NDArray[np.intp]:
+        """A stacked index within one interval of each x in grid ``which`` (not settled:
+        for uses that take any nearby value, such as a bound)."""
+        found = np.searchsorted(self._keys, x + self._base[which])
+        at: NDArray[np.intp] = np.minimum(np.maximum(found, self.first[which]),
+                                          self.first[which] + self.last[which] + 1)
+        return at
+
     def interval(self, which: NDArray[np.intp], x: FloatArray) -> NDArray[np.intp]:
         """The interval of each x in grid ``which`` (an index local to that grid)."""
         first, last = self.first[which], self.last[which]
