@@ -69,7 +69,7 @@ from sirius_cli.bound import CheckSettings, check_path
 from sirius_cli.config import Gains, RobotGeometry, SiriusConfig
 from sirius_cli.control import Controller, PathFollower
 from sirius_cli.errors import BadInputError
-from sirius_cli.fleet import Fleet, FleetOutcome, FleetTrial
+from sirius_cli.fleet import Fleet, FleetOutcome, FleetTrial, Sums
 from sirius_cli.fleet import supported as fleet_supports
 from sirius_cli.kinematics import offset_pose
 from sirius_cli.logs import (
@@ -399,28 +399,6 @@ def trial_metrics(
     return metrics_of(outcome, reason, sums, reference)
 
 
-@dataclass(frozen=True)
-class Sums:
-    """What a trial's metrics are made of: counts, sums and extremes over its logged steps.
-
-    The per-trial loop takes them from the run log's records (:func:`trial_metrics`), the
-    lock-step engine accumulates them step by step (:class:`sirius_cli.fleet.FleetOutcome`).
-    ``states``: finite logged steps; ``duration``: the last one's t, s; ``sum_e_y2``: Σ e_y²,
-    m²; ``travelled``: odometry path length, m; positions in m.
-    """
-
-    jumps: int = 0
-    states: int = 0
-    duration: float = 0.0
-    sum_e_y2: float = 0.0
-    max_e_y: float = 0.0
-    max_e_phi: float = 0.0
-    travelled: float = 0.0
-    last_odometry: tuple[float, float] = (math.nan, math.nan)
-    last_truth: tuple[float, float] = (math.nan, math.nan)
-    max_deviation: float = math.nan
-
-
 def metrics_of(outcome: str, reason: str, sums: Sums, reference: PathReference) -> TrialMetrics:
     """The metrics of a trial (NaN where there was no logged step)."""
     if sums.states == 0:
@@ -653,9 +631,7 @@ def _run_fleets(chunk: Chunk, model: PathModel, reference: PathReference,
 
 def fleet_metrics(out: FleetOutcome, reference: PathReference) -> TrialMetrics:
     """:func:`trial_metrics` of a fleet trial, from the sums it accumulated."""
-    sums = Sums(out.jumps, out.states, out.duration, out.sum_e_y2, out.max_e_y, out.max_e_phi,
-                out.travelled, out.last_odometry, out.last_truth, out.max_deviation)
-    return metrics_of(out.outcome, out.reason, sums, reference)
+    return metrics_of(out.outcome, out.reason, out.sums, reference)
 
 
 def _no_trial(outcome: str, reason: str, reference: PathReference) -> TrialMetrics:

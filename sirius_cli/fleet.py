@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
@@ -103,17 +103,17 @@ class FleetTrial:
     seed: int
 
 
-@dataclass
-class FleetOutcome:
-    """How a trial ended and the per-step quantities its metrics are made of.
+@dataclass(frozen=True)
+class Sums:
+    """What a trial's metrics are made of: counts, sums and extremes over its logged steps.
 
-    ``supported`` False: the engine left the trial to the per-trial loop (module docstring);
-    nothing else is meaningful then. SI units, radians.
+    The per-trial loop takes them from the run log's records
+    (:func:`sirius_cli.batch.trial_metrics`), the lock-step engine accumulates them step by
+    step; :func:`sirius_cli.batch.metrics_of` turns either into the metrics. ``states``:
+    finite logged steps; ``duration``: the last one's t, s; ``sum_e_y2``: Σ e_y², m²;
+    ``travelled``: odometry path length, m; positions in m, angles in rad.
     """
 
-    supported: bool = True
-    outcome: str = ""
-    reason: str = ""
     jumps: int = 0
     states: int = 0
     duration: float = 0.0
@@ -124,6 +124,20 @@ class FleetOutcome:
     last_odometry: tuple[float, float] = (math.nan, math.nan)
     last_truth: tuple[float, float] = (math.nan, math.nan)
     max_deviation: float = math.nan
+
+
+@dataclass
+class FleetOutcome:
+    """How a trial ended, and the :class:`Sums` of its steps.
+
+    ``supported`` False: the engine left the trial to the per-trial loop (module docstring);
+    nothing else is meaningful then.
+    """
+
+    supported: bool = True
+    outcome: str = ""
+    reason: str = ""
+    sums: Sums = field(default_factory=Sums)
 
 
 def supported(trial: FleetTrial) -> bool:
@@ -324,7 +338,8 @@ class Fleet:
                 self._flush()
         self._flush()
         for out, worst in zip(self.outcomes, self._worst, strict=True):
-            out.max_deviation = float(worst) if math.isfinite(worst) else math.nan
+            out.sums = replace(out.sums, max_deviation=float(worst) if math.isfinite(worst)
+                               else math.nan)
         return self.outcomes
 
     # -- one tick -----------------------------------------------------------------------------
@@ -542,12 +557,13 @@ class Fleet:
         for row in np.flatnonzero(rows):
             out = self.outcomes[int(live.ids[row])]
             out.outcome, out.reason = ending(int(row))
-            out.jumps, out.states = int(live.jumps[row]), int(live.states[row])
-            out.duration, out.sum_e_y2 = float(live.last_t[row]), float(live.sum_e_y2[row])
-            out.max_e_y, out.max_e_phi = float(live.max_e_y[row]), float(live.max_e_phi[row])
-            out.travelled = float(live.travelled[row])
-            out.last_odometry = (float(live.last_x[row]), float(live.last_y[row]))
-            out.last_truth = (float(live.truth_x[row]), float(live.truth_y[row]))
+            out.sums = Sums(
+                jumps=int(live.jumps[row]), states=int(live.states[row]),
+                duration=float(live.last_t[row]), sum_e_y2=float(live.sum_e_y2[row]),
+                max_e_y=float(live.max_e_y[row]), max_e_phi=float(live.max_e_phi[row]),
+                travelled=float(live.travelled[row]),
+                last_odometry=(float(live.last_x[row]), float(live.last_y[row])),
+                last_truth=(float(live.truth_x[row]), float(live.truth_y[row])))
         live.keep(~rows)
 
     def _flush(self) -> None:
