@@ -415,8 +415,12 @@ class Fleet:
             live.put(rows[jump], jumps=live.jumps[rows[jump]] + 1)
             self._open(live, rows[jump], leg[jump] + 1, tr[jump])
         nu, omega = values.nu, values.omega
-        refused = self._command(live, chairs, rows[~done], s.take(~done), nu[~done],
-                                omega[~done], t)
+        going = ~done
+        if going.all():
+            refused = self._command(live, chairs, rows, s, nu, omega, t)
+        else:
+            refused = self._command(live, chairs, rows[going], s.take(going), nu[going],
+                                    omega[going], t)
         reasons = {int(rows[j]): self._reason(live, int(rows[j]), int(leg[j]), int(code[j]),
                                               values, int(j), float(stalled[j]))
                    for j in np.flatnonzero(done)}
