@@ -98,9 +98,12 @@ def _spline_table(r: FloatArray, values: FloatArray) -> FloatArray:
 def _cubic(a: Real, b: Real, c: Real, d: Real, u: Real) -> tuple[Real, Real, Real]:
     """Value, first and second derivative of the cubic a u³ + b u² + c u + d at u."""
     value = ((a * u + b) * u + c) * u + d
-    slope = (3.0 * a * u + 2.0 * b) * u + c
-    curve = 6.0 * a * u + 2.0 * b
-    return value, slope, curve
+    return (value, *_cubic_rates(a, b, c, u))
+
+
+def _cubic_rates(a: Real, b: Real, c: Real, u: Real) -> tuple[Real, Real]:
+    """First and second derivative of the cubic a u³ + b u² + c u + d at u."""
+    return (3.0 * a * u + 2.0 * b) * u + c, 6.0 * a * u + 2.0 * b
 
 
 def _hermite_basis(u: Real) -> tuple[Real, Real, Real, Real]:
@@ -125,9 +128,9 @@ def _hermite_at(basis: tuple[Real, Real, Real, Real], p0: Real, p1: Real, m0: Re
 def _sub_interval(u: Real, width: Real) -> tuple[Real, Real]:
     """The Hermite sub-interval k ∈ [0, SUB) of local coordinate u in an interval of
     ``width``, and the coordinate v ∈ [0, 1] within it (as floats)."""
-    h = width / SUB
-    k = ew.minimum(ew.floor(u / h), float(SUB - 1))
-    return k, u / h - k
+    q = u / (width / SUB)
+    k = ew.minimum(ew.floor(q), float(SUB - 1))
+    return k, q - k
 
 
 def _evaluate(
@@ -145,7 +148,7 @@ def _evaluate(
     end rows (X, Y, X', Y') of the sub-interval holding u, eight values; ``v`` the
     coordinate within it. Floats (one point) or arrays (many points) alike.
     """
-    _, nu, dnu = _cubic(*s, u)
+    nu, dnu = _cubic_rates(s[0], s[1], s[2], u)
     turn, omega, domega = _cubic(*p, u)
     h = width / SUB
     basis = _hermite_basis(v)
