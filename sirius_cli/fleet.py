@@ -140,6 +140,14 @@ class FleetOutcome:
     sums: Sums = field(default_factory=Sums)
 
 
+def receive_until(now: float, deadline: FloatArray) -> FloatArray:
+    """Until when a receive waits for the next frame, s: the loop asks for the time left to
+    its deadline (never negative) and the link adds it to its clock, as
+    :meth:`sirius_cli.batch.SimLink.receive` does — rounded twice, like the loop."""
+    until: FloatArray = now + np.maximum(deadline - now, 0.0)
+    return until
+
+
 def supported(trial: FleetTrial) -> bool:
     """Whether the engine models this trial's chair (no delayed frames)."""
     return trial.chair.delay_rate == 0.0
@@ -237,7 +245,7 @@ def _live(trials: Sequence[FleetTrial], rows: IntArray) -> _Live:
     columns.update(
         ids=rows.astype(np.intp), started=falses.copy(), has_prev=falses.copy(),
         has_state=falses.copy(), leg=np.zeros(n, dtype=np.intp), jumps=np.zeros(n, np.intp),
-        states=np.zeros(n, np.intp), deadline=timeout.copy(), chain=0.0 + (timeout - 0.0),
+        states=np.zeros(n, np.intp), deadline=timeout.copy(), chain=receive_until(0.0, timeout),
         x=starts[:, 0].copy(), y=starts[:, 1].copy(), phi=starts[:, 2].copy(),
         best=np.full(n, np.inf), truth_x=np.full(n, np.nan), truth_y=np.full(n, np.nan),
         last_x=np.full(n, np.nan), last_y=np.full(n, np.nan),
@@ -377,7 +385,7 @@ class Fleet:
     def _status(self, live: _Live, t: float) -> None:
         """A status frame at t: the loop checks its clock and waits again (no e-stop here)."""
         self._end(live, t > live.deadline, self._timeout_reasons(live))
-        live.set(chain=t + np.maximum(live.deadline - t, 0.0))
+        live.set(chain=receive_until(t, live.deadline))
 
     # -- one control step of the trials that got an encoder frame --------------------------------
 
@@ -536,7 +544,7 @@ class Fleet:
         full_r[slots], full_l[slots] = right, left
         chairs.command(full_r, full_l, self._mask(chairs, slots[ok]))
         deadline = t + s.encoder_timeout
-        live.put(rows, deadline=deadline, chain=t + np.maximum(deadline - t, 0.0))
+        live.put(rows, deadline=deadline, chain=receive_until(t, deadline))
         return rows[~ok]
 
     # -- ends ----------------------------------------------------------------------------------
