@@ -10,6 +10,7 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
+from sirius_cli.cli import run
 from sirius_cli.config import RobotGeometry
 from sirius_cli.path import PathModel, Piece, build_path
 from sirius_cli.records import EncoderSample
@@ -51,6 +52,13 @@ def circle_piece(radius: float, speed: float = 0.5, geo: RobotGeometry = GEOMETR
     right = (speed + geo.half_track * w) * t / geo.wheel_radius
     left = (speed - geo.half_track * w) * t / geo.wheel_radius
     return piece_from(t, right, left, geo)
+
+
+def sirius(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    """Run the real entry point (its one error-to-exit-code mapping): code, stdout, stderr."""
+    code = run(args)
+    out, err = capsys.readouterr()
+    return code, out, err
 
 
 def segment_samples(

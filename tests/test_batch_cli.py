@@ -10,10 +10,9 @@ from dataclasses import asdict
 from pathlib import Path
 
 import pytest
-from conftest import segment_samples
+from conftest import segment_samples, sirius
 
 from sirius_cli.batch import load_path, run_log_metrics
-from sirius_cli.cli import run
 from sirius_cli.config import RobotGeometry, SiriusConfig
 from sirius_cli.logs import RecordingWriter, read_run_log
 
@@ -39,12 +38,6 @@ def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
             writer.add(sample)
     return path
 
-
-def sirius(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    """The real entry point (its one error-to-exit-code mapping): code, stdout, stderr."""
-    code = run(args)
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def read_rows(path: Path) -> list[dict[str, str]]:

@@ -14,11 +14,12 @@ from mcap.writer import CompressionType, Writer
 from typer.testing import CliRunner
 
 from sirius_cli import __version__
-from sirius_cli.cli import app, run
+from sirius_cli.cli import app
 from sirius_cli.config import Decimation, RobotGeometry
 from sirius_cli.decimate import decimate
 from sirius_cli.logs import ENCODERS, RECORDING_METADATA, RecordingWriter, RunLogWriter
 from sirius_cli.records import EncoderSample
+from tests.conftest import sirius
 
 GEOMETRY = RobotGeometry()
 STEP = 160  # counts per wheel and sample: just over √(Δ_max/2) for the default Δ_max
@@ -46,12 +47,6 @@ def write_recording(
             writer.add(sample)
     return path
 
-
-def sirius(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    """Run the real entry point (its one error-to-exit-code mapping); code, stdout, stderr."""
-    code = run(args)
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def test_help_names_the_options() -> None:

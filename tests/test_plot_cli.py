@@ -27,7 +27,7 @@ from sirius_cli.config import RobotGeometry
 from sirius_cli.errors import EXIT_BAD_INPUT, BadInputError, SiriusError
 from sirius_cli.logs import RecordingWriter, RunLogWriter, TruthWriter, read_run_log
 from sirius_cli.records import EncoderSample, TruthPose
-from tests.conftest import segment_samples
+from tests.conftest import segment_samples, sirius
 
 GEOMETRY = RobotGeometry()
 LEGS = [("line", 1.0, 100), ("spin", math.pi / 2, 60), ("line", 0.5, 50)]
@@ -54,12 +54,6 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> Inputs:
     assert run(["replay", str(rec), "-o", str(bad), "--initial-error", "0,0.2,0"]) == 1
     return Inputs(folder, rec, good, bad)
 
-
-def sirius(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    """The real entry point (its error-to-exit-code mapping): code, stdout, stderr."""
-    code = run(args)
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def png_size(path: Path) -> tuple[int, int]:
