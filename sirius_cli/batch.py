@@ -68,6 +68,7 @@ from scipy.spatial import cKDTree
 from sirius_cli.bound import CheckSettings, check_path
 from sirius_cli.config import Gains, RobotGeometry, SiriusConfig
 from sirius_cli.control import Controller, PathFollower
+from sirius_cli.engine import COMPLETED, Recovery
 from sirius_cli.errors import BadInputError
 from sirius_cli.fleet import Fleet, FleetOutcome, FleetTrial, Sums
 from sirius_cli.fleet import supported as fleet_supports
@@ -83,8 +84,7 @@ from sirius_cli.logs import (
 from sirius_cli.path import PathModel, build_path
 from sirius_cli.peers import Kanayama, KanayamaGains, PurePursuit, PursuitParams
 from sirius_cli.records import EncoderSample, Event, ReplayState, TruthPose
-from sirius_cli.recovery import Recovery
-from sirius_cli.replay import COMPLETED, Reading, ReplayOutcome, ReplaySink, run_link
+from sirius_cli.replay import Reading, ReplayOutcome, ReplaySink, run_link
 from sirius_cli.scenarios import Scenario, ScenarioPoint, default_scenario, load_scenario
 from sirius_drivers.chair import ChairParams
 from sirius_drivers.codec import ChairCodec, wrap_int32

@@ -37,34 +37,18 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from sirius_cli.config import Gains, SiriusConfig
-from sirius_cli.control import (
-    SolverSettings,
-    Status,
-    StepResult,
-    newton,
-    start_r,
-    step_values,
+from sirius_cli.config import SiriusConfig
+from sirius_cli.control import SolverSettings
+from sirius_cli.engine import (
+    ABORTED,
+    EngineStep,
+    PaperFollower,
+    RecoveryEngine,
+    Settings,
 )
-from sirius_cli.kinematics import wheel_speeds
 from sirius_cli.odometry import odometry_step
-from sirius_cli.path import PathArrays, PathModel, PieceStack, StackedGrids
-from sirius_cli.recovery import (
-    SIGMA,
-    Verdict,
-    breached,
-    failure_reason,
-    k_mov_at,
-    limit_breach,
-    measured_speed,
-    motion_distance,
-    overshoot_reason,
-    progress_mark,
-    remaining_in,
-    stall_reason,
-    verdict,
-)
-from sirius_cli.replay import ABORTED, ARRIVED, COMPLETED, timeout_reason
+from sirius_cli.path import PathModel, StackedGrids
+from sirius_cli.replay import timeout_reason
 from sirius_drivers.chair import ChairFleet, ChairParams
 from sirius_drivers.codec import ChairCodec
 from sirius_drivers.simbus import SimOptions
@@ -153,56 +137,12 @@ def supported(trial: FleetTrial) -> bool:
     return trial.chair.delay_rate == 0.0
 
 
-# -- per-trial settings as arrays ---------------------------------------------------------------
-
-
-_GAINS = ("k_phi", "b_phi", "tau_xy", "tau_phi", "k_mov")
-_LIMITS = ("e_x_max", "e_y_max", "e_phi_max")
-_TUNING = ("ramp_distance", "k_mov_min", "jump_distance", "jump_speed", "ramp_up_time",
-           "encoder_timeout", "stall_time")
-_GEOMETRY = ("wheel_radius", "half_track", "counts_per_rad")
-
-
-class Settings:
-    """The trials' settings, one array element per trial, under their config names.
-
-    It stands in for :class:`~sirius_cli.config.Gains`, ``Limits``, ``RecoveryTuning`` and
-    ``RobotGeometry`` in the formulas (which read ``k_phi``, ``e_y_max``, ``jump_speed``,
-    ``counts_per_rad`` … from it).
-    """
-
-    def __init__(self, columns: dict[str, FloatArray]) -> None:
-        self.columns = columns
-        for name, values in columns.items():
-            setattr(self, name, values)
-
-    @classmethod
-    def of(cls, configs: Sequence[SiriusConfig]) -> Settings:
-        """The settings of ``configs``, in order."""
-        columns: dict[str, FloatArray] = {}
-        for section, names in (("gains", _GAINS), ("limits", _LIMITS),
-                               ("recovery", _TUNING), ("geometry", _GEOMETRY)):
-            for name in names:
-                columns[name] = np.array([getattr(getattr(c, section), name) for c in configs],
-                                         dtype=np.float64)
-        return cls(columns)
-
-    def take(self, rows: IntArray | BoolArray) -> Settings:
-        """The settings of the trials at ``rows``."""
-        return Settings({k: v[rows] for k, v in self.columns.items()})
-
-    def __getattr__(self, name: str) -> Any:  # the columns, for the type checker
-        raise AttributeError(name)
-
-
 # -- the live trials ----------------------------------------------------------------------------
 
 
 _STATE = ("ids", "started", "t0", "deadline", "chain", "n_right", "n_left", "x", "y", "phi",
-          "leg", "r", "r_dot", "nu", "omega", "leg_start", "t_prev", "has_prev", "px", "py",
-          "pphi", "best", "since", "jumps", "states", "sum_e_y2", "max_e_y", "max_e_phi",
-          "travelled", "has_state", "last_t", "last_x", "last_y", "truth_x", "truth_y",
-          "remaining")
+          "states", "sum_e_y2", "max_e_y", "max_e_phi", "travelled", "has_state", "last_t",
+          "last_x", "last_y", "truth_x", "truth_y")
 
 
 @dataclass
@@ -243,44 +183,16 @@ def _live(trials: Sequence[FleetTrial], rows: IntArray) -> _Live:
     starts = np.array([trials[i].start for i in rows], dtype=np.float64).reshape(n, 3)
     columns: dict[str, Any] = {name: zeros.copy() for name in _STATE}
     columns.update(
-        ids=rows.astype(np.intp), started=falses.copy(), has_prev=falses.copy(),
-        has_state=falses.copy(), leg=np.zeros(n, dtype=np.intp), jumps=np.zeros(n, np.intp),
+        ids=rows.astype(np.intp), started=falses.copy(), has_state=falses.copy(),
         states=np.zeros(n, np.intp), deadline=timeout.copy(), chain=receive_until(0.0, timeout),
         x=starts[:, 0].copy(), y=starts[:, 1].copy(), phi=starts[:, 2].copy(),
-        best=np.full(n, np.inf), truth_x=np.full(n, np.nan), truth_y=np.full(n, np.nan),
+        truth_x=np.full(n, np.nan), truth_y=np.full(n, np.nan),
         last_x=np.full(n, np.nan), last_y=np.full(n, np.nan),
     )
     return _Live(columns, Settings.of([trials[i].config for i in rows]))
 
 
 # -- the engine ---------------------------------------------------------------------------------
-
-
-@dataclass
-class _Metres:
-    """Every leg's motion-distance table m(r) (:func:`motion_distance`), stacked."""
-
-    grids: StackedGrids
-    metres: FloatArray
-    slope: FloatArray
-    end: FloatArray
-
-    @classmethod
-    def of(cls, stack: PieceStack, b_phi: float) -> _Metres:
-        """The tables of the stack's pieces for exigency weight b_φ (m)."""
-        tables = [motion_distance(piece, b_phi) for piece in stack.pieces]
-        slope = np.array([m[1] / g[1] for g, m in tables])
-        return cls(StackedGrids(tuple(g for g, _ in tables)),
-                   np.concatenate([m for _, m in tables]), slope,
-                   np.array([m[-1] for _, m in tables]))
-
-    def remaining(self, leg: IntArray, r: FloatArray) -> FloatArray:
-        """:func:`~sirius_cli.recovery.motion_remaining` of each trial on its leg, m."""
-        k = self.grids.first[leg] + self.grids.interval(leg, r)
-        g, m = self.grids.values, self.metres
-        value: FloatArray = remaining_in(r, (g[k], g[k + 1]), (m[k], m[k + 1]), self.slope[leg],
-                                         (self.grids.end[leg], self.end[leg]))
-        return value
 
 
 @dataclass
@@ -310,18 +222,14 @@ class Fleet:
     settings: SolverSettings = field(default_factory=SolverSettings)
     per_sample: int = 4
     outcomes: list[FleetOutcome] = field(init=False)
-    _stack: PieceStack = field(init=False)
-    _metres: _Metres = field(init=False)
+    _engine: RecoveryEngine = field(init=False)
     _vertices: _Vertices | None = field(init=False)
     _worst: FloatArray = field(init=False)
     _buffer: list[tuple[IntArray, FloatArray]] = field(init=False, default_factory=list)
 
     def __post_init__(self) -> None:
-        self._stack = PieceStack(self.model.recovery_order())
-        b_phi = {t.config.gains.b_phi for t in self.trials}
-        if len(b_phi) > 1:
-            raise ValueError(f"trials of one fleet must share b_phi, not {sorted(b_phi)}")
-        self._metres = _Metres.of(self._stack, b_phi.pop() if b_phi else Gains().b_phi)
+        self._engine = RecoveryEngine(self.model, [t.config for t in self.trials],
+                                      PaperFollower(self.settings))
         self.codec.quantise_commands(np.zeros(1), np.zeros(1))  # ValueError: not linear
         self.outcomes = [FleetOutcome(supported=supported(t)) for t in self.trials]
         self._vertices = _Vertices.of(self.model, self.reference, self.per_sample)
@@ -402,101 +310,29 @@ class Fleet:
         t0 = np.where(first, t, live.t0[rows])
         tr = t - t0
         live.put(rows, n_right=n_r, n_left=n_l, x=x, y=y, phi=phi, t0=t0, started=True)
-        if np.any(first):
-            opened = rows[first]
-            self._open(live, opened, np.zeros(len(opened), dtype=np.intp), tr[first])
-            live.put(opened, t_prev=tr[first])
-        self._control(live, chairs, rows, s, t, tr, (x, y, phi))
-
-    def _control(self, live: _Live, chairs: ChairFleet, rows: IntArray, s: Settings,
-                 t: float, tr: FloatArray, q: tuple[FloatArray, FloatArray, FloatArray]) -> None:
-        """:meth:`Recovery.step` for every trial at ``rows`` (recovery time ``tr``)."""
-        leg = live.leg[rows]
-        speed, k_mov = self._inputs(live, rows, s, tr, q)
-        values = self._follow(live, rows, s, tr, q, k_mov)
-        code, stalled = self._supervise(live, rows, s, tr, values, speed)
-        last = leg == len(self._stack.pieces) - 1
-        done = (code != int(Verdict.GO)) & ((code != int(Verdict.ARRIVED)) | last)
-        self._log(live, chairs, rows, s, tr, q, values, k_mov, done)
-        jump = (code == int(Verdict.ARRIVED)) & ~done
-        if np.any(jump):
-            live.put(rows[jump], jumps=live.jumps[rows[jump]] + 1)
-            self._open(live, rows[jump], leg[jump] + 1, tr[jump])
-        nu, omega = values.nu, values.omega
-        going = ~done
-        if going.all():
-            refused = self._command(live, chairs, rows, s, nu, omega, t)
-        else:
-            refused = self._command(live, chairs, rows[going], s.take(going), nu[going],
-                                    omega[going], t)
-        reasons = {int(rows[j]): self._reason(live, int(rows[j]), int(leg[j]), int(code[j]),
-                                              values, int(j), float(stalled[j]))
-                   for j in np.flatnonzero(done)}
+        step = self._engine.step(live.ids[rows], tr, (x, y, phi))
+        self._log(live, chairs, rows, tr, (x, y, phi), step)
+        going = ~step.done
+        right, left = step.command
+        refused = self._command(live, chairs, rows[going], s.take(going), right[going],
+                                left[going], t)
+        reasons = {int(rows[j]): self._engine.reason(step, int(j))
+                   for j in np.flatnonzero(step.done)}
         self._finish(live, reasons, refused)
 
-    def _inputs(self, live: _Live, rows: IntArray, s: Settings, tr: FloatArray,
-                q: tuple[FloatArray, FloatArray, FloatArray]) -> tuple[FloatArray, FloatArray]:
-        """The measured speed (m/s; inf at the first step) and K_mov (m/s) of each step."""
-        t_prev = live.t_prev[rows]
-        moving = live.has_prev[rows] & (tr > t_prev)
-        before = (live.px[rows], live.py[rows], live.pphi[rows])
-        speed = np.where(moving, measured_speed(q, before, np.where(moving, tr - t_prev, 1.0),
-                                                s.b_phi), np.inf)
-        remaining = live.remaining[rows]  # of the previous step's r (or the leg's start)
-        return speed, k_mov_at(remaining, tr - live.leg_start[rows], s.k_mov, s)
-
-    def _follow(self, live: _Live, rows: IntArray, s: Settings, tr: FloatArray,
-                q: tuple[FloatArray, FloatArray, FloatArray], k_mov: FloatArray,
-                ) -> StepResult:
-        """The path follower's step (:func:`control_step`, over arrays), kept as the next
-        step's previous state."""
-        r, r_dot, dt = live.r[rows], live.r_dot[rows], tr - live.t_prev[rows]
-        proj = newton(self._path(live.leg[rows]), q, r + r_dot * dt, s.k_phi, self.settings)
-        values = step_values(proj, s, SIGMA, k_mov, (live.nu[rows], live.omega[rows]),
-                             self.settings)
-        live.put(rows, t_prev=tr, px=q[0], py=q[1], pphi=q[2], has_prev=True, r=values.r,
-                 r_dot=values.r_dot, nu=values.nu, omega=values.omega)
-        return values
-
-    def _supervise(self, live: _Live, rows: IntArray, s: Settings, tr: FloatArray,
-                   values: StepResult, speed: FloatArray) -> tuple[IntArray, FloatArray]:
-        """Each step's :class:`Verdict` and the seconds since its last progress."""
-        v = values
-        remaining = self._metres.remaining(live.leg[rows], v.r)
-        best, since = progress_mark(live.best[rows], live.since[rows], tr, remaining)
-        live.put(rows, best=best, since=since, remaining=remaining)
-        breach = breached(v.e_x, v.e_y, v.e_phi, v.d_q, v.nu, v.omega, s, s.k_phi)
-        code = verdict(v.status, breach, tr - since, remaining, speed, s, s.e_x_max)
-        return code, tr - since
-
-    def _path(self, leg: IntArray) -> Callable[[FloatArray], PathArrays]:
-        return self._stack.at(leg)
-
-    def _open(self, live: _Live, rows: IntArray, legs: IntArray, tr: FloatArray) -> None:
-        """Start following ``legs`` from their ends (:meth:`PathFollower.start` from r_max)."""
-        s = live.settings.take(rows)
-        r_end = self._stack.r_max[legs]
-        q = (live.x[rows], live.y[rows], live.phi[rows])
-        proj = newton(self._path(legs), q, r_end, s.k_phi, self.settings)
-        r = start_r(proj.r, proj.status, r_end)
-        live.put(rows, leg=legs, r=r, r_dot=0.0, nu=0.0, omega=0.0, leg_start=tr,
-                 best=np.inf, since=0.0, remaining=self._metres.remaining(legs, r))
-
-    def _log(self, live: _Live, chairs: ChairFleet, rows: IntArray, s: Settings,
-             tr: FloatArray, q: tuple[FloatArray, FloatArray, FloatArray],
-             values: StepResult, k_mov: FloatArray, done: BoolArray) -> None:
+    def _log(self, live: _Live, chairs: ChairFleet, rows: IntArray, tr: FloatArray,
+             q: tuple[FloatArray, FloatArray, FloatArray], step: EngineStep) -> None:
         """What the run log would hold: the finite states' metrics, every true pose."""
-        r, e_x, e_y, e_phi, d_q, des = values.r, values.e_x, values.e_y, values.e_phi, \
-            values.d_q, values.des
-        nu = np.where(done, 0.0, values.nu)  # halted at the end
-        omega = np.where(done, 0.0, values.omega)
-        wr, wl = wheel_speeds(nu, omega, s.wheel_radius, s.half_track)
-        logged = (tr, r, e_x, e_y, e_phi, d_q, nu, omega, k_mov, *q, des.x, des.y, des.phi, wr,
-                  wl)
-        finite = np.logical_and.reduce([np.isfinite(v) for v in logged])
+        v = step.values
+        r, e_x, e_y, e_phi, d_q, des = v.r, v.e_x, v.e_y, v.e_phi, v.d_q, v.des
+        nu = np.where(step.done, 0.0, v.nu)  # halted at the end
+        omega = np.where(step.done, 0.0, v.omega)
+        logged = (tr, r, e_x, e_y, e_phi, d_q, nu, omega, step.k_mov, *q, des.x, des.y,
+                  des.phi, *step.command)
+        finite = np.logical_and.reduce([np.isfinite(value) for value in logged])
         keep = rows[finite]
-        step = np.hypot(q[0] - live.last_x[rows], q[1] - live.last_y[rows])
-        add = np.where(live.has_state[rows], step, 0.0)[finite]
+        moved = np.hypot(q[0] - live.last_x[rows], q[1] - live.last_y[rows])
+        add = np.where(live.has_state[rows], moved, 0.0)[finite]
         ay, ap = np.abs(e_y[finite]), np.abs(e_phi[finite])
         live.put(keep, states=live.states[keep] + 1, sum_e_y2=live.sum_e_y2[keep] + ay * ay,
                  max_e_y=np.maximum(live.max_e_y[keep], ay), travelled=live.travelled[keep] + add,
@@ -507,37 +343,16 @@ class Fleet:
         live.put(rows, truth_x=tx, truth_y=ty)
         ids = live.ids[rows]
         if self._vertices is not None:  # only positions that may raise a trial's maximum
-            bound = self._vertices.bound(live.leg[rows], r, tx, ty)
+            bound = self._vertices.bound(step.legs, r, tx, ty)
             maybe = ~(bound <= self._worst[ids])
             ids, tx, ty = ids[maybe], tx[maybe], ty[maybe]
         self._buffer.append((ids, np.column_stack((tx, ty))))
 
-    def _reason(self, live: _Live, row: int, leg: int, code: int, values: StepResult,
-                j: int, stalled: float) -> tuple[str, str]:
-        """(outcome, reason) of a trial whose step ended it, worded as :class:`Recovery`."""
-        kind = Verdict(code)
-        piece = self._stack.pieces[leg].index
-        if kind is Verdict.ARRIVED:
-            return COMPLETED, ARRIVED
-        if kind is Verdict.FAILED:
-            r = float(values.r[j])
-            return ABORTED, failure_reason(Status(int(values.status[j])), r, piece)
-        if kind is Verdict.STALLED:
-            return ABORTED, stall_reason(piece, stalled)
-        if kind is Verdict.OVERSHOT:
-            remaining = self._metres.remaining(np.array([leg]), np.array([float(values.r[j])]))
-            limit = float(live.settings.e_x_max[row])
-            return ABORTED, overshoot_reason(piece, -float(remaining[0]), limit)
-        e_x, e_y, e_phi, d_q, nu, omega = (float(getattr(values, k)[j]) for k in _ERRORS)
-        step = values._replace(e_x=e_x, e_y=e_y, e_phi=e_phi, d_q=d_q, nu=nu, omega=omega)
-        config = self.trials[int(live.ids[row])].config
-        return ABORTED, f"{limit_breach(step, config)} on piece {piece}"
-
     def _command(self, live: _Live, chairs: ChairFleet, rows: IntArray, s: Settings,
-                 nu: FloatArray, omega: FloatArray, t: float) -> IntArray:
-        """Send each step's command, quantised, and wait ``encoder_timeout`` for the next
-        frame; returns the rows whose command the frame encoder would refuse."""
-        wr, wl = wheel_speeds(nu, omega, s.wheel_radius, s.half_track)
+                 wr: FloatArray, wl: FloatArray, t: float) -> IntArray:
+        """Send each step's wheel-speed command (rad/s), quantised, and wait
+        ``encoder_timeout`` for the next frame; returns the rows whose command the frame
+        encoder would refuse."""
         right, left, ok = self.codec.quantise_commands(wr, wl)
         slots = live.slot[rows]
         full_r, full_l = np.zeros(len(chairs.t)), np.zeros(len(chairs.t))
@@ -570,7 +385,7 @@ class Fleet:
             out = self.outcomes[int(live.ids[row])]
             out.outcome, out.reason = ending(int(row))
             out.sums = Sums(
-                jumps=int(live.jumps[row]), states=int(live.states[row]),
+                jumps=self._engine.jumps(int(live.ids[row])), states=int(live.states[row]),
                 duration=float(live.last_t[row]), sum_e_y2=float(live.sum_e_y2[row]),
                 max_e_y=float(live.max_e_y[row]), max_e_phi=float(live.max_e_phi[row]),
                 travelled=float(live.travelled[row]),

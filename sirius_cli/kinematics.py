@@ -38,7 +38,7 @@ def body_speeds(
 
 
 def wheel_speeds(
-    nu: Wheels, omega: Wheels, wheel_radius: float, half_track: float
+    nu: Wheels, omega: Wheels, wheel_radius: Wheels, half_track: Wheels
 ) -> tuple[Wheels, Wheels]:
     """Wheel angular speeds (θ̇_R, θ̇_L) in rad/s: θ̇ = (ν ± d ω) / R (floats or arrays)."""
     return (nu + half_track * omega) / wheel_radius, (nu - half_track * omega) / wheel_radius

@@ -1,10 +1,9 @@
-"""The reverse-recovery state machine: pieces, K_mov ramps, jumps and the end (DESIGN §6, §8).
+"""The recovery's formulas: motion distance, K_mov ramps, jumps, the end and the guards.
 
 Recovery drives a recorded path back to where it began (paper sections 4 and 6, Figs. 5,
-10–11): the pieces in reverse order, each followed towards decreasing r (σ = −1). The
-machine is pure — it is handed the time and the odometry pose each control step and returns
-the command, the logged state and the events; the bus loop (:mod:`sirius_cli.replay`) and
-the batch engine drive it alike.
+10–11): the pieces in reverse order, each followed towards decreasing r (σ = −1). This
+module holds its decisions as pure formulas over floats or arrays (one value per trial) and
+the reason texts; :mod:`sirius_cli.engine` runs them, for one replay and for a batch alike.
 
 **Motion distance.** K_mov is a speed in the metric of the motion exigency (5),
 ν² + b_φ² ω² = K_mov², so "how far to the next fixed point" is measured in the same metric:
@@ -29,35 +28,19 @@ blocked chair, or a run that will never arrive, must not drive on for ever.
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from bisect import bisect_right
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import IntEnum
-from functools import cached_property
 from typing import Any, Protocol
 
 import numpy as np
 
 from sirius_cli import elementwise as ew
-from sirius_cli.config import RecoveryTuning, SiriusConfig
-from sirius_cli.control import (
-    Controller,
-    ControllerState,
-    PathFollower,
-    SolverSettings,
-    Status,
-    StepResult,
-    distance,
-    project,
-)
+from sirius_cli.config import SiriusConfig
+from sirius_cli.control import Status, StepResult
 from sirius_cli.elementwise import Real
-from sirius_cli.kinematics import wheel_speeds
-from sirius_cli.path import FloatArray, PathModel, Piece
+from sirius_cli.path import FloatArray, Piece
 from sirius_cli.records import Event, ReplayState
-
-Pose = tuple[float, float, float]
 
 
 class TuningLike(Protocol):
@@ -152,13 +135,6 @@ def remaining_in(r: Real, grid: tuple[Real, Real], metres: tuple[Real, Real], st
     return ew.select(r <= 0.0, r * start_slope, ew.select(r >= end[0], end[1], along))
 
 
-def motion_remaining(r: float, grid: Sequence[float], metres: Sequence[float]) -> float:
-    """:func:`remaining_in` on the table (grid, metres) of :func:`motion_distance`, m."""
-    i = min(max(bisect_right(grid, r) - 1, 0), len(grid) - 2)
-    return float(remaining_in(r, (grid[i], grid[i + 1]), (metres[i], metres[i + 1]),
-                              metres[1] / grid[1], (grid[-1], metres[-1])))
-
-
 def measured_speed(q: tuple[Real, Real, Real], before: tuple[Real, Real, Real], dt: Real,
                    b_phi: Real) -> Real:
     """√(ν² + b_φ²ω²) of the chair from two odometry poses ``dt`` seconds apart, m/s."""
@@ -240,201 +216,6 @@ def limit_breach(step: StepResult, config: SiriusConfig) -> str | None:
     return f"d_q = {step.d_q:.3f} m reached 2K_φ = {2.0 * k_phi:g} m"
 
 
-@dataclass
-class _Leg:
-    """The piece being followed and its motion-distance table."""
-
-    number: int
-    piece: Piece
-    grid: FloatArray
-    metres: FloatArray
-    started: float
-    ramping: bool = False
-    judge_r: float | None = None
-    best: float = math.inf
-    progressed: float = 0.0
-
-    def progress(self, t: float, remaining: float) -> float:
-        """Seconds since the chair last got ``PROGRESS`` metres nearer the piece's start."""
-        self.best, self.progressed = progress_mark(self.best, self.progressed, t, remaining)
-        return t - self.progressed
-
-    def remaining(self, r: float) -> float:
-        """Motion distance from r to the piece's start (r = 0), m; negative past it."""
-        return motion_remaining(r, self.table[0], self.table[1])
-
-    @cached_property
-    def table(self) -> tuple[list[float], list[float]]:
-        """The motion-distance table as lists (fast to search one value)."""
-        return self.grid.tolist(), self.metres.tolist()
-
-
-@dataclass
-class Recovery:
-    """Drive ``path`` back to its start with ``controller``, one step per encoder reading.
-
-    Parameters
-    ----------
-    path
-        The recorded path; recovery goes through :meth:`PathModel.recovery_order`.
-    controller
-        The path follower (:class:`sirius_cli.control.PathFollower`) or a peer.
-    config
-        Gains (``k_mov`` nominal, K_φ, b_φ), limits, geometry and the ramp and jump
-        thresholds (``config.recovery``).
-    """
-
-    path: PathModel
-    controller: Controller
-    config: SiriusConfig
-    _legs: tuple[Piece, ...] = field(init=False, repr=False)
-    _leg: _Leg | None = field(init=False, default=None, repr=False)
-    _prev: ControllerState | None = field(init=False, default=None, repr=False)
-    _t_prev: float = field(init=False, default=0.0, repr=False)
-    _pose_prev: Pose | None = field(init=False, default=None, repr=False)
-    jumps: int = field(init=False, default=0)
-    finished: bool = field(init=False, default=False)
-
-    def __post_init__(self) -> None:
-        self._legs = self.path.recovery_order()
-
-    @property
-    def tuning(self) -> RecoveryTuning:
-        """The ramp and jump thresholds in use."""
-        return self.config.recovery
-
-    def _open_leg(self, number: int, t: float, q: Pose) -> ControllerState:
-        """Start following leg ``number`` from its end (r_max, the shared fixed point)."""
-        piece = self._legs[number]
-        grid, metres = motion_distance(piece, self.config.gains.b_phi)
-        self._leg = _Leg(number, piece, grid, metres, t)
-        return self.controller.start(piece, q, SIGMA, self.tuning.k_mov_min, r_guess=piece.r_max)
-
-    def step(self, t: float, q: Pose) -> StepOutput:
-        """One control step at time ``t`` (s) with the chair at odometry pose ``q``."""
-        if self.finished:
-            return StepOutput(0.0, 0.0, None, done=True)
-        events: list[Event] = []
-        if self._leg is None:
-            self._prev = self._open_leg(0, t, q)
-            events.append(Event(t, "start", f"{len(self._legs)} piece(s), from the end pose"))
-            self._t_prev = t
-        leg, prev = self._leg, self._prev
-        assert leg is not None and prev is not None
-        speed = self._measured_speed(t, q)
-        dt = t - self._t_prev
-        k_mov = self._k_mov(leg, prev, t, events)
-        result = self._judged(leg, q, self.controller.step(leg.piece, q, prev, dt, SIGMA, k_mov))
-        self._t_prev, self._pose_prev, self._prev = t, q, result.state
-        return self._after(t, q, result, k_mov, speed, events)
-
-    def _judged(self, leg: _Leg, q: Pose, result: StepResult) -> StepResult:
-        """The step with its errors as the supervisor judges them: by the projection (7).
-
-        The path follower's step *is* that projection. A peer reports errors from its own
-        reference point (Kanayama's moving target; pure pursuit's nearest XY point, whose
-        heading on a turn on the spot is arbitrary). The error limits are a tube around the
-        path, so a peer is judged — and logged — by the minimal-distance projection too,
-        tracked from the peer's own r; where that projection fails the step fails, as the
-        follower's would (loss of uniqueness is a guard for every controller).
-        """
-        if isinstance(self.controller, PathFollower) or result.status not in (
-            Status.OK, Status.END
-        ):
-            return result
-        k_phi = self.config.gains.k_phi
-        seed = result.r if leg.judge_r is None else leg.judge_r
-        proj = project(leg.piece, q, seed, k_phi, SolverSettings())
-        if proj.status is not Status.OK:
-            return result._replace(status=proj.status)  # the same guard as the follower's
-        leg.judge_r = proj.r
-        d_q = distance(proj.e_x, proj.e_y, proj.e_phi, k_phi)
-        return result._replace(e_x=proj.e_x, e_y=proj.e_y, e_phi=proj.e_phi, d_q=d_q)
-
-    def _k_mov(self, leg: _Leg, prev: ControllerState, t: float, events: list[Event]) -> float:
-        k_nom = self.config.gains.k_mov
-        remaining = leg.remaining(prev.r)
-        if not leg.ramping and remaining < self.tuning.ramp_distance:
-            leg.ramping = True
-            kind = "the start of the recording" if self._is_last(leg) else "a fixed point"
-            events.append(Event(t, "ramp", f"K_mov ramps down before {kind}"))
-        return float(k_mov_at(remaining, t - leg.started, k_nom, self.tuning))
-
-    def _is_last(self, leg: _Leg) -> bool:
-        return leg.number == len(self._legs) - 1
-
-    def _measured_speed(self, t: float, q: Pose) -> float:
-        """√(ν² + b_φ²ω²) of the chair from the last two odometry poses, m/s."""
-        if self._pose_prev is None or t <= self._t_prev:
-            return math.inf
-        return float(measured_speed(q, self._pose_prev, t - self._t_prev,
-                                    self.config.gains.b_phi))
-
-    def _after(
-        self, t: float, q: Pose, result: StepResult, k_mov: float, speed: float,
-        events: list[Event],
-    ) -> StepOutput:
-        """Supervise the step's errors, then jump, end or pass the command on."""
-        leg = self._leg
-        assert leg is not None
-        state = self._state(t, q, result, k_mov)
-        remaining = leg.remaining(result.r)
-        stalled = leg.progress(t, remaining)
-        breach = limit_breach(result, self.config)
-        code = Verdict(verdict(int(result.status), breach is not None, stalled, remaining, speed,
-                               self.tuning, self.config.limits.e_x_max))
-        if code is Verdict.FAILED:
-            reason = failure_reason(result.status, result.r, leg.piece.index)
-            return self._abort(t, state, events, reason)
-        if code is Verdict.BREACH:
-            return self._abort(t, state, events, f"{breach} on piece {leg.piece.index}")
-        if code is Verdict.STALLED:
-            return self._abort(t, state, events, stall_reason(leg.piece.index, stalled))
-        if code is Verdict.OVERSHOT:
-            reason = overshoot_reason(leg.piece.index, -remaining, self.config.limits.e_x_max)
-            return self._abort(t, state, events, reason)
-        if code is Verdict.ARRIVED:
-            return self._arrive(t, q, state, events)  # END: a peer says it reached the end
-        return StepOutput(state.wheel_right, state.wheel_left, state, tuple(events))
-
-    def _arrive(self, t: float, q: Pose, state: ReplayState, events: list[Event]) -> StepOutput:
-        leg = self._leg
-        assert leg is not None
-        if self._is_last(leg):
-            self.finished = True
-            state = _halted(state)
-            detail = f"reached the start of the recording after {self.jumps} jump(s)"
-            events.append(Event(t, "end", detail))
-            return StepOutput(0.0, 0.0, state, tuple(events), done=True)
-        self._prev = self._open_leg(leg.number + 1, t, q)
-        self.jumps += 1
-        new = self._leg
-        assert new is not None
-        detail = f"piece {leg.piece.index} → piece {new.piece.index} at r = {self._prev.r:.3f}"
-        events.append(Event(t, "jump", detail))
-        return StepOutput(state.wheel_right, state.wheel_left, state, tuple(events))
-
-    def _abort(self, t: float, state: ReplayState, events: list[Event], reason: str) -> StepOutput:
-        self.finished = True
-        state = _halted(state)
-        events.append(Event(t, "abort", reason))
-        return StepOutput(0.0, 0.0, state, tuple(events), done=True, abort=reason)
-
-    def _state(self, t: float, q: Pose, result: StepResult, k_mov: float) -> ReplayState:
-        geo = self.config.geometry
-        leg = self._leg
-        assert leg is not None
-        wr, wl = wheel_speeds(result.nu, result.omega, geo.wheel_radius, geo.half_track)
-        des = result.des
-        return ReplayState(
-            t=t, piece=leg.piece.index, r=result.r, e_x=result.e_x, e_y=result.e_y,
-            e_phi=result.e_phi, d_q=result.d_q, nu=result.nu, omega=result.omega, k_mov=k_mov,
-            x=q[0], y=q[1], phi=q[2],
-            x_des=float(des.x), y_des=float(des.y), phi_des=float(des.phi),
-            wheel_right=wr, wheel_left=wl,
-        )
-
-
 def stall_reason(piece: int, stalled: float) -> str:
     """The abort reason of the stall guard."""
     return f"no progress along piece {piece} for {stalled:.1f} s (blocked?)"
@@ -450,8 +231,3 @@ def failure_reason(status: Status, r: float, piece: int) -> str:
     """The abort reason of a failed projection."""
     name = status.name.lower().replace("_", " ")
     return f"projection failed ({name}) at r = {r:.3f} on piece {piece}"
-
-
-def _halted(state: ReplayState) -> ReplayState:
-    """The state as logged when the step commands zero (an end or an abort)."""
-    return dataclasses.replace(state, nu=0.0, omega=0.0, wheel_right=0.0, wheel_left=0.0)

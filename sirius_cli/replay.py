@@ -35,19 +35,15 @@ import can
 
 from sirius_cli.bus import signals_held
 from sirius_cli.decimate import Unwrapper
+from sirius_cli.engine import ABORTED, ARRIVED, COMPLETED, INTERRUPTED, Recovery
 from sirius_cli.errors import FrameError
 from sirius_cli.odometry import Odometer
 from sirius_cli.records import Event, ReplayState, TruthPose
-from sirius_cli.recovery import Recovery, StepOutput
+from sirius_cli.recovery import StepOutput
 from sirius_drivers.codec import ChairCodec
 
 Pose = tuple[float, float, float]
 
-COMPLETED = "completed"
-ABORTED = "aborted"
-INTERRUPTED = "interrupted"
-ARRIVED = "reached the start of the recording"
-"""The reason of a completed replay."""
 
 
 def timeout_reason(timeout: float) -> str:

@@ -38,11 +38,11 @@ from sirius_cli.batch import (
 from sirius_cli.commands.replay import ReplayRequest, replay
 from sirius_cli.config import RobotGeometry, SiriusConfig
 from sirius_cli.control import PathFollower
+from sirius_cli.engine import ABORTED, COMPLETED
 from sirius_cli.errors import BadInputError
 from sirius_cli.logs import RecordingWriter, read_run_log
 from sirius_cli.path import build_path
 from sirius_cli.records import EncoderSample
-from sirius_cli.replay import ABORTED, COMPLETED
 from sirius_cli.scenarios import Scenario, ScenarioPoint
 from sirius_drivers.chair import ChairParams
 from sirius_drivers.codec import ChairCodec

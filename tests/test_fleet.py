@@ -19,11 +19,11 @@ from numpy.testing import assert_array_equal
 from sirius_cli import batch
 from sirius_cli.batch import PathReference, TrialResult, evaluate, load_path
 from sirius_cli.config import RobotGeometry, SiriusConfig
+from sirius_cli.engine import ABORTED, COMPLETED
 from sirius_cli.fleet import Fleet, FleetTrial, _Vertices
 from sirius_cli.kinematics import offset_pose
 from sirius_cli.logs import RecordingWriter
 from sirius_cli.path import PathModel, PieceStack, build_path
-from sirius_cli.replay import ABORTED, COMPLETED
 from sirius_cli.scenarios import Scenario
 from sirius_drivers.chair import ChairParams
 from sirius_drivers.codec import ChairCodec

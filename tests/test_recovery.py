@@ -11,12 +11,12 @@ from numpy.testing import assert_allclose
 
 from sirius_cli.config import Gains, Limits, RecoveryTuning, RobotGeometry, SiriusConfig
 from sirius_cli.control import PathFollower, StepResult
+from sirius_cli.engine import Recovery
 from sirius_cli.errors import ConfigError
 from sirius_cli.kinematics import body_speeds, offset_pose, rk2_step
 from sirius_cli.path import PathModel, build_path
 from sirius_cli.peers import PurePursuit, PursuitParams
 from sirius_cli.recovery import (
-    Recovery,
     StepOutput,
     Verdict,
     breached,

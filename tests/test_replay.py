@@ -19,9 +19,9 @@ import pytest
 from sirius_cli.bus import signals_held
 from sirius_cli.config import SiriusConfig
 from sirius_cli.control import PathFollower
+from sirius_cli.engine import ABORTED, COMPLETED, INTERRUPTED, Recovery
 from sirius_cli.path import PathModel
-from sirius_cli.recovery import Recovery
-from sirius_cli.replay import ABORTED, COMPLETED, INTERRUPTED, ReplayOutcome, run_replay
+from sirius_cli.replay import ReplayOutcome, run_replay
 from sirius_drivers.codec import ChairCodec
 from sirius_drivers.simbus import SimChairBus
 

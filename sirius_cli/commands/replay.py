@@ -27,11 +27,11 @@ from sirius_cli.batch import TrialPlan, load_path, plan_trial, refuse_failing
 from sirius_cli.bus import open_bus, python_can_configured, sigterm_interrupts
 from sirius_cli.config import SiriusConfig, load_config
 from sirius_cli.control import PathFollower
+from sirius_cli.engine import ABORTED, COMPLETED, Recovery
 from sirius_cli.errors import EXIT_INTERRUPTED, BadInputError, ViolationError
 from sirius_cli.logs import RunLogWriter, file_sha256
 from sirius_cli.records import TruthPose
-from sirius_cli.recovery import Recovery
-from sirius_cli.replay import ABORTED, COMPLETED, ReplayOutcome, run_replay
+from sirius_cli.replay import ReplayOutcome, run_replay
 from sirius_drivers.chair import ChairParams
 from sirius_drivers.codec import ChairCodec
 from sirius_drivers.simbus import INTERFACE_NAME, SimChairBus
