@@ -41,9 +41,9 @@ from sirius_cli.control import (
     distance,
     project,
 )
+from sirius_cli.dynamics import motor_response
 from sirius_cli.kinematics import body_speeds, rk2_step
 from sirius_cli.path import Piece
-from sirius_drivers.chair import motor_response
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

@@ -40,6 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from sirius_cli import elementwise as ew
 from sirius_cli.config import Range, RobotGeometry, _num, _Section
+from sirius_cli.dynamics import motor_response
 from sirius_cli.elementwise import BoolArray, FloatArray, Real
 from sirius_cli.errors import BadInputError
 from sirius_cli.kinematics import arc_step, body_speeds
@@ -123,57 +124,6 @@ class ChairSnapshot:
 
 
 # ----------------------------------------------------------------------- formulas (float or array)
-
-
-def motor_response(
-    speed: Real, target: Real, dt: Real, tau: Real, accel: Real, brake: Real
-) -> tuple[Real, Real]:
-    """Exact wheel speed (rad/s) and angle travelled (rad) after ``dt`` seconds.
-
-    The motor follows dθ̇/dt = sat_accel((target − θ̇)/τ): a constant-acceleration ramp while
-    |target − θ̇| > accel·τ, then the exponential approach θ̇ = target − e·exp(−t/τ). A
-    target slower than ``brake`` is zero; with a zero target a wheel no faster than
-    ``brake`` stops dead (when accel·τ ≥ brake, as for any real motor; else after its
-    ramp), and a faster one is braked to zero once it has slowed to ``brake``.
-
-    Parameters
-    ----------
-    speed, target
-        Wheel speed now and commanded wheel speed, rad/s.
-    dt
-        Duration, s (≥ 0).
-    tau
-        Motor time constant τ, s (> 0).
-    accel
-        Acceleration limit, rad/s² (> 0; ``math.inf``: none — for arrays only with dt > 0,
-        as inf·0 is NaN there).
-    brake
-        Brake and dead-band speed, rad/s (≥ 0).
-
-    Returns
-    -------
-    tuple
-        (speed after ``dt``, rad/s; angle travelled, rad).
-
-    Floats, or numpy arrays of any broadcastable shapes (e.g. wheels (N, 2) with one τ per
-    chair (N, 1)): both branches of each choice are computed (no division can fail), and
-    :func:`~sirius_cli.elementwise.select` keeps the right one.
-    """
-    target = ew.select(abs(target) < brake, 0.0, target)
-    error = target - speed
-    gain = ew.clip(abs(error) - accel * tau, 0.0, accel * dt)  # rad/s gained on the ramp
-    ramp = gain / accel  # s at full acceleration (0: none)
-    jump = ew.copysign(gain, error)
-    angle = (speed + 0.5 * jump) * ramp
-    # then the exponential phase, from speed + jump = target − (error − jump)
-    speed, error, dt = speed + jump, error - jump, dt - ramp
-    decay = ew.exp(-dt / tau)
-    braked = (target == 0.0) & (abs(speed) * decay <= brake)  # stops within dt
-    return (
-        ew.select(braked, 0.0, target - error * decay),
-        ew.select(braked, angle + tau * (speed - ew.clip(speed, -brake, brake)),
-                  angle + target * dt - error * tau * (1.0 - decay)),
-    )
 
 
 def limit_command(right: Real, left: Real, max_speed: Real) -> tuple[Real, Real]:

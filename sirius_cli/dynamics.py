@@ -1,0 +1,111 @@
+"""The chair's wheel drive as the controller models it: delay, lag, limits (issue 15).
+
+A powered wheelchair does not obey a wheel-speed command at once. Its drive is modelled per
+wheel (docs/design.md §7) as a command delay d, then a first-order lag τ with an
+acceleration limit A:
+
+    dθ̇/dt(t) = sat_A((u(t − d) − θ̇(t)) / τ).
+
+:func:`motor_response` integrates it exactly; the simulated chair
+(:mod:`sirius_drivers.chair`) moves its wheels with it, and the recovery's inner loop
+(:func:`lead_command`) inverts it, so the wheels realise the speeds the control law (14)
+asks for. Floats or numpy arrays (one value per trial) alike.
+"""
+
+from __future__ import annotations
+
+from sirius_cli import elementwise as ew
+from sirius_cli.elementwise import Real
+
+
+def motor_response(
+    speed: Real, target: Real, dt: Real, tau: Real, accel: Real, brake: Real
+) -> tuple[Real, Real]:
+    """Exact wheel speed (rad/s) and angle travelled (rad) after ``dt`` seconds.
+
+    The motor follows dθ̇/dt = sat_accel((target − θ̇)/τ): a constant-acceleration ramp while
+    |target − θ̇| > accel·τ, then the exponential approach θ̇ = target − e·exp(−t/τ). A
+    target slower than ``brake`` is zero; with a zero target a wheel no faster than
+    ``brake`` stops dead (when accel·τ ≥ brake, as for any real motor; else after its
+    ramp), and a faster one is braked to zero once it has slowed to ``brake``.
+
+    Parameters
+    ----------
+    speed, target
+        Wheel speed now and commanded wheel speed, rad/s.
+    dt
+        Duration, s (≥ 0).
+    tau
+        Motor time constant τ, s (> 0).
+    accel
+        Acceleration limit, rad/s² (> 0; ``math.inf``: none — for arrays only with dt > 0,
+        as inf·0 is NaN there).
+    brake
+        Brake and dead-band speed, rad/s (≥ 0).
+
+    Returns
+    -------
+    tuple
+        (speed after ``dt``, rad/s; angle travelled, rad).
+
+    Floats, or numpy arrays of any broadcastable shapes (e.g. wheels (N, 2) with one τ per
+    chair (N, 1)): both branches of each choice are computed (no division can fail), and
+    :func:`~sirius_cli.elementwise.select` keeps the right one.
+    """
+    target = ew.select(abs(target) < brake, 0.0, target)
+    error = target - speed
+    gain = ew.clip(abs(error) - accel * tau, 0.0, accel * dt)  # rad/s gained on the ramp
+    ramp = gain / accel  # s at full acceleration (0: none)
+    jump = ew.copysign(gain, error)
+    angle = (speed + 0.5 * jump) * ramp
+    # then the exponential phase, from speed + jump = target − (error − jump)
+    speed, error, dt = speed + jump, error - jump, dt - ramp
+    decay = ew.exp(-dt / tau)
+    braked = (target == 0.0) & (abs(speed) * decay <= brake)  # stops within dt
+    return (
+        ew.select(braked, 0.0, target - error * decay),
+        ew.select(braked, angle + tau * (speed - ew.clip(speed, -brake, brake)),
+                  angle + target * dt - error * tau * (1.0 - decay)),
+    )
+
+
+def lead_command(model: Real, target: Real, h: Real, lag: Real, response: Real,
+                 cap: Real) -> Real:
+    """The wheel-speed command (rad/s) that brings the modelled wheel to ``target``.
+
+    The inner loop's lead: the command held for the next ``h`` seconds that moves a
+    first-order wheel of lag τ = ``lag`` from its modelled speed ``model`` towards
+    ``target`` as a first-order response of time constant ``response`` would,
+
+        u = ŵ + (w* − ŵ) (1 − e^(−h/τ_c)) / (1 − e^(−h/τ)),
+
+    so the wheel follows the law's speeds with lag τ_c instead of τ. Where τ ≤ τ_c (or
+    τ = 0, the kinematic chair) no lead is needed and u = w* exactly. The lead |u − w*| is
+    capped at ``cap`` (rad/s), so a poor model cannot ask for wild speeds.
+
+    Parameters
+    ----------
+    model
+        ŵ, the model's wheel speed when the command takes effect (after the delay), rad/s.
+    target
+        w*, the wheel speed the law asks for, rad/s.
+    h
+        How long the command holds (the control period), s (> 0).
+    lag
+        τ, the motor lag of the model, s (≥ 0).
+    response
+        τ_c, the response asked of the wheel, s (> 0).
+    cap
+        The largest lead |u − w*|, rad/s (≥ 0).
+    """
+    leads = lag > response
+    slow = ew.exp(-h / ew.select(leads, lag, 1.0))
+    gain = (1.0 - ew.exp(-h / response)) / (1.0 - ew.select(leads, slow, 0.0))
+    lead = ew.clip((target - model) * (gain - 1.0), -cap, cap)
+    return ew.select(leads, target + lead, target)
+
+
+def coast(speed: Real, lag: Real, delay: Real) -> Real:
+    """How far a wheel moving at ``speed`` still travels after a zero command, in the units
+    of ``speed`` × s: during the delay, then the lag's exponential decay (speed·(d + τ))."""
+    return ew.fabs(speed) * (delay + lag)

@@ -1,0 +1,137 @@
+"""The motion exigency planned along the path: K_mov within the chair's wheel limits.
+
+The law (14) keeps the command on the ellipse (5), ν² + b_φ²ω² = K_mov², so K_mov is the
+speed of the motion in the metric of the exigency; on the path the wheels then turn at
+
+    θ̇_{R,L} = K_mov c_{R,L}(r),    c_{R,L} = (ν_des ± d ω_des) / (R √(ν_des² + b_φ² ω_des²)),
+
+rad/s per m/s of motion. A chair's wheels have a speed limit W and an acceleration limit A
+(its ``[chair]`` table); asking for more than they have leaves the wheels behind the law and
+the chair off the path. Along the travel coordinate s (motion distance, m) with x = K_mov²,
+each wheel's acceleration is
+
+    d θ̇/dt = c K̇_mov + K_mov² dc/ds = c x'/2 + c' x,
+
+so bounds on |θ̇| and |dθ̇/dt| are bounds on x and on x' that are linear in x — the problem
+of time-optimal path parameterisation with box limits on two accelerations, solved exactly
+enough by one forward and one backward pass over a dense grid (as speed planners do): the
+forward pass limits how fast the motion may grow from the leg's start, the backward pass
+how fast it must fall before the leg's end; both ends are at ``k_mov_min``. The plan only
+ever lowers K_mov; the ramps of :mod:`sirius_cli.recovery` still apply on top of it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sirius_cli.config import SiriusConfig
+
+FloatArray = NDArray[np.float64]
+
+TINY = 1e-9
+"""rad/m: a wheel rate below this is a wheel that does not turn (no acceleration bound)."""
+UNBOUNDED = 1e9
+"""m/s²: the rate of change of K_mov where no wheel turns (only the caps limit it)."""
+
+
+@dataclass(frozen=True)
+class PlanLimits:
+    """What the plan keeps the motion within.
+
+    ``k_mov``: the nominal whole motion and ``k_mov_min`` the motion at a leg's ends, m/s;
+    ``wheel_speed`` (rad/s) and ``wheel_accel`` (rad/s²): the shares of the chair's limits
+    the plan may use (the rest is left to the feedback); ``wheel_radius``, ``half_track``
+    (m) and ``b_phi`` (m) give the wheel rates.
+    """
+
+    k_mov: float
+    k_mov_min: float
+    wheel_speed: float
+    wheel_accel: float
+    wheel_radius: float
+    half_track: float
+    b_phi: float
+
+    @classmethod
+    def of(cls, config: SiriusConfig) -> PlanLimits:
+        """The limits of a configuration (its gains, recovery shares and ``[chair]``)."""
+        rec, chair, geo = config.recovery, config.chair, config.geometry
+        return cls(config.gains.k_mov, min(rec.k_mov_min, config.gains.k_mov),
+                   rec.speed_share * chair.max_wheel_speed,
+                   rec.accel_share * chair.max_wheel_accel, geo.wheel_radius, geo.half_track,
+                   config.gains.b_phi)
+
+
+def wheel_rates(nu: FloatArray, omega: FloatArray, limits: PlanLimits,
+                ) -> tuple[FloatArray, FloatArray]:
+    """(c_R, c_L): each wheel's speed per unit motion, rad/m (module docstring).
+
+    Where u_des vanishes (a fixed point) the direction of motion is that of the nearest
+    point that moves.
+    """
+    motion = np.hypot(nu, limits.b_phi * omega)
+    moving = motion > TINY * max(float(motion.max(initial=0.0)), 1.0)
+    rates = []
+    for sign in (1.0, -1.0):
+        c = (nu + sign * limits.half_track * omega) / (limits.wheel_radius
+                                                        * np.where(moving, motion, 1.0))
+        if moving.any() and not moving.all():
+            index = np.arange(len(c))
+            c = np.interp(index, index[moving], c[moving])
+        rates.append(np.where(moving | ~moving.any(), c, 0.0))
+    return rates[0], rates[1]
+
+
+def plan_speeds(s: FloatArray, rates: tuple[FloatArray, FloatArray],
+                limits: PlanLimits) -> FloatArray:
+    """K_mov on the grid of travel distances ``s`` (m, increasing), m/s.
+
+    ``rates``: (c_R, c_L) on that grid (:func:`wheel_rates`). Both ends are at
+    ``limits.k_mov_min``; in between the motion is the largest that keeps both wheels within
+    ``wheel_speed`` and ``wheel_accel`` (module docstring), at most ``limits.k_mov``.
+    """
+    c = np.stack(rates)
+    dc = np.stack([np.gradient(row, s) if len(s) > 1 else np.zeros_like(row) for row in c])
+    cap = _caps(c, dc, limits)
+    x = cap.tolist()
+    ends = limits.k_mov_min ** 2
+    x[0] = min(x[0], ends)
+    x[-1] = min(x[-1], ends)
+    steps, a = np.diff(s).tolist(), limits.wheel_accel
+    cl, dcl = c.T.tolist(), dc.T.tolist()
+    for i, ds in enumerate(steps):  # forward: how fast the motion may grow
+        x[i + 1] = min(x[i + 1], x[i] + 2.0 * ds * _rise(x[i], cl[i], dcl[i], a))
+    for i in range(len(steps) - 1, -1, -1):  # backward: how fast it must fall
+        x[i] = min(x[i], x[i + 1] + 2.0 * steps[i] * _fall(x[i + 1], cl[i + 1], dcl[i + 1], a))
+    return np.sqrt(np.maximum(np.array(x), 0.0))
+
+
+def _caps(c: FloatArray, dc: FloatArray, limits: PlanLimits) -> FloatArray:
+    """x = K_mov² at most: the nominal motion, the wheel speed limit, and the motion whose
+    curvature rate alone (c' x) takes the whole acceleration."""
+    speed = limits.wheel_speed / np.maximum(np.abs(c).max(axis=0), TINY)
+    rate = limits.wheel_accel / np.maximum(np.abs(dc).max(axis=0), TINY)
+    cap: FloatArray = np.minimum(np.minimum(speed * speed, rate), limits.k_mov ** 2)
+    return cap
+
+
+def _rise(x: float, c: list[float], dc: list[float], a: float) -> float:
+    """The largest K̇_mov (m/s²) at x that keeps every wheel's |c K̇ + c' x| ≤ a (≥ 0)."""
+    best = math.inf
+    for cw, dw in zip(c, dc, strict=True):
+        if abs(cw) > TINY:
+            best = min(best, (a - math.copysign(1.0, cw) * x * dw) / abs(cw))
+    return max(best, 0.0) if math.isfinite(best) else UNBOUNDED
+
+
+def _fall(x: float, c: list[float], dc: list[float], a: float) -> float:
+    """The largest deceleration −K̇_mov (m/s²) at x within every wheel's limit (≥ 0)."""
+    best = math.inf
+    for cw, dw in zip(c, dc, strict=True):
+        if abs(cw) > TINY:
+            best = min(best, (a + math.copysign(1.0, cw) * x * dw) / abs(cw))
+    return max(best, 0.0) if math.isfinite(best) else UNBOUNDED
