@@ -206,6 +206,25 @@ class RecoveryTuning(_Section):
 
 
 @dataclass(frozen=True)
+class ChairDynamics(_Section):
+    """The chair's drive as the controller must expect it: lag, delay and limits (issue 15).
+
+    Each wheel's motor follows its speed command θ̇* as a first-order lag with an acceleration
+    limit, ``delay`` seconds late: dθ̇/dt(t) = sat_{a_max}((θ̇*(t − delay) − θ̇(t)) / τ_m)
+    (:func:`sirius_drivers.chair.motor_response`). ``sirius identify`` estimates these values;
+    the simulated chair takes its defaults from here, so a configured chair and its
+    simulation agree.
+    """
+
+    SECTION = "chair"
+    motor_lag: float = _num(0.2, Range(0, 10, "s", lo_open=True), "τ_m, motor lag")
+    delay: float = _num(0.0, Range(0, 1, "s"), "command-to-motor delay")
+    max_wheel_accel: float = _num(15.0, Range(0, 1e4, "rad/s²", lo_open=True),
+                                  "wheel accel limit")
+    max_wheel_speed: float = _num(10.0, Range(0, 200, "rad/s", lo_open=True), "wheel speed limit")
+
+
+@dataclass(frozen=True)
 class SiriusConfig:
     """All settings of one sirius run, each section a frozen dataclass."""
 
@@ -215,6 +234,7 @@ class SiriusConfig:
     decimation: Decimation = field(default_factory=Decimation)
     can: CanLayout = field(default_factory=CanLayout)
     recovery: RecoveryTuning = field(default_factory=RecoveryTuning)
+    chair: ChairDynamics = field(default_factory=ChairDynamics)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """The settings as nested plain dicts (for file metadata and reports)."""

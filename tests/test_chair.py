@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
-from sirius_cli.config import RobotGeometry
+from sirius_cli.config import ChairDynamics, RobotGeometry, load_config
 from sirius_cli.errors import BadInputError, ConfigError
 from sirius_cli.kinematics import wheel_speeds
 from sirius_cli.records import TruthPose
@@ -286,6 +287,78 @@ def test_params_are_validated_with_key_and_range() -> None:
         ChairParams(drop_rate=1.0)
 
 
+def test_params_take_their_defaults_from_the_chair_dynamics(tmp_path: Path) -> None:
+    """One place for the chair's lag, delay and limits: the ``[chair]`` config table."""
+    dynamics, params = ChairDynamics(), ChairParams()
+    assert (params.motor_tau, params.delay, params.max_wheel_accel, params.max_wheel_speed) == (
+        dynamics.motor_lag, dynamics.delay, dynamics.max_wheel_accel, dynamics.max_wheel_speed)
+    assert params.taus == (params.motor_tau,) * 2 and params.accels == (15.0, 15.0)
+    assert params.radius_scales == (1.0, 1.0)
+    uneven = ChairParams(motor_tau=0.15, motor_tau_left=0.3, max_wheel_accel_left=4.0)
+    assert uneven.taus == (0.15, 0.3) and uneven.accels == (15.0, 4.0)
+    path = tmp_path / "chair.toml"
+    path.write_text("[chair]\nmotor_lag = 0.25\ndelay = 0.03\nmax_wheel_accel = 3.0\n")
+    configured = load_config(path).chair
+    assert configured == ChairDynamics(motor_lag=0.25, delay=0.03, max_wheel_accel=3.0)
+    assert ChairParams.from_dynamics(configured, slip=1e-3) == ChairParams(
+        motor_tau=0.25, delay=0.03, max_wheel_accel=3.0, slip=1e-3)
+    path.write_text("[chair]\ndelay = 2.0\n")
+    with pytest.raises(ConfigError, match=r"chair\.toml: chair\.delay = 2\.0 is out of range"):
+        load_config(path)
+    with pytest.raises(ConfigError, match=r"chair\.radius_scale_left = 0\.1 is out of range"):
+        ChairParams(radius_scale_left=0.1)
+
+
+def test_command_delay_holds_every_target_back() -> None:
+    """The motors see each command, and the watchdog's stop, ``delay`` s late; the response
+    is then the undelayed one shifted in time (the motor law is exact for any step)."""
+    delay = 0.025  # not a multiple of the 10 ms step
+    late, prompt = Chair(ChairParams(delay=delay)), Chair()
+    late.command(3.0, 2.0)
+    prompt.command(3.0, 2.0)
+    late.advance_to(delay)
+    assert late.speed == [0.0, 0.0] and late.state is ChairState.DRIVING
+    late.advance_to(delay + 0.15)
+    prompt.advance_to(0.15)
+    assert_allclose(late.speed, prompt.speed, rtol=1e-12)
+    assert_allclose(late.theta, prompt.theta, rtol=1e-12)
+    # silence: the controller stops at 0.2 s (WATCHDOG), the motors 25 ms later
+    late.advance_to(0.2 + delay)
+    assert late.state is ChairState.WATCHDOG and late.target() == (0.0, 0.0)
+    speed = late.speed[0]
+    prompt.advance_to(0.2)
+    assert_allclose(speed, prompt.speed[0], rtol=1e-12)  # still pulling until 0.225 s
+    late.advance_to(0.2 + delay + 0.1)
+    prompt.advance_to(0.3)
+    assert_allclose(late.speed, prompt.speed, rtol=1e-12)
+    # a newer command supersedes the pending stop; the e-stop acts at once
+    late.command(1.0, 1.0)
+    late.advance_to(late.t + 0.1)
+    late.command(1.0, 1.0)
+    late.advance_to(late.t + 0.15)  # past the first command's watchdog and its delay
+    assert late.target() == (1.0, 1.0)
+    late.set_estop(True)
+    assert late.target() == (0.0, 0.0)
+
+
+def test_uneven_wheels_have_their_own_lag_limit_and_radius() -> None:
+    params = ChairParams(motor_tau=0.15, motor_tau_left=0.3, max_wheel_accel=15.0,
+                         max_wheel_accel_left=4.0, radius_scale_left=0.996)
+    chair = Chair(params)
+    chair.step(0.15, (2.0, 2.0))  # within the watchdog
+    assert_allclose(chair.speed[0], motor_response(0.0, 2.0, 0.15, 0.15, 15.0, 0.01)[0],
+                    rtol=1e-12)
+    assert_allclose(chair.speed[1], motor_response(0.0, 2.0, 0.15, 0.3, 4.0, 0.01)[0],
+                    rtol=1e-12)
+    straight = Chair(ChairParams(radius_scale_left=0.996))
+    for _ in range(500):  # 5 s at equal wheel speeds: equal counts, yet a left curve
+        straight.step(0.01, (2.0, 2.0))
+    theta = straight.theta[0]
+    assert straight.theta[1] == pytest.approx(theta, rel=1e-12)
+    assert_allclose(straight.phi, theta * R * (1.0 - 0.996) / (2 * D), rtol=1e-9)
+    assert straight.phi > 0.0
+
+
 def test_bad_inputs_raise_sirius_errors() -> None:
     with pytest.raises(BadInputError, match="finite"):
         Chair().command(math.nan, 0.0)
@@ -395,6 +468,11 @@ def fleet_params(i: int) -> ChairParams:
         drop_rate=(0.0, 0.3)[(i // 3) % 2],
         max_step=(0.01, 0.003, 0.02, 0.007)[i % 4],
         watchdog=(0.2, 0.05)[(i // 6) % 2],
+        delay=(0.0, 0.025, 0.03, 0.06, 0.0137)[i % 5],  # not all multiples of the tick
+        motor_tau_left=(0.0, 0.3)[(i // 2) % 2],
+        max_wheel_accel_left=(0.0, 2.5, 0.0)[(i // 4) % 3],
+        radius_scale_right=(1.0, 1.003)[(i // 3) % 2],
+        radius_scale_left=(1.0, 0.996)[i % 2],
     )
 
 
@@ -539,11 +617,14 @@ class CountingChair(Chair):
         super()._advance(end)
 
 
-def test_fleet_draws_stay_aligned_through_extra_substeps() -> None:
+@pytest.mark.parametrize("delay", [0.0, 0.025, 0.06])
+def test_fleet_draws_stay_aligned_through_extra_substeps(delay: float) -> None:
     """Slip draws one pair per substep: the ulp-short substeps a 10 ms step leaves at some
-    100 Hz ticks and the watchdog splits must take theirs, or the poses part at once."""
-    params = [ChairParams(slip=0.01, slip_tau=0.5, max_step=0.01, watchdog=0.055),
-              ChairParams(slip=0.01, slip_tau=0.5, max_step=0.003, watchdog=0.055)]
+    100 Hz ticks, the watchdog splits and the delayed commands' splits must take theirs, or
+    the poses part at once."""
+    params = [ChairParams(slip=0.01, slip_tau=0.5, max_step=0.01, watchdog=0.055, delay=delay),
+              ChairParams(slip=0.01, slip_tau=0.5, max_step=0.003, watchdog=0.055,
+                          delay=delay)]
     chairs = [CountingChair(p, seed=5 + i) for i, p in enumerate(params)]
     shifted = Chair(params[0], seed=5)
     shifted._slip_rng.standard_normal(2)  # one pair out of step

@@ -1,12 +1,17 @@
 """The simulated SIRIUS chair as a pure model: motors, wheels, encoders and the true pose.
 
-The chair has two driven wheels of radius R on a half-track d (from
+The chair has two driven wheels of nominal radius R on a half-track d (from
 :class:`~sirius_cli.config.RobotGeometry`). Each wheel's motor follows its speed command
 θ̇* through a first-order lag with time constant τ_m and an acceleration limit a_max,
+``delay`` seconds late (the chair's drive electronics),
 
-    dθ̇/dt = sat_{a_max}((θ̇* − θ̇) / τ_m),
+    dθ̇/dt(t) = sat_{a_max}((θ̇*(t − delay) − θ̇(t)) / τ_m),
 
-integrated in closed form (exactly, whatever the step). A wheel told to stop is braked to
+integrated in closed form (exactly, whatever the step). τ_m and a_max may differ between the
+wheels, and so may the true wheel radii (``radius_scale_right``/``_left`` times R): the
+ground travel, and so the true pose, use the true radii; the encoders count wheel angle.
+The defaults of lag, delay and limits are those of :class:`~sirius_cli.config.ChairDynamics`,
+the ``[chair]`` table a configuration gives the controller. A wheel told to stop is braked to
 exactly zero once slower than ``brake_speed``, as a chair's parking brake does; without it the
 encoder counts would creep for ever. Encoders count ⌊θ c⌋ (c counts per wheel radian) into
 free-running registers that the bus layer wraps to int32.
@@ -18,7 +23,8 @@ deviation ``slip`` and correlation time ``slip_tau``: the true pose then drifts 
 encoders say, as the paper saw on the chair.
 
 Commands are watched: when none arrived for ``watchdog`` seconds (200 ms, DESIGN §4) the
-motors are told to stop; an e-stop does the same until it is released. This module has no
+chair's controller tells the motors to stop — ``delay`` seconds later the motors see it, as
+they see every command; an e-stop stops them at once, until it is released. This module has no
 I/O and no bus: :mod:`sirius_drivers.simbus` puts frames around it.
 
 Each formula (:func:`motor_response`, :func:`limit_command`, :func:`slip_update`,
@@ -31,15 +37,16 @@ for the batch engine, giving the same states as as many :class:`Chair` objects o
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from sirius_cli import elementwise as ew
-from sirius_cli.config import Range, RobotGeometry, _num, _Section
+from sirius_cli.config import ChairDynamics, Range, RobotGeometry, _num, _Section
 from sirius_cli.elementwise import BoolArray, FloatArray, Real
 from sirius_cli.errors import BadInputError
 from sirius_cli.kinematics import arc_step, body_speeds
@@ -49,21 +56,46 @@ from sirius_drivers.codec import ChairState
 Pose = tuple[float, float, float]
 IntArray = NDArray[np.int64]
 Index = NDArray[np.intp]
+Pair = tuple[float, float]
+
+
+def _dynamics(name: str) -> Any:
+    """A :class:`ChairParams` field with the default, range and doc of a ChairDynamics one."""
+    spec = next(f for f in fields(ChairDynamics) if f.name == name)
+    return _num(getattr(ChairDynamics(), name), spec.metadata["range"], spec.metadata["doc"])
 
 
 @dataclass(frozen=True)
 class ChairParams(_Section):
     """Physical and fault settings of the simulated chair; validated on construction.
 
+    Lag, delay and limits default to :class:`~sirius_cli.config.ChairDynamics` (one place).
+    The left wheel's lag and acceleration limit default to the right's: ``motor_tau_left``
+    and ``max_wheel_accel_left`` 0 mean "as ``motor_tau`` / ``max_wheel_accel``", so an even
+    chair is set with one value and an uneven one by giving the left wheel its own.
+
     Attributes
     ----------
     motor_tau
-        τ_m, the motors' first-order time constant, s (0.2 s: chair and user are heavy).
+        τ_m, the (right, and by default left) motor's first-order time constant, s (0.2 s:
+        chair and user are heavy).
+    motor_tau_left
+        The left motor's τ_m, s; 0: ``motor_tau``.
+    delay
+        Command-to-motor delay, s: the motors' target at time t is what the chair's
+        controller held at t − delay (the last command, or zero after the watchdog).
+        Not to be confused with ``delay_rate``/``delay_max``, delays of encoder frames.
     max_wheel_speed
         Largest wheel speed, rad/s; a faster command is scaled down with its curvature kept
         (10 rad/s ≈ 1.65 m/s with the default wheels).
     max_wheel_accel
-        Largest wheel acceleration, rad/s².
+        Largest (right, and by default left) wheel acceleration, rad/s².
+    max_wheel_accel_left
+        The left wheel's acceleration limit, rad/s²; 0: ``max_wheel_accel``.
+    radius_scale_right, radius_scale_left
+        True wheel radius over the nominal ``RobotGeometry.wheel_radius`` (dimensionless):
+        a wheel 0.4 % small is 0.996. The encoders count wheel angle; the ground travel, and
+        so the true pose, use the true radius.
     brake_speed
         rad/s: a command slower than this counts as stop, and a stopping wheel slower than
         this is braked to zero.
@@ -90,9 +122,15 @@ class ChairParams(_Section):
     """
 
     SECTION = "chair"
-    motor_tau: float = _num(0.2, Range(0, 10, "s", lo_open=True), "τ_m, motor lag")
-    max_wheel_speed: float = _num(10.0, Range(0, 200, "rad/s", lo_open=True), "wheel speed limit")
-    max_wheel_accel: float = _num(15.0, Range(0, 1e4, "rad/s²", lo_open=True), "wheel accel limit")
+    motor_tau: float = _dynamics("motor_lag")
+    motor_tau_left: float = _num(0.0, Range(0, 10, "s"), "left motor lag (0: motor_tau)")
+    delay: float = _dynamics("delay")
+    max_wheel_speed: float = _dynamics("max_wheel_speed")
+    max_wheel_accel: float = _dynamics("max_wheel_accel")
+    max_wheel_accel_left: float = _num(0.0, Range(0, 1e4, "rad/s²"),
+                                       "left wheel accel limit (0: max_wheel_accel)")
+    radius_scale_right: float = _num(1.0, Range(0.5, 1.5), "true / nominal right wheel radius")
+    radius_scale_left: float = _num(1.0, Range(0.5, 1.5), "true / nominal left wheel radius")
     brake_speed: float = _num(0.01, Range(0, 1, "rad/s"), "stop threshold of the brake")
     watchdog: float = _num(0.2, Range(0, 10, "s", lo_open=True), "command timeout")
     slip: float = _num(0.0, Range(0, 0.5), "std of the relative slip ε")
@@ -102,6 +140,28 @@ class ChairParams(_Section):
     delay_rate: float = _num(0.0, Range(0, 1), "probability of a delayed frame")
     delay_max: float = _num(0.05, Range(0, 10, "s"), "largest frame delay")
     max_step: float = _num(0.01, Range(0, 1, "s", lo_open=True), "longest integration step")
+
+    @classmethod
+    def from_dynamics(cls, dynamics: ChairDynamics, **changes: float) -> ChairParams:
+        """The simulated chair of a ``[chair]`` table (both wheels alike), with ``changes``."""
+        return cls(**{"motor_tau": dynamics.motor_lag, "delay": dynamics.delay,
+                      "max_wheel_accel": dynamics.max_wheel_accel,
+                      "max_wheel_speed": dynamics.max_wheel_speed, **changes})
+
+    @property
+    def taus(self) -> Pair:
+        """The motors' time constants (right, left), s."""
+        return self.motor_tau, self.motor_tau_left or self.motor_tau
+
+    @property
+    def accels(self) -> Pair:
+        """The wheels' acceleration limits (right, left), rad/s²."""
+        return self.max_wheel_accel, self.max_wheel_accel_left or self.max_wheel_accel
+
+    @property
+    def radius_scales(self) -> Pair:
+        """True over nominal wheel radius (right, left)."""
+        return self.radius_scale_right, self.radius_scale_left
 
 
 @dataclass(frozen=True, slots=True)
@@ -254,6 +314,9 @@ class Chair:
         self._command = (0.0, 0.0)
         self._last_command: float | None = None
         self._watch = -math.inf  # last command + watchdog, s (−∞: no command yet)
+        self._wheels = (self.params.taus, self.params.accels, self.params.radius_scales)
+        self._goal: Pair = (0.0, 0.0)  # the motors' target now
+        self._changes: deque[tuple[float, Pair]] = deque()  # later (time s, target), ascending
         self.estop = False
         self._slip = [0.0, 0.0]
         slip_seq, noise_seq = np.random.SeedSequence(seed).spawn(2)
@@ -267,16 +330,46 @@ class Chair:
         self._command = limit_command(right, left, self.params.max_wheel_speed)
         self._last_command = self.t
         self._watch = self.t + self.params.watchdog
+        self._plan()
 
     def set_estop(self, engaged: bool) -> None:
         """Press (True) or release (False) the e-stop; while pressed the motors stop.
 
-        Releasing it forgets the last command, so the chair waits for a fresh one instead of
-        lurching off with a stale command.
+        Pressing it stops the motors at once (no command delay: it cuts the drive). Releasing
+        it forgets the last command, so the chair waits for a fresh one instead of lurching
+        off with a stale command.
         """
-        if self.estop and not engaged:
+        if engaged == self.estop:
+            return
+        if not engaged:
             self._command = (0.0, 0.0)
         self.estop = engaged
+        if engaged:
+            self._changes.clear()
+            self._goal = (0.0, 0.0)
+        self._plan()
+
+    def _plan(self) -> None:
+        """Schedule the motors' targets after a command or an e-stop change now.
+
+        The controller holds the command until the watchdog deadline, then zero (zero
+        throughout in e-stop); the motors see each ``delay`` s later. Changes scheduled
+        from now + delay on are superseded.
+        """
+        start = self.t + self.params.delay
+        while self._changes and self._changes[-1][0] >= start:
+            self._changes.pop()
+        if self.estop:
+            self._changes.append((start, (0.0, 0.0)))
+        else:
+            self._changes.append((start, self._command))
+            self._changes.append((self._watch + self.params.delay, (0.0, 0.0)))
+        self._apply_due()
+
+    def _apply_due(self) -> None:
+        """Make the scheduled targets whose time has come the motors' target."""
+        while self._changes and self._changes[0][0] <= self.t:
+            self._goal = self._changes.popleft()[1]
 
     @property
     def state(self) -> ChairState:
@@ -289,11 +382,12 @@ class Chair:
             return ChairState.WATCHDOG
         return ChairState.DRIVING
 
-    def target(self) -> tuple[float, float]:
-        """The wheel speeds (rad/s) the motors are told to reach at this instant."""
-        if self.t < self._watch and not self.estop:  # DRIVING
-            return self._command
-        return 0.0, 0.0
+    def target(self) -> Pair:
+        """The wheel speeds (rad/s) the motors are told to reach at this instant.
+
+        With a ``delay`` it is the controller's target of ``delay`` seconds ago.
+        """
+        return self._goal
 
     def step(self, dt: float, command: tuple[float, float] | None = None) -> ChairSnapshot:
         """Take ``command`` (if any) now, then run ``dt`` seconds; the state at the end."""
@@ -303,28 +397,31 @@ class Chair:
         return self.snapshot()
 
     def advance_to(self, t: float) -> None:
-        """Run up to time ``t`` (s), splitting steps at the watchdog deadline."""
+        """Run up to time ``t`` (s), splitting steps where the motors' target changes (the
+        watchdog deadline and each command, ``delay`` s late)."""
         max_step = self.params.max_step
         while self.t < t:
             end = min(t, self.t + max_step)
-            if self.t < self._watch < end:
-                end = self._watch
+            if self._changes and self.t < self._changes[0][0] < end:
+                end = self._changes[0][0]
             self._advance(end)
+            self._apply_due()
 
     def _advance(self, end: float) -> None:
         """One step to time ``end`` at constant targets (exact motors, arc-step pose)."""
         p = self.params
         h = end - self.t
-        goal_r, goal_l = self.target()
-        speed_r, travel_r = motor_response(self.speed[0], goal_r, h, p.motor_tau,
-                                           p.max_wheel_accel, p.brake_speed)
-        speed_l, travel_l = motor_response(self.speed[1], goal_l, h, p.motor_tau,
-                                           p.max_wheel_accel, p.brake_speed)
+        goal_r, goal_l = self._goal
+        (tau_r, tau_l), (accel_r, accel_l), (scale_r, scale_l) = self._wheels
+        speed_r, travel_r = motor_response(self.speed[0], goal_r, h, tau_r, accel_r,
+                                           p.brake_speed)
+        speed_l, travel_l = motor_response(self.speed[1], goal_l, h, tau_l, accel_l,
+                                           p.brake_speed)
         self.speed[0], self.speed[1] = speed_r, speed_l
         self.theta[0] += travel_r
         self.theta[1] += travel_l
-        ground_r = travel_r * (1.0 + self._slip[0])
-        ground_l = travel_l * (1.0 + self._slip[1])
+        ground_r = travel_r * scale_r * (1.0 + self._slip[0])
+        ground_l = travel_l * scale_l * (1.0 + self._slip[1])
         ds, dphi = body_speeds(ground_r, ground_l, self.geometry.wheel_radius,
                                self.geometry.half_track)
         self.x, self.y, self.phi = arc_step(self.x, self.y, self.phi, ds, dphi)
@@ -470,8 +567,11 @@ class ChairFleet:
     the same substeps and the same slip, encoder-noise and lost-frame draws (to rounding of
     exp/sin: 1e-12) — when the fleet is driven in the node's order: at each encoder tick
     :meth:`advance_to` it, :meth:`frame_lost`, :meth:`read_encoders` of the frames not lost,
-    then :meth:`command`. The watchdog is modelled, the e-stop is not; nor are delayed
-    frames, so a chair with ``delay_rate > 0`` is refused (run it on the scalar path).
+    then :meth:`command`. The watchdog and the command delay are modelled (each chair keeps
+    its queue of pending target changes, and its substeps split at them as
+    :meth:`Chair.advance_to` does), as are per-wheel lags, acceleration limits and radii
+    ((N, 2) columns); the e-stop is not, nor are delayed frames, so a chair with
+    ``delay_rate > 0`` is refused (run it on the scalar path).
 
     Parameters
     ----------
@@ -521,14 +621,18 @@ class ChairFleet:
         self.theta = np.zeros((n, 2))
         self.slip = np.zeros((n, 2))
         self._offset = np.broadcast_to(np.asarray(counts, dtype=np.int64), (n, 2)).copy()
-        self._command = np.zeros((n, 2))
         self._deadline = np.full(n, -math.inf)  # last command + watchdog; −∞: none yet
+        self._goal = np.zeros((n, 2))  # the motors' targets now
+        self._when = np.full((n, 4), math.inf)  # pending target changes, s, ascending; ∞: none
+        self._what = np.zeros((n, 4, 2))  # their targets, rad/s
         self._set_params(params, geometry)
         self._set_streams(seeds, block)
 
     def _set_params(self, params: Sequence[ChairParams], geometry: Sequence[RobotGeometry]) -> None:
-        self._tau = _column([p.motor_tau for p in params])
-        self._accel = _column([p.max_wheel_accel for p in params])
+        self._tau = np.array([p.taus for p in params])
+        self._accel = np.array([p.accels for p in params])
+        self._scale = np.array([p.radius_scales for p in params])
+        self._delay = np.array([p.delay for p in params])
         self._brake = _column([p.brake_speed for p in params])
         self._max_speed = np.array([p.max_wheel_speed for p in params])
         self._watchdog = np.array([p.watchdog for p in params])
@@ -580,14 +684,53 @@ class ChairFleet:
             raise BadInputError(f"wheel-speed command ({wheel_r[i]}, {wheel_l[i]}) of chair "
                                 f"{chair} must be finite")
         limited = limit_command(wheel_r, wheel_l, self._max_speed[chosen])
-        self._command[chosen] = np.stack(limited, axis=1)
         self._deadline[chosen] = self.t[chosen] + self._watchdog[chosen]
+        rows = np.arange(self.size)[chosen]
+        delay = self._delay[rows]
+        self._plan(rows, self.t[rows] + delay, np.stack(limited, axis=1),
+                   self._deadline[rows] + delay)
+
+    def _plan(self, rows: Index, start: FloatArray, goal: FloatArray, stop: FloatArray) -> None:
+        """:meth:`Chair._plan` of a command to ``rows``: target ``goal`` (rows, 2) from
+        ``start``, zero from ``stop`` (s); pending changes from ``start`` on are dropped."""
+        when = self._when[rows]
+        keep = np.count_nonzero(when < start[:, None], axis=1)  # ascending, ∞-padded
+        if keep.max(initial=0) + 2 > when.shape[1]:
+            self._grow()
+            when = self._when[rows]
+        what = self._what[rows]
+        when[np.arange(when.shape[1]) >= keep[:, None]] = math.inf
+        line = np.arange(rows.size)
+        when[line, keep], when[line, keep + 1] = start, stop
+        what[line, keep], what[line, keep + 1] = goal, 0.0
+        self._when[rows], self._what[rows] = when, what
+        self._apply_due(rows)
+
+    def _grow(self) -> None:
+        """Double the room for pending target changes."""
+        room = self._when.shape[1]
+        self._when = np.concatenate([self._when, np.full((self.size, room), math.inf)], axis=1)
+        self._what = np.concatenate([self._what, np.zeros((self.size, room, 2))], axis=1)
+
+    def _apply_due(self, sel: slice | Index) -> None:
+        """:meth:`Chair._apply_due` for the chairs ``sel``: due changes become the targets."""
+        due = self._when[sel, 0] <= self.t[sel]
+        if not due.any():
+            return
+        rows = np.arange(self.size)[sel][due]
+        while rows.size:
+            self._goal[rows] = self._what[rows, 0]
+            self._when[rows, :-1] = self._when[rows, 1:]
+            self._what[rows, :-1] = self._what[rows, 1:]
+            self._when[rows, -1] = math.inf
+            rows = rows[self._when[rows, 0] <= self.t[rows]]
 
     def advance_to(self, t: float, active: ArrayLike | None = None) -> None:
         """Run each chair of ``active`` (default: all) up to time ``t`` (s).
 
         Each takes exactly the substeps :meth:`Chair.advance_to` would: up to its own
-        ``max_step`` long, split at its watchdog deadline; the loop runs while any is short.
+        ``max_step`` long, split where its motors' target changes (its watchdog deadline
+        and commands, ``delay`` s late); the loop runs while any is short.
         """
         running = self._mask(active)
         while True:
@@ -599,21 +742,21 @@ class ChairFleet:
     def _advance(self, sel: slice | Index, t: float) -> None:
         """One substep of the chairs ``sel`` towards ``t`` (s): :meth:`Chair._advance`."""
         now = self.t[sel]
-        deadline = self._deadline[sel]
+        change = self._when[sel, 0]
         end = np.minimum(t, now + self._max_step[sel])
-        end = np.where((now < deadline) & (deadline < end), deadline, end)
+        end = np.where((now < change) & (change < end), change, end)
         h = end - now
-        goal = np.where((now < deadline)[:, None], self._command[sel], 0.0)
-        speed, travel = motor_response(self.speed[sel], goal, h[:, None], self._tau[sel],
-                                       self._accel[sel], self._brake[sel])
+        speed, travel = motor_response(self.speed[sel], self._goal[sel], h[:, None],
+                                       self._tau[sel], self._accel[sel], self._brake[sel])
         self.speed[sel] = speed
         self.theta[sel] += travel
-        ground = travel * (1.0 + self.slip[sel])
+        ground = travel * self._scale[sel] * (1.0 + self.slip[sel])
         radius, half_track = self._radius[sel], self._half_track[sel]  # one R, d per chair
         ds, dphi = body_speeds(ground[:, 0], ground[:, 1], radius, half_track)  # type: ignore[arg-type]
         self.x[sel], self.y[sel], self.phi[sel] = arc_step(self.x[sel], self.y[sel],
                                                            self.phi[sel], ds, dphi)
         self.t[sel] = end
+        self._apply_due(sel)
         self._update_slip(sel, h)
 
     def _update_slip(self, sel: slice | Index, h: FloatArray) -> None:
