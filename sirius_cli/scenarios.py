@@ -15,7 +15,11 @@ in file order, then the initial errors, then the seeds (innermost)::
     tau_xy = 0.3                    # s, fixed
 
     [chair]                         # the simulated chair (sirius_drivers.chair.ChairParams)
-    motor_tau = [0.1, 0.2]          # s, motor lag
+    motor_tau = [0.1, 0.2]          # s, motor lag (both wheels, unless motor_tau_left)
+    motor_tau_left = 0.0            # s, the left motor's lag; 0: as motor_tau
+    delay = [0.0, 0.03, 0.06]       # s, command-to-motor delay
+    max_wheel_accel = 3.0           # rad/s² (max_wheel_accel_left: the left's; 0: same)
+    radius_scale_left = 0.996       # true / nominal wheel radius (also radius_scale_right)
     slip = 6e-4                     # std of the relative wheel slip
     drop_rate = 0.01                # probability of a lost encoder frame
     encoder_noise = 0.0             # counts

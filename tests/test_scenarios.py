@@ -57,6 +57,15 @@ def test_chair_params_of_a_point(tmp_path: Path) -> None:
     assert ScenarioPoint("x", 0, 1).chair_params() == ChairParams()
 
 
+def test_uneven_delayed_chairs_are_swept(tmp_path: Path) -> None:
+    text = ("[chair]\ndelay = [0.0, 0.03]\nmotor_tau_left = 0.3\nmax_wheel_accel_left = 4.0\n"
+            "radius_scale_left = 0.996\n")
+    points = load_scenario(write(tmp_path, text)).points()
+    assert [p.chair_params() for p in points] == [
+        ChairParams(delay=d, motor_tau_left=0.3, max_wheel_accel_left=4.0,
+                    radius_scale_left=0.996) for d in (0.0, 0.03)]
+
+
 def test_initial_errors_are_swept_before_the_seeds(tmp_path: Path) -> None:
     text = '[scenario]\ninitial_error = [[0, 0.01, 0], [0, -0.01, 0.1]]\ntrials = 2\n'
     points = load_scenario(write(tmp_path, text), seed=10).points()
@@ -85,6 +94,8 @@ def test_seed_precedence(tmp_path: Path) -> None:
         ("[gains]\nk_mov = [0.3, 5.0]\n", 2, "gains.k_mov = 5.0 is out of range"),
         ("[chair]\nslip = 0.0\nmotor_tau = -1\n", 3, "chair.motor_tau = -1 is out of range"),
         ("[chair]\ndrop_rate = \"often\"\n", 2, "must be a number"),
+        ("[chair]\ndelay = 0.03\nradius_scale_right = 3\n", 3,
+         "chair.radius_scale_right = 3 is out of range"),
         ("[gains]\nk_mov = true\n", 2, "must be a number"),
         ("[geometry]\ncounts_per_rev = 4096.5\n", 2, "must be an integer"),
         ("[limits]\ne_y_max = []\n", 2, "lists no values"),

@@ -147,6 +147,7 @@ def test_drive_sends_commands_in_real_time_ending_with_zero(tmp_path: Path) -> N
         (["sim", "-i", "sirius_sim"], "needs a real bus"),
         (["sim", "-i", "virtual", "--pose", "1,2"], "pose '1,2' must be x,y,phi"),
         (["sim", "-i", "virtual", "--motor-tau", "-1"], r"chair\.motor_tau = -1\.0"),
+        (["sim", "-i", "virtual", "--delay", "2"], r"chair\.delay = 2\.0 is out of range"),
         (["sim", "-i", "virtual", "--rate", "0"], "--rate"),
     ],
 )
@@ -173,6 +174,19 @@ def test_sim_for_a_duration_writes_truth(tmp_path: Path) -> None:
     assert not log.recovered and 20 <= len(log.truth) <= 32
     assert (log.truth[-1].x, log.truth[-1].y, log.truth[-1].phi) == (1.0, 2.0, 0.5)
     assert log.meta["channel"] == channel and log.meta["chair"]["motor_tau"] == 0.2
+
+
+def test_sim_takes_the_configured_chair_and_uneven_wheels(tmp_path: Path) -> None:
+    config = write(tmp_path, "[chair]\nmotor_lag = 0.25\ndelay = 0.03\n", "sirius.toml")
+    truth = tmp_path / "truth.mcap"
+    result = RUNNER.invoke(app, ["sim", "-i", "virtual", "-c", f"sim-{uuid.uuid4().hex}",
+                                 "--duration", "0.1", "--config", str(config), "--truth",
+                                 str(truth), "--motor-tau-left", "0.3", "--max-wheel-accel",
+                                 "3", "--radius-scale-left", "0.996"])
+    assert result.exit_code == 0, result.output
+    chair = read_truth(truth).meta["chair"]
+    assert (chair["motor_tau"], chair["delay"], chair["motor_tau_left"]) == (0.25, 0.03, 0.3)
+    assert (chair["max_wheel_accel"], chair["radius_scale_left"]) == (3.0, 0.996)
 
 
 def test_sigusr1_toggles_the_estop() -> None:

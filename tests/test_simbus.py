@@ -220,6 +220,29 @@ def test_options_from_python_can_config_file(tmp_path: Path,
         assert "bench" in bus.channel_info
 
 
+def test_configured_chair_and_command_delay(tmp_path: Path) -> None:
+    """The ``[chair]`` table of the sirius config is the simulated chair's; its delay holds
+    the wheels still for that long after a command, and the encoders show it."""
+    config = tmp_path / "sirius.toml"
+    config.write_text("[chair]\nmotor_lag = 0.25\ndelay = 0.05\nmax_wheel_accel = 3.0\n")
+    with sim_bus(config=str(config), motor_tau_left="0.3") as bus:
+        assert bus.chair.params == ChairParams(motor_tau=0.25, delay=0.05, max_wheel_accel=3.0,
+                                               motor_tau_left=0.3)
+    assert first_moving_frame(config=str(config)) == first_moving_frame(
+        config=str(config), delay="0") + 5  # 50 ms: five encoder frames later
+
+
+def first_moving_frame(**kwargs: object) -> int:
+    """Encoder frames after a command until the counts change."""
+    with sim_bus(**kwargs) as bus:
+        frames_for(bus, 0.1)
+        bus.send(CODEC.encode_command(2.0, 2.0))  # at 0.11 s, after the frame it read
+        sent = bus.now
+        counts = [CODEC.decode_counts(m) for m in frames_for(bus, 0.4)
+                  if m.arbitration_id == CODEC.encoder_id and m.timestamp > sent]
+    return next(k for k, c in enumerate(counts) if c != counts[0])
+
+
 def test_ready_objects_as_options() -> None:
     params = ChairParams(motor_tau=0.3)
     geometry = RobotGeometry(wheel_radius=0.2)

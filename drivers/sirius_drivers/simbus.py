@@ -20,11 +20,12 @@ a delayed frame holds back those behind it, as a transmit FIFO does).
 Every option is a keyword of ``can.Bus`` (so also of python-can's config file,
 ``CAN_CONFIG`` and ``--bus-kwargs``): ``clock``, ``rate``, ``status_rate``, ``seed``,
 ``pose`` ("x,y,phi"), ``counts`` ("n_right,n_left", initial unwrapped counts),
-``receive_own_messages``, each :class:`ChairParams` field (``motor_tau``, ``slip``, …), the
-geometry fields ``wheel_radius``, ``half_track``, ``counts_per_rev``, ``dbc`` (a DBC file
-with the default names), ``config`` (a sirius config file; default: sirius' own lookup), or
-ready objects ``params``, ``geometry``, ``layout``. The channel is only a label: each bus is
-its own chair.
+``receive_own_messages``, each :class:`ChairParams` field (``motor_tau``, ``delay``,
+``motor_tau_left``, ``radius_scale_left``, ``slip``, …), the geometry fields ``wheel_radius``,
+``half_track``, ``counts_per_rev``, ``dbc`` (a DBC file with the default names), ``config`` (a
+sirius config file; default: sirius' own lookup — its ``[chair]`` table gives the chair's lag,
+delay and limits unless set here), or ready objects ``params``, ``geometry``, ``layout``.
+The channel is only a label: each bus is its own chair.
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ import can
 import numpy as np
 from can.typechecking import AutoDetectedConfig
 
-from sirius_cli.config import CanLayout, RobotGeometry, load_config
+from sirius_cli.config import CanLayout, RobotGeometry, SiriusConfig, load_config
 from sirius_cli.errors import BadInputError, ConfigError, FrameError
 from sirius_cli.records import TruthPose
 from sirius_drivers.chair import Chair, ChairParams, ChairSnapshot, Pose
@@ -144,7 +145,8 @@ def sim_options(kwargs: Mapping[str, object]) -> SimOptions:
             f"{INTERFACE_NAME}: unknown option(s) {', '.join(sorted(unknown))} "
             f"(known: {', '.join(sorted(_known_keys()))})"
         )
-    geometry, layout = _geometry_and_layout(kwargs)
+    config = _config(kwargs)
+    geometry, layout = _geometry_and_layout(kwargs, config)
     return SimOptions(
         clock=str(kwargs.get("clock", "sim")),
         rate=_number("rate", kwargs.get("rate", 100.0)),
@@ -154,7 +156,7 @@ def sim_options(kwargs: Mapping[str, object]) -> SimOptions:
         counts=_parse_counts(kwargs.get("counts", (0, 0))),  # type: ignore[arg-type]
         receive_own_messages=_flag("receive_own_messages",
                                    kwargs.get("receive_own_messages", False)),
-        params=_chair_params(kwargs),
+        params=_chair_params(kwargs, config),
         geometry=geometry,
         layout=layout,
     )
@@ -167,8 +169,8 @@ def _pose_option(value: object) -> Pose:
         raise ConfigError(f"{INTERFACE_NAME}: {exc}") from None
 
 
-def _chair_params(kwargs: Mapping[str, object]) -> ChairParams:
-    base = kwargs.get("params", ChairParams())
+def _chair_params(kwargs: Mapping[str, object], config: SiriusConfig) -> ChairParams:
+    base = kwargs.get("params", ChairParams.from_dynamics(config.chair))
     if not isinstance(base, ChairParams):
         raise ConfigError(f"{INTERFACE_NAME}: params must be a ChairParams")
     changes = {f.name: _number(f.name, kwargs[f.name]) for f in fields(ChairParams)
@@ -176,7 +178,8 @@ def _chair_params(kwargs: Mapping[str, object]) -> ChairParams:
     return replace(base, **changes) if changes else base
 
 
-def _geometry_and_layout(kwargs: Mapping[str, object]) -> tuple[RobotGeometry, CanLayout]:
+def _overrides(kwargs: Mapping[str, object]) -> dict[str, Any]:
+    """The geometry and DBC options as dotted configuration keys."""
     overrides: dict[str, Any] = {}
     for key in _GEOMETRY_KEYS:
         if key in kwargs:
@@ -184,8 +187,19 @@ def _geometry_and_layout(kwargs: Mapping[str, object]) -> tuple[RobotGeometry, C
             overrides[f"geometry.{key}"] = int(number) if key == "counts_per_rev" else number
     if "dbc" in kwargs:
         overrides["can.dbc"] = str(kwargs["dbc"])
+    return overrides
+
+
+def _config(kwargs: Mapping[str, object]) -> SiriusConfig:
+    """The sirius configuration (``config`` option or sirius' lookup) with the options."""
     config_file = kwargs.get("config")
-    config = load_config(Path(str(config_file)) if config_file else None, overrides)
+    return load_config(Path(str(config_file)) if config_file else None, _overrides(kwargs))
+
+
+def _geometry_and_layout(
+    kwargs: Mapping[str, object], config: SiriusConfig
+) -> tuple[RobotGeometry, CanLayout]:
+    overrides = _overrides(kwargs)
     geometry = kwargs.get("geometry", config.geometry)
     layout = kwargs.get("layout", config.can)
     if not isinstance(geometry, RobotGeometry) or not isinstance(layout, CanLayout):

@@ -17,7 +17,7 @@ import contextlib
 import signal
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated
 
@@ -173,7 +173,22 @@ def command(
     pose: Annotated[str, typer.Option("--pose", help="Initial true pose x,y,phi (m, m, rad).")]
     = "0,0,0",
     motor_tau: Annotated[float | None, typer.Option(
-        "--motor-tau", help="Motor time constant τ_m, s (default 0.2).")] = None,
+        "--motor-tau", help="Motor time constant τ_m, s (default: [chair] motor_lag).")]
+    = None,
+    motor_tau_left: Annotated[float | None, typer.Option(
+        "--motor-tau-left", help="The left motor's τ_m, s (default: --motor-tau).")] = None,
+    delay: Annotated[float | None, typer.Option(
+        "--delay", help="Command-to-motor delay, s (default: [chair] delay).")] = None,
+    max_wheel_accel: Annotated[float | None, typer.Option(
+        "--max-wheel-accel", help="Wheel acceleration limit, rad/s² (default: [chair]).")]
+    = None,
+    max_wheel_accel_left: Annotated[float | None, typer.Option(
+        "--max-wheel-accel-left", help="The left wheel's limit, rad/s² (default: as right).")]
+    = None,
+    radius_scale_right: Annotated[float | None, typer.Option(
+        "--radius-scale-right", help="True / nominal right wheel radius (default 1).")] = None,
+    radius_scale_left: Annotated[float | None, typer.Option(
+        "--radius-scale-left", help="True / nominal left wheel radius (default 1).")] = None,
     slip: Annotated[float | None, typer.Option(
         "--slip", help="Std of the relative wheel slip; 6e-4 drifts 2–3 cm per 10 m.")]
     = None,
@@ -191,7 +206,7 @@ def command(
         "--duration", help="Stop after this many seconds (default: run until stopped).")]
     = None,
     config: Annotated[Path | None, typer.Option(
-        "--config", help="sirius config file (geometry, CAN layout).")] = None,
+        "--config", help="sirius config file (geometry, CAN layout, [chair]).")] = None,
     dbc: Annotated[Path | None, typer.Option("--dbc", help="The chair's DBC file.")] = None,
 ) -> None:
     """Run the simulated chair in real time on a CAN bus (Ctrl-C or SIGTERM to stop).
@@ -206,9 +221,12 @@ def command(
     if duration is not None and duration <= 0.0:
         raise BadInputError(f"--duration {duration} must be positive")
     settings = load_config(config, {"can.dbc": str(dbc) if dbc else None})
-    changes = {"motor_tau": motor_tau, "slip": slip, "encoder_noise": encoder_noise,
-               "drop_rate": drop_rate}
-    params = replace(ChairParams(), **{k: v for k, v in changes.items() if v is not None})
+    changes = {"motor_tau": motor_tau, "motor_tau_left": motor_tau_left, "delay": delay,
+               "max_wheel_accel": max_wheel_accel, "max_wheel_accel_left": max_wheel_accel_left,
+               "radius_scale_right": radius_scale_right, "radius_scale_left": radius_scale_left,
+               "slip": slip, "encoder_noise": encoder_noise, "drop_rate": drop_rate}
+    params = ChairParams.from_dynamics(
+        settings.chair, **{k: v for k, v in changes.items() if v is not None})
     chair = Chair(params, settings.geometry, parse_pose(pose), seed=seed)
     node = ChairNode(chair, ChairCodec(settings.can), rate=rate, seed=seed)
     bus = open_bus(interface, channel, bitrate)
