@@ -202,7 +202,8 @@ def plan_trial(
     model keeps the recording's.
     """
     start = offset_pose(model.end_pose, initial_error)
-    options = SimOptions(clock="sim", seed=seed, pose=start, params=chair or ChairParams(),
+    params = chair or ChairParams.from_dynamics(config.chair)
+    options = SimOptions(clock="sim", seed=seed, pose=start, params=params,
                          geometry=config.geometry, layout=config.can)
     return TrialPlan(Recovery(model, controller, config), start, options)
 
@@ -522,10 +523,9 @@ class Chunk:
 
 
 def trial_config(base: SiriusConfig, geometry: RobotGeometry,
-                 settings: Iterable[tuple[str, float]]) -> SiriusConfig:
+                 point: ScenarioPoint) -> SiriusConfig:
     """``base`` with the recording's geometry, then the scenario's config keys on top."""
-    keys = {k: v for k, v in settings if not k.startswith("chair.")}
-    return replace(base, geometry=geometry).with_overrides(keys)
+    return replace(base, geometry=geometry).with_overrides(point.config_settings())
 
 
 def _result(spec: TrialSpec, source: Source, metrics: TrialMetrics) -> TrialResult:
@@ -546,7 +546,7 @@ def _log_meta(source: Source, spec: TrialSpec, config: SiriusConfig) -> dict[str
         "settings": config.to_dict(), "initial_error": list(p.initial_error),
         "bus": {"interface": "sirius batch (bus-free simulated chair)", "channel": None},
         "forced": False, "controller": spec.controller, "scenario": p.scenario,
-        "trial": p.index, "seed": p.seed, "chair": asdict(p.chair_params()),
+        "trial": p.index, "seed": p.seed, "chair": asdict(p.chair_params(config.chair)),
     }
 
 
@@ -554,9 +554,10 @@ def run_trial(chunk: Chunk, spec: TrialSpec, model: PathModel, reference: PathRe
               codec: ChairCodec) -> TrialResult:
     """Run one trial; any exception becomes an ``error`` row instead of ending the batch."""
     try:
-        config = trial_config(chunk.config, chunk.source.geometry, spec.point.settings)
+        config = trial_config(chunk.config, chunk.source.geometry, spec.point)
+        chair = spec.point.chair_params(chunk.config.chair)
         plan = plan_trial(model, config, make_controller(spec.controller, config.gains),
-                          spec.point.initial_error, spec.point.chair_params(), spec.point.seed)
+                          spec.point.initial_error, chair, spec.point.seed)
         if chunk.log_dir is None:
             return _finish(spec, chunk.source, plan, TrialLog(), reference, codec)
         path = _log_path(chunk.log_dir, chunk.source, spec)
@@ -600,8 +601,8 @@ def _fleet_trial(chunk: Chunk, spec: TrialSpec, model: PathModel) -> FleetTrial 
     if spec.controller != "pf" or chunk.log_dir is not None:
         return None
     try:
-        config = trial_config(chunk.config, chunk.source.geometry, spec.point.settings)
-        chair = spec.point.chair_params()
+        config = trial_config(chunk.config, chunk.source.geometry, spec.point)
+        chair = spec.point.chair_params(chunk.config.chair)
         start = offset_pose(model.end_pose, spec.point.initial_error)
     except Exception:  # the per-trial loop words the error row
         return None

@@ -194,6 +194,16 @@ class RecoveryTuning(_Section):
     ramp_up_time: float = _num(1.0, Range(0, 30, "s"), "K_mov ramp-up after start/jump")
     encoder_timeout: float = _num(0.2, Range(0, 5, "s", lo_open=True), "abort without encoders")
     stall_time: float = _num(10.0, Range(0, 600, "s", lo_open=True), "abort without progress")
+    response_time: float = _num(0.03, Range(0, 5, "s", lo_open=True),
+                                "wheel response the inner loop asks of the chair model")
+    accel_share: float = _num(0.5, Range(0, 1, lo_open=True),
+                              "share of max_wheel_accel the K_mov plan may use")
+    speed_share: float = _num(0.8, Range(0, 1, lo_open=True),
+                              "share of max_wheel_speed the K_mov plan may use")
+    mismatch_speed: float = _num(0.6, Range(0, 100, "rad/s", lo_open=True),
+                                 "wheel speed off the model that counts as a mismatch")
+    mismatch_time: float = _num(0.5, Range(0, 60, "s", lo_open=True),
+                                "abort after this long off the model")
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -217,7 +227,7 @@ class ChairDynamics(_Section):
     """
 
     SECTION = "chair"
-    motor_lag: float = _num(0.2, Range(0, 10, "s", lo_open=True), "τ_m, motor lag")
+    motor_lag: float = _num(0.2, Range(0, 10, "s"), "τ_m, motor lag (0: none)")
     delay: float = _num(0.0, Range(0, 1, "s"), "command-to-motor delay")
     max_wheel_accel: float = _num(15.0, Range(0, 1e4, "rad/s²", lo_open=True),
                                   "wheel accel limit")

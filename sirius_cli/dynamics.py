@@ -69,6 +69,15 @@ def motor_response(
     )
 
 
+def limit_command(right: Real, left: Real, max_speed: Real) -> tuple[Real, Real]:
+    """Scale a wheel-speed pair (rad/s) so neither exceeds ``max_speed`` (> 0), keeping its ratio.
+
+    Floats or broadcastable arrays; a pair within the limit is returned exactly.
+    """
+    scale = max_speed / ew.maximum(ew.maximum(abs(right), abs(left)), max_speed)
+    return right * scale, left * scale
+
+
 def lead_command(model: Real, target: Real, h: Real, lag: Real, response: Real,
                  cap: Real) -> Real:
     """The wheel-speed command (rad/s) that brings the modelled wheel to ``target``.

@@ -41,8 +41,10 @@ from sirius_cli.control import (
     start_r,
     step_values,
 )
+from sirius_cli.dynamics import coast, lead_command, limit_command, motor_response
 from sirius_cli.kinematics import wheel_speeds
 from sirius_cli.path import PathArrays, PathModel, Piece, PieceStack, StackedGrids
+from sirius_cli.planner import PlanLimits, plan_speeds, wheel_rates
 from sirius_cli.records import Event, ReplayState
 from sirius_cli.recovery import (
     SIGMA,
@@ -53,6 +55,7 @@ from sirius_cli.recovery import (
     k_mov_at,
     limit_breach,
     measured_speed,
+    mismatch_reason,
     motion_distance,
     overshoot_reason,
     progress_mark,
@@ -80,16 +83,17 @@ ARRIVED = "reached the start of the recording"
 _GAINS = ("k_phi", "b_phi", "tau_xy", "tau_phi", "k_mov")
 _LIMITS = ("e_x_max", "e_y_max", "e_phi_max")
 _TUNING = ("ramp_distance", "k_mov_min", "jump_distance", "jump_speed", "ramp_up_time",
-           "encoder_timeout", "stall_time")
+           "encoder_timeout", "stall_time", "response_time", "mismatch_speed", "mismatch_time")
 _GEOMETRY = ("wheel_radius", "half_track", "counts_per_rad")
+_CHAIR = ("motor_lag", "delay", "max_wheel_accel", "max_wheel_speed")
 
 
 class Settings:
     """The trials' settings, one array element per trial, under their config names.
 
-    It stands in for :class:`~sirius_cli.config.Gains`, ``Limits``, ``RecoveryTuning`` and
-    ``RobotGeometry`` in the formulas, which read ``k_phi``, ``e_y_max``, ``jump_speed``,
-    ``counts_per_rad`` … from it (each a float array).
+    It stands in for :class:`~sirius_cli.config.Gains`, ``Limits``, ``RecoveryTuning``,
+    ``RobotGeometry`` and ``ChairDynamics`` in the formulas, which read ``k_phi``,
+    ``e_y_max``, ``jump_speed``, ``motor_lag`` … from it (each a float array).
     """
 
     k_phi: FloatArray
@@ -107,9 +111,16 @@ class Settings:
     ramp_up_time: FloatArray
     encoder_timeout: FloatArray
     stall_time: FloatArray
+    response_time: FloatArray
+    mismatch_speed: FloatArray
+    mismatch_time: FloatArray
     wheel_radius: FloatArray
     half_track: FloatArray
     counts_per_rad: FloatArray
+    motor_lag: FloatArray
+    delay: FloatArray
+    max_wheel_accel: FloatArray
+    max_wheel_speed: FloatArray
 
     def __init__(self, columns: dict[str, FloatArray]) -> None:
         self.columns = columns
@@ -121,7 +132,8 @@ class Settings:
         """The settings of ``configs``, in order."""
         columns: dict[str, FloatArray] = {}
         for section, names in (("gains", _GAINS), ("limits", _LIMITS),
-                               ("recovery", _TUNING), ("geometry", _GEOMETRY)):
+                               ("recovery", _TUNING), ("geometry", _GEOMETRY),
+                               ("chair", _CHAIR)):
             for name in names:
                 columns[name] = np.array([getattr(getattr(c, section), name) for c in configs],
                                          dtype=np.float64)
@@ -257,30 +269,67 @@ def _stacked(steps: Sequence[StepResult]) -> StepResult:
 
 @dataclass
 class MotionTables:
-    """Every leg's motion-distance table m(r) (:func:`~sirius_cli.recovery.motion_distance`),
-    stacked, to find the distance left to each trial's fixed point at once."""
+    """Every leg's motion-distance table m(r) (:func:`~sirius_cli.recovery.motion_distance`)
+    and planned motion K_mov(r) (:mod:`sirius_cli.planner`), stacked, to look up each
+    trial's distance left to its fixed point and its planned motion at once.
+
+    ``plans``: one row of planned K_mov (m/s) on the stacked grid per distinct
+    :class:`~sirius_cli.planner.PlanLimits`.
+    """
 
     grids: StackedGrids
     metres: FloatArray
     slope: FloatArray
     end: FloatArray
+    plans: FloatArray
 
     @classmethod
-    def of(cls, stack: PieceStack, b_phi: float) -> MotionTables:
-        """The tables of the stack's pieces for exigency weight b_φ (m)."""
+    def of(cls, stack: PieceStack, b_phi: float, limits: Sequence[PlanLimits]) -> MotionTables:
+        """The tables of the stack's pieces for exigency weight b_φ (m), planned for each of
+        ``limits``."""
         tables = [motion_distance(piece, b_phi) for piece in stack.pieces]
         slope = np.array([m[1] / g[1] for g, m in tables])
+        plans = np.array([np.concatenate([_leg_plan(piece, g, m, lim)
+                                          for piece, (g, m) in zip(stack.pieces, tables,
+                                                                   strict=True)])
+                          for lim in limits]).reshape(len(limits), -1)
         return cls(StackedGrids(tuple(g for g, _ in tables)),
                    np.concatenate([m for _, m in tables]), slope,
-                   np.array([m[-1] for _, m in tables]))
+                   np.array([m[-1] for _, m in tables]), plans)
+
+    def _interval(self, leg: IntArray, r: FloatArray) -> IntArray:
+        found: IntArray = self.grids.first[leg] + self.grids.interval(leg, r)
+        return found
 
     def remaining(self, leg: IntArray, r: FloatArray) -> FloatArray:
         """:func:`~sirius_cli.recovery.remaining_in` of each trial on its leg, m."""
-        k = self.grids.first[leg] + self.grids.interval(leg, r)
+        k = self._interval(leg, r)
         g, m = self.grids.values, self.metres
         value: FloatArray = remaining_in(r, (g[k], g[k + 1]), (m[k], m[k + 1]), self.slope[leg],
                                          (self.grids.end[leg], self.end[leg]))
         return value
+
+    def planned(self, plan: IntArray, leg: IntArray, r: FloatArray) -> FloatArray:
+        """Each trial's planned K_mov at r on its leg (plan row ``plan``), m/s: linear
+        between grid points, the end values past the ends."""
+        inside = np.clip(r, 0.0, self.grids.end[leg])
+        k = self._interval(leg, inside)
+        g = self.grids.values
+        share = (inside - g[k]) / (g[k + 1] - g[k])
+        low, high = self.plans[plan, k], self.plans[plan, k + 1]
+        value: FloatArray = low + (high - low) * share
+        return value
+
+
+def _leg_plan(piece: Piece, grid: FloatArray, metres: FloatArray,
+              limits: PlanLimits) -> FloatArray:
+    """The planned K_mov on a leg's grid (r increasing), travelled from r_max to 0."""
+    points = piece.points(grid)
+    rates = wheel_rates(points.nu, points.omega, limits)
+    travel = (metres[-1] - metres)[::-1]
+    planned = plan_speeds(travel, (rates[0][::-1], rates[1][::-1]), limits)
+    flipped: FloatArray = planned[::-1]
+    return flipped
 
 
 # -- one step's result --------------------------------------------------------------------------
@@ -291,16 +340,19 @@ class EngineStep:
     """What one :meth:`RecoveryEngine.step` did for the trials ``ids``.
 
     ``values``: the controller's step (errors, the law's (ν, ω), r …, arrays); ``k_mov``
-    the whole motion used, m/s; ``command``: the wheel-speed command to send, rad/s (zero
-    where ``done``); ``code``: each trial's :class:`~sirius_cli.recovery.Verdict`; ``done``:
-    the trial ended (completed or aborted) — send zero and step it no more; ``legs``: the
-    leg each trial was on (before a jump); ``started``/``ramped``/``jumped``: the trial
-    started, began ramping down, or jumped to its next leg at this step.
+    the whole motion used, m/s; ``law_wheels``: the wheel speeds the law asks for,
+    θ̇ = (ν ± d ω)/R, rad/s; ``command``: the wheel-speed command to send — the law's
+    speeds led by the inner loop so the chair's wheels realise them — rad/s, zero where
+    ``done``; ``code``: each trial's :class:`~sirius_cli.recovery.Verdict`; ``done``: the
+    trial ended (completed or aborted) — send zero and step it no more; ``legs``: the leg
+    each trial was on (before a jump); ``started``/``ramped``/``jumped``: the trial started,
+    began ramping down, or jumped to its next leg at this step.
     """
 
     ids: IntArray
     values: StepResult
     k_mov: FloatArray
+    law_wheels: tuple[FloatArray, FloatArray]
     command: tuple[FloatArray, FloatArray]
     code: IntArray
     done: BoolArray
@@ -316,6 +368,16 @@ class EngineStep:
 
 _COLUMNS = ("r", "r_dot", "nu", "omega", "leg_start", "t_prev", "px", "py", "pphi", "since",
             "remaining")
+_WHEELS = ("model", "guard", "residual", "measured", "sent", "theta")
+"""Per-wheel columns (N, 2): the inner loop's model speed at t + delay, the guard's model
+speed now, the filtered residual measured − guard, the measured speed, the last command
+sent (rad/s), and the last measured wheel angle (rad)."""
+RESIDUAL_TIME = 0.1
+"""s: time constant of the low-pass filter on the mismatch guard's residual."""
+MISMATCH_SHARE = 0.25
+"""The guard's bound grows by this share of the expected wheel speed."""
+PERIOD = (0.005, 0.05)
+"""s: the range of control periods the inner loop's lead assumes (the last step's)."""
 
 
 @dataclass
@@ -328,8 +390,9 @@ class RecoveryEngine:
         The recording's path model; its pieces are followed in reverse
         (:meth:`PathModel.recovery_order`), each towards decreasing r.
     configs
-        One configuration per trial (gains, limits, recovery thresholds, geometry); the
-        trials must share b_φ (the motion-distance tables depend on it).
+        One configuration per trial (gains, limits, recovery thresholds, geometry, the
+        ``[chair]`` model); the trials must share b_φ (the motion-distance tables depend
+        on it).
     follower
         The controller of every trial.
     """
@@ -341,24 +404,33 @@ class RecoveryEngine:
     tables: MotionTables = field(init=False)
     settings: Settings = field(init=False)
     _cols: dict[str, FloatArray] = field(init=False)
+    _wheels: dict[str, FloatArray] = field(init=False)
     _leg: IntArray = field(init=False)
+    _plan: IntArray = field(init=False)
     _jumps: IntArray = field(init=False)
     _flags: dict[str, BoolArray] = field(init=False)
     _best: FloatArray = field(init=False)
+    _off: FloatArray = field(init=False)
 
     def __post_init__(self) -> None:
         self.stack = PieceStack(self.model.recovery_order())
         b_phi = {c.gains.b_phi for c in self.configs}
         if len(b_phi) > 1:
             raise ValueError(f"trials of one engine must share b_phi, not {sorted(b_phi)}")
-        self.tables = MotionTables.of(self.stack, b_phi.pop() if b_phi else 0.25)
+        limits = [PlanLimits.of(c) for c in self.configs]
+        distinct = list(dict.fromkeys(limits))
+        self._plan = np.array([distinct.index(lim) for lim in limits], dtype=np.intp)
+        self.tables = MotionTables.of(self.stack, b_phi.pop() if b_phi else 0.25, distinct)
         self.settings = Settings.of(self.configs)
         n = len(self.configs)
         self._cols = {name: np.zeros(n) for name in _COLUMNS}
+        self._wheels = {name: np.zeros((n, 2)) for name in _WHEELS}
         self._best = np.full(n, np.inf)
+        self._off = np.full(n, np.nan)
         self._leg = np.zeros(n, dtype=np.intp)
         self._jumps = np.zeros(n, dtype=np.intp)
-        self._flags = {name: np.zeros(n, dtype=bool) for name in ("started", "moved", "ramping")}
+        self._flags = {name: np.zeros(n, dtype=bool)
+                       for name in ("started", "moved", "ramping", "measured")}
 
     @property
     def legs(self) -> int:
@@ -377,11 +449,14 @@ class RecoveryEngine:
         """The recording's piece number of leg ``leg`` (legs count in recovery order)."""
         return self.stack.pieces[leg].index
 
-    def step(self, ids: IntArray, t: FloatArray, q: Poses) -> EngineStep:
+    def step(self, ids: IntArray, t: FloatArray, q: Poses,
+             wheels: tuple[FloatArray, FloatArray] | None = None) -> EngineStep:
         """One control step of the trials ``ids`` at recovery times ``t`` (s), poses ``q``.
 
-        The first step of a trial starts it on its first leg from that leg's end; a trial
-        whose step is ``done`` must not be stepped again.
+        ``wheels``: the measured wheel angles (θ_R, θ_L) from the encoders, rad, for the
+        model-mismatch guard (``None``: not measured, the guard cannot trip). The first
+        step of a trial starts it on its first leg from that leg's end; a trial whose step
+        is ``done`` must not be stepped again.
         """
         s = self.settings.take(ids)
         started = ~self._flags["started"][ids]
@@ -391,20 +466,20 @@ class RecoveryEngine:
             self._flags["started"][ids[started]] = True
             self._cols["t_prev"][ids[started]] = t[started]
         legs = self._leg[ids]
-        speed, k_mov, ramped = self._inputs(ids, s, t, q)
+        dt = t - self._cols["t_prev"][ids]
+        mismatched = self._watch(ids, s, t, dt, wheels)
+        speed, k_mov, ramped = self._inputs(ids, legs, s, t, q)
         values = self._follow(ids, legs, s, t, q, k_mov)
-        code, stalled = self._supervise(ids, legs, s, t, values, speed)
+        code, stalled = self._supervise(ids, legs, s, t, values, speed, mismatched)
         last = legs == self.legs - 1
         done = (code != int(Verdict.GO)) & ((code != int(Verdict.ARRIVED)) | last)
         jumped = (code == int(Verdict.ARRIVED)) & ~done
         if np.any(jumped):
             self._jumps[ids[jumped]] += 1
             self._open(ids[jumped], legs[jumped] + 1, t[jumped], _take(q, jumped), s.take(jumped))
-        going = ~done
-        right, left = wheel_speeds(np.where(going, values.nu, 0.0),
-                                   np.where(going, values.omega, 0.0), s.wheel_radius,
-                                   s.half_track)
-        return EngineStep(ids, values, k_mov, (right, left), code, done, legs, stalled,
+        law = wheel_speeds(values.nu, values.omega, s.wheel_radius, s.half_track)
+        command = self._lead(ids, s, dt, law, done)
+        return EngineStep(ids, values, k_mov, law, command, code, done, legs, stalled,
                           started, ramped, jumped)
 
     def reason(self, step: EngineStep, j: int) -> tuple[str, str]:
@@ -418,6 +493,8 @@ class RecoveryEngine:
             return ABORTED, failure_reason(Status(int(v.status[j])), float(v.r[j]), piece)
         if kind is Verdict.STALLED:
             return ABORTED, stall_reason(piece, float(step.stalled[j]))
+        if kind is Verdict.MISMATCH:
+            return ABORTED, self._mismatch(trial)
         limits = self.configs[trial].limits
         if kind is Verdict.OVERSHOT:
             left = self.tables.remaining(np.array([leg]), np.array([float(v.r[j])]))
@@ -426,22 +503,35 @@ class RecoveryEngine:
                          d_q=float(v.d_q[j]), nu=float(v.nu[j]), omega=float(v.omega[j]))
         return ABORTED, f"{limit_breach(one, self.configs[trial])} on piece {piece}"
 
+    def _mismatch(self, trial: int) -> str:
+        """The mismatch guard's reason for ``trial``: the wheel furthest off its model."""
+        w = self._wheels
+        side = int(np.argmax(np.abs(w["residual"][trial])))
+        lasted = float(self._cols["t_prev"][trial] - self._off[trial])
+        return mismatch_reason(("right", "left")[side], float(w["measured"][trial, side]),
+                               float(w["guard"][trial, side]), lasted)
+
     # -- parts of a step ------------------------------------------------------------------------
 
-    def _inputs(self, ids: IntArray, s: Settings, t: FloatArray,
+    def _inputs(self, ids: IntArray, legs: IntArray, s: Settings, t: FloatArray,
                 q: Poses) -> tuple[FloatArray, FloatArray, BoolArray]:
-        """The measured speed (m/s; inf at the first step), K_mov (m/s), and which trials
-        began to ramp down (their previous r came within ``ramp_distance`` of the point)."""
+        """The measured speed (m/s; inf at the first step), K_mov (m/s: the ramps and the
+        plan, whichever is lower), and which trials began to ramp down (their previous r
+        came within ``ramp_distance`` of the point)."""
         c = self._cols
         t_prev = c["t_prev"][ids]
         moving = self._flags["moved"][ids] & (t > t_prev)
         before = (c["px"][ids], c["py"][ids], c["pphi"][ids])
         speed = np.where(moving, measured_speed(q, before, np.where(moving, t - t_prev, 1.0),
                                                 s.b_phi), np.inf)
-        remaining = c["remaining"][ids]  # of the previous step's r (or the leg's start)
+        # of the previous step's r (or the leg's start), less the coast at k_mov_min: the
+        # ramp ends where a stop command lands the chair on the fixed point
+        remaining = c["remaining"][ids] - coast(s.k_mov_min, s.motor_lag, s.delay)
         ramped = ~self._flags["ramping"][ids] & (remaining < s.ramp_distance)
         self._flags["ramping"][ids[ramped]] = True
-        k_mov: FloatArray = k_mov_at(remaining, t - c["leg_start"][ids], s.k_mov, s)
+        ramps = k_mov_at(remaining, t - c["leg_start"][ids], s.k_mov, s)
+        planned = self.tables.planned(self._plan[ids], legs, c["r"][ids])
+        k_mov: FloatArray = np.minimum(ramps, planned)
         return speed, k_mov, ramped
 
     def _follow(self, ids: IntArray, legs: IntArray, s: Settings, t: FloatArray, q: Poses,
@@ -457,7 +547,8 @@ class RecoveryEngine:
         return values
 
     def _supervise(self, ids: IntArray, legs: IntArray, s: Settings, t: FloatArray,
-                   values: StepResult, speed: FloatArray) -> tuple[IntArray, FloatArray]:
+                   values: StepResult, speed: FloatArray,
+                   mismatched: BoolArray) -> tuple[IntArray, FloatArray]:
         """Each step's :class:`Verdict` and the seconds since its last progress."""
         v = values
         remaining = self.tables.remaining(legs, v.r)
@@ -465,8 +556,71 @@ class RecoveryEngine:
         self._best[ids] = best
         self._put(ids, since=since, remaining=remaining)
         breach = breached(v.e_x, v.e_y, v.e_phi, v.d_q, v.nu, v.omega, s, s.k_phi)
-        code: IntArray = verdict(v.status, breach, t - since, remaining, speed, s, s.e_x_max)
+        code: IntArray = verdict(v.status, breach, t - since, remaining, speed, s, s.e_x_max,
+                                 self._coast(ids, s), mismatched)
         return code, t - since
+
+    # -- the inner loop and the mismatch guard ---------------------------------------------------
+
+    def _watch(self, ids: IntArray, s: Settings, t: FloatArray, dt: FloatArray,
+               wheels: tuple[FloatArray, FloatArray] | None) -> BoolArray:
+        """Advance both wheel models over ``dt`` with the command last sent; whether each
+        trial's wheels have been off the model's prediction for ``mismatch_time``.
+
+        The inner loop's model runs ``delay`` ahead (the command sent now acts then); the
+        guard's model is the same drive with the delay folded into the lag, compared with
+        the measured speeds through a low-pass filter, so encoder steps and frame jitter
+        do not count — a blocked wheel or a wrong ``[chair]`` does.
+        """
+        w, col = self._wheels, (slice(None), None)
+        sent, h = w["sent"][ids], dt[col]
+        lag, accel = s.motor_lag[col], s.max_wheel_accel[col]
+        w["model"][ids] = _drive(w["model"][ids], sent, h, lag, accel)
+        guard = _drive(w["guard"][ids], sent, h, lag + s.delay[col], accel)
+        w["guard"][ids] = guard
+        if wheels is None:
+            return np.zeros(len(ids), dtype=bool)
+        theta = np.column_stack(wheels)
+        seen = self._flags["measured"][ids][col] & (h > 0.0)
+        measured = np.where(seen, (theta - w["theta"][ids]) / np.where(seen, h, 1.0), guard)
+        blend = h / (RESIDUAL_TIME + h)
+        residual = w["residual"][ids] + blend * (measured - guard - w["residual"][ids])
+        w["theta"][ids], w["measured"][ids], w["residual"][ids] = theta, measured, residual
+        self._flags["measured"][ids] = True
+        bound = s.mismatch_speed[col] + MISMATCH_SHARE * np.abs(guard)
+        off = np.any(np.abs(residual) > bound, axis=1)
+        since = np.where(off, np.where(np.isnan(self._off[ids]), t, self._off[ids]), np.nan)
+        self._off[ids] = since
+        lasted: BoolArray = off & (t - since >= s.mismatch_time)
+        return lasted
+
+    def _coast(self, ids: IntArray, s: Settings) -> FloatArray:
+        """How far each chair still moves after a zero command (motion distance, m): its
+        modelled speed through the delay and the lag (:func:`~sirius_cli.dynamics.coast`)."""
+        model = self._wheels["model"][ids]
+        radius = s.wheel_radius
+        nu = radius * (model[:, 0] + model[:, 1]) / 2.0
+        omega = radius * (model[:, 0] - model[:, 1]) / (2.0 * s.half_track)
+        far: FloatArray = coast(np.hypot(nu, s.b_phi * omega), s.motor_lag, s.delay)
+        return far
+
+    def _lead(self, ids: IntArray, s: Settings, dt: FloatArray,
+              law: tuple[FloatArray, FloatArray], done: BoolArray) -> tuple[FloatArray, FloatArray]:
+        """The command that makes the modelled wheels realise the law's speeds
+        (:func:`~sirius_cli.dynamics.lead_command`), within the wheel speed limit; zero
+        where the trial ended. Kept as the command sent."""
+        col = (slice(None), None)
+        h = np.clip(np.where(dt > 0.0, dt, PERIOD[0] * 2.0), *PERIOD)[col]
+        lag, accel = s.motor_lag[col], s.max_wheel_accel[col]
+        cap = accel * (lag + s.delay[col])
+        led = lead_command(self._wheels["model"][ids], np.column_stack(law), h, lag,
+                           s.response_time[col], cap)
+        right, left = limit_command(led[:, 0], led[:, 1], s.max_wheel_speed)
+        right, left = np.where(done, 0.0, right), np.where(done, 0.0, left)
+        self._wheels["sent"][ids] = np.column_stack((right, left))
+        return right, left
+
+    # -- legs -----------------------------------------------------------------------------------
 
     def _open(self, ids: IntArray, legs: IntArray, t: FloatArray, q: Poses,
               s: Settings) -> None:
@@ -481,6 +635,16 @@ class RecoveryEngine:
     def _put(self, ids: IntArray, **values: FloatArray | float) -> None:
         for name, value in values.items():
             self._cols[name][ids] = value
+
+
+def _drive(speed: FloatArray, command: FloatArray, dt: FloatArray, lag: FloatArray,
+           accel: FloatArray) -> FloatArray:
+    """The modelled wheel speeds after ``dt`` s of ``command`` (:func:`motor_response`
+    without brake); a wheel of no lag takes the command at once."""
+    lagged = lag > 0.0
+    after, _ = motor_response(speed, command, dt, np.where(lagged, lag, 1.0), accel, 0.0)
+    out: FloatArray = np.where(lagged, after, np.where(dt > 0.0, command, speed))
+    return out
 
 
 def _take(q: Poses, rows: BoolArray) -> Poses:
@@ -531,18 +695,23 @@ class Recovery:
         """Jumps made so far."""
         return self._engine.jumps(0)
 
-    def step(self, t: float, q: Pose) -> StepOutput:
-        """One control step at time ``t`` (s) with the chair at odometry pose ``q``."""
+    def step(self, t: float, q: Pose, wheels: tuple[float, float] | None = None) -> StepOutput:
+        """One control step at time ``t`` (s) with the chair at odometry pose ``q``.
+
+        ``wheels``: the measured wheel angles (θ_R, θ_L), rad, for the model-mismatch guard
+        (``None``: not measured).
+        """
         if self.finished:
             return StepOutput(0.0, 0.0, None, done=True)
         engine = self._engine
-        out = engine.step(_TRIAL, _one(t), (_one(q[0]), _one(q[1]), _one(q[2])))
+        angles = None if wheels is None else (_one(wheels[0]), _one(wheels[1]))
+        out = engine.step(_TRIAL, _one(t), (_one(q[0]), _one(q[1]), _one(q[2])), angles)
         events = self._progress_events(t, out)
         state = self._state(t, q, out)
         if out.done[0]:
             self.finished = True
             state = dataclasses.replace(state, nu=0.0, omega=0.0, wheel_right=0.0,
-                                        wheel_left=0.0)
+                                        wheel_left=0.0, command_right=0.0, command_left=0.0)
             outcome, reason = engine.reason(out, 0)
             if outcome == COMPLETED:
                 detail = f"reached the start of the recording after {self.jumps} jump(s)"
@@ -569,10 +738,8 @@ class Recovery:
         return events
 
     def _state(self, t: float, q: Pose, out: EngineStep) -> ReplayState:
-        geo = self.config.geometry
         v = out.values
         nu, omega = float(v.nu[0]), float(v.omega[0])
-        wr, wl = wheel_speeds(nu, omega, geo.wheel_radius, geo.half_track)
         des = v.des
         assert isinstance(des, PathArrays)
         return ReplayState(
@@ -580,5 +747,7 @@ class Recovery:
             e_x=float(v.e_x[0]), e_y=float(v.e_y[0]), e_phi=float(v.e_phi[0]),
             d_q=float(v.d_q[0]), nu=nu, omega=omega, k_mov=float(out.k_mov[0]),
             x=q[0], y=q[1], phi=q[2], x_des=float(des.x[0]), y_des=float(des.y[0]),
-            phi_des=float(des.phi[0]), wheel_right=wr, wheel_left=wl,
+            phi_des=float(des.phi[0]), wheel_right=float(out.law_wheels[0][0]),
+            wheel_left=float(out.law_wheels[1][0]), command_right=float(out.command[0][0]),
+            command_left=float(out.command[1][0]),
         )

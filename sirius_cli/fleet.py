@@ -48,7 +48,7 @@ from sirius_cli.engine import (
 )
 from sirius_cli.odometry import odometry_step
 from sirius_cli.path import PathModel, StackedGrids
-from sirius_cli.replay import timeout_reason
+from sirius_cli.replay import REST_WAIT, timeout_reason
 from sirius_drivers.chair import ChairFleet, ChairParams
 from sirius_drivers.codec import ChairCodec
 from sirius_drivers.simbus import SimOptions
@@ -226,6 +226,7 @@ class Fleet:
     _vertices: _Vertices | None = field(init=False)
     _worst: FloatArray = field(init=False)
     _buffer: list[tuple[IntArray, FloatArray]] = field(init=False, default_factory=list)
+    _settling: list[tuple[IntArray, IntArray]] = field(init=False, default_factory=list)
 
     def __post_init__(self) -> None:
         self._engine = RecoveryEngine(self.model, [t.config for t in self.trials],
@@ -252,6 +253,7 @@ class Fleet:
             k += 1
             if k % FLUSH_EVERY == 0:
                 self._flush()
+        self._rest(chairs)
         self._flush()
         for out, worst in zip(self.outcomes, self._worst, strict=True):
             out.sums = replace(out.sums, max_deviation=float(worst) if math.isfinite(worst)
@@ -310,7 +312,8 @@ class Fleet:
         t0 = np.where(first, t, live.t0[rows])
         tr = t - t0
         live.put(rows, n_right=n_r, n_left=n_l, x=x, y=y, phi=phi, t0=t0, started=True)
-        step = self._engine.step(live.ids[rows], tr, (x, y, phi))
+        wheels = (n_r / s.counts_per_rad, n_l / s.counts_per_rad)
+        step = self._engine.step(live.ids[rows], tr, (x, y, phi), wheels)
         self._log(live, chairs, rows, tr, (x, y, phi), step)
         going = ~step.done
         right, left = step.command
@@ -318,6 +321,11 @@ class Fleet:
                                 left[going], t)
         reasons = {int(rows[j]): self._engine.reason(step, int(j))
                    for j in np.flatnonzero(step.done)}
+        if reasons:  # the loop sends zero and waits for the wheels to stand still
+            ended = live.slot[rows[step.done]]
+            chairs.command(np.zeros(len(chairs.t)), np.zeros(len(chairs.t)),
+                           self._mask(chairs, ended))
+            self._settling.append((live.ids[rows[step.done]], ended))
         self._finish(live, reasons, refused)
 
     def _log(self, live: _Live, chairs: ChairFleet, rows: IntArray, tr: FloatArray,
@@ -325,10 +333,10 @@ class Fleet:
         """What the run log would hold: the finite states' metrics, every true pose."""
         v = step.values
         r, e_x, e_y, e_phi, d_q, des = v.r, v.e_x, v.e_y, v.e_phi, v.d_q, v.des
-        nu = np.where(step.done, 0.0, v.nu)  # halted at the end
-        omega = np.where(step.done, 0.0, v.omega)
-        logged = (tr, r, e_x, e_y, e_phi, d_q, nu, omega, step.k_mov, *q, des.x, des.y,
-                  des.phi, *step.command)
+        halted = [np.where(step.done, 0.0, value)  # as logged at the end
+                  for value in (v.nu, v.omega, *step.law_wheels)]
+        logged = (tr, r, e_x, e_y, e_phi, d_q, halted[0], halted[1], step.k_mov, *q, des.x,
+                  des.y, des.phi, halted[2], halted[3], *step.command)
         finite = np.logical_and.reduce([np.isfinite(value) for value in logged])
         keep = rows[finite]
         moved = np.hypot(q[0] - live.last_x[rows], q[1] - live.last_y[rows])
@@ -392,6 +400,24 @@ class Fleet:
                 last_odometry=(float(live.last_x[row]), float(live.last_y[row])),
                 last_truth=(float(live.truth_x[row]), float(live.truth_y[row])))
         live.keep(~rows)
+
+    def _rest(self, chairs: ChairFleet) -> None:
+        """The true pose at rest of the trials a step ended: their chairs run on under the
+        zero command until ``REST_WAIT`` after the last end (a stopped wheel is braked to
+        exactly zero, so the pose is the one the loop sees once the counts stand still)."""
+        if not self._settling:
+            return
+        ids = np.concatenate([i for i, _ in self._settling])
+        slots = np.concatenate([k for _, k in self._settling])
+        mask = self._mask(chairs, slots)
+        first = round(float(np.max(chairs.t[slots])) * RATE)
+        for k in range(first + 1, first + round(REST_WAIT * RATE) + 1):  # the node's ticks
+            chairs.advance_to(k / RATE, mask)
+        xy = np.column_stack((chairs.x[slots], chairs.y[slots]))
+        for trial, (x, y) in zip(ids.tolist(), xy.tolist(), strict=True):
+            out = self.outcomes[trial]
+            out.sums = replace(out.sums, last_truth=(x, y))
+        self._buffer.append((ids, xy))
 
     def _flush(self) -> None:
         """Measure the buffered true positions' distance from the path; keep each maximum."""

@@ -191,6 +191,8 @@ class _Field:
     write: Callable[[Any], Any]
     enum: tuple[str, ...] = ()
     pattern: str = ""
+    optional: bool = False
+    """Absent from files written before it existed; only the channel's last fields may be."""
 
     def schema(self) -> dict[str, Any]:
         """This field's JSON Schema property."""
@@ -204,6 +206,10 @@ class _Field:
 
 def _number(name: str, doc: str) -> _Field:
     return _Field(name, "number", doc, _read_number, _write_number)
+
+
+def _optional_number(name: str, doc: str) -> _Field:
+    return _Field(name, "number", doc, _read_number, _write_number, optional=True)
 
 
 def _integer(name: str, doc: str) -> _Field:
@@ -247,7 +253,7 @@ class _Channel:
             "description": self.doc,
             "type": "object",
             "properties": {f.name: f.schema() for f in self.fields},
-            "required": list(self.names),
+            "required": [f.name for f in self.fields if not f.optional],
         }
 
 
@@ -354,13 +360,16 @@ STATES: Final = _Channel(
         _number("e_y", "cross-path error, m (paper eq. 2)"),
         _number("e_phi", "heading error, rad (paper eq. 2)"),
         _number("d_q", "distance to the path in (x, y, K_φ·φ), m (paper eq. 6)"),
-        _number("nu", "commanded linear speed, m/s"),
-        _number("omega", "commanded angular speed, rad/s"),
+        _number("nu", "the control law's linear speed ν (eq. 14 on the ellipse 5), m/s"),
+        _number("omega", "the control law's angular speed ω, rad/s"),
         _number("k_mov", "motion exigency K_mov, m/s"),
         *_pose_fields("", "odometry pose"),
         *_pose_fields("_des", "projected path pose"),
-        _number("wheel_right", "commanded right wheel speed, rad/s"),
-        _number("wheel_left", "commanded left wheel speed, rad/s"),
+        _number("wheel_right", "right wheel speed the law asks for, (ν + d ω)/R, rad/s"),
+        _number("wheel_left", "left wheel speed the law asks for, (ν − d ω)/R, rad/s"),
+        _optional_number("command_right", "right wheel-speed command sent (the law's speed"
+                         " led by the inner loop for the chair's lag and delay), rad/s"),
+        _optional_number("command_left", "left wheel-speed command sent, rad/s"),
     ),
     ReplayState,
 )
@@ -436,6 +445,8 @@ def _checked_values(channel: _Channel, obj: Mapping[str, object]) -> list[object
         try:
             value = obj[f.name]
         except KeyError:
+            if f.optional:  # a file from before the field: the record's default stands
+                break
             raise ValueError(f"field {f.name!r} is missing") from None
         try:
             values.append(f.read(value))

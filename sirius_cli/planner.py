@@ -107,7 +107,8 @@ def plan_speeds(s: FloatArray, rates: tuple[FloatArray, FloatArray],
         x[i + 1] = min(x[i + 1], x[i] + 2.0 * ds * _rise(x[i], cl[i], dcl[i], a))
     for i in range(len(steps) - 1, -1, -1):  # backward: how fast it must fall
         x[i] = min(x[i], x[i + 1] + 2.0 * steps[i] * _fall(x[i + 1], cl[i + 1], dcl[i + 1], a))
-    return np.sqrt(np.maximum(np.array(x), 0.0))
+    planned: FloatArray = np.sqrt(np.maximum(np.array(x), 0.0))
+    return planned
 
 
 def _caps(c: FloatArray, dc: FloatArray, limits: PlanLimits) -> FloatArray:

@@ -6,6 +6,7 @@ names are the JSON field names of the file-format contract; units are SI and rad
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 
@@ -34,8 +35,12 @@ class ReplayState:
     """One control step of a replay (schema ``sirius.ReplayState``).
 
     Errors are in the path frame (paper eq. 2); ``d_q`` is eq. (6); ``nu``/``omega`` the
-    commanded inputs (m/s, rad/s); ``wheel_right``/``wheel_left`` the commanded wheel speeds
-    (rad/s); ``x, y, phi`` the odometry pose and ``*_des`` the projected path pose.
+    control law's inputs (m/s, rad/s: eq. (14) on the ellipse (5)); ``wheel_right``/
+    ``wheel_left`` the wheel speeds the law asks for, (ν ± d ω)/R (rad/s); ``command_right``/
+    ``command_left`` the wheel-speed command actually sent — the law's speeds led by the
+    inner loop so that the lagging chair realises them (rad/s; NaN in logs written before
+    the inner loop existed); ``x, y, phi`` the odometry pose and ``*_des`` the projected
+    path pose.
     """
 
     t: float
@@ -56,6 +61,8 @@ class ReplayState:
     phi_des: float
     wheel_right: float
     wheel_left: float
+    command_right: float = math.nan
+    command_left: float = math.nan
 
 
 EVENT_KINDS = ("start", "ramp", "jump", "abort", "end")

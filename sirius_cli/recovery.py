@@ -178,24 +178,32 @@ class Verdict(IntEnum):
     """Past the fixed point by more than the e_x limit (motion distance): abort."""
     ARRIVED = 5
     """At the fixed point and slow enough (or a peer reached its end): jump, or end."""
+    MISMATCH = 6
+    """The wheels do not do what the chair model predicts for the commands: abort."""
 
 
 def verdict(status: Real, breach: Real, stalled_for: Real, remaining: Real, speed: Real,
-            tuning: TuningLike, overshoot: Real) -> Real:
+            tuning: TuningLike, overshoot: Real, coast: Real = 0.0,
+            mismatched: Real = False) -> Real:
     """The :class:`Verdict` (an int, or one per trial) of a step with controller ``status``.
 
     ``remaining``: motion distance to the piece's start (m, negative past it); ``speed``:
     the measured √(ν² + b_φ²ω²) (m/s); ``overshoot``: how far past the start the chair may
-    get (m; the e_x limit), beyond which it is not slowing down to jump and must stop.
+    get (m; the e_x limit), beyond which it is not slowing down to jump and must stop;
+    ``coast``: how far the chair still moves after a zero command (m, from the chair model:
+    its delay and lag), so the chair arrives when it will *come to rest* within
+    ``jump_distance``; ``mismatched``: the wheels left the chair model's prediction
+    (:data:`Verdict.MISMATCH`).
     """
     failed = (status != int(Status.OK)) & (status != int(Status.END))
-    near = (remaining <= tuning.jump_distance) & (speed <= tuning.jump_speed)
+    near = (remaining - coast <= tuning.jump_distance) & (speed <= tuning.jump_speed)
     arrived = (status == int(Status.END)) | near
     return ew.select(failed, int(Verdict.FAILED), ew.select(
         breach, int(Verdict.BREACH), ew.select(
-            stalled_for > tuning.stall_time, int(Verdict.STALLED), ew.select(
-                remaining < -overshoot, int(Verdict.OVERSHOT),
-                ew.select(arrived, int(Verdict.ARRIVED), int(Verdict.GO))))))
+            mismatched, int(Verdict.MISMATCH), ew.select(
+                stalled_for > tuning.stall_time, int(Verdict.STALLED), ew.select(
+                    remaining < -overshoot, int(Verdict.OVERSHOT),
+                    ew.select(arrived, int(Verdict.ARRIVED), int(Verdict.GO)))))))
 
 
 def limit_breach(step: StepResult, config: SiriusConfig) -> str | None:
@@ -219,6 +227,13 @@ def limit_breach(step: StepResult, config: SiriusConfig) -> str | None:
 def stall_reason(piece: int, stalled: float) -> str:
     """The abort reason of the stall guard."""
     return f"no progress along piece {piece} for {stalled:.1f} s (blocked?)"
+
+
+def mismatch_reason(wheel: str, measured: float, expected: float, lasted: float) -> str:
+    """The abort reason of the model-mismatch guard (speeds in rad/s, ``lasted`` in s)."""
+    return (f"the {wheel} wheel turns at {measured:+.2f} rad/s where the chair model expects"
+            f" {expected:+.2f} rad/s, for {lasted:.1f} s (a blocked wheel, or a [chair] table"
+            " that is not this chair's)")
 
 
 def overshoot_reason(piece: int, beyond: float, limit: float) -> str:

@@ -46,6 +46,13 @@ Pose = tuple[float, float, float]
 
 
 
+REST_WAIT = 3.0
+"""s: after the recovery ended, how long the loop waits at most for the wheels to stand
+still (sending zero commands), to report where the chair came to rest."""
+STILL_TIME = 0.3
+"""s: the wheels stand still when no encoder count changed for this long."""
+
+
 def timeout_reason(timeout: float) -> str:
     """The abort reason of the encoder timeout (``timeout`` in s)."""
     return f"no encoder frame for {timeout * 1e3:.0f} ms"
@@ -126,8 +133,10 @@ class ReplayOutcome:
 
     ``outcome`` is ``completed``, ``aborted`` or ``interrupted``; ``reason`` says why it
     stopped; ``steps`` counts control steps; ``max_e_y`` is max |e_y| (m); ``pose`` the last
-    odometry pose; ``duration`` the replay's length in bus time (s); ``zero_sent`` whether
-    the final zero wheel-speed command went out.
+    odometry pose — where the chair came to rest once a step ended the recovery, ``rested``
+    telling whether the wheels did stand still within ``REST_WAIT``; ``duration`` the
+    replay's length in bus time (s, to its last control step); ``zero_sent`` whether the
+    final zero wheel-speed command went out.
     """
 
     outcome: str = INTERRUPTED
@@ -138,6 +147,7 @@ class ReplayOutcome:
     pose: Pose = (math.nan, math.nan, math.nan)
     duration: float = 0.0
     zero_sent: bool = False
+    rested: bool = False
     malformed: int = 0
     events: list[Event] = field(default_factory=list)
 
@@ -166,7 +176,8 @@ class _Loop:
         pose = self.odometer.update(n_right, n_left)
         assert self.t0 is not None
         t = timestamp - self.t0
-        out = self.recovery.step(t, pose)
+        c = self.recovery.config.geometry.counts_per_rad
+        out = self.recovery.step(t, pose, (n_right / c, n_left / c))
         self.record(t, pose, out)
         return out
 
@@ -288,8 +299,37 @@ def _serve(loop: _Loop) -> None:
         if out.done:
             loop.outcome.outcome = ABORTED if out.abort else COMPLETED
             loop.outcome.reason = out.abort or ARRIVED
+            _settle(loop)
             return
         loop.link.command(out.wheel_right, out.wheel_left)
+
+
+def _settle(loop: _Loop) -> None:
+    """Command zero and watch the encoders until the wheels stand still (``STILL_TIME``
+    without a count changing) or ``REST_WAIT`` has passed; the pose then is where the chair
+    came to rest (the outcome's ``pose``; the simulated chair's true pose is logged). The
+    zero is sent once here and once more as the loop's last frame: the chair's own watchdog
+    holds it in between."""
+    loop.link.command(0.0, 0.0)
+    start = loop.clock()
+    counts, still_since = (loop.unwrap.n_right, loop.unwrap.n_left), start
+    while loop.clock() - start < REST_WAIT:
+        reading = loop.link.receive(max(start + REST_WAIT - loop.clock(), 0.0))
+        if reading is None:
+            break
+        if reading.counts is None:
+            continue
+        now = loop.unwrap.push(*reading.counts)
+        if now != counts:
+            counts, still_since = now, loop.clock()
+            assert loop.odometer is not None
+            loop.outcome.pose = loop.odometer.update(*now)
+        elif loop.clock() - still_since >= STILL_TIME:
+            break
+    loop.outcome.rested = loop.clock() - still_since >= STILL_TIME
+    if loop.sink is not None and loop.truth is not None:
+        true = loop.truth()
+        loop.sink.add_truth(TruthPose(loop.outcome.duration, true.x, true.y, true.phi))
 
 
 def _send_zero(bus: can.BusABC, codec: ChairCodec) -> bool:

@@ -24,11 +24,17 @@ in file order, then the initial errors, then the seeds (innermost)::
     drop_rate = 0.01                # probability of a lost encoder frame
     encoder_noise = 0.0             # counts
 
+    [model]                         # the controller's chair model ([chair] of a config)
+    motor_lag = [0.1, 0.3]          # s: a model off the simulated chair's 0.2 s
+    delay = 0.03                    # s (also max_wheel_accel, max_wheel_speed)
+
     [geometry]                      # the replaying chair (its encoder resolution …)
     counts_per_rev = 4096
 
 Tables: ``scenario``, ``gains``, ``limits``, ``recovery``, ``geometry`` (of
-:mod:`sirius_cli.config`) and ``chair``. Every value is validated by the same frozen
+:mod:`sirius_cli.config`), ``model`` (the configuration's ``[chair]``: the chair the
+controller expects) and ``chair`` (the simulated chair it gets; lag, delay and limits not
+set there are the model's base values). Every value is validated by the same frozen
 dataclasses that validate a configuration file, so ranges live in one place; a malformed
 file raises :class:`~sirius_cli.errors.BadInputError` naming the file, the line and the key.
 
@@ -48,16 +54,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sirius_cli.config import SiriusConfig
+from sirius_cli.config import ChairDynamics, SiriusConfig
 from sirius_cli.errors import BadInputError, ConfigError
 from sirius_drivers.chair import ChairParams
 
 Pose = tuple[float, float, float]
 Setting = tuple[str, float]
 
-CONFIG_TABLES = ("gains", "limits", "recovery", "geometry")
-"""Scenario tables that are sections of :class:`~sirius_cli.config.SiriusConfig`."""
+CONFIG_TABLES = ("gains", "limits", "recovery", "geometry", "model")
+"""Scenario tables that are sections of :class:`~sirius_cli.config.SiriusConfig`;
+``model`` is the controller's chair model, the configuration's ``[chair]`` table
+(:class:`~sirius_cli.config.ChairDynamics`), while ``chair`` is the simulated chair."""
 CHAIR_TABLE = "chair"
+MODEL_TABLE = "model"
 SCENARIO_KEYS = ("name", "trials", "seeds", "initial_error")
 
 
@@ -76,10 +85,17 @@ class ScenarioPoint:
     initial_error: Pose = (0.0, 0.0, 0.0)
     settings: tuple[Setting, ...] = ()
 
-    def chair_params(self) -> ChairParams:
-        """The simulated chair's parameters at this point."""
+    def chair_params(self, dynamics: ChairDynamics | None = None) -> ChairParams:
+        """The simulated chair's parameters at this point; lag, delay and limits not set
+        here are those of ``dynamics`` (the configuration's ``[chair]``; default: its
+        defaults), so a configured chair and its simulation agree."""
         values = {k.partition(".")[2]: v for k, v in self.settings if k.startswith("chair.")}
-        return ChairParams(**values)
+        return ChairParams.from_dynamics(dynamics or ChairDynamics(), **values)
+
+    def config_settings(self) -> dict[str, float]:
+        """The configuration's dotted keys at this point (``model.*`` as ``chair.*``)."""
+        return {(f"chair.{k.partition('.')[2]}" if k.startswith(f"{MODEL_TABLE}.") else k): v
+                for k, v in self.settings if not k.startswith(f"{CHAIR_TABLE}.")}
 
 
 @dataclass(frozen=True)
@@ -198,6 +214,8 @@ class _Parser:
         try:
             if table == CHAIR_TABLE:
                 ChairParams.from_mapping({key: value})
+            elif table == MODEL_TABLE:
+                SiriusConfig().with_overrides({f"chair.{key}": value})
             else:
                 SiriusConfig().with_overrides({f"{table}.{key}": value})
         except (ConfigError, TypeError) as exc:

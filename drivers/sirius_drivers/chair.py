@@ -47,7 +47,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from sirius_cli import elementwise as ew
 from sirius_cli.config import ChairDynamics, Range, RobotGeometry, _num, _Section
-from sirius_cli.dynamics import motor_response
+from sirius_cli.dynamics import limit_command, motor_response
 from sirius_cli.elementwise import BoolArray, FloatArray, Real
 from sirius_cli.errors import BadInputError
 from sirius_cli.kinematics import arc_step, body_speeds
@@ -123,7 +123,8 @@ class ChairParams(_Section):
     """
 
     SECTION = "chair"
-    motor_tau: float = _dynamics("motor_lag")
+    motor_tau: float = _num(ChairDynamics().motor_lag, Range(0, 10, "s", lo_open=True),
+                            "τ_m, motor lag (a real motor has one)")
     motor_tau_left: float = _num(0.0, Range(0, 10, "s"), "left motor lag (0: motor_tau)")
     delay: float = _dynamics("delay")
     max_wheel_speed: float = _dynamics("max_wheel_speed")
@@ -184,15 +185,6 @@ class ChairSnapshot:
 
 
 # ----------------------------------------------------------------------- formulas (float or array)
-
-
-def limit_command(right: Real, left: Real, max_speed: Real) -> tuple[Real, Real]:
-    """Scale a wheel-speed pair (rad/s) so neither exceeds ``max_speed`` (> 0), keeping its ratio.
-
-    Floats or broadcastable arrays; a pair within the limit is returned exactly.
-    """
-    scale = max_speed / ew.maximum(ew.maximum(abs(right), abs(left)), max_speed)
-    return right * scale, left * scale
 
 
 def slip_update(slip: Real, kick: Real, dt: Real, sigma: Real, tau: Real) -> Real:
