@@ -49,11 +49,17 @@ class Range:
         return f"{self.lo:g} {lo_sign} value {hi_sign} {self.hi:g}{unit}"
 
 
-def _num(default: float, rng: Range, doc: str) -> Any:
+def num_field(default: float, rng: Range, doc: str) -> Any:
+    """A numeric setting of a :class:`Section`: its default, allowed range and one-line doc.
+
+    Returns the :func:`dataclasses.field` (typed ``Any`` as ``field`` itself is) whose
+    metadata :class:`Section` validates against on construction.
+    """
     return field(default=default, metadata={"range": rng, "doc": doc})
 
 
-def _text(default: str, doc: str) -> Any:
+def text_field(default: str, doc: str) -> Any:
+    """A string setting of a :class:`Section`, with its default and one-line doc."""
     return field(default=default, metadata={"doc": doc})
 
 
@@ -74,8 +80,13 @@ def _check_field(section: str, name: str, value: object, default: object, meta: 
         raise ConfigError(f"{key} = {value!r} is out of range: allowed {rng}")
 
 
-class _Section:
-    """Mixin: validation on construction and building from a TOML table."""
+class Section:
+    """Mixin of a configuration table: validation on construction, building from TOML.
+
+    A subclass is a frozen dataclass whose ``SECTION`` names its table and whose fields are
+    made with :func:`num_field` or :func:`text_field`; packages outside the core (the
+    simulated chair's ``[chair]`` table) subclass it too.
+    """
 
     SECTION = ""
 
@@ -97,7 +108,7 @@ class _Section:
 
 
 @dataclass(frozen=True)
-class RobotGeometry(_Section):
+class RobotGeometry(Section):
     """Wheel radius R, half-track d and encoder resolution of the chair (paper section 3).
 
     The defaults describe a SIRIUS-like chair: 0.165 m wheels, 0.56 m track, and a 128-line
@@ -105,9 +116,9 @@ class RobotGeometry(_Section):
     """
 
     SECTION = "geometry"
-    wheel_radius: float = _num(0.165, Range(0, 2, "m", lo_open=True), "wheel radius R")
-    half_track: float = _num(0.28, Range(0, 5, "m", lo_open=True), "half the wheel track d")
-    counts_per_rev: int = _num(15872, Range(1, 2**24, "counts"), "counts per wheel turn")
+    wheel_radius: float = num_field(0.165, Range(0, 2, "m", lo_open=True), "wheel radius R")
+    half_track: float = num_field(0.28, Range(0, 5, "m", lo_open=True), "half the wheel track d")
+    counts_per_rev: int = num_field(15872, Range(1, 2**24, "counts"), "counts per wheel turn")
 
     @property
     def counts_per_rad(self) -> float:
@@ -116,31 +127,31 @@ class RobotGeometry(_Section):
 
 
 @dataclass(frozen=True)
-class Gains(_Section):
+class Gains(Section):
     """Path-follower gains (paper eqs. 5, 6, 14a); defaults are the chair's (section 6)."""
 
     SECTION = "gains"
-    k_phi: float = _num(0.25, Range(0, 10, "m", lo_open=True), "K_φ, weight of φ in d_q")
-    b_phi: float = _num(0.25, Range(0, 10, "m", lo_open=True), "b_φ, ellipse scale")
-    k_mov: float = _num(0.4, Range(0, 3, "m/s", lo_open=True), "K_mov, whole motion")
-    tau_xy: float = _num(0.3, Range(0, 100, "s", lo_open=True), "τ_xy, position constant")
-    tau_phi: float = _num(0.3, Range(0, 100, "s", lo_open=True), "τ_φ, heading constant")
+    k_phi: float = num_field(0.25, Range(0, 10, "m", lo_open=True), "K_φ, weight of φ in d_q")
+    b_phi: float = num_field(0.25, Range(0, 10, "m", lo_open=True), "b_φ, ellipse scale")
+    k_mov: float = num_field(0.4, Range(0, 3, "m/s", lo_open=True), "K_mov, whole motion")
+    tau_xy: float = num_field(0.3, Range(0, 100, "s", lo_open=True), "τ_xy, position constant")
+    tau_phi: float = num_field(0.3, Range(0, 100, "s", lo_open=True), "τ_φ, heading constant")
 
 
 @dataclass(frozen=True)
-class Limits(_Section):
+class Limits(Section):
     """Error limits of the safety supervisor and of the uniqueness check (paper section 4)."""
 
     SECTION = "limits"
-    e_x_max: float = _num(0.1, Range(0, 10, "m", lo_open=True), "largest |e_x|")
-    e_y_max: float = _num(0.1, Range(0, 10, "m", lo_open=True), "largest |e_y|")
-    e_phi_max: float = _num(0.2, Range(0, math.pi, "rad", lo_open=True), "largest |e_φ|")
-    epsilon: float = _num(0.1, Range(0, 10, "m", lo_open=True), "ε, error ellipse radius")
-    delta: float = _num(2.0, Range(0, 100, "", lo_open=True), "δ, error ellipse eccentricity")
+    e_x_max: float = num_field(0.1, Range(0, 10, "m", lo_open=True), "largest |e_x|")
+    e_y_max: float = num_field(0.1, Range(0, 10, "m", lo_open=True), "largest |e_y|")
+    e_phi_max: float = num_field(0.2, Range(0, math.pi, "rad", lo_open=True), "largest |e_φ|")
+    epsilon: float = num_field(0.1, Range(0, 10, "m", lo_open=True), "ε, error ellipse radius")
+    delta: float = num_field(2.0, Range(0, 100, "", lo_open=True), "δ, error ellipse eccentricity")
 
 
 @dataclass(frozen=True)
-class Decimation(_Section):
+class Decimation(Section):
     """The recorder's Δ_max rule and stop labelling (paper section 6).
 
     A pair is kept when (ΔN_R)² + (ΔN_L)² ≥ ``delta_max`` (counts²); the default keeps a pair
@@ -151,34 +162,34 @@ class Decimation(_Section):
     """
 
     SECTION = "decimation"
-    delta_max: int = _num(50_000, Range(1, 2**40, "counts²"), "Δ_max")
-    stop_time: float = _num(0.5, Range(0, 60, "s", lo_open=True), "standstill that is a stop")
-    still_counts: int = _num(16, Range(0, 10_000, "counts"), "a wheel this still stands")
+    delta_max: int = num_field(50_000, Range(1, 2**40, "counts²"), "Δ_max")
+    stop_time: float = num_field(0.5, Range(0, 60, "s", lo_open=True), "standstill that is a stop")
+    still_counts: int = num_field(16, Range(0, 10_000, "counts"), "a wheel this still stands")
 
 
 @dataclass(frozen=True)
-class CanLayout(_Section):
+class CanLayout(Section):
     """Which DBC file, messages and signals carry the chair's frames (DESIGN §4).
 
     ``dbc`` empty means the built-in layout shipped with :mod:`sirius_drivers`.
     """
 
     SECTION = "can"
-    dbc: str = _text("", "DBC file; empty for the built-in layout")
-    encoder_message: str = _text("EncoderCounts", "message with the encoder counts")
-    counts_right: str = _text("CountsRight", "signal: right wheel counts")
-    counts_left: str = _text("CountsLeft", "signal: left wheel counts")
-    command_message: str = _text("WheelSpeedCmd", "message with wheel speed commands")
-    speed_right: str = _text("SpeedRight", "signal: right wheel speed, rad/s")
-    speed_left: str = _text("SpeedLeft", "signal: left wheel speed, rad/s")
-    status_message: str = _text("ChairStatus", "message with the chair's status")
-    status_state: str = _text("State", "signal: chair state")
-    status_estop: str = _text("EStop", "signal: e-stop flag")
-    status_counter: str = _text("Counter", "signal: rolling counter")
+    dbc: str = text_field("", "DBC file; empty for the built-in layout")
+    encoder_message: str = text_field("EncoderCounts", "message with the encoder counts")
+    counts_right: str = text_field("CountsRight", "signal: right wheel counts")
+    counts_left: str = text_field("CountsLeft", "signal: left wheel counts")
+    command_message: str = text_field("WheelSpeedCmd", "message with wheel speed commands")
+    speed_right: str = text_field("SpeedRight", "signal: right wheel speed, rad/s")
+    speed_left: str = text_field("SpeedLeft", "signal: left wheel speed, rad/s")
+    status_message: str = text_field("ChairStatus", "message with the chair's status")
+    status_state: str = text_field("State", "signal: chair state")
+    status_estop: str = text_field("EStop", "signal: e-stop flag")
+    status_counter: str = text_field("Counter", "signal: rolling counter")
 
 
 @dataclass(frozen=True)
-class RecoveryTuning(_Section):
+class RecoveryTuning(Section):
     """Ramp and jump thresholds of the recovery (the paper tuned them by hand).
 
     Defaults were chosen on the simulated chair (τ_m = 0.2 s, K_mov = 0.4 m/s): a constant
@@ -187,13 +198,14 @@ class RecoveryTuning(_Section):
     """
 
     SECTION = "recovery"
-    ramp_distance: float = _num(0.3, Range(0, 10, "m", lo_open=True), "ramp-down length")
-    k_mov_min: float = _num(0.05, Range(0, 3, "m/s", lo_open=True), "K_mov at a fixed point")
-    jump_distance: float = _num(0.01, Range(0, 1, "m", lo_open=True), "jump within this")
-    jump_speed: float = _num(0.1, Range(0, 3, "m/s", lo_open=True), "jump below this speed")
-    ramp_up_time: float = _num(1.0, Range(0, 30, "s"), "K_mov ramp-up after start/jump")
-    encoder_timeout: float = _num(0.2, Range(0, 5, "s", lo_open=True), "abort without encoders")
-    stall_time: float = _num(10.0, Range(0, 600, "s", lo_open=True), "abort without progress")
+    ramp_distance: float = num_field(0.3, Range(0, 10, "m", lo_open=True), "ramp-down length")
+    k_mov_min: float = num_field(0.05, Range(0, 3, "m/s", lo_open=True), "K_mov at a fixed point")
+    jump_distance: float = num_field(0.01, Range(0, 1, "m", lo_open=True), "jump within this")
+    jump_speed: float = num_field(0.1, Range(0, 3, "m/s", lo_open=True), "jump below this speed")
+    ramp_up_time: float = num_field(1.0, Range(0, 30, "s"), "K_mov ramp-up after start/jump")
+    encoder_timeout: float = num_field(
+        0.2, Range(0, 5, "s", lo_open=True), "abort without encoders")
+    stall_time: float = num_field(10.0, Range(0, 600, "s", lo_open=True), "abort without progress")
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -206,7 +218,7 @@ class RecoveryTuning(_Section):
 
 
 @dataclass(frozen=True)
-class ChairDynamics(_Section):
+class ChairDynamics(Section):
     """The chair's drive as the controller must expect it: lag, delay and limits (issue 15).
 
     Each wheel's motor follows its speed command θ̇* as a first-order lag with an acceleration
@@ -217,11 +229,12 @@ class ChairDynamics(_Section):
     """
 
     SECTION = "chair"
-    motor_lag: float = _num(0.2, Range(0, 10, "s", lo_open=True), "τ_m, motor lag")
-    delay: float = _num(0.0, Range(0, 1, "s"), "command-to-motor delay")
-    max_wheel_accel: float = _num(15.0, Range(0, 1e4, "rad/s²", lo_open=True),
-                                  "wheel accel limit")
-    max_wheel_speed: float = _num(10.0, Range(0, 200, "rad/s", lo_open=True), "wheel speed limit")
+    motor_lag: float = num_field(0.2, Range(0, 10, "s", lo_open=True), "τ_m, motor lag")
+    delay: float = num_field(0.0, Range(0, 1, "s"), "command-to-motor delay")
+    max_wheel_accel: float = num_field(15.0, Range(0, 1e4, "rad/s²", lo_open=True),
+                                       "wheel accel limit")
+    max_wheel_speed: float = num_field(10.0, Range(0, 200, "rad/s", lo_open=True),
+                                       "wheel speed limit")
 
 
 @dataclass(frozen=True)
@@ -251,8 +264,8 @@ class SiriusConfig:
         return _merge(self, tables)
 
 
-def _sections() -> dict[str, type[_Section]]:
-    out: dict[str, type[_Section]] = {}
+def _sections() -> dict[str, type[Section]]:
+    out: dict[str, type[Section]] = {}
     for f in fields(SiriusConfig):
         factory = f.default_factory
         assert factory is not MISSING

@@ -46,7 +46,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from sirius_cli import elementwise as ew
-from sirius_cli.config import ChairDynamics, Range, RobotGeometry, _num, _Section
+from sirius_cli.config import ChairDynamics, Range, RobotGeometry, Section, num_field
 from sirius_cli.dynamics import motor_response
 from sirius_cli.elementwise import BoolArray, FloatArray, Real
 from sirius_cli.errors import BadInputError
@@ -63,11 +63,11 @@ Pair = tuple[float, float]
 def _dynamics(name: str) -> Any:
     """A :class:`ChairParams` field with the default, range and doc of a ChairDynamics one."""
     spec = next(f for f in fields(ChairDynamics) if f.name == name)
-    return _num(getattr(ChairDynamics(), name), spec.metadata["range"], spec.metadata["doc"])
+    return num_field(getattr(ChairDynamics(), name), spec.metadata["range"], spec.metadata["doc"])
 
 
 @dataclass(frozen=True)
-class ChairParams(_Section):
+class ChairParams(Section):
     """Physical and fault settings of the simulated chair; validated on construction.
 
     Lag, delay and limits default to :class:`~sirius_cli.config.ChairDynamics` (one place).
@@ -124,23 +124,23 @@ class ChairParams(_Section):
 
     SECTION = "chair"
     motor_tau: float = _dynamics("motor_lag")
-    motor_tau_left: float = _num(0.0, Range(0, 10, "s"), "left motor lag (0: motor_tau)")
+    motor_tau_left: float = num_field(0.0, Range(0, 10, "s"), "left motor lag (0: motor_tau)")
     delay: float = _dynamics("delay")
     max_wheel_speed: float = _dynamics("max_wheel_speed")
     max_wheel_accel: float = _dynamics("max_wheel_accel")
-    max_wheel_accel_left: float = _num(0.0, Range(0, 1e4, "rad/s²"),
-                                       "left wheel accel limit (0: max_wheel_accel)")
-    radius_scale_right: float = _num(1.0, Range(0.5, 1.5), "true / nominal right wheel radius")
-    radius_scale_left: float = _num(1.0, Range(0.5, 1.5), "true / nominal left wheel radius")
-    brake_speed: float = _num(0.01, Range(0, 1, "rad/s"), "stop threshold of the brake")
-    watchdog: float = _num(0.2, Range(0, 10, "s", lo_open=True), "command timeout")
-    slip: float = _num(0.0, Range(0, 0.5), "std of the relative slip ε")
-    slip_tau: float = _num(2.0, Range(0, 1e3, "s", lo_open=True), "correlation time of ε")
-    encoder_noise: float = _num(0.0, Range(0, 1e6, "counts"), "std of count noise")
-    drop_rate: float = _num(0.0, Range(0, 1, hi_open=True), "probability of a lost frame")
-    delay_rate: float = _num(0.0, Range(0, 1), "probability of a delayed frame")
-    delay_max: float = _num(0.05, Range(0, 10, "s"), "largest frame delay")
-    max_step: float = _num(0.01, Range(0, 1, "s", lo_open=True), "longest integration step")
+    max_wheel_accel_left: float = num_field(0.0, Range(0, 1e4, "rad/s²"),
+                                            "left wheel accel limit (0: max_wheel_accel)")
+    radius_scale_right: float = num_field(1.0, Range(0.5, 1.5), "true / nominal right wheel radius")
+    radius_scale_left: float = num_field(1.0, Range(0.5, 1.5), "true / nominal left wheel radius")
+    brake_speed: float = num_field(0.01, Range(0, 1, "rad/s"), "stop threshold of the brake")
+    watchdog: float = num_field(0.2, Range(0, 10, "s", lo_open=True), "command timeout")
+    slip: float = num_field(0.0, Range(0, 0.5), "std of the relative slip ε")
+    slip_tau: float = num_field(2.0, Range(0, 1e3, "s", lo_open=True), "correlation time of ε")
+    encoder_noise: float = num_field(0.0, Range(0, 1e6, "counts"), "std of count noise")
+    drop_rate: float = num_field(0.0, Range(0, 1, hi_open=True), "probability of a lost frame")
+    delay_rate: float = num_field(0.0, Range(0, 1), "probability of a delayed frame")
+    delay_max: float = num_field(0.05, Range(0, 10, "s"), "largest frame delay")
+    max_step: float = num_field(0.01, Range(0, 1, "s", lo_open=True), "longest integration step")
 
     @classmethod
     def from_dynamics(cls, dynamics: ChairDynamics, **changes: float) -> ChairParams:
