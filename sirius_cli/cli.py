@@ -1,9 +1,9 @@
 """The ``sirius`` command line: parse options, call one core function, render the result.
 
-Errors are turned into exit codes in exactly one place, :func:`run` (DESIGN §10):
-0 success, 1 violations found / replay aborted, 2 bad input or usage, 130 interrupted.
-An unexpected exception (a bug) is one line too, with exit 2. ``--debug`` re-raises so the
-traceback shows.
+Errors are turned into exit codes in exactly one place, :func:`run` (docs/design.md §10):
+0 success, 1 violations found / replay aborted, 2 bad input or usage, 70 internal error,
+130 interrupted. An unexpected exception (a bug) is one line too, with exit 70 (EX_SOFTWARE)
+so it is never mistaken for bad input. ``--debug`` re-raises so the traceback shows.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import typer
 from typer._click import exceptions as click_exceptions
 
 from sirius_cli import __version__
-from sirius_cli.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, SiriusError
+from sirius_cli.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_SOFTWARE, SiriusError
 
 app = typer.Typer(
     name="sirius",
@@ -106,7 +106,7 @@ def run(argv: list[str] | None = None) -> int:
         if STATE.debug:
             raise
         return _fail(f"internal error: {type(exc).__name__}: {exc} (--debug shows where)",
-                     EXIT_BAD_INPUT)
+                     EXIT_SOFTWARE)
     # In non-standalone mode typer returns the code of an Exit, and turns Ctrl-C into 130.
     code = result if isinstance(result, int) else 0
     if code == EXIT_INTERRUPTED:

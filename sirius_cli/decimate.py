@@ -12,8 +12,10 @@ bus rate (up to about 8,000 frames/s). Only a few of those pairs are kept:
 * one pair per **stop**, labelled ``stop=True``: a stop is a run of consecutive samples in
   which both wheels are *still* for at least ``stop_time`` seconds. "Still" means that both
   counts stay within ``still_tolerance`` counts of the counts at the first sample of the
-  run (the run's *anchor*); the default tolerance is 0, i.e. counts exactly unchanged,
-  because the chair's encoders do not jitter at rest. The labelled sample is the first
+  run (the run's *anchor*); the default tolerance is ``decimation.still_counts`` = 16
+  counts (about 1 mm of rim travel with the default wheels), because a braking chair
+  creeps on its motor lag for most of a second and "exactly unchanged counts" would miss
+  real stops; 0 asks for counts exactly unchanged. The labelled sample is the first
   sample of the run whose time is at least ``stop_time`` after the anchor's; a stop is
   labelled once however long it lasts, and a new run starts when a count leaves the
   tolerance band.

@@ -1,8 +1,9 @@
-"""The one error hierarchy of sirius and the exit codes it maps to (DESIGN §10).
+"""The one error hierarchy of sirius and the exit codes it maps to (docs/design.md §10).
 
 Every failure a user can cause or meet is a :class:`SiriusError`; the command-line layer
 catches exactly this type, prints its one-line message and exits with :attr:`exit_code`.
-Anything else escaping a command is a bug and shows a traceback under ``--debug``.
+Anything else escaping a command is a bug: one line too, with exit :data:`EXIT_SOFTWARE`
+(70) so a script can tell it from bad input (2); ``--debug`` shows its traceback.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from pathlib import Path
 EXIT_OK = 0
 EXIT_VIOLATION = 1
 EXIT_BAD_INPUT = 2
+EXIT_SOFTWARE = 70  # sysexits.h EX_SOFTWARE: an internal error (a bug), not the user's input
 EXIT_INTERRUPTED = 130
 
 

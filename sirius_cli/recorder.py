@@ -9,7 +9,7 @@ A :class:`Recorder` is fed one :class:`can.Message` at a time, from any source:
   ASC, BLF, candump ``.log``, CSV, TRC, SQLite ``.db``, and ``.mcap`` through
   :mod:`sirius_cli.canio`);
 * :func:`record_sim` — a drive script driving the in-process simulated chair
-  (``sirius_sim``) in simulated time, with :func:`~sirius_cli.commands.drive.drive_frames`.
+  (``sirius_sim``) in simulated time, with :func:`~sirius_drivers.driving.drive_frames`.
 
 For each frame the recorder decodes the encoder counts with the chair's
 :class:`~sirius_drivers.codec.ChairCodec` (a ``struct`` fast path for the built-in layout),

@@ -9,7 +9,7 @@ import pytest
 from typer.testing import CliRunner
 
 from sirius_cli import __version__, errors
-from sirius_cli.cli import app, run
+from sirius_cli.cli import app, main, run
 
 RUNNER = CliRunner()
 
@@ -75,10 +75,20 @@ def test_debug_shows_the_traceback() -> None:
 
 
 def test_a_bug_is_one_line_and_debug_shows_it(capsys: pytest.CaptureFixture[str]) -> None:
-    assert run(["raise-for-test", "bug"]) == 2
+    assert run(["raise-for-test", "bug"]) == errors.EXIT_SOFTWARE == 70  # not bad input's 2
     err = capsys.readouterr().err
     assert err.strip() == (
         "sirius: error: internal error: ZeroDivisionError: bug (--debug shows where)"
     )
     with pytest.raises(ZeroDivisionError):
         run(["--debug", "raise-for-test", "bug"])
+
+
+def test_the_console_script_exits_70_on_a_bug(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setattr(sys, "argv", ["sirius", "raise-for-test", "bug"])
+    with pytest.raises(SystemExit) as exited:
+        main()
+    assert exited.value.code == 70
+    assert capsys.readouterr().err.count("\n") == 1  # its one line
