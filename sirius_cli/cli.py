@@ -92,7 +92,9 @@ def run(argv: list[str] | None = None) -> int:
     """Run the app on ``argv`` and return the exit code; the one error-to-code mapping."""
     STATE.debug = "--debug" in (argv if argv is not None else sys.argv[1:])
     try:
-        result = app(args=argv, prog_name="sirius", standalone_mode=False)
+        # ``obj=run``: a command that runs other commands (``demo``) gets this runner from its
+        # context instead of importing this module, which imports it.
+        result = app(args=argv, prog_name="sirius", standalone_mode=False, obj=run)
     except SiriusError as exc:
         if STATE.debug:
             raise

@@ -62,7 +62,7 @@ def summary(out: Path) -> list[str]:
     ]
 
 
-def run_demo(out: Path, script: str, sirius: Callable[[list[str]], int]) -> int:
+def run_demo(out: Path, script: str, sirius: Runner) -> int:
     """Run the demo's steps with ``sirius`` (the CLI's own runner); the first failing code."""
     out.mkdir(parents=True, exist_ok=True)
     for args in steps(out, script):
@@ -78,7 +78,21 @@ def run_demo(out: Path, script: str, sirius: Callable[[list[str]], int]) -> int:
     return 0
 
 
+Runner = Callable[[list[str]], int]
+"""The CLI's own runner: ``sirius`` arguments in, the exit code out."""
+
+
+def _runner(ctx: typer.Context) -> Runner:
+    """The runner the CLI handed down in the context (``ctx.obj``): commands never import
+    the CLI module, which imports them."""
+    runner = ctx.obj
+    if not callable(runner):
+        raise RuntimeError("sirius demo needs the CLI's runner in ctx.obj (run it via sirius)")
+    return runner  # type: ignore[no-any-return]  # click types obj as Any
+
+
 def command(
+    ctx: typer.Context,
     output: Annotated[
         Path, typer.Option("-o", "--output", help="Folder for everything the demo writes.")
     ] = Path("demo-out"),
@@ -87,8 +101,6 @@ def command(
     ] = "bathroom",
 ) -> None:
     """Record, check, recover and plot a drive on the embedded simulated chair."""
-    from sirius_cli.cli import run  # noqa: PLC0415  (the CLI module imports this one)
-
-    code = run_demo(output, script, run)
+    code = run_demo(output, script, _runner(ctx))
     if code != 0:
         raise typer.Exit(code)
