@@ -17,6 +17,7 @@ import sys
 import threading
 import time
 import uuid
+import weakref
 from pathlib import Path
 from typing import IO
 
@@ -46,50 +47,67 @@ def write(tmp_path: Path, text: str, name: str = "drive.toml") -> Path:
     return path
 
 
-def wait_for_line(proc: subprocess.Popen[str], pattern: str, timeout: float = 20.0) -> str:
-    """Read ``proc``'s stdout until a line matches; fail after ``timeout`` seconds.
+class Lines:
+    """Every line of one process's stdout, in order: one reader thread feeding a queue.
 
-    A reader thread does the blocking reads (select on the pipe would miss lines already in
-    the text wrapper's buffer); lines it read past the match stay queued for the next call.
+    The thread does the blocking reads (select on the pipe would miss lines already in the
+    text wrapper's buffer). There is exactly one per process (:func:`lines_of`), so no line
+    is read by a thread nobody listens to; lines read past a match stay queued.
     """
-    assert proc.stdout is not None
-    lines = _LINES.setdefault(proc.pid, _start_reader(proc.stdout))
+
+    def __init__(self, stream: IO[str]) -> None:
+        self._queue: queue.Queue[str | None] = queue.Queue()
+        self.seen: list[str] = []  # the lines handed out so far, for failure messages
+        threading.Thread(target=self._pump, args=(stream,), daemon=True).start()
+
+    def _pump(self, stream: IO[str]) -> None:
+        for line in stream:
+            self._queue.put(line)
+        self._queue.put(None)
+
+    def next(self, timeout: float) -> str | None:
+        """The next line; ``None`` at the end of the stream; ``queue.Empty`` on timeout."""
+        line = self._queue.get(timeout=timeout)
+        if line is not None:
+            self.seen.append(line)
+        return line
+
+
+_READERS: weakref.WeakKeyDictionary[subprocess.Popen[str], Lines] = (
+    weakref.WeakKeyDictionary())
+
+
+def lines_of(proc: subprocess.Popen[str]) -> Lines:
+    """The one :class:`Lines` reader of ``proc``'s stdout, started on first use."""
+    reader = _READERS.get(proc)
+    if reader is None:
+        assert proc.stdout is not None
+        reader = _READERS[proc] = Lines(proc.stdout)
+    return reader
+
+
+def wait_for_line(proc: subprocess.Popen[str], pattern: str, timeout: float = 20.0) -> str:
+    """Read ``proc``'s stdout until a line matches; fail after ``timeout`` seconds."""
+    lines = lines_of(proc)
     deadline = time.monotonic() + timeout
     while (left := deadline - time.monotonic()) > 0:
         try:
-            line = lines.get(timeout=left)
+            line = lines.next(left)
         except queue.Empty:
             break
         if line is None:
             break
         if re.search(pattern, line):
             return line
-    raise AssertionError(f"no line matching {pattern!r} from {proc.args}")
-
-
-_LINES: dict[int, queue.Queue[str | None]] = {}
-
-
-def _start_reader(stream: IO[str]) -> queue.Queue[str | None]:
-    lines: queue.Queue[str | None] = queue.Queue()
-
-    def pump() -> None:
-        for line in stream:
-            lines.put(line)
-        lines.put(None)
-
-    threading.Thread(target=pump, daemon=True).start()
-    return lines
+    raise AssertionError(f"no line matching {pattern!r} from {proc.args} within {timeout} s;"
+                         f" last lines: {lines.seen[-5:]}")
 
 
 def read_rest(proc: subprocess.Popen[str]) -> str:
     """Everything ``proc`` printed after what :func:`wait_for_line` consumed (it has ended)."""
-    lines = _LINES.pop(proc.pid, None)
-    if lines is None:
-        assert proc.stdout is not None
-        return proc.stdout.read()
+    lines = lines_of(proc)
     out = []
-    while (line := lines.get(timeout=10)) is not None:
+    while (line := lines.next(timeout=10)) is not None:
         out.append(line)
     return "".join(out)
 
@@ -226,14 +244,30 @@ def test_sim_ends_cleanly_on_signals(tmp_path: Path, sig: int, code: int, said: 
     assert not log.recovered and len(log.truth) >= 20
 
 
+def test_wait_for_line_loses_no_line() -> None:
+    """Lines a call reads past its match are the next call's: every one comes, in order."""
+    # the process is still writing while lines are read: readers started per call would race
+    writer = "import time\nfor i in range(300):\n    print(f'line {i}')\n    time.sleep(0.002)"
+    proc = popen([sys.executable, "-c", writer])
+    try:
+        assert [wait_for_line(proc, rf"^line {i}$", timeout=10) for i in range(0, 300, 3)] == [
+            f"line {i}\n" for i in range(0, 300, 3)]
+        assert read_rest(proc).splitlines() == [f"line {i}" for i in range(298, 300)]
+    finally:
+        proc.kill()
+        proc.wait()
+
+
 def test_python_can_logger_prints_the_chairs_frames() -> None:
     proc = popen([sys.executable, "-m", "can.logger", "-i", "sirius_sim", "-c", "tool",
                   "--bus-kwargs", "seed=1", "motor_tau=0.3"])
-    assert proc.stdout is not None
-    wait_for_line(proc, "Connected to SimChairBus")
-    lines = [wait_for_line(proc, "") for _ in range(30)]
-    proc.kill()
-    proc.wait()
+    try:
+        wait_for_line(proc, "Connected to SimChairBus")
+        wait_for_line(proc, "^Can Logger")  # its banner, then one line per frame
+        lines = [wait_for_line(proc, "") for _ in range(30)]  # the next 30, none skipped
+    finally:
+        proc.kill()
+        proc.wait()
     ids = [re.search(r"ID:\s+(\w+)", ln) for ln in lines]
     found = {m.group(1) for m in ids if m}
     assert {"181", "281"} <= found
