@@ -50,6 +50,7 @@ from __future__ import annotations
 import csv
 import importlib
 import json
+import logging
 import math
 import multiprocessing
 import statistics
@@ -89,6 +90,8 @@ from sirius_cli.scenarios import Scenario, ScenarioPoint, default_scenario, load
 from sirius_drivers.chair import ChairParams
 from sirius_drivers.codec import ChairCodec, wrap_int32
 from sirius_drivers.simbus import ChairNode, ChairReport, SimOptions, chair_node
+
+logger = logging.getLogger(__name__)
 
 Pose = tuple[float, float, float]
 FloatArray = NDArray[np.float64]
@@ -603,7 +606,8 @@ def _fleet_trial(chunk: Chunk, spec: TrialSpec, model: PathModel) -> FleetTrial 
         config = trial_config(chunk.config, chunk.source.geometry, spec.point.settings)
         chair = spec.point.chair_params()
         start = offset_pose(model.end_pose, spec.point.initial_error)
-    except Exception:  # the per-trial loop words the error row
+    except Exception as exc:  # the per-trial loop words the error row
+        logger.debug("trial %d runs in the per-trial loop: %s", spec.index, exc)
         return None
     trial = FleetTrial(config, start, chair, spec.point.seed)
     return trial if fleet_supports(trial) else None
@@ -621,7 +625,10 @@ def _run_fleets(chunk: Chunk, model: PathModel, reference: PathReference,
     for group in groups.values():
         try:
             outcomes = Fleet(model, [trial for _, trial in group], codec, reference).run()
-        except Exception:  # the per-trial loop runs these trials, and words any error row
+        except Exception as exc:  # the per-trial loop runs these trials, and words any error row
+            logger.warning("lock-step engine failed on %d trial(s) of %s (%s: %s); running them"
+                           " in the per-trial loop, which is much slower", len(group),
+                           chunk.source.name, type(exc).__name__, exc)
             continue
         for (spec, _), out in zip(group, outcomes, strict=True):
             if out.supported:

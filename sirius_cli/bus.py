@@ -1,13 +1,13 @@
 """Opening python-can buses the python-can way, and signals for long-running bus commands.
 
-Bus selection follows python-can (DESIGN §4): ``--interface/-i``, ``--channel/-c`` and
+Bus selection follows python-can (docs/design.md §4): ``--interface/-i``, ``--channel/-c`` and
 ``--bitrate`` when given, else python-can's own configuration (``~/.canrc``, ``can.ini``,
 ``CAN_INTERFACE``/``CAN_CHANNEL``/``CAN_CONFIG``).
 """
 
 from __future__ import annotations
 
-import contextlib
+import logging
 import signal
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -19,12 +19,16 @@ import can.util
 
 from sirius_cli.errors import BusError, SiriusError
 
+logger = logging.getLogger(__name__)
+
 
 def python_can_configured() -> bool:
     """Whether python-can's own configuration names an interface."""
     try:
         return bool(can.util.load_config().get("interface"))
-    except (can.CanInterfaceNotImplementedError, ValueError):
+    except (can.CanInterfaceNotImplementedError, ValueError) as exc:
+        logger.warning("ignoring python-can's configuration, which python-can cannot use: %s",
+                       exc)
         return False
 
 
@@ -102,8 +106,10 @@ class StopFlag:
         self.raised = True
 
     def __enter__(self) -> StopFlag:
-        with contextlib.suppress(ValueError):  # not the main thread: no handler, no flag
+        try:
             self._previous = signal.signal(signal.SIGTERM, self._handle)
+        except ValueError:  # not the main thread: no handler, no flag
+            logger.debug("SIGTERM not watched: signal handlers need the main thread")
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -20,6 +20,7 @@ Exit codes: 0 the files were written (also for an aborted run or a path with vio
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,6 +41,8 @@ from sirius_cli.logs import (
     recording_geometry,
 )
 from sirius_cli.path import PathModel, build_path
+
+logger = logging.getLogger(__name__)
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -124,7 +127,8 @@ def find_source(log: RunLog) -> tuple[Path | None, str]:
         try:
             if not isinstance(wanted, str) or file_sha256(candidate) == wanted:
                 return candidate, ""
-        except OSError:
+        except OSError as exc:
+            logger.debug("source recording candidate %s unreadable: %s", candidate, exc)
             continue
         changed.append(candidate)
     stored = log.meta.get("source_recording") or "(not named in the run log)"
