@@ -1,4 +1,4 @@
-"""Benchmark: simulated control steps per second of the batch engine (DESIGN §9, issue 9).
+"""Benchmark: simulated control steps per second of the batch engine (docs/design.md §9, issue 9).
 
 Target: at least 1,000,000 simulated control steps per second on this 2-core machine, and at
 least 30× a plain per-step Python loop of the same math.

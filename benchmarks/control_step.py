@@ -1,6 +1,6 @@
 """Benchmark: one path-follower control step, projection (7) + law (14) ∩ exigency (5).
 
-Target (DESIGN §9, issue 6): median under 100 µs on this machine.
+Target (docs/design.md §9, issue 6): median under 100 µs on this machine.
 
 The states are those of a real closed-loop run: a 60 s recording of a weaving drive (speed
 and curvature varying smoothly, decimated as the recorder keeps samples at 10 Hz) is built

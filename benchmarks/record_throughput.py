@@ -1,6 +1,6 @@
 """Benchmark: frames per second that ``sirius record`` sustains with zero frames lost,
 side by side with python-can's ``can.logger`` on the same stream (targets: ≥ 8,000 frames/s,
-a saturated 1 Mbit/s bus, and ≥ 1.0× ``can.logger``; DESIGN §9).
+a saturated 1 Mbit/s bus, and ≥ 1.0× ``can.logger``; docs/design.md §9).
 
 The stream
     One pre-generated stream of 80,000 frames: 10 s of a saturated 1 Mbit/s bus of the
@@ -18,7 +18,7 @@ The transport, and why it is fair
     So the figure is each consumer's sustained drain rate, with no producer in the same
     process competing for the GIL: a consumer that drains R frames/s keeps up with a bus
     at up to R frames/s with a bounded receive queue, i.e. loses nothing. (udp_multicast
-    drops frames at high rates, DESIGN §4, and socketcan does not exist here.) The clock
+    drops frames at high rates, docs/design.md §4, and socketcan does not exist here.) The clock
     covers receiving every frame and finishing the file (``close``/``stop``).
 
 The contenders

@@ -1,8 +1,9 @@
 """sirius: record a differential-drive robot's path and recover it in reverse.
 
-The method is that of Alcalá/Mazo et al.'s path follower for unicycle robots (see the
-``paper.md`` shipped with the design notes): a minimal-distance projection in
-(x, y, K_φ·φ), a motion-exigency ellipse and a Lyapunov control law.
+The method is the path follower of "A Path Following Control for Unicycle Robots", by the
+group that built the SIRIUS wheelchair (not shipped here; docs/design.md explains it and
+numbers its equations as the paper does): a minimal-distance projection in (x, y, K_φ·φ),
+a motion-exigency ellipse and a Lyapunov control law.
 """
 
 from importlib.metadata import PackageNotFoundError, version

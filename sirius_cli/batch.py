@@ -1,6 +1,6 @@
 """Scripted batch evaluation: recordings × scenarios × controllers on the simulated chair.
 
-Each **trial** is one replay of a recording (DESIGN §2, "batch"): the chair starts at the
+Each **trial** is one replay of a recording (docs/design.md §2, "batch"): the chair starts at the
 recording's end pose ⊕ an initial error, and :class:`~sirius_cli.recovery.Recovery` drives it
 back with one controller — the paper's path follower (``pf``), Kanayama's tracking
 (``kanayama``) or pure pursuit with rotate-in-place (``pure-pursuit``). A trial is built by

@@ -686,7 +686,7 @@ def boundary_points(model: PathModel) -> list[SingularPoint]:
 
 
 def check_path(model: PathModel, settings: CheckSettings | None = None) -> CheckReport:
-    """Check a recorded path for recoverability (paper section 4, DESIGN §7).
+    """Check a recorded path for recoverability (paper section 4, docs/design.md §7).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Configuration: frozen dataclasses with the paper's values as defaults (DESIGN §6).
+"""Configuration: frozen dataclasses with the paper's values as defaults (docs/design.md §6).
 
 A configuration is read from a TOML file with one table per dataclass::
 
@@ -169,7 +169,7 @@ class Decimation(Section):
 
 @dataclass(frozen=True)
 class CanLayout(Section):
-    """Which DBC file, messages and signals carry the chair's frames (DESIGN §4).
+    """Which DBC file, messages and signals carry the chair's frames (docs/design.md §4).
 
     ``dbc`` empty means the built-in layout shipped with :mod:`sirius_drivers`.
     """

@@ -1,4 +1,4 @@
-"""MCAP recordings, run logs and simulated-truth files (DESIGN §10).
+"""MCAP recordings, run logs and simulated-truth files (docs/design.md §10).
 
 The file format is a contract users script against; this docstring states the choices the
 design leaves open.
@@ -44,8 +44,9 @@ Durability
     flushes the stream (no fsync); writers call it when a second has passed, checked on each
     add, so a SIGKILLed writer loses about the last second. A caller whose stream can go
     quiet calls :meth:`flush` itself. Readers read linearly and in file order (the
-    non-seeking, non-sorting read DESIGN §10 measured), accept a file without a footer or cut
-    inside a record, keep what came before and say so (``recovered``, ``recovery_note``).
+    non-seeking, non-sorting read measured in docs/design.md §10), accept a file without a
+    footer or cut inside a record, keep what came before and say so (``recovered``,
+    ``recovery_note``).
 """
 
 from __future__ import annotations

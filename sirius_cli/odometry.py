@@ -1,4 +1,4 @@
-"""Odometry: wheel-encoder counts to the chair's pose (paper section 6, DESIGN §6).
+"""Odometry: wheel-encoder counts to the chair's pose (paper section 6, docs/design.md §6).
 
 Between two encoder readings the wheels are taken to turn at constant speed, so P_o moves
 along an arc: with Δθ = ΔN / c for each wheel, the arc length is ds = R/2 (Δθ_R + Δθ_L) and

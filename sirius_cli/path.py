@@ -1,4 +1,4 @@
-"""The path model: from decimated encoder samples to pieces q_des(r), u_des(r) (DESIGN §5).
+"""The path model: from decimated encoder samples to pieces q_des(r), u_des(r) (docs/design.md §5).
 
 A recording is a list of kept encoder pairs (N_R, N_L). With wheel radius R, half-track d and
 c counts per wheel radian, the wheel angles are θ = N / c, and the paper's input profiles are
@@ -619,7 +619,7 @@ def build_path(
     start_pose: Pose = (0.0, 0.0, 0.0),
     source: str = "recording",
 ) -> PathModel:
-    """Build the path model of a recording (DESIGN §5).
+    """Build the path model of a recording (docs/design.md §5).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Figures and tables of run logs and recordings (paper section 6, Figs. 6–11; DESIGN §2).
+"""Figures and tables of run logs and recordings (paper section 6, Figs. 6–11; docs/design.md §2).
 
 Pure figure building: every function takes data read by :mod:`sirius_cli.logs` (and, for
 paths, the model of :mod:`sirius_cli.path` and the report of :mod:`sirius_cli.bound`) and

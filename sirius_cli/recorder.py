@@ -1,4 +1,4 @@
-"""The recorder: CAN frames in, a recording out (paper section 6, DESIGN §2 and §10).
+"""The recorder: CAN frames in, a recording out (paper section 6, docs/design.md §2 and §10).
 
 A :class:`Recorder` is fed one :class:`can.Message` at a time, from any source:
 

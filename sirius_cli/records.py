@@ -1,4 +1,4 @@
-"""The records sirius files carry (DESIGN §10), as plain frozen dataclasses.
+"""The records sirius files carry (docs/design.md §10), as plain frozen dataclasses.
 
 These are data only; :mod:`sirius_cli.logs` turns them into MCAP messages and back. Field
 names are the JSON field names of the file-format contract; units are SI and radians.

@@ -1,5 +1,5 @@
-"""MCAP recordings, run logs and truth files (DESIGN §10, issue 2): round trips, the official
-reader, every bad-file case and recovery of a writer killed with SIGKILL."""
+"""MCAP recordings, run logs and truth files (docs/design.md §10, issue 2): round trips, the
+official reader, every bad-file case and recovery of a writer killed with SIGKILL."""
 
 from __future__ import annotations
 

@@ -22,10 +22,10 @@ scales each wheel's ground travel by (1 + ε), ε an Ornstein–Uhlenbeck proces
 deviation ``slip`` and correlation time ``slip_tau``: the true pose then drifts from what the
 encoders say, as the paper saw on the chair.
 
-Commands are watched: when none arrived for ``watchdog`` seconds (200 ms, DESIGN §4) the
-chair's controller tells the motors to stop — ``delay`` seconds later the motors see it, as
-they see every command; an e-stop stops them at once, until it is released. This module has no
-I/O and no bus: :mod:`sirius_drivers.simbus` puts frames around it.
+Commands are watched: when none arrived for ``watchdog`` seconds (200 ms, docs/design.md §4)
+the chair's controller tells the motors to stop — ``delay`` seconds later the motors see it,
+as they see every command; an e-stop stops them at once, until it is released. This module
+has no I/O and no bus: :mod:`sirius_drivers.simbus` puts frames around it.
 
 Each formula (:func:`motor_response`, :func:`limit_command`, :func:`slip_update`,
 :func:`encoder_count`) is written once, for floats — one :class:`Chair`, at the speed of
@@ -101,7 +101,7 @@ class ChairParams(Section):
         rad/s: a command slower than this counts as stop, and a stopping wheel slower than
         this is braked to zero.
     watchdog
-        s without a command after which the motors stop (DESIGN §4).
+        s without a command after which the motors stop (docs/design.md §4).
     slip
         Standard deviation of the relative wheel–ground speed error ε (dimensionless); 0
         makes the true pose agree with odometry. The lateral drift grows about linearly with

@@ -1,7 +1,7 @@
 """Encode and decode the chair's frames by the message and signal names of a DBC file.
 
 The names come from :class:`sirius_cli.config.CanLayout`, so a chair with its own DBC works
-unchanged; the built-in layout (DESIGN §4) is ``sirius_chair.dbc`` beside this module:
+unchanged; the built-in layout (docs/design.md §4) is ``sirius_chair.dbc`` beside this module:
 
 ========================  =======  ======================================================
 message                   id       signals

@@ -1,4 +1,4 @@
-"""``sirius check path.mcap``: may this recording be recovered? (paper section 4, DESIGN §7).
+"""``sirius check path.mcap``: may this recording be recovered? (paper §4; docs/design.md §7).
 
 Reads the recording, builds its path model and checks every piece against the simplified
 SIRIUS bound, bound (13) and the general uniqueness margin (:mod:`sirius_cli.bound`); lists

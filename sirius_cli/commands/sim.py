@@ -2,7 +2,8 @@
 
 It sends ``EncoderCounts`` (100 Hz) and ``ChairStatus`` (10 Hz), obeys ``WheelSpeedCmd``,
 stops its motors 200 ms after the last command, and shows its state on one live line. With
-``--truth FILE`` it writes its true pose (``/sim/truth``, DESIGN §10) at every encoder frame.
+``--truth FILE`` it writes its true pose (``/sim/truth``, docs/design.md §10) at every
+encoder frame.
 SIGUSR1 toggles the e-stop.
 
 It runs until stopped. Exit codes: 0 when stopped by SIGTERM (the ordinary way to stop a
