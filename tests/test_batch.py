@@ -78,6 +78,7 @@ def sweep_rows(recording: Path) -> list[TrialResult]:
     return evaluate([recording], [SWEEP], controllers=CONTROLLERS, workers=1)
 
 
+@pytest.mark.slow
 def test_a_2x2x3_sweep_gives_12_rows_per_controller_with_their_parameters(
     sweep_rows: list[TrialResult], recording: Path
 ) -> None:
@@ -101,6 +102,7 @@ def test_a_2x2x3_sweep_gives_12_rows_per_controller_with_their_parameters(
     assert min(slow) > max(fast)  # a larger K_mov recovers sooner
 
 
+@pytest.mark.slow
 def test_the_same_seed_gives_the_same_rows(recording: Path,
                                            sweep_rows: list[TrialResult]) -> None:
     again = evaluate([recording], [SWEEP], controllers=CONTROLLERS, workers=1)
@@ -111,6 +113,7 @@ def test_the_same_seed_gives_the_same_rows(recording: Path,
     assert a.end_distance_true != c.end_distance_true  # another seed, another slip
 
 
+@pytest.mark.slow
 def test_scenario_files_are_read_with_the_base_seed(recording: Path, tmp_path: Path) -> None:
     spec = tmp_path / "s.toml"
     spec.write_text("[scenario]\ntrials = 2\n[chair]\nslip = 6e-4\n", encoding="utf-8")
@@ -119,6 +122,7 @@ def test_scenario_files_are_read_with_the_base_seed(recording: Path, tmp_path: P
         (20, "s", {"chair.slip": 6e-4}), (21, "s", {"chair.slip": 6e-4})]
 
 
+@pytest.mark.slow
 def test_workers_and_dask_give_identical_results(recording: Path,
                                                  sweep_rows: list[TrialResult]) -> None:
     small = replace(SWEEP, axes=(SWEEP.axes[0], ("chair.motor_tau", (0.1,))))
@@ -134,6 +138,7 @@ def test_workers_and_dask_give_identical_results(recording: Path,
     assert done[-1] == (18, 18)
 
 
+@pytest.mark.slow
 def test_dask_on_a_scheduler_address(recording: Path, sweep_rows: list[TrialResult]) -> None:
     distributed = pytest.importorskip("dask.distributed")
     point = replace(SWEEP, axes=(), seeds=(3,))
@@ -144,6 +149,7 @@ def test_dask_on_a_scheduler_address(recording: Path, sweep_rows: list[TrialResu
     assert [r.to_dict() for r in remote] == [r.to_dict() for r in local]
 
 
+@pytest.mark.slow
 def test_a_failing_trial_is_a_row_not_the_end_of_the_batch(recording: Path) -> None:
     wild = Scenario("wild", initial_errors=((0.0, 0.02, 0.0), (0.0, 0.5, 0.0)), seeds=(1,))
     ok, huge = evaluate([recording], [wild], controllers=("pf",))
@@ -214,6 +220,7 @@ def test_kept_logs_hold_the_rows_trials(recording: Path, tmp_path: Path) -> None
         assert run_log_metrics(log, model) == row.metrics
 
 
+@pytest.mark.slow
 def test_export_csv_and_json(recording: Path, tmp_path: Path) -> None:
     rows = evaluate([recording], [Scenario("e", (("gains.k_mov", (0.35,)),), seeds=(1,))],
                     controllers=("pf",))
@@ -230,6 +237,7 @@ def test_export_csv_and_json(recording: Path, tmp_path: Path) -> None:
         write_csv(rows, tmp_path / "missing" / "r.csv")
 
 
+@pytest.mark.slow
 def test_summary_median_and_worst(sweep_rows: list[TrialResult]) -> None:
     summaries = {s.controller: s for s in summarise(sweep_rows)}
     assert list(summaries) == list(CONTROLLERS)
@@ -269,6 +277,7 @@ def test_controllers_and_bad_input(recording: Path, tmp_path: Path) -> None:
         evaluate([recording], executor="mpi")  # type: ignore[arg-type]
 
 
+@pytest.mark.slow
 def test_a_recording_that_fails_check_needs_force(tmp_path: Path, recording: Path) -> None:
     wiggle = [EncoderSample(0.1 * k, 300 * k + (120 if k % 2 else 0), 300 * k)
               for k in range(30)]  # sharp curvature reversals at every sample
@@ -294,6 +303,7 @@ def test_quantised_commands_equal_the_frame_round_trip(right: float, left: float
 CODEC = ChairCodec()
 
 
+@pytest.mark.slow
 def test_points_carry_into_rows(recording: Path) -> None:
     point = ScenarioPoint("one", 0, 7, (0.0, 0.01, 0.0), (("geometry.counts_per_rev", 4096),))
     scenario = Scenario("one", (("geometry.counts_per_rev", (4096,)),), ((0.0, 0.01, 0.0),),

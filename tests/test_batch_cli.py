@@ -45,6 +45,7 @@ def read_rows(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(stream))
 
 
+@pytest.mark.slow
 def test_sweep_writes_rows_and_prints_the_summary(
     recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -80,6 +81,7 @@ def test_trials_seed_json_and_kept_logs(
     assert len(list(logs.glob("*.run.mcap"))) == 2
 
 
+@pytest.mark.slow
 def test_batch_agrees_with_sirius_replay_seed(
     recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -104,6 +106,7 @@ def test_batch_agrees_with_sirius_replay_seed(
             assert row[key] == str(value), key
 
 
+@pytest.mark.slow
 def test_engine_loop_gives_the_fleets_rows(
     recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -123,6 +126,7 @@ def test_engine_loop_gives_the_fleets_rows(
                 assert mine[key] == value, key
 
 
+@pytest.mark.slow
 def test_dask_executor_matches_processes(
     recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -156,6 +160,7 @@ def test_bad_options_exit_2_with_one_line(
     assert words in err and err.count("\n") == 1 and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_bad_files_exit_2_naming_them(
     recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -112,6 +112,7 @@ def start_logger(path: Path) -> subprocess.Popen[str]:
     return proc
 
 
+@pytest.mark.slow
 def test_can_logger_writes_and_can_player_replays_mcap(tmp_path: Path) -> None:
     path = tmp_path / "capture.mcap"
     proc = start_logger(path)
@@ -144,6 +145,7 @@ def test_logconvert_turns_mcap_into_asc_and_back(tmp_path: Path) -> None:
         (m.arbitration_id, m.is_extended_id, bytes(m.data)) for m in varied_frames()[:3]]
 
 
+@pytest.mark.slow
 def test_killed_can_logger_leaves_a_readable_capture(tmp_path: Path) -> None:
     path = tmp_path / "killed.mcap"
     proc = start_logger(path)

@@ -260,6 +260,7 @@ def test_no_slip_true_pose_is_odometry() -> None:
     assert_allclose(chair.phi, R / (2 * D) * (th_r - th_l), atol=1e-12)
 
 
+@pytest.mark.slow
 def test_slip_drifts_like_the_paper_and_is_seeded() -> None:
     lateral = np.array([drift_10m(6e-4, seed) for seed in range(12)])
     rms = float(np.sqrt(np.mean(lateral**2)))
@@ -593,6 +594,7 @@ def assert_same_run(fleet: FleetRun, scalar: FleetRun) -> None:
     assert_allclose(fleet.theta, scalar.theta, rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("block", [512, 5])  # 5: refills often, with variates left over
 def test_fleet_equals_scalar_chairs_on_their_nodes(
     case: FleetCase, scalar_run: FleetRun, block: int

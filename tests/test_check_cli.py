@@ -215,6 +215,7 @@ def test_unwritable_json_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture
         "No such file or directory"
 
 
+@pytest.mark.slow
 def test_console_script_exit_codes(tmp_path: Path) -> None:
     """End to end through the installed entry point: 0 for a line, 2 for a text file."""
     rec = write_recording(tmp_path / "line.mcap", line_samples(30))

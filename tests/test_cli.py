@@ -30,6 +30,7 @@ def test_unknown_command_is_a_usage_error() -> None:
     assert run(["no-such-command"]) == 2
 
 
+@pytest.mark.slow
 def test_console_script_runs_as_a_module() -> None:
     done = subprocess.run(
         [sys.executable, "-m", "sirius_cli", "--version"], capture_output=True, text=True,

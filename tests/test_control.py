@@ -341,6 +341,7 @@ def test_zero_radius_turn_converges_with_e_phi_zero() -> None:
 # -- the property: random smooth paths within bound (13), starts with d_q(0) < 2K_φ ----------------
 
 
+@pytest.mark.slow
 @settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     st.tuples(st.floats(0.2, 0.5), st.floats(0.0, 0.1), st.floats(0.1, 1.0)),

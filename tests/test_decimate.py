@@ -246,6 +246,7 @@ _configs = st.builds(
 )
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(data=st.data(), config=_configs, tolerance=st.sampled_from([0, 0, 1, 3]))
 def test_decimator_properties(data: st.DataObject, config: Decimation, tolerance: int) -> None:

@@ -16,6 +16,7 @@ EXPECTED = ["drive.mcap", "check.json", "run.mcap", "run.errors.png", "run.xy.pn
             "run.inputs.png", "run.csv", "drive.xy.png"]
 
 
+@pytest.mark.slow
 def test_demo_records_checks_recovers_and_plots(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

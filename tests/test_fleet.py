@@ -84,6 +84,7 @@ def assert_same_rows(fleet: list[TrialResult], loop: list[TrialResult]) -> None:
                 assert a[key] == value, (mine.index, key)
 
 
+@pytest.mark.slow
 def test_the_fleet_gives_the_loops_rows(recording: Path) -> None:
     fleet = evaluate([recording], [SWEEP], controllers=("pf",), engine="fleet")
     loop = evaluate([recording], [SWEEP], controllers=("pf",), engine="loop")
@@ -96,6 +97,7 @@ def test_the_fleet_gives_the_loops_rows(recording: Path) -> None:
     assert all(abs(r.end_distance_true - r.end_distance_odometry) > 1e-5 for r in slipping)
 
 
+@pytest.mark.slow
 def test_timeouts_and_stalls_end_trials_as_the_loop_does(recording: Path) -> None:
     fleet = evaluate([recording], [GUARDS], controllers=("pf",), engine="fleet")
     loop = evaluate([recording], [GUARDS], controllers=("pf",), engine="loop")
@@ -104,6 +106,7 @@ def test_timeouts_and_stalls_end_trials_as_the_loop_does(recording: Path) -> Non
     assert "no encoder frame for 30 ms" in reasons and "no progress along piece" in reasons
 
 
+@pytest.mark.slow
 def test_the_distance_ball_and_a_first_frame_never_seen_end_trials_alike(
     recording: Path,
 ) -> None:
@@ -115,6 +118,7 @@ def test_the_distance_ball_and_a_first_frame_never_seen_end_trials_alike(
                           for r in unseen)
 
 
+@pytest.mark.slow
 def test_peers_and_delayed_frames_are_left_to_the_loop(recording: Path) -> None:
     loaded = load_path(recording, SiriusConfig())
     model = loaded.model
@@ -183,6 +187,7 @@ def build_model() -> PathModel:
     return build_path(segment_samples(GEOMETRY, LEGS, dt=0.1), GEOMETRY)
 
 
+@pytest.mark.slow
 def test_nothing_falls_back_to_the_loop_that_the_fleet_models(
     recording: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

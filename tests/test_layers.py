@@ -8,7 +8,7 @@ level, inside a function (a "lazy" import is still a dependency) and under
 from __future__ import annotations
 
 import ast
-from collections.abc import Iterator
+import functools
 from pathlib import Path
 
 import pytest
@@ -42,26 +42,29 @@ def _resolve(importer: str, node: ast.ImportFrom) -> str:
     return ".".join([*base, *([node.module] if node.module else [])])
 
 
-def imports_of(module: str) -> Iterator[tuple[str, str | None]]:
+@functools.cache
+def imports_of(module: str) -> tuple[tuple[str, str | None], ...]:
     """``(module, name)`` pairs that ``module`` imports from the two packages.
 
     ``name`` is the imported name of ``from m import name`` (``None`` for ``import m``). A
     name that is itself a submodule (``from sirius_cli import kinematics``) is reported as
     that module with ``name`` ``None``.
     """
+    found: list[tuple[str, str | None]] = []
     tree = ast.parse(MODULES[module].read_text(encoding="utf-8"))
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             for alias in node.names:
                 if alias.name.split(".")[0] in PACKAGES:
-                    yield alias.name, None
+                    found.append((alias.name, None))
         elif isinstance(node, ast.ImportFrom):
             source = _resolve(module, node)
             if source.split(".")[0] not in PACKAGES:
                 continue
             for alias in node.names:
                 sub = f"{source}.{alias.name}"
-                yield (sub, None) if sub in MODULES else (source, alias.name)
+                found.append((sub, None) if sub in MODULES else (source, alias.name))
+    return tuple(found)
 
 
 def graph() -> dict[str, set[str]]:

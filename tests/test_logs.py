@@ -113,6 +113,7 @@ class JsonDecoders(DecoderFactory):
 # ----------------------------------------------------------------------------- round trips
 
 
+@pytest.mark.slow
 @FAST
 @given(samples=samples_st, meta=st.dictionaries(st.text(), json_values, max_size=5))
 def test_recording_round_trips(scratch: Path, samples: list[EncoderSample], meta: dict[str, Any]):
@@ -429,6 +430,7 @@ def test_not_an_mcap_file(tmp_path: Path, content: bytes):
     assert "not an MCAP file" in problem(tmp_path / "x.mcap")
 
 
+@pytest.mark.slow
 def test_truncated_at_every_offset_recovers_a_prefix_or_says_why(tmp_path: Path):
     """Every cut of a many-chunk file reads as a prefix of its samples, or fails clearly."""
     samples = ramp(12)
@@ -693,6 +695,7 @@ def read_counts(stream: Any, into: list[tuple[float, int]]) -> None:
         into.append((time.monotonic(), int(line)))
 
 
+@pytest.mark.slow
 def test_sigkilled_writer_loses_at_most_about_a_second(tmp_path: Path):
     rec, run = tmp_path / "rec.mcap", tmp_path / "run.mcap"
     child = subprocess.Popen(

@@ -125,6 +125,7 @@ def test_saturated_kanayama_stays_on_the_ellipse() -> None:
 # -- pure pursuit ----------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("sigma", "start"), [(1, 0.0), (-1, 200.0)])
 def test_pure_pursuit_follows_a_line_either_way(sigma: int, start: float) -> None:
     x0 = LINE.point(start).x
@@ -159,6 +160,7 @@ def path_distance(res: SimResult) -> np.ndarray:
     return errs.d_q
 
 
+@pytest.mark.slow
 def test_only_rotate_in_place_lets_pure_pursuit_do_a_zero_radius_turn() -> None:
     q0 = turn_start()
     pf = run(PathFollower(PAPER), SPIN, q0, r0=None)

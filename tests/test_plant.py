@@ -111,6 +111,7 @@ def test_path_errors_along_reproduce_the_followers_own() -> None:
     assert_allclose(errs.d_q, res.d_q, atol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("lag", [0.05, 0.2])
 def test_the_follower_converges_through_a_motor_lag(lag: float) -> None:
     ideal = simulate(PathFollower(PAPER), LINE, (0.0, -0.3, 0.5), 0.01, 10.0)
@@ -121,6 +122,7 @@ def test_the_follower_converges_through_a_motor_lag(lag: float) -> None:
     assert np.max(np.diff(lagged.d_q)) > 1e-7  # ... and V is no longer monotonic
 
 
+@pytest.mark.slow
 def test_closed_loop_rk2_is_second_order_and_the_hold_first() -> None:
     t = np.arange(0.0, 30.0 + 1e-9, 0.1)
     speed, turn = 0.4 + 0.1 * np.sin(0.7 * t), 0.8 + 0.6 * np.sin(0.9 * t + 1.0)

@@ -122,6 +122,7 @@ def test_plane_height_keeps_equal_scales_within_limits() -> None:
 # -- tables -----------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_trace_table_equals_the_run_log(files: Files) -> None:
     log, table = files.run, plot.trace_table(files.run)
     assert table.columns[:4] == ("t_s", "piece", "r", "e_x_m")
@@ -164,6 +165,7 @@ def test_sample_table_poses_match_the_singular_points(files: Files) -> None:
 # -- figures ----------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_error_figure_shows_errors_in_cm_and_degrees(files: Files) -> None:
     log = files.run
     fig = plot.error_figure(log)
@@ -198,6 +200,7 @@ def test_pieces_are_shaded_and_jumps_marked(files: Files) -> None:
     assert_allclose(top.get_xticks(), [0.5 * (t0 + t1) for _, t0, t1 in spans])
 
 
+@pytest.mark.slow
 def test_many_pieces_get_short_names(files: Files) -> None:
     fig = plot.error_figure(files.run, plot.PlotStyle(long_labels=2))
     (top,) = fig.axes[0].child_axes
@@ -205,6 +208,7 @@ def test_many_pieces_get_short_names(files: Files) -> None:
     assert top.get_xlabel() == "piece"
 
 
+@pytest.mark.slow
 def test_an_aborted_run_plots_with_the_abort_marked(files: Files) -> None:
     log = files.aborted
     assert log.meta["outcome"] == "aborted"
@@ -285,6 +289,7 @@ def test_inputs_figure_traces(files: Files) -> None:
         r"linear speed $\nu$ (m/s)", r"turn rate $\omega$ (rad/s)", "wheel speed (rad/s)"]
 
 
+@pytest.mark.slow
 def test_a_run_log_without_states_still_plots(tmp_path: Path) -> None:
     path = tmp_path / "empty.run.mcap"
     with RunLogWriter(path, {}) as writer:
@@ -314,6 +319,7 @@ def test_png_has_the_size_asked_for(files: Files, tmp_path: Path) -> None:
         assert image.size[1] == round(fig.get_figheight() * 50)
 
 
+@pytest.mark.slow
 def test_svg_and_pdf_are_valid_and_undated(files: Files) -> None:
     fig = plot.error_figure(files.run)
     svg = plot.render(fig, "svg")
@@ -325,6 +331,7 @@ def test_svg_and_pdf_are_valid_and_undated(files: Files) -> None:
     assert b"CreationDate" not in pdf and b"Producer" not in pdf
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fmt", plot.FIGURE_FORMATS)
 def test_same_input_same_bytes(files: Files, fmt: str) -> None:
     first = plot.render(plot.xy_figure(files.run, files.model, files.report), fmt)
@@ -332,6 +339,7 @@ def test_same_input_same_bytes(files: Files, fmt: str) -> None:
     assert first == second
 
 
+@pytest.mark.slow
 def test_the_users_matplotlibrc_does_not_change_the_file(files: Files) -> None:
     plain = plot.render(plot.error_figure(files.run), "svg")
     with mpl.rc_context({"lines.linewidth": 7.0, "font.size": 20, "axes.grid": False,

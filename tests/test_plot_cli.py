@@ -62,6 +62,7 @@ def png_size(path: Path) -> tuple[int, int]:
         return image.size
 
 
+@pytest.mark.slow
 def test_default_outputs_go_next_to_the_run_log(inputs: Inputs, tmp_path: Path,
                                                 capsys: pytest.CaptureFixture[str]) -> None:
     log = shutil.copy(inputs.run, tmp_path / "copy.run.mcap")
@@ -74,6 +75,7 @@ def test_default_outputs_go_next_to_the_run_log(inputs: Inputs, tmp_path: Path,
     assert png_size(want[1])[0] == round(style.width * style.dpi)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fmt", ["png", "svg", "pdf", "csv"])
 def test_each_format_from_the_option_and_from_the_suffix(
     inputs: Inputs, tmp_path: Path, fmt: str
@@ -111,6 +113,7 @@ def test_csv_values_equal_the_run_log(inputs: Inputs, tmp_path: Path) -> None:
     assert_allclose([float(r["phi_true_rad"]) for r in rows], [p.phi for p in log.truth])
 
 
+@pytest.mark.slow
 def test_several_figures_share_the_output_stem(inputs: Inputs, tmp_path: Path) -> None:
     result = RUNNER.invoke(app, ["plot", str(inputs.run), "-o", str(tmp_path / "fig.svg")])
     assert result.exit_code == 0
@@ -129,6 +132,7 @@ def test_a_recording_plots_its_path(inputs: Inputs, tmp_path: Path) -> None:
     assert header == "t_s,n_right_counts,n_left_counts,stop,piece,x_m,y_m,phi_rad"
 
 
+@pytest.mark.slow
 def test_an_aborted_run_still_plots(inputs: Inputs, tmp_path: Path) -> None:
     result = RUNNER.invoke(app, ["plot", str(inputs.aborted), "-o", str(tmp_path / "a.pdf")])
     assert result.exit_code == 0, result.output
@@ -260,6 +264,7 @@ def test_a_cut_run_log_plots_with_a_note(inputs: Inputs, tmp_path: Path,
     assert_allclose(e_y.get_ydata(), [100 * s.e_y for s in log.states])
 
 
+@pytest.mark.slow
 def test_files_are_identical_across_processes(inputs: Inputs, tmp_path: Path) -> None:
     outputs = []
     for seed in ("1", "2"):

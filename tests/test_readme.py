@@ -78,6 +78,7 @@ def test_bench_lines_parse(args: list[str]) -> None:
     command.make_context(args[0], list(args[1:]), parent=context)  # raises on a bad option
 
 
+@pytest.mark.slow
 def test_the_no_bus_workflow_runs(tmp_path: Path) -> None:
     shutil.copytree(ROOT / "sample_logs", tmp_path / "sample_logs")
     runnable = [a for a in sirius_lines() if not needs_bench(a) and a[0] != "demo"]
@@ -88,6 +89,7 @@ def test_the_no_bus_workflow_runs(tmp_path: Path) -> None:
         assert done.returncode == 0, (args, done.stderr)
 
 
+@pytest.mark.slow
 def test_the_python_example_runs(monkeypatch: pytest.MonkeyPatch,
                                  capsys: pytest.CaptureFixture[str]) -> None:
     (example,) = blocks("python")

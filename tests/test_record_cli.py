@@ -145,6 +145,7 @@ def test_unwritable_output_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert err.startswith("sirius: error: ") and message in err and "\n" not in err
 
 
+@pytest.mark.slow
 def test_live_bus_is_filtered_unless_raw(tmp_path: Path) -> None:
     """A virtual bus fed at 200 Hz from a thread: the commands reach only a --raw recording."""
     channel = f"rec-{uuid.uuid4().hex}"
@@ -211,6 +212,7 @@ def wait_for_file(path: Path, timeout: float = 20.0) -> float:
     raise AssertionError(f"{path} was not written")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("sig", "said"), [(signal.SIGINT, "Ctrl-C (SIGINT)"),
                                            (signal.SIGTERM, "SIGTERM")])
 def test_live_bus_recording_stopped_by_a_signal_exits_0(tmp_path: Path, sig: int,
@@ -229,6 +231,7 @@ def test_live_bus_recording_stopped_by_a_signal_exits_0(tmp_path: Path, sig: int
     assert not got.recovered and got.meta["end"] == "stopped"
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_a_script_is_130_and_the_file_is_finalised(tmp_path: Path) -> None:
     out = tmp_path / "int.mcap"
     proc = popen([*SIRIUS, "record", "--script", "corridor", "-o", str(out)], env=REAL_TIME)
@@ -245,6 +248,7 @@ def test_ctrl_c_during_a_script_is_130_and_the_file_is_finalised(tmp_path: Path)
     assert got.samples[-1].t > 1.5
 
 
+@pytest.mark.slow
 def test_sigkill_leaves_a_recovered_recording_losing_about_a_second(tmp_path: Path) -> None:
     out = tmp_path / "killed.mcap"
     proc = popen([*SIRIUS, "record", "--script", "corridor", "-o", str(out)], env=REAL_TIME)
@@ -282,6 +286,7 @@ def stop(proc: subprocess.Popen[str], sig: int) -> tuple[int, str, str]:
     return proc.returncode, stdout, stderr
 
 
+@pytest.mark.slow
 @pytest.mark.netns
 def test_sim_drive_and_record_as_three_processes_over_udp_multicast(
         tmp_path: Path, netns: list[str]) -> None:

@@ -276,6 +276,7 @@ duration = 3.0
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("script", ["bathroom", "corridor", "reversing"])
 def test_scripted_drive_matches_the_true_path_within_1_cm(tmp_path: Path, script: str) -> None:
     bus = SimChairBus(seed=3)
@@ -349,6 +350,7 @@ def capture_frames() -> list[can.Message]:
     return sim_frames()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("suffix", [".asc", ".blf", ".log", ".csv", ".trc", ".db", ".mcap",
                                     ".log.gz"])
 def test_capture_gives_the_recording_of_the_live_bus(
@@ -545,6 +547,7 @@ FILLED = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_a_disk_that_fills_up_keeps_what_was_flushed(tmp_path: Path) -> None:
     path = tmp_path / "full.mcap"
     done = subprocess.run([sys.executable, "-c", FILLED, str(path)], capture_output=True,

@@ -180,6 +180,7 @@ def test_limit_breach_names_the_error() -> None:
     assert "e_x" in (limit_breach(ok._replace(e_x=0.2), CONFIG) or "")
 
 
+@pytest.mark.slow
 def test_a_peer_reaching_the_end_of_the_path_completes() -> None:
     # pure pursuit reports Status.END at its goal: that is arrival, not a failure
     geometry = RobotGeometry()
@@ -191,6 +192,7 @@ def test_a_peer_reaching_the_end_of_the_path_completes() -> None:
     assert math.hypot(q[0], q[1]) < 0.1
 
 
+@pytest.mark.slow
 def test_peers_are_judged_by_the_projection_not_their_own_reference(
     three_pieces: PathModel,
 ) -> None:

@@ -57,6 +57,7 @@ def distance_to_start(log: RunLog) -> float:
     return math.hypot(last.x, last.y)  # recordings start at the origin
 
 
+@pytest.mark.slow
 def test_five_piece_drive_is_recovered(recordings: dict[str, Path], tmp_path: Path) -> None:
     code, log = replay(recordings["five_pieces"], tmp_path)
     assert code == 0 and log is not None
@@ -195,6 +196,7 @@ def wait_for(predicate: object, timeout: float = 40.0) -> None:
     raise AssertionError("timed out")
 
 
+@pytest.mark.slow
 @pytest.mark.netns
 def test_killing_the_chair_mid_replay_aborts_within_200_ms(
     recordings: dict[str, Path], tmp_path: Path, netns: list[str]
@@ -245,6 +247,7 @@ def test_initial_error_is_refused_on_a_real_bus(recordings: dict[str, Path], tmp
     assert not (tmp_path / "straight.run.mcap").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 130), (signal.SIGINT, 130)])
 def test_a_signal_ends_a_real_time_replay_cleanly(recordings: dict[str, Path], tmp_path: Path,
                                                   sig: int, code: int) -> None:

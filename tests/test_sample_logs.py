@@ -24,6 +24,7 @@ def test_every_script_has_its_recording_and_the_readme_lists_it() -> None:
         assert f"`{name}.mcap`" in readme
 
 
+@pytest.mark.slow
 def test_regenerating_gives_the_same_samples(tmp_path: Path) -> None:
     spec = importlib.util.spec_from_file_location("regenerate", SAMPLES / "regenerate.py")
     assert spec is not None and spec.loader is not None
@@ -34,6 +35,7 @@ def test_regenerating_gives_the_same_samples(tmp_path: Path) -> None:
         assert read_recording(fresh).samples == committed.samples, fresh.name
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", PASSING)
 def test_check_passes_and_replay_recovers(name: str, tmp_path: Path) -> None:
     recording = SAMPLES / f"{name}.mcap"

@@ -227,6 +227,7 @@ def popen(args: list[str], prefix: list[str] | None = None) -> subprocess.Popen[
                             stderr=subprocess.PIPE, text=True, env=env)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("sig", "code", "said"), [(signal.SIGTERM, 0, "stopped by SIGTERM"),
                                                    (signal.SIGINT, 130, "interrupted")])
 def test_sim_ends_cleanly_on_signals(tmp_path: Path, sig: int, code: int, said: str) -> None:
@@ -302,6 +303,7 @@ def drive_across(tmp_path: Path, bus: list[str], prefix: list[str]) -> None:
     assert abs(log.truth[-1].x - float(found["x"])) < 1e-3
 
 
+@pytest.mark.slow
 @pytest.mark.netns
 def test_sim_and_drive_across_processes_over_udp_multicast(tmp_path: Path,
                                                            netns: list[str]) -> None:
@@ -320,6 +322,7 @@ def wait_for_commands(log: Path, count: int, timeout: float = 30.0) -> None:
     raise AssertionError(f"fewer than {count} commands in {log} after {timeout} s")
 
 
+@pytest.mark.slow
 @pytest.mark.netns
 @pytest.mark.parametrize(("sig", "said"), [(signal.SIGINT, "sirius: error: interrupted"),
                                            (signal.SIGTERM, "stopped by SIGTERM")])
