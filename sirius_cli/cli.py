@@ -16,13 +16,42 @@ import typer
 from typer._click import exceptions as click_exceptions
 
 from sirius_cli import __version__
+from sirius_cli.commands.group import LazyCommand, LazyGroup
 from sirius_cli.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, SiriusError
 
+
+class _Commands(LazyGroup):
+    """The subcommands in the order a user meets them, each imported only when used."""
+
+    lazy = (
+        LazyCommand("demo", "sirius_cli.commands.demo",
+                    "Record, check, recover and plot a drive on the embedded simulated chair."),
+        LazyCommand("record", "sirius_cli.commands.record",
+                    "Record a drive's encoder counts into a recording (Δ_max rule, stop labels)."),
+        LazyCommand("check", "sirius_cli.commands.check",
+                    "Check that a recorded path may be recovered (curvature bounds, singular "
+                    "points)."),
+        LazyCommand("replay", "sirius_cli.commands.replay",
+                    "Recover a recorded path in reverse with the paper's path follower."),
+        LazyCommand("plot", "sirius_cli.commands.plot",
+                    "Plot a run log (errors, paths, inputs) or a recording (path, singular "
+                    "points)."),
+        LazyCommand("sim", "sirius_cli.commands.sim",
+                    "Run the simulated chair in real time on a CAN bus (Ctrl-C or SIGTERM to "
+                    "stop)."),
+        LazyCommand("drive", "sirius_cli.commands.drive",
+                    "Send a drive script's wheel-speed commands on a CAN bus, in real time."),
+        LazyCommand("batch", "sirius_cli.commands.batch",
+                    "Replay recordings × scenarios × controllers on the simulated chair; "
+                    "summarise."),
+    )
+
+
 app = typer.Typer(
+    cls=_Commands,
     name="sirius",
     help="Record a wheelchair's drive from its wheel encoders and recover it in reverse.",
     no_args_is_help=True,
-    add_completion=False,
     pretty_exceptions_enable=False,
 )
 
@@ -57,30 +86,6 @@ def _root(
     STATE.debug = debug
 
 
-def _register_commands() -> None:
-    """Attach each subcommand module's command to the app, in the order a user meets them."""
-    from sirius_cli.commands import (  # noqa: PLC0415  (commands import lazily)
-        batch,
-        check,
-        demo,
-        drive,
-        plot,
-        record,
-        replay,
-        sim,
-    )
-
-    app.command("demo")(demo.command)
-    app.command("record")(record.command)
-    app.command("check")(check.command)
-    app.command("replay")(replay.command)
-    app.command("plot")(plot.command)
-    app.command("sim")(sim.command)
-    app.command("drive")(drive.command)
-    app.command("batch")(batch.command)
-
-
-_register_commands()
 
 
 def _fail(message: str, code: int) -> int:

@@ -13,6 +13,7 @@ options or configuration).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Mapping
@@ -28,6 +29,7 @@ from sirius_cli.config import RobotGeometry, load_config
 from sirius_cli.errors import BadInputError, ViolationError
 from sirius_cli.logs import Recording, read_recording, recording_geometry
 from sirius_cli.path import build_path
+from sirius_cli.streams import STDIN_NAME, input_path, is_std, output_path
 
 
 def check_recording(
@@ -159,7 +161,8 @@ def render(console: Console, recording: Recording, report: CheckReport) -> None:
 
 
 def command(
-    path: Annotated[Path, typer.Argument(help="The recording (MCAP) to check.")],
+    path: Annotated[Path, typer.Argument(
+        help="The recording (MCAP) to check; - reads it from standard input.")],
     config: Annotated[Path | None, typer.Option(
         "--config", help="sirius config file (limits, gains, fallback geometry).")] = None,
     eps: Annotated[float | None, typer.Option(
@@ -169,21 +172,27 @@ def command(
     kphi: Annotated[float | None, typer.Option(
         "--kphi", help="K_φ: weight of the heading in the distance, m (default 0.25).")] = None,
     json_path: Annotated[Path | None, typer.Option(
-        "--json", help="Also write the report to this JSON file.")] = None,
+        "--json", help="Also write the report to this JSON file (- for standard output).")]
+    = None,
 ) -> None:
     """Check that a recorded path may be recovered (curvature bounds, singular points)."""
     settings = load_config(
         config, {"limits.epsilon": eps, "limits.delta": delta, "gains.k_phi": kphi}
     )
-    recording = read_recording(path)
+    with input_path(path, ".mcap") as readable:
+        recording = read_recording(readable)
+    if is_std(path):
+        recording = dataclasses.replace(recording, path=Path(STDIN_NAME))
     geometry = recording_geometry(recording, settings.geometry)
     report = check_recording(recording, geometry, CheckSettings.from_config(settings))
-    console = Console()
+    to_stdout = is_std(json_path)
+    console = Console(stderr=to_stdout)
     if not console.is_terminal:  # a pipe or a file: do not squeeze the tables into 80 columns
-        console = Console(width=160)
+        console = Console(width=160, stderr=to_stdout)
     render(console, recording, report)
     if json_path is not None:
-        write_json(json_path, report_payload(recording, geometry, report))
+        with output_path(json_path, ".json") as target:
+            write_json(target, report_payload(recording, geometry, report))
     if not report.ok:
         raise ViolationError(
             f"{path}: {len(report.violations)} violation(s); the path may not be recovered"

@@ -20,6 +20,7 @@ import can
 import typer
 
 from sirius_cli.bus import StopFlag, open_bus
+from sirius_cli.commands.options import BusKwargs, parse_bus_kwargs
 from sirius_cli.commands.rendering import live_line
 from sirius_cli.config import RobotGeometry, load_config
 from sirius_cli.errors import EXIT_INTERRUPTED
@@ -78,6 +79,7 @@ def command(
     config: Annotated[Path | None, typer.Option(
         "--config", help="sirius config file (geometry, CAN layout).")] = None,
     dbc: Annotated[Path | None, typer.Option("--dbc", help="The chair's DBC file.")] = None,
+    bus_kwargs: BusKwargs = None,
 ) -> None:
     """Send a drive script's wheel-speed commands on a CAN bus, in real time.
 
@@ -86,18 +88,20 @@ def command(
     last command sent is always zero.
     """
     settings = load_config(config, {"can.dbc": str(dbc) if dbc else None})
+    kwargs = parse_bus_kwargs(bus_kwargs)
     parsed = load_script(script)
     geometry: RobotGeometry = settings.geometry
     series = script_commands(parsed, geometry, rate)
     if interface == INTERFACE_NAME:
-        sim = open_bus(interface, channel, bitrate, geometry=geometry, layout=settings.can)
+        sim = open_bus(interface, channel, bitrate,
+                       **{"geometry": geometry, "layout": settings.can, **kwargs})
         try:
             assert isinstance(sim, SimChairBus)
             _report_sim(drive_in_sim(series, sim), script)
         finally:
             sim.shutdown()
         return
-    bus = open_bus(interface, channel, bitrate)
+    bus = open_bus(interface, channel, bitrate, **kwargs)
     try:
         finished = _drive_live(bus, parsed, series, ChairCodec(settings.can))
     finally:

@@ -20,6 +20,8 @@ Exit codes: 0 the files were written (also for an aborted run or a path with vio
 
 from __future__ import annotations
 
+import shutil
+import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,6 +42,7 @@ from sirius_cli.logs import (
     recording_geometry,
 )
 from sirius_cli.path import PathModel, build_path
+from sirius_cli.streams import STD, is_std, output_path
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -298,17 +301,39 @@ def plot_file(path: Path, output: Path | None, fmt: str | None, what: str,
 def command(
     path: Annotated[Path, typer.Argument(help="A run log or a recording (MCAP).")],
     output: Annotated[Path | None, typer.Option(
-        "-o", "--output", help="Output file (or directory) [default: next to FILE].")] = None,
+        "-o", "--output", help="Output file or directory; - for standard output (one file).",
+        show_default="next to FILE")] = None,
     fmt: Annotated[str | None, typer.Option(
-        "--format", help="png, svg, pdf or csv [default: from -o, else png].")] = None,
+        "--format", help="png, svg, pdf or csv.", show_default="from -o, else png")] = None,
     what: Annotated[str, typer.Option(
         "--what", help="errors, xy, inputs or all (a recording: its path).")] = "all",
     config: Annotated[Path | None, typer.Option(
         "--config", help="sirius config for checking a recording (limits, gains).")] = None,
 ) -> None:
     """Plot a run log (errors, paths, inputs) or a recording (path, singular points)."""
+    if is_std(output):
+        _plot_to_stdout(path, fmt, what, load_config(config))
+        return
     result = plot_file(path, output, fmt, what, load_config(config))
-    for note in result.notes:
-        typer.echo(f"note: {note}", err=True)
+    _notes(result)
     for written in result.written:
         typer.echo(str(written))
+
+
+def _notes(result: PlotResult) -> None:
+    for note in result.notes:
+        typer.echo(f"note: {note}", err=True)
+
+
+def _plot_to_stdout(path: Path, fmt: str | None, what: str, config: SiriusConfig) -> None:
+    """``-o -``: the one figure or table to standard output (several files are refused)."""
+    kind = resolve_format(fmt, None)
+    with tempfile.TemporaryDirectory(prefix="sirius-plot-") as folder:
+        result = plot_file(path, Path(folder), kind, what, config)
+        _notes(result)
+        if len(result.written) != 1:
+            raise BadInputError(
+                f"-o - sends one file to standard output, but --what {what} makes "
+                f"{len(result.written)}: choose one with --what (errors, xy, inputs)")
+        with output_path(Path(STD)) as target:
+            shutil.copyfile(result.written[0], target)

@@ -44,7 +44,7 @@ import contextlib
 import signal
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import FrameType
 from typing import Annotated, Any
@@ -54,6 +54,7 @@ import can.util
 import typer
 
 from sirius_cli.bus import open_bus, python_can_configured
+from sirius_cli.commands.options import BusKwargs, parse_bus_kwargs
 from sirius_cli.commands.rendering import live_line
 from sirius_cli.config import SiriusConfig, load_config
 from sirius_cli.errors import EXIT_INTERRUPTED, BadInputError, SiriusError
@@ -69,6 +70,7 @@ from sirius_cli.recorder import (
     record_log,
     record_sim,
 )
+from sirius_cli.streams import output_path
 from sirius_drivers.codec import ChairCodec
 from sirius_drivers.script import DriveScript, load_script, sample_script, sample_scripts
 from sirius_drivers.simbus import INTERFACE_NAME, SimChairBus
@@ -123,6 +125,7 @@ class _Source:
     bitrate: int | None = None
     log: Path | None = None
     script: str | None = None
+    bus_kwargs: Mapping[str, object] = field(default_factory=dict)
 
 
 def _configured_interface() -> str | None:
@@ -198,7 +201,7 @@ def _run_bus(source: _Source, settings: SiriusConfig, out: Path, raw: bool,
              duration: float | None, hooks: LoopHooks) -> tuple[Recorder, Callable[[], str]]:
     codec = ChairCodec(settings.can)
     bus = open_bus(source.interface, source.channel, source.bitrate,
-                   can_filters=None if raw else codec.chair_filters())
+                   can_filters=None if raw else codec.chair_filters(), **source.bus_kwargs)
     try:
         recorder = Recorder(out, settings, raw=raw, codec=codec, meta={
             "source": "bus", "bus": _bus_meta(source, bus),
@@ -240,8 +243,9 @@ def _sim_run(source: _Source, settings: SiriusConfig, out: Path, raw: bool,
              ) -> tuple[Recorder, Callable[[], str]]:
     assert source.script is not None
     script = resolve_script(source.script)
-    bus = open_bus(INTERFACE_NAME, source.channel, source.bitrate, geometry=settings.geometry,
-                   layout=settings.can, receive_own_messages=raw)
+    bus = open_bus(INTERFACE_NAME, source.channel, source.bitrate,
+                   **{"geometry": settings.geometry, "layout": settings.can,
+                      "receive_own_messages": raw, **source.bus_kwargs})
     assert isinstance(bus, SimChairBus)
     try:
         recorder = Recorder(out, settings, raw=raw, codec=bus.node.codec, meta={
@@ -346,7 +350,7 @@ def _warn(text: str) -> None:
 
 def command(
     output: Annotated[Path, typer.Option(
-        "--output", "-o", help="The recording to write (MCAP).")],
+        "--output", "-o", help="The recording to write (MCAP); - for standard output.")],
     interface: Annotated[str | None, typer.Option(
         "--interface", "-i", help="python-can interface (default: python-can's config); "
         f"{INTERFACE_NAME}: the in-process simulated chair.")] = None,
@@ -372,6 +376,7 @@ def command(
     script: Annotated[str | None, typer.Option(
         "--script", help="Drive script (file, or a shipped sample: corridor, bathroom) for "
         "the in-process simulated chair.")] = None,
+    bus_kwargs: BusKwargs = None,
 ) -> None:
     """Record a drive's encoder counts into a recording (Δ_max rule, stop labels)."""
     if duration is not None and not duration > 0.0:
@@ -380,21 +385,31 @@ def command(
                                     "decimation.delta_max": delta_max,
                                     "decimation.stop_time": stop_time})
     source = choose_source(interface, channel, bitrate, from_log, script)
+    kwargs = parse_bus_kwargs(bus_kwargs)
+    if kwargs and source.kind == "log":
+        raise BadInputError("--bus-kwargs opens a bus: --from-log reads a capture instead")
+    source = replace(source, bus_kwargs=kwargs)
     stopper = _Stopper()
-    with stopper.installed(), live_line() as update:
-        hooks = LoopHooks(should_stop=stopper, on_warning=_warn,
-                          on_status=lambda stats: update(status_line(output, stats)))
-        outcome = _record(source, settings, output, raw, duration, hooks)
+    with output_path(output, ".mcap") as target:
+        with stopper.installed(), live_line() as update:
+            hooks = LoopHooks(should_stop=stopper, on_warning=_warn,
+                              on_status=lambda stats: update(status_line(output, stats)))
+            outcome = _record(source, settings, target, raw, duration, hooks)
+        _report(output, source, outcome, stopper.signal)
+    code = exit_code(source, outcome, duration)
+    if code:
+        raise typer.Exit(code)
+
+
+def _report(output: Path, source: _Source, outcome: _Outcome, signal_name: str | None) -> None:
+    """The summary and warnings; the recorder's failure, raised."""
     if outcome.failure is not None:
         if outcome.stats.frames:
             typer.echo(summary(output, source, outcome, None))
         raise outcome.failure
-    typer.echo(summary(output, source, outcome, _signal_name(stopper.signal)))
+    typer.echo(summary(output, source, outcome, _signal_name(signal_name)))
     if outcome.stats.samples < 2:
         _warn("fewer than two samples: no path to check or replay (did the chair move?)")
-    code = exit_code(source, outcome, duration)
-    if code:
-        raise typer.Exit(code)
 
 
 def _signal_name(name: str | None) -> str | None:

@@ -16,6 +16,7 @@ the last frame sent is a zero wheel-speed command.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Annotated, Any
@@ -25,18 +26,25 @@ import typer
 
 from sirius_cli.batch import TrialPlan, load_path, plan_trial, refuse_failing
 from sirius_cli.bus import open_bus, python_can_configured, sigterm_interrupts
-from sirius_cli.config import SiriusConfig, load_config
+from sirius_cli.commands.options import BusKwargs, parse_bus_kwargs
+from sirius_cli.config import Gains, SiriusConfig, load_config
 from sirius_cli.control import PathFollower
 from sirius_cli.engine import ABORTED, COMPLETED, Recovery
 from sirius_cli.errors import EXIT_INTERRUPTED, BadInputError, ViolationError
 from sirius_cli.logs import RunLogWriter, file_sha256
 from sirius_cli.records import TruthPose
 from sirius_cli.replay import ReplayOutcome, run_replay
+from sirius_cli.streams import output_path
 from sirius_drivers.chair import ChairParams
 from sirius_drivers.codec import ChairCodec
 from sirius_drivers.simbus import INTERFACE_NAME, SimChairBus
 
 Pose = tuple[float, float, float]
+
+
+def _gain(flag: str, text: str, name: str) -> Any:
+    """A gain option; ``--help`` shows the configuration's default."""
+    return typer.Option(flag, help=text, show_default=str(getattr(Gains(), name)))
 
 
 @dataclass(frozen=True)
@@ -55,6 +63,8 @@ class ReplayRequest:
     seed: int | None = None
     chair: ChairParams = field(default_factory=ChairParams)
     """The in-process simulated chair's parameters (motor lag, slip, faults)."""
+    bus_kwargs: Mapping[str, object] = field(default_factory=dict)
+    """More keyword arguments for the python-can bus (``--bus-kwargs``); they win."""
 
 
 @dataclass(frozen=True)
@@ -86,7 +96,7 @@ def _open(request: ReplayRequest, plan: TrialPlan) -> tuple[can.BusABC, bool]:
             "params": chair.params,
         }
     bus = open_bus(interface, request.channel or ("sim" if extra else None), request.bitrate,
-                   **extra)
+                   **{**extra, **request.bus_kwargs})
     return bus, isinstance(bus, SimChairBus)
 
 
@@ -172,7 +182,8 @@ def _render(report: ReplayReport) -> None:
 def command(
     recording: Annotated[Path, typer.Argument(help="The recording (.mcap) to recover.")],
     output: Annotated[
-        Path | None, typer.Option("-o", "--output", help="Run log [default: NAME.run.mcap].")
+        Path | None, typer.Option("-o", "--output", help="Run log; - for standard output.",
+                                  show_default="NAME.run.mcap beside the recording")
     ] = None,
     interface: Annotated[
         str | None, typer.Option("-i", "--interface", help="python-can interface.")
@@ -184,11 +195,11 @@ def command(
     config: Annotated[
         Path | None, typer.Option("--config", help="sirius TOML configuration.")
     ] = None,
-    kmov: Annotated[float | None, typer.Option("--kmov", help="K_mov, m/s.")] = None,
-    tau_xy: Annotated[float | None, typer.Option("--tau-xy", help="τ_xy, s.")] = None,
-    tau_phi: Annotated[float | None, typer.Option("--tau-phi", help="τ_φ, s.")] = None,
-    kphi: Annotated[float | None, typer.Option("--kphi", help="K_φ, m.")] = None,
-    bphi: Annotated[float | None, typer.Option("--bphi", help="b_φ, m.")] = None,
+    kmov: Annotated[float | None, _gain("--kmov", "K_mov, m/s.", "k_mov")] = None,
+    tau_xy: Annotated[float | None, _gain("--tau-xy", "τ_xy, s.", "tau_xy")] = None,
+    tau_phi: Annotated[float | None, _gain("--tau-phi", "τ_φ, s.", "tau_phi")] = None,
+    kphi: Annotated[float | None, _gain("--kphi", "K_φ, m.", "k_phi")] = None,
+    bphi: Annotated[float | None, _gain("--bphi", "b_φ, m.", "b_phi")] = None,
     realtime: Annotated[
         bool, typer.Option("--realtime", help="Simulated chair in real time.")
     ] = False,
@@ -197,19 +208,21 @@ def command(
     ] = "0,0,0",
     force: Annotated[bool, typer.Option("--force", help="Replay a path that fails check.")] = False,
     seed: Annotated[int | None, typer.Option("--seed", help="Seed of the simulated chair.")] = None,
+    bus_kwargs: BusKwargs = None,
 ) -> None:
     """Recover a recorded path in reverse with the paper's path follower."""
     overrides = {"gains.k_mov": kmov, "gains.tau_xy": tau_xy, "gains.tau_phi": tau_phi,
                  "gains.k_phi": kphi, "gains.b_phi": bphi}
-    request = ReplayRequest(
-        recording=recording,
-        output=output or recording.with_name(recording.stem + ".run.mcap"),
-        config=load_config(config, overrides),
-        interface=interface, channel=channel, bitrate=bitrate, realtime=realtime,
-        initial_error=_parse_triple(initial_error, "--initial-error"), force=force, seed=seed,
-    )
-    report = replay(request)
-    _render(report)
+    output = output or recording.with_name(recording.stem + ".run.mcap")
+    with output_path(output, ".mcap") as target:
+        request = ReplayRequest(
+            recording=recording, output=target, config=load_config(config, overrides),
+            interface=interface, channel=channel, bitrate=bitrate, realtime=realtime,
+            initial_error=_parse_triple(initial_error, "--initial-error"), force=force,
+            seed=seed, bus_kwargs=parse_bus_kwargs(bus_kwargs),
+        )
+        report = replay(request)
+        _render(replace(report, output=output))
     if report.outcome.outcome == ABORTED:
         raise ViolationError(f"replay aborted: {report.outcome.reason}")
     if report.outcome.outcome != COMPLETED:

@@ -25,10 +25,12 @@ import can
 import typer
 
 from sirius_cli.bus import StopFlag, open_bus
+from sirius_cli.commands.options import BusKwargs, parse_bus_kwargs
 from sirius_cli.commands.rendering import live_line
 from sirius_cli.config import SiriusConfig, load_config
 from sirius_cli.errors import BadInputError, BusError
 from sirius_cli.logs import TruthWriter
+from sirius_cli.streams import output_path
 from sirius_drivers.chair import Chair, ChairParams, ChairSnapshot
 from sirius_drivers.codec import ChairCodec
 from sirius_drivers.simbus import INTERFACE_NAME, ChairNode, parse_pose
@@ -201,13 +203,15 @@ def command(
     rate: Annotated[float, typer.Option("--rate", help="Encoder frames per second, Hz.")]
     = 100.0,
     truth: Annotated[Path | None, typer.Option(
-        "--truth", help="Write the true pose to this MCAP file (/sim/truth).")] = None,
+        "--truth", help="Write the true pose to this MCAP file (/sim/truth); - for standard "
+        "output.")] = None,
     duration: Annotated[float | None, typer.Option(
         "--duration", help="Stop after this many seconds (default: run until stopped).")]
     = None,
     config: Annotated[Path | None, typer.Option(
         "--config", help="sirius config file (geometry, CAN layout, [chair]).")] = None,
     dbc: Annotated[Path | None, typer.Option("--dbc", help="The chair's DBC file.")] = None,
+    bus_kwargs: BusKwargs = None,
 ) -> None:
     """Run the simulated chair in real time on a CAN bus (Ctrl-C or SIGTERM to stop).
 
@@ -229,23 +233,27 @@ def command(
         settings.chair, **{k: v for k, v in changes.items() if v is not None})
     chair = Chair(params, settings.geometry, parse_pose(pose), seed=seed)
     node = ChairNode(chair, ChairCodec(settings.can), rate=rate, seed=seed)
-    bus = open_bus(interface, channel, bitrate)
-    writer: TruthWriter | None = None
-    session: _Session | None = None
-    reason = "interrupted"
-    try:
-        if truth is not None:
-            writer = TruthWriter(truth, _truth_meta(settings, params, interface, channel, seed))
-        session = _Session(bus, node, writer)
-        where = bus.channel_info if bus.channel_info != "unknown" else (
-            f"{type(bus).__name__} channel {channel}")
-        typer.echo(f"sirius sim: chair on {where}: counts at {rate:g} Hz, status at "
-                   f"10 Hz; Ctrl-C or SIGTERM stops it, SIGUSR1 toggles the e-stop")
-        reason = {"SIGTERM": "stopped by SIGTERM", "duration": "ran for --duration"}[
-            session.run(duration).reason]
-    finally:
-        bus.shutdown()
-        if writer is not None:
-            writer.close()
-        if session is not None:
-            typer.echo(session.summary(reason))
+    kwargs = parse_bus_kwargs(bus_kwargs)
+    with contextlib.ExitStack() as stack:  # --truth -: to standard output at the end
+        target = None if truth is None else stack.enter_context(output_path(truth, ".mcap"))
+        bus = open_bus(interface, channel, bitrate, **kwargs)
+        writer: TruthWriter | None = None
+        session: _Session | None = None
+        reason = "interrupted"
+        try:
+            if target is not None:
+                meta = _truth_meta(settings, params, interface, channel, seed)
+                writer = TruthWriter(target, meta)
+            session = _Session(bus, node, writer)
+            where = bus.channel_info if bus.channel_info != "unknown" else (
+                f"{type(bus).__name__} channel {channel}")
+            typer.echo(f"sirius sim: chair on {where}: counts at {rate:g} Hz, status at "
+                       f"10 Hz; Ctrl-C or SIGTERM stops it, SIGUSR1 toggles the e-stop")
+            reason = {"SIGTERM": "stopped by SIGTERM", "duration": "ran for --duration"}[
+                session.run(duration).reason]
+        finally:
+            bus.shutdown()
+            if writer is not None:
+                writer.close()
+            if session is not None:
+                typer.echo(session.summary(reason))
