@@ -33,6 +33,9 @@ class _Commands(LazyGroup):
                     "points)."),
         LazyCommand("replay", "sirius_cli.commands.replay",
                     "Recover a recorded path in reverse with the paper's path follower."),
+        LazyCommand("info", "sirius_cli.commands.info",
+                    "Show what a sirius file or capture holds: kind, times, samples, outcome, "
+                    "channels."),
         LazyCommand("plot", "sirius_cli.commands.plot",
                     "Plot a run log (errors, paths, inputs) or a recording (path, singular "
                     "points)."),

@@ -763,7 +763,7 @@ _LABELS: Final = {k.metadata_name: k.label for k in (_RECORDING, _RUN_LOG, _TRUT
 # RecordLengthLimitExceeded, InvalidMagic), a short read unpacked (struct.error), a cut zstd
 # frame, a chunk CRC mismatch or bad UTF-8 (ValueError), and a damaged length field — a read
 # of ≥ 2**63 bytes (OverflowError) or a chunk whose uncompressed size zstd cannot allocate.
-_READ_ERRORS: Final = (
+READ_ERRORS: Final = (
     McapError,
     struct.error,
     zstandard.ZstdError,
@@ -840,7 +840,7 @@ class _Scan:
                     if item is not None:
                         self.count += 1
                         yield item
-            except _READ_ERRORS as exc:
+            except READ_ERRORS as exc:
                 self.note = self._describe(exc, stream.tell())
             else:
                 self.complete = True
