@@ -61,7 +61,7 @@ import os
 import stat
 import struct
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -74,10 +74,12 @@ from mcap.records import Channel, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
-from sirius_cli import __version__
+from sirius_cli import __version__, foxglove
 from sirius_cli.config import RobotGeometry
 from sirius_cli.errors import BadInputError, ConfigError, FileFormatError
 from sirius_cli.records import EVENT_KINDS, EncoderSample, Event, ReplayState, TruthPose
+
+Pose = tuple[float, float, float]
 
 PROFILE: Final = "sirius"
 SCHEMA_ENCODING: Final = "jsonschema"
@@ -617,8 +619,14 @@ class _LogWriter:
                 f"{self.path}: cannot write a {channel.topic} message: {exc}"
             ) from None
         cid = self._ids.get(channel.topic) or self._register(channel)
-        base = 0 if channel.absolute else self._start_ns
-        ns = base + int(min(max(t * 1e9, -1e20), 1e20))
+        self._write(cid, data, self._ns(t, channel.absolute))
+
+    def _ns(self, t: float, absolute: bool = False) -> int:
+        """Log time of ``t`` s since the start (or since the epoch, ``absolute``), ns."""
+        base = 0 if absolute else self._start_ns
+        return base + int(min(max(t * 1e9, -1e20), 1e20))
+
+    def _write(self, cid: int, data: bytes, ns: int) -> None:
         ns = min(max(ns, self._last_ns[cid]), _NS_MAX)
         self._last_ns[cid] = ns
         try:
@@ -629,13 +637,25 @@ class _LogWriter:
             raise self._write_error(exc) from None
 
     def _register(self, channel: _Channel) -> int:
-        schema_id = self._mcap.register_schema(
-            channel.schema_name, SCHEMA_ENCODING, channel.schema_data
-        )
-        cid: int = self._mcap.register_channel(channel.topic, MESSAGE_ENCODING, schema_id)
-        self._ids[channel.topic] = cid
+        return self._register_topic(channel.topic, channel.schema_name, channel.schema_data)
+
+    def _register_topic(self, topic: str, schema_name: str, schema_data: bytes) -> int:
+        schema_id = self._mcap.register_schema(schema_name, SCHEMA_ENCODING, schema_data)
+        cid: int = self._mcap.register_channel(topic, MESSAGE_ENCODING, schema_id)
+        self._ids[topic] = cid
         self._last_ns[cid] = 0
         return cid
+
+    def add_foxglove(self, topic: str, schema: str, message: Mapping[str, Any]) -> None:
+        """Write one message in a Foxglove schema (:mod:`sirius_cli.foxglove`); log time is
+        its own ``timestamp``."""
+        if self._closed:
+            raise ValueError(f"{self.path}: the writer is closed")
+        cid = self._ids.get(topic) or self._register_topic(
+            topic, schema, foxglove.schema_data(schema))
+        stamp = message["timestamp"]
+        self._write(cid, _ENCODER.encode(message).encode(),
+                    stamp["sec"] * 1_000_000_000 + stamp["nsec"])
 
     def _write_error(self, exc: OSError) -> BadInputError:
         return BadInputError(f"{self.path}: cannot write: {exc.strerror or exc}")
@@ -677,18 +697,40 @@ class RunLogWriter(_LogWriter):
     _metadata_name = REPLAY_METADATA
 
     def add_state(self, state: ReplayState) -> None:
-        """Append one control step."""
+        """Append one control step (and its Foxglove poses and ``odom`` → ``base_link``)."""
         self._add_record(STATES, state)
+        ns = self._ns(state.t)
+        odom = (state.x, state.y, state.phi)
+        self.add_foxglove("/foxglove/odom", foxglove.POSE_IN_FRAME,
+                          foxglove.pose_in_frame(ns, odom))
+        self.add_foxglove("/foxglove/desired", foxglove.POSE_IN_FRAME,
+                          foxglove.pose_in_frame(ns, (state.x_des, state.y_des, state.phi_des)))
+        self.add_foxglove("/tf", foxglove.FRAME_TRANSFORM, foxglove.frame_transform(ns, odom))
 
     def add_event(self, event: Event) -> None:
         """Append one event; its kind must be one of :data:`~sirius_cli.records.EVENT_KINDS`."""
         if event.kind not in EVENT_KINDS:
             raise ValueError(f"event kind {event.kind!r} is not one of {', '.join(EVENT_KINDS)}")
         self._add_record(EVENTS, event)
+        self.add_foxglove("/foxglove/events", foxglove.LOG,
+                          foxglove.log(self._ns(event.t), event.kind, event.detail))
 
     def add_truth(self, pose: TruthPose) -> None:
-        """Append the simulated chair's true pose."""
+        """Append the simulated chair's true pose (and ``odom`` → ``base_link_true``)."""
         self._add_record(TRUTH, pose)
+        ns, xyphi = self._ns(pose.t), (pose.x, pose.y, pose.phi)
+        self.add_foxglove("/foxglove/truth", foxglove.POSE_IN_FRAME,
+                          foxglove.pose_in_frame(ns, xyphi))
+        self.add_foxglove("/tf", foxglove.FRAME_TRANSFORM,
+                          foxglove.frame_transform(ns, xyphi, foxglove.BASE_LINK_TRUE))
+
+    def add_path(self, poses: Iterable[Pose], stops: Iterable[Pose]) -> None:
+        """The path to recover, for Foxglove: its poses and its stops (t = 0)."""
+        ns = self._ns(0.0)
+        self.add_foxglove("/foxglove/path", foxglove.POSES_IN_FRAME,
+                          foxglove.poses_in_frame(ns, poses))
+        self.add_foxglove("/foxglove/path/stops", foxglove.POSES_IN_FRAME,
+                          foxglove.poses_in_frame(ns, stops))
 
     def set_outcome(self, outcome: str, reason: str) -> None:
         """Record how the replay ended; stored in the metadata when the log closes."""

@@ -24,6 +24,7 @@ from typing import Annotated, Any
 import can
 import typer
 
+from sirius_cli import foxglove
 from sirius_cli.batch import TrialPlan, load_path, plan_trial, refuse_failing
 from sirius_cli.bus import open_bus, python_can_configured, sigterm_interrupts
 from sirius_cli.commands.options import BusKwargs, parse_bus_kwargs
@@ -127,6 +128,7 @@ def replay(request: ReplayRequest) -> ReplayReport:
                             "real bus the chair is where it is: leave it out")
     try:
         with RunLogWriter(request.output, _meta(request)) as log, sigterm_interrupts():
+            log.add_path(foxglove.path_poses(model), foxglove.stop_poses(model))
             outcome = _run(bus, codec, plan.recovery, plan.start, log)
             log.set_outcome(outcome.outcome, outcome.reason)
     finally:

@@ -1,0 +1,110 @@
+"""Messages in Foxglove's own schemas (JSON encoding), so Foxglove's 3D panel shows a file.
+
+Run logs carry, beside their ``sirius.*`` channels:
+
+- ``/foxglove/path`` (``foxglove.PosesInFrame``, frame ``odom``): the recorded path, once,
+  and ``/foxglove/path/stops`` the poses where it stops (piece ends: the fixed points);
+- ``/foxglove/odom`` (``foxglove.PoseInFrame``): the odometry pose at each control step, and
+  ``/foxglove/desired`` the projected path pose q_des;
+- ``/tf`` (``foxglove.FrameTransform``): ``odom`` → ``base_link`` (odometry) and, on the
+  simulated chair, ``odom`` → ``base_link_true`` with ``/foxglove/truth`` its pose;
+- ``/foxglove/events`` (``foxglove.Log``): the replay's events.
+
+The schema documents registered with these channels are Foxglove's published JSON Schemas,
+copied unchanged from the npm package ``@foxglove/schemas`` (``foxglove_schemas.json``
+beside this module; ``tests/test_foxglove.py`` checks it against the package and validates
+every message against it). Poses are planar: z = 0, the heading a rotation about z.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Mapping
+from functools import cache
+from importlib import resources
+from typing import TYPE_CHECKING, Any, Final
+
+if TYPE_CHECKING:
+    from sirius_cli.path import PathModel
+
+Pose = tuple[float, float, float]
+Message = dict[str, Any]
+
+ODOM: Final = "odom"
+BASE_LINK: Final = "base_link"
+BASE_LINK_TRUE: Final = "base_link_true"
+POSE_IN_FRAME: Final = "foxglove.PoseInFrame"
+POSES_IN_FRAME: Final = "foxglove.PosesInFrame"
+FRAME_TRANSFORM: Final = "foxglove.FrameTransform"
+LOG: Final = "foxglove.Log"
+LOG_INFO: Final = 2
+LOG_WARNING: Final = 3
+LOG_ERROR: Final = 4
+_EVENT_LEVELS: Final = {"abort": LOG_ERROR, "jump": LOG_WARNING}
+PATH_STEP_M: Final = 0.02
+"""Spacing of the path's poses along each piece, m (or rad of turn on the spot)."""
+
+
+@cache
+def schemas() -> Mapping[str, Mapping[str, Any]]:
+    """Foxglove's JSON Schemas by name (``foxglove.PoseInFrame``, …), as published."""
+    text = resources.files("sirius_cli").joinpath("foxglove_schemas.json").read_text()
+    loaded: dict[str, Mapping[str, Any]] = json.loads(text)
+    return loaded
+
+
+def schema_data(name: str) -> bytes:
+    """The schema document to register for a channel of schema ``name``."""
+    return json.dumps(schemas()[name]).encode()
+
+
+def timestamp(ns: int) -> dict[str, int]:
+    """Foxglove's time: whole seconds and nanoseconds since the Unix epoch."""
+    sec, nsec = divmod(ns, 1_000_000_000)
+    return {"sec": sec, "nsec": nsec}
+
+
+def pose(x: float, y: float, phi: float) -> Message:
+    """A planar pose as ``foxglove.Pose``: z = 0, heading φ a rotation about z (quaternion)."""
+    return {"position": {"x": x, "y": y, "z": 0.0},
+            "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(phi / 2), "w": math.cos(phi / 2)}}
+
+
+def pose_in_frame(ns: int, xyphi: Pose, frame: str = ODOM) -> Message:
+    """``foxglove.PoseInFrame`` of a planar pose."""
+    return {"timestamp": timestamp(ns), "frame_id": frame, "pose": pose(*xyphi)}
+
+
+def poses_in_frame(ns: int, poses: Iterable[Pose], frame: str = ODOM) -> Message:
+    """``foxglove.PosesInFrame``: a path or a set of marked poses."""
+    return {"timestamp": timestamp(ns), "frame_id": frame, "poses": [pose(*p) for p in poses]}
+
+
+def frame_transform(ns: int, xyphi: Pose, child: str = BASE_LINK,
+                    parent: str = ODOM) -> Message:
+    """``foxglove.FrameTransform`` placing ``child`` at the planar pose in ``parent``."""
+    placed = pose(*xyphi)
+    return {"timestamp": timestamp(ns), "parent_frame_id": parent, "child_frame_id": child,
+            "translation": placed["position"], "rotation": placed["orientation"]}
+
+
+def log(ns: int, kind: str, detail: str, name: str = "sirius.replay") -> Message:
+    """``foxglove.Log`` of a replay event: an abort is an error, a jump a warning."""
+    text = f"{kind}: {detail}" if detail else kind
+    return {"timestamp": timestamp(ns), "level": _EVENT_LEVELS.get(kind, LOG_INFO),
+            "message": text, "name": name, "file": "", "line": 0}
+
+
+def path_poses(model: PathModel, step: float = PATH_STEP_M) -> list[Pose]:
+    """The path's poses in driving order, about ``step`` apart along each piece."""
+    out: list[Pose] = []
+    for piece in model.pieces:
+        count = max(2, math.ceil(piece.r_max / step) + 1)
+        out += [piece.pose(piece.r_max * k / (count - 1)) for k in range(count)]
+    return out
+
+
+def stop_poses(model: PathModel) -> list[Pose]:
+    """Where the path stops: the start, and the end of every piece (the fixed points)."""
+    return [model.start_pose, *(piece.end_pose for piece in model.pieces)]
