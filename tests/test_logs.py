@@ -281,6 +281,12 @@ EXPECTED_TOPICS = {
         "/sirius/replay/state": "sirius.ReplayState",
         "/sirius/replay/events": "sirius.Event",
         "/sim/truth": "sirius.TruthPose",
+        # Foxglove-native channels beside them (sirius_cli.foxglove, tests/test_foxglove.py)
+        "/foxglove/odom": "foxglove.PoseInFrame",
+        "/foxglove/desired": "foxglove.PoseInFrame",
+        "/foxglove/truth": "foxglove.PoseInFrame",
+        "/tf": "foxglove.FrameTransform",
+        "/foxglove/events": "foxglove.Log",
     },
     "truth": {"/sim/truth": "sirius.TruthPose"},
 }
@@ -304,6 +310,8 @@ def test_official_mcap_reader_reads_every_file_kind(tmp_path: Path, kind: str):
         assert item.schema is not None and item.schema.encoding == "jsonschema"
         assert item.channel.message_encoding == "json"
         assert item.message.log_time == item.message.publish_time
+        if item.schema.name.startswith("foxglove."):
+            continue  # timed by their own timestamp: tests/test_foxglove.py
         t = item.decoded_message["timestamp" if item.channel.topic == "/can/raw" else "t"]
         base = 0 if item.channel.topic == "/can/raw" else START_NS
         assert abs(item.message.log_time - (base + t * 1e9)) < 1e3  # ns (float rounding)
@@ -373,6 +381,8 @@ def test_every_written_message_satisfies_its_schema(tmp_path: Path):
         with path.open("rb") as stream:
             for schema, _, message in make_reader(stream).iter_messages():
                 assert schema is not None
+                if schema.name.startswith("foxglove."):
+                    continue  # Foxglove's schemas: validated in tests/test_foxglove.py
                 assert satisfies(json.loads(schema.data), json.loads(message.data))
     assert not satisfies(
         json.loads(CAN_RAW.schema_data), {**frame_to_json(can.Message()), "data": "0A"}
