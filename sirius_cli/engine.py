@@ -186,7 +186,19 @@ class PaperFollower:
 
     def step(self, stack: PieceStack, ids: IntArray, legs: IntArray, q: Poses, prev: Previous,
              dt: FloatArray, k_mov: FloatArray, s: Settings) -> StepResult:
-        """:func:`~sirius_cli.control.control_step` over arrays."""
+        """:func:`~sirius_cli.control.control_step` over arrays.
+
+        One trial (a replay) takes the same formulas on floats (:mod:`sirius_cli.elementwise`
+        dispatches them to :mod:`math`), which is 20 times faster than on arrays of one.
+        """
+        if len(ids) == 1:
+            piece, seed = stack.pieces[int(legs[0])], float(prev.r[0] + prev.r_dot[0] * dt[0])
+            gains = _OneGains(float(s.k_phi[0]), float(s.b_phi[0]), float(s.tau_xy[0]),
+                              float(s.tau_phi[0]))
+            proj = newton(piece.point, _pose(q, 0), seed, gains.k_phi, self.settings)
+            return _arrays(step_values(proj, gains, SIGMA, float(k_mov[0]),
+                                       (float(prev.nu[0]), float(prev.omega[0])),
+                                       self.settings))
         proj = newton(stack.at(legs), q, prev.r + prev.r_dot * dt, s.k_phi, self.settings)
         return step_values(proj, s, SIGMA, k_mov, (prev.nu, prev.omega), self.settings)
 
@@ -252,6 +264,20 @@ def _pose(q: Poses, j: int) -> Pose:
 def _state(prev: Previous, j: int) -> ControllerState:
     return ControllerState(float(prev.r[j]), float(prev.r_dot[j]), float(prev.nu[j]),
                            float(prev.omega[j]))
+
+
+class _OneGains(NamedTuple):
+    """One trial's K_φ, b_φ (m), τ_xy, τ_φ (s), as the law's formulas read them."""
+
+    k_phi: float
+    b_phi: float
+    tau_xy: float
+    tau_phi: float
+
+
+def _arrays(step: StepResult) -> StepResult:
+    """One scalar step as a :class:`StepResult` of one-element arrays."""
+    return _stacked((step,))
 
 
 def _stacked(steps: Sequence[StepResult]) -> StepResult:

@@ -612,8 +612,11 @@ class _LogWriter:
         """Write a records.py dataclass: each field coerced to its JSON type, checked finite."""
         obj = {}
         for f, name in zip(channel.fields, channel.names, strict=True):
+            value = getattr(record, name)
+            if f.optional and math.isnan(value):  # not known: left out (read back as NaN)
+                continue
             try:
-                obj[name] = f.write(getattr(record, name))
+                obj[name] = f.write(value)
             except (TypeError, ValueError) as exc:
                 raise BadInputError(
                     f"{self.path}: cannot write a {channel.topic} message: field {name!r} {exc}"

@@ -53,6 +53,9 @@ STILL_TIME = 0.3
 """s: the wheels stand still when no encoder count changed for this long."""
 
 
+_STATE_FIELDS = tuple(f.name for f in dataclasses.fields(ReplayState))
+
+
 def timeout_reason(timeout: float) -> str:
     """The abort reason of the encoder timeout (``timeout`` in s)."""
     return f"no encoder frame for {timeout * 1e3:.0f} ms"
@@ -185,9 +188,9 @@ class _Loop:
         o = self.outcome
         o.steps += 1
         o.pose, o.duration, o.jumps = pose, t, self.recovery.jumps
-        finite = out.state is not None and all(
-            math.isfinite(v) for v in dataclasses.astuple(out.state)
-        )
+        state = out.state
+        finite = state is not None and all(math.isfinite(getattr(state, name))
+                                           for name in _STATE_FIELDS)
         if out.state is not None and finite:
             o.max_e_y = max(o.max_e_y, abs(out.state.e_y))
         o.events.extend(out.events)
@@ -313,12 +316,15 @@ def _settle(loop: _Loop) -> None:
     loop.link.command(0.0, 0.0)
     start = loop.clock()
     counts, still_since = (loop.unwrap.n_right, loop.unwrap.n_left), start
+    rest_t = loop.outcome.duration
     while loop.clock() - start < REST_WAIT:
         reading = loop.link.receive(max(start + REST_WAIT - loop.clock(), 0.0))
         if reading is None:
             break
         if reading.counts is None:
             continue
+        assert loop.t0 is not None
+        rest_t = reading.t - loop.t0
         now = loop.unwrap.push(*reading.counts)
         if now != counts:
             counts, still_since = now, loop.clock()
@@ -329,7 +335,7 @@ def _settle(loop: _Loop) -> None:
     loop.outcome.rested = loop.clock() - still_since >= STILL_TIME
     if loop.sink is not None and loop.truth is not None:
         true = loop.truth()
-        loop.sink.add_truth(TruthPose(loop.outcome.duration, true.x, true.y, true.phi))
+        loop.sink.add_truth(TruthPose(rest_t, true.x, true.y, true.phi))
 
 
 def _send_zero(bus: can.BusABC, codec: ChairCodec) -> bool:

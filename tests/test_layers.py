@@ -64,7 +64,19 @@ def imports_of(module: str) -> tuple[tuple[str, str | None], ...]:
             for alias in node.names:
                 sub = f"{source}.{alias.name}"
                 found.append((sub, None) if sub in MODULES else (source, alias.name))
+        elif _lazy_command(node):  # cli's table: LazyCommand(name, "module", ...)
+            assert isinstance(node, ast.Call)
+            target = node.args[1]
+            assert isinstance(target, ast.Constant) and isinstance(target.value, str)
+            found.append((target.value, None))
     return tuple(found)
+
+
+def _lazy_command(node: ast.AST) -> bool:
+    """A ``LazyCommand(...)`` call naming its module as a string: a dependency too."""
+    return (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+            and node.func.id == "LazyCommand" and len(node.args) >= 2
+            and isinstance(node.args[1], ast.Constant))
 
 
 def graph() -> dict[str, set[str]]:

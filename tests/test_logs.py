@@ -350,6 +350,8 @@ def satisfies(schema: dict[str, Any], message: dict[str, Any]) -> bool:
         if name not in message:
             return False
     for name, prop in schema["properties"].items():
+        if name not in message:  # not required (checked above): absent is allowed
+            continue
         value, kinds = (
             message[name],
             prop["type"] if isinstance(prop["type"], list) else [prop["type"]],
@@ -373,7 +375,10 @@ def test_schemas_document_exactly_the_record_fields(channel: Any, record_type: t
     schema = json.loads(channel.schema_data)
     assert schema["title"] == channel.schema_name and schema["type"] == "object"
     names = [f.name for f in dataclasses.fields(record_type)]
-    assert list(schema["properties"]) == names and schema["required"] == names
+    # fields added after files existed are optional (old files lack them), the rest required
+    required = [f.name for f in channel.fields if not f.optional]
+    assert list(schema["properties"]) == names and schema["required"] == required
+    assert set(names) - set(required) <= {"command_right", "command_left"}
     assert all(prop["description"] for prop in schema["properties"].values())
 
 

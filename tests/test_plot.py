@@ -316,7 +316,7 @@ def test_png_has_the_size_asked_for(files: Files, tmp_path: Path) -> None:
     fig = plot.xy_figure(files.run, files.model, files.report, style)
     with Image.open(io.BytesIO(plot.render(fig, "png"))) as image:
         assert image.size[0] == 300
-        assert image.size[1] == round(fig.get_figheight() * 50)
+        assert abs(image.size[1] - fig.get_figheight() * 50) < 1  # pixels are whole
 
 
 @pytest.mark.slow

@@ -110,7 +110,9 @@ def test_csv_values_equal_the_run_log(inputs: Inputs, tmp_path: Path) -> None:
     for field, name in plot.TRACE_COLUMNS:
         assert_allclose([float(r[name]) for r in rows], [getattr(s, field) for s in log.states],
                         rtol=0, atol=0)
-    assert_allclose([float(r["phi_true_rad"]) for r in rows], [p.phi for p in log.truth])
+    # a true pose beside each state; the last true pose is where the chair came to rest
+    assert len(log.truth) == len(log.states) + 1
+    assert_allclose([float(r["phi_true_rad"]) for r in rows], [p.phi for p in log.truth[:-1]])
 
 
 @pytest.mark.slow

@@ -9,7 +9,14 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from sirius_cli.config import Gains, Limits, RecoveryTuning, RobotGeometry, SiriusConfig
+from sirius_cli.config import (
+    ChairDynamics,
+    Gains,
+    Limits,
+    RecoveryTuning,
+    RobotGeometry,
+    SiriusConfig,
+)
 from sirius_cli.control import PathFollower, StepResult
 from sirius_cli.engine import Recovery
 from sirius_cli.errors import ConfigError
@@ -30,7 +37,9 @@ from sirius_cli.recovery import (
 )
 from tests.conftest import segment_samples
 
-CONFIG = SiriusConfig()
+CONFIG = SiriusConfig(chair=ChairDynamics(motor_lag=0.0, delay=0.0))
+"""The kinematic chair: these tests drive the recovery on the exact unicycle, commands
+applied at once, so the chair model has no lag and no delay (the inner loop is the identity)."""
 TUNING = RecoveryTuning()
 
 
@@ -275,10 +284,12 @@ def test_ramps_verdicts_and_limits_over_arrays_equal_them_per_trial() -> None:
     status = rng.integers(0, 5, n)
     stalled = rng.uniform(0.0, 12.0, n)
     speed = rng.uniform(0.0, 0.2, n)
+    coast = rng.uniform(0.0, 0.02, n)
+    mismatched = rng.uniform(0.0, 1.0, n) < 0.1
     limits = Limits()
     k_mov = k_mov_at(remaining, elapsed, k_nom, tuning)
     breach = breached(*errors.T, limits, 0.25)
-    code = verdict(status, breach, stalled, remaining, speed, tuning, 0.05)
+    code = verdict(status, breach, stalled, remaining, speed, tuning, 0.05, coast, mismatched)
     best, since = progress_mark(np.full(n, 0.3), np.zeros(n), 1.0, remaining)
     for i in range(n):
         assert k_mov[i] == k_mov_at(float(remaining[i]), float(elapsed[i]), float(k_nom[i]),
@@ -286,6 +297,7 @@ def test_ramps_verdicts_and_limits_over_arrays_equal_them_per_trial() -> None:
         one = breached(*map(float, errors[i]), limits, 0.25)
         assert bool(breach[i]) == one
         assert code[i] == verdict(int(status[i]), one, float(stalled[i]), float(remaining[i]),
-                                  float(speed[i]), tuning, 0.05)
+                                  float(speed[i]), tuning, 0.05, float(coast[i]),
+                                  bool(mismatched[i]))
         assert (best[i], since[i]) == progress_mark(0.3, 0.0, 1.0, float(remaining[i]))
     assert set(np.unique(code)) == {int(v) for v in Verdict}

@@ -85,8 +85,10 @@ def test_completion_ends_with_a_zero_command(three_pieces: PathModel) -> None:
     assert outcome.outcome == COMPLETED and outcome.zero_sent
     assert outcome.jumps == 2
     assert_ends_with_zero(tap)
-    # one command per encoder frame, then the final zero
-    assert len(tap.sent) == outcome.steps
+    # one command per encoder frame but the last (that ended it), then a zero as it waits
+    # for the wheels to stand still, then the final zero
+    assert len(tap.sent) == outcome.steps + 1
+    assert outcome.rested
 
 
 def silent_chair(tap: Tap) -> can.Message | None:
@@ -214,7 +216,8 @@ def test_states_are_logged_with_truth(three_pieces: PathModel) -> None:
     outcome = run_replay(sim, CODEC, recovery, three_pieces.end_pose, sink,
                          truth=sim.truth, clock=lambda: sim.now)
     sim.shutdown()
-    assert len(sink.states) == len(sink.truth) == outcome.steps
+    # a true pose beside each state, and the pose where the chair came to rest
+    assert len(sink.states) == len(sink.truth) - 1 == outcome.steps
     assert [e.kind for e in sink.events].count("jump") == 2  # type: ignore[attr-defined]
     final = sink.truth[-1]
-    assert math.hypot(final.x, final.y) < 0.05  # type: ignore[attr-defined]
+    assert math.hypot(final.x, final.y) < 0.01  # type: ignore[attr-defined]

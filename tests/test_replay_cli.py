@@ -26,7 +26,8 @@ SIRIUS = [sys.executable, "-m", "sirius_cli"]
 GROUP = UdpMulticastBus.DEFAULT_GROUP_IPv4
 CODEC = ChairCodec()
 STATE_FIELDS = ["t", "piece", "r", "e_x", "e_y", "e_phi", "d_q", "nu", "omega", "k_mov", "x",
-                "y", "phi", "x_des", "y_des", "phi_des", "wheel_right", "wheel_left"]
+                "y", "phi", "x_des", "y_des", "phi_des", "wheel_right", "wheel_left",
+                "command_right", "command_left"]
 
 
 @pytest.fixture(scope="module")
