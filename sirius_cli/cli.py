@@ -64,6 +64,7 @@ def _register_commands() -> None:
         check,
         demo,
         drive,
+        identify,
         plot,
         record,
         replay,
@@ -78,6 +79,7 @@ def _register_commands() -> None:
     app.command("sim")(sim.command)
     app.command("drive")(drive.command)
     app.command("batch")(batch.command)
+    app.command("identify")(identify.command)
 
 
 _register_commands()

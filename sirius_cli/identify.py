@@ -58,6 +58,7 @@ WATCHDOG = ChairParams().watchdog
 BRAKE = ChairParams().brake_speed
 """rad/s: the chair's brake and dead band, as the simulated chair has it."""
 _MIN_SAMPLES = 20
+_SCALAR = 4  # readings between two target changes below which the model runs on floats
 WINDOW = 0.1
 """s: the residuals are mean wheel speeds over windows this long (overlapping, one per
 reading): white count noise and frame jitter shrink with the window, model errors do not
@@ -229,7 +230,8 @@ def wheel_response(change_t: FloatArray, target: FloatArray, sample_t: FloatArra
     goal = float(target[first - 1]) if first > 0 else 0.0
     edges = np.concatenate([[start], times[first:], [math.inf]])
     goals = np.concatenate([[goal], target[first:]])
-    cuts = np.searchsorted(sample_t, edges, side="right")
+    cuts = np.searchsorted(sample_t, edges, side="right")  # piece i: readings in (e_i, e_i+1]
+    cuts[0] = 0  # and the first reading, at the start
     out = np.empty(sample_t.size)
     speed, angle, demand = speed0, 0.0, 0.0
     for i in range(goals.size):
@@ -240,7 +242,11 @@ def wheel_response(change_t: FloatArray, target: FloatArray, sample_t: FloatArra
         spans = np.append(inside - t0, end - t0) if math.isfinite(end) else inside - t0
         if spans.size == 0:
             continue
-        speeds, travel = motor_response(speed, goal, spans, tau, accel, BRAKE)
+        if spans.size <= _SCALAR:  # floats: faster than numpy for a few readings
+            ends = [motor_response(speed, goal, h, tau, accel, BRAKE) for h in spans.tolist()]
+            speeds, travel = np.array([e[0] for e in ends]), np.array([e[1] for e in ends])
+        else:
+            speeds, travel = motor_response(speed, goal, spans, tau, accel, BRAKE)
         out[cuts[i]:cuts[i + 1]] = angle + travel[:inside.size]
         if math.isfinite(end):
             speed, angle = float(speeds[-1]), angle + float(travel[-1])
@@ -369,13 +375,15 @@ def _start_accel(problem: _Problem) -> float:
     return float(np.clip(1.5 * np.percentile(change, 99), 0.1, 1e3))
 
 
-def _estimate(problem: _Problem, label: str) -> Estimate:
-    """Least squares from each start; the best, with its covariance."""
+def _estimate(problem: _Problem, label: str,
+              starts: Sequence[tuple[float, float, float]] | None = None) -> Estimate:
+    """Least squares from each start (τ s, delay s, a rad/s²; default: :data:`_STARTS`
+    with a from the data); the best, with its covariance."""
     a0 = _start_accel(problem)
     quantum = 1.0 / float(np.median(problem.dt)) * 1e-3  # ~ a milliradian per interval
     best = None
-    for tau0, delay0 in _STARTS:
-        x0 = np.clip([math.log(tau0), delay0, math.log(a0)], _LOWER + 1e-9, _UPPER - 1e-9)
+    for tau0, delay0, accel0 in starts or [(tau, delay, a0) for tau, delay in _STARTS]:
+        x0 = np.clip([math.log(tau0), delay0, math.log(accel0)], _LOWER + 1e-9, _UPPER - 1e-9)
         result = least_squares(problem.residuals, x0, bounds=(_LOWER, _UPPER),
                                loss="soft_l1", f_scale=max(quantum, 1e-3),
                                x_scale=np.array([0.3, 0.01, 0.3]), max_nfev=200)
@@ -419,8 +427,10 @@ def fit_chair(data: Excitation, prior: ChairDynamics | None = None,
     largest = float(np.max(np.abs(data.command)))
     window = max(1, round(WINDOW / float(np.median(np.diff(data.sample_t)))))
     both = _estimate(_Problem(data, line, (0, 1), window), "both wheels")
-    right = _estimate(_Problem(data, line, (0,), window), "right wheel")
-    left = _estimate(_Problem(data, line, (1,), window), "left wheel")
+    accel = both.max_wheel_accel * (1.0 if both.accel_reached else 2.0)  # above a bound
+    start = [(both.motor_lag, both.delay, accel)]  # each wheel from both
+    right = _estimate(_Problem(data, line, (0,), window), "right wheel", start)
+    left = _estimate(_Problem(data, line, (1,), window), "left wheel", start)
     return Identification(both, right, left, prior.max_wheel_speed,
                           largest > prior.max_wheel_speed, largest, bounds or TrustBounds())
 
@@ -466,8 +476,9 @@ class Manoeuvre:
 def manoeuvre(prior: ChairDynamics | None = None) -> Manoeuvre:
     """Small steps (0.15 and 0.45 rad/s for 0.6 s, each undone by its mirror image) for the
     lag; strong 0.1 s doublets (±3 and ±8 rad/s, capped at 80 % of the speed limit) that
-    ramp at the acceleration limit; rests between them for the delay's onsets. About 13 s;
-    an ideal chair goes at most 0.27 rad of wheel (4.5 cm with 0.165 m wheels) from the start.
+    ramp at the acceleration limit; rests between them for the delay's onsets. About 11 s.
+    A lag-free chair would go 0.8 rad of wheel (13 cm with 0.165 m wheels) from the start;
+    the simulated chairs of the accuracy grid stay within 4.5 cm.
     """
     prior = prior or ChairDynamics()
     big = min(8.0, 0.8 * prior.max_wheel_speed)
