@@ -44,11 +44,12 @@ from scipy.optimize import least_squares
 from sirius_cli.bus import signals_held
 from sirius_cli.config import ChairDynamics, RecoveryTuning, RobotGeometry
 from sirius_cli.decimate import Unwrapper
+from sirius_cli.dynamics import limit_command, motor_response
 from sirius_cli.errors import BadInputError, FrameError
 from sirius_cli.kinematics import wrap_angle
 from sirius_cli.records import ReplayState
 from sirius_cli.replay import BusLink, timeout_reason
-from sirius_drivers.chair import ChairParams, limit_command, motor_response
+from sirius_drivers.chair import ChairParams
 from sirius_drivers.codec import ChairCodec
 
 FloatArray = NDArray[np.float64]
@@ -155,7 +156,9 @@ def excitation_from_frames(frames: Iterable[can.Message], codec: ChairCodec,
 def excitation_from_states(states: Sequence[ReplayState], geometry: RobotGeometry) -> Excitation:
     """The commands and wheel angles of a run log's states.
 
-    Each state's command (``wheel_right``, ``wheel_left``) was sent at its time ``t``; the
+    Each state's command (``command_right``, ``command_left``: what was sent, the law's
+    speeds led by the inner loop; ``wheel_right``, ``wheel_left`` in logs older than the
+    inner loop, where the two were the same) was sent at its time ``t``; the
     wheel angles come back from the odometry: between two states the pose moved along the
     arc :func:`~sirius_cli.kinematics.arc_step` integrates, chord c at heading φ + Δφ/2, so
     ds = c / sinc(Δφ/2) and Δθ_{R,L} = (ds ± d Δφ) / R (the inverse of paper section 3).
@@ -174,8 +177,15 @@ def excitation_from_states(states: Sequence[ReplayState], geometry: RobotGeometr
     r, d = geometry.wheel_radius, geometry.half_track
     step = np.column_stack([(ds + d * dphi) / r, (ds - d * dphi) / r])
     angle = np.vstack([np.zeros((1, 2)), np.cumsum(step, axis=0)])
-    command = [(s.wheel_right, s.wheel_left) for s in states]
+    command = [_sent(s) for s in states]
     return excitation(t.tolist(), command, t.tolist(), angle.tolist())
+
+
+def _sent(state: ReplayState) -> tuple[float, float]:
+    """The wheel-speed command a state sent, rad/s."""
+    if math.isnan(state.command_right) or math.isnan(state.command_left):
+        return state.wheel_right, state.wheel_left
+    return state.command_right, state.command_left
 
 
 # --------------------------------------------------------------------------- the model
@@ -386,7 +396,8 @@ def _estimate(problem: _Problem, label: str,
         x0 = np.clip([math.log(tau0), delay0, math.log(accel0)], _LOWER + 1e-9, _UPPER - 1e-9)
         result = least_squares(problem.residuals, x0, bounds=(_LOWER, _UPPER),
                                loss="soft_l1", f_scale=max(quantum, 1e-3),
-                               x_scale=np.array([0.3, 0.01, 0.3]), max_nfev=200)
+                               x_scale=np.array([0.3, 0.01, 0.3]), ftol=1e-6, xtol=1e-6,
+                               max_nfev=60)
         if best is None or result.cost < best.cost:
             best = result
     assert best is not None

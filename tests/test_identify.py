@@ -3,6 +3,7 @@ its lag, delay and acceleration limit, and the live manoeuvre keeps replay's gua
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import can
@@ -124,10 +125,13 @@ def test_run_log_states_give_back_the_wheel_angles() -> None:
             pose = odometry_step(pose, float(steps[k, 0] - steps[k - 1, 0]),
                                  float(steps[k, 1] - steps[k - 1, 1]), GEOM)
         states.append(ReplayState(k / 100.0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                                  *pose, 0.0, 0.0, 0.0, 1.0, -1.0))
+                                  *pose, 0.0, 0.0, 0.0, 1.0, -1.0, 1.5, -1.5))
     data = excitation_from_states(states, GEOM)
     assert_allclose(data.angle, (steps - steps[0]) / GEOM.counts_per_rad, atol=1e-9)
-    assert_allclose(data.command, [(1.0, -1.0)] * 200)
+    assert_allclose(data.command, [(1.5, -1.5)] * 200)  # what was sent, not the law's
+    old = [dataclasses.replace(s, command_right=math.nan, command_left=math.nan)
+           for s in states]  # a log from before the inner loop: the law's speeds were sent
+    assert_allclose(excitation_from_states(old, GEOM).command, [(1.0, -1.0)] * 200)
 
 
 def test_data_without_commands_or_readings_is_bad_input() -> None:
