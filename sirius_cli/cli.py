@@ -33,6 +33,9 @@ class _Commands(LazyGroup):
                     "points)."),
         LazyCommand("replay", "sirius_cli.commands.replay",
                     "Recover a recorded path in reverse with the paper's path follower."),
+        LazyCommand("identify", "sirius_cli.commands.identify",
+                    "Estimate the chair's motor lag, delay and limits; -o writes a [chair] "
+                    "table."),
         LazyCommand("info", "sirius_cli.commands.info",
                     "Show what a sirius file or capture holds: kind, times, samples, outcome, "
                     "channels."),
