@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import math
 import tempfile
 import time
 from collections.abc import Sequence
@@ -172,8 +171,7 @@ def main() -> None:
     if "before" in e_y and e_y["matched"] > 0:
         print(f"\nworst max|e_y| before / with the inner loop (matched): "
               f"{e_y['before'] / e_y['matched']:.1f}×")
-    print(f"wall time {time.perf_counter() - start:.0f} s; "
-          f"largest rest distance nan-free: {all(math.isfinite(r.end_distance_true) for _, r in results['matched'] if r.outcome == 'completed')}")
+    print(f"wall time {time.perf_counter() - start:.0f} s")
 
 
 if __name__ == "__main__":

@@ -34,8 +34,8 @@ class _Commands(LazyGroup):
         LazyCommand("replay", "sirius_cli.commands.replay",
                     "Recover a recorded path in reverse with the paper's path follower."),
         LazyCommand("identify", "sirius_cli.commands.identify",
-                    "Estimate the chair's motor lag, delay and limits; -o writes a [chair] "
-                    "table."),
+                    "Estimate the chair's motor lag, delay and limits; -o writes them for "
+                    "--config."),
         LazyCommand("info", "sirius_cli.commands.info",
                     "Show what a sirius file or capture holds: kind, times, samples, outcome, "
                     "channels."),

@@ -174,7 +174,7 @@ def command(
     yes: Annotated[bool, typer.Option(
         "--yes", "-y", help="Drive the live manoeuvre without asking.")] = False,
 ) -> None:
-    """Estimate the chair's motor lag, delay and limits; -o writes a [chair] table."""
+    """Estimate the chair's motor lag, delay and limits; -o writes them for --config."""
     settings = load_config(config, {"can.dbc": str(dbc) if dbc else None})
     _check_output(output, [p for p in (source, config) if p is not None])
     if source is not None:
