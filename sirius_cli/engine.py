@@ -584,9 +584,13 @@ class RecoveryEngine:
         self._best[ids] = best
         self._put(ids, since=since, remaining=remaining)
         breach = breached(v.e_x, v.e_y, v.e_phi, v.d_q, v.nu, v.omega, s, s.k_phi)
-        within = np.where(legs == self.legs - 1, s.rest_distance, s.jump_distance)
+        # a jump goes on driving: it waits for the chair to be within jump_distance; the end
+        # stops it: it comes when a zero command lets the chair coast to within rest_distance
+        last = legs == self.legs - 1
+        within = np.where(last, s.rest_distance, s.jump_distance)
+        coasting = np.where(last, self._coast(ids, s), 0.0)
         code: IntArray = verdict(v.status, breach, t - since, remaining, speed, s, s.e_x_max,
-                                 self._coast(ids, s), mismatched, within)
+                                 coasting, mismatched, within)
         return code, t - since
 
     # -- the inner loop and the mismatch guard ---------------------------------------------------

@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sirius_cli.config import SiriusConfig
+from sirius_cli.dynamics import coast
 
 FloatArray = NDArray[np.float64]
 
@@ -45,7 +46,9 @@ class PlanLimits:
     ``k_mov``: the nominal whole motion and ``k_mov_min`` the motion at a leg's ends, m/s;
     ``wheel_speed`` (rad/s) and ``wheel_accel`` (rad/s²): the shares of the chair's limits
     the plan may use (the rest is left to the feedback); ``wheel_radius``, ``half_track``
-    (m) and ``b_phi`` (m) give the wheel rates.
+    (m) and ``b_phi`` (m) give the wheel rates; ``end_hold`` (m): the last stretch of a leg
+    that is driven at ``k_mov_min`` — how far the chair coasts after a zero command at that
+    speed (:func:`~sirius_cli.dynamics.coast`), so that it comes to rest on the point.
     """
 
     k_mov: float
@@ -55,15 +58,16 @@ class PlanLimits:
     wheel_radius: float
     half_track: float
     b_phi: float
+    end_hold: float = 0.0
 
     @classmethod
     def of(cls, config: SiriusConfig) -> PlanLimits:
         """The limits of a configuration (its gains, recovery shares and ``[chair]``)."""
         rec, chair, geo = config.recovery, config.chair, config.geometry
-        return cls(config.gains.k_mov, min(rec.k_mov_min, config.gains.k_mov),
-                   rec.speed_share * chair.max_wheel_speed,
+        k_min = min(rec.k_mov_min, config.gains.k_mov)
+        return cls(config.gains.k_mov, k_min, rec.speed_share * chair.max_wheel_speed,
                    rec.accel_share * chair.max_wheel_accel, geo.wheel_radius, geo.half_track,
-                   config.gains.b_phi)
+                   config.gains.b_phi, float(coast(k_min, chair.motor_lag, chair.delay)))
 
 
 def wheel_rates(nu: FloatArray, omega: FloatArray, limits: PlanLimits,
@@ -90,15 +94,17 @@ def plan_speeds(s: FloatArray, rates: tuple[FloatArray, FloatArray],
                 limits: PlanLimits) -> FloatArray:
     """K_mov on the grid of travel distances ``s`` (m, increasing), m/s.
 
-    ``rates``: (c_R, c_L) on that grid (:func:`wheel_rates`). Both ends are at
-    ``limits.k_mov_min``; in between the motion is the largest that keeps both wheels within
+    ``rates``: (c_R, c_L) on that grid (:func:`wheel_rates`). Both ends, and the last
+    ``limits.end_hold`` metres, are at ``limits.k_mov_min``; in between the motion is the
+    largest that keeps both wheels within
     ``wheel_speed`` and ``wheel_accel`` (module docstring), at most ``limits.k_mov``.
     """
     c = np.stack(rates)
     dc = np.stack([np.gradient(row, s) if len(s) > 1 else np.zeros_like(row) for row in c])
     cap = _caps(c, dc, limits)
-    x = cap.tolist()
     ends = limits.k_mov_min ** 2
+    cap[s >= s[-1] - limits.end_hold] = np.minimum(cap[s >= s[-1] - limits.end_hold], ends)
+    x = cap.tolist()
     x[0] = min(x[0], ends)
     x[-1] = min(x[-1], ends)
     steps, a = np.diff(s).tolist(), limits.wheel_accel
