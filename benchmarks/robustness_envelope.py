@@ -104,12 +104,15 @@ def checked(paths: Sequence[Path]) -> tuple[list[Path], list[Path]]:
 
 
 def replay(paths: Sequence[Path], chair: Chair, model: ChairDynamics, workers: int,
-           extra: dict[str, float] | None = None) -> list[TrialResult]:
-    """The path follower's replays of ``paths`` on ``chair`` with the ``[chair]`` ``model``."""
+           extra: dict[str, float] | None = None, guard: bool = True) -> list[TrialResult]:
+    """The path follower's replays of ``paths`` on ``chair`` with the ``[chair]`` ``model``
+    (``guard`` False: without the model-mismatch guard, as before issue 15)."""
     settings = {f"chair.{k}": v for k, v in {**chair.params(), **(extra or {})}.items()}
     axes = tuple((key, (value,)) for key, value in settings.items())
     scenario = Scenario("envelope", axes=axes, seeds=(7,))
     config = replace(SiriusConfig(), chair=model)
+    if not guard:
+        config = replace(config, recovery=replace(config.recovery, mismatch_time=60.0))
     return evaluate(list(paths), [scenario], controllers=("pf",), workers=workers,
                     config=config)
 
@@ -152,7 +155,7 @@ def main() -> None:
             kinematic = ChairDynamics(motor_lag=0.0, delay=0.0, max_wheel_accel=1e4,
                                       max_wheel_speed=200.0)
             results["before"] += [(chair, r) for r in replay(good, chair, kinematic,
-                                                             args.workers)]
+                                                             args.workers, guard=False)]
             corner = chair.lag in (LAGS[0], LAGS[-1]) and chair.delay in (DELAYS[0], DELAYS[-1])
             if corner and chair.accel == ACCELS[1]:
                 delayed = replay(good, chair, chair.model(1.0), args.workers,

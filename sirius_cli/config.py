@@ -214,7 +214,7 @@ class RecoveryTuning(Section):
                               "share of max_wheel_accel the K_mov plan may use")
     speed_share: float = num_field(0.8, Range(0, 1, lo_open=True),
                               "share of max_wheel_speed the K_mov plan may use")
-    mismatch_speed: float = num_field(0.6, Range(0, 100, "rad/s", lo_open=True),
+    mismatch_speed: float = num_field(0.3, Range(0, 100, "rad/s", lo_open=True),
                                  "wheel speed off the model that counts as a mismatch")
     mismatch_time: float = num_field(0.5, Range(0, 60, "s", lo_open=True),
                                 "abort after this long off the model")

@@ -402,7 +402,7 @@ speed now, the filtered residual measured − guard, the measured speed, the las
 sent (rad/s), and the last measured wheel angle (rad)."""
 RESIDUAL_TIME = 0.1
 """s: time constant of the low-pass filter on the mismatch guard's residual."""
-MISMATCH_SHARE = 0.25
+MISMATCH_SHARE = 0.2
 """The guard's bound grows by this share of the expected wheel speed."""
 PERIOD = (0.005, 0.05)
 """s: the range of control periods the inner loop's lead assumes (the last step's)."""

@@ -35,6 +35,9 @@ LAGGING = ChairDynamics(motor_lag=0.25, delay=0.03, max_wheel_accel=2.5)
 """An ordinary powered wheelchair with a person in it (issue 15)."""
 KINEMATIC = ChairDynamics(motor_lag=0.0, delay=0.0, max_wheel_accel=1e4, max_wheel_speed=200)
 """The model of a chair that obeys at once: no inner loop, no plan (the recovery of old)."""
+UNGUARDED = RecoveryTuning(mismatch_time=60.0)
+"""Without the model-mismatch guard, as the recovery of old (a kinematic model is a wrong
+``[chair]`` for a lagging chair, which the guard rightly stops)."""
 
 
 def record(script: str, folder: Path, chair: ChairDynamics = LAGGING) -> Path:
@@ -82,7 +85,7 @@ def rest_distance(log: TrialLog) -> float:
 
 def test_the_inner_loop_keeps_a_lagging_chair_on_a_tight_arc(arc: Path) -> None:
     modelled, with_model = recover(arc, LAGGING)
-    kinematic, without = recover(arc, KINEMATIC)
+    kinematic, without = recover(arc, KINEMATIC, tuning=UNGUARDED)
     assert modelled.outcome == kinematic.outcome == COMPLETED
     assert max_e_y(with_model) < 0.005
     assert max_e_y(without) > 3 * max_e_y(with_model)
@@ -92,7 +95,7 @@ def test_a_lagging_chair_comes_to_rest_on_the_start(turns: Path) -> None:
     outcome, log = recover(turns, LAGGING)
     assert outcome.outcome == COMPLETED and outcome.jumps == 2 and outcome.rested
     assert rest_distance(log) < 0.01
-    _, old = recover(turns, KINEMATIC)
+    _, old = recover(turns, KINEMATIC, tuning=UNGUARDED)
     assert rest_distance(old) > rest_distance(log) + 0.005  # it coasted past before
 
 
@@ -126,8 +129,13 @@ def test_a_blocked_wheel_aborts_on_the_model_mismatch(turns: Path) -> None:
 
 
 def test_a_wrong_chair_table_aborts_on_the_model_mismatch(turns: Path) -> None:
-    sluggish = ChairParams.from_dynamics(LAGGING, motor_tau=3.0)
-    outcome, _ = recover(turns, LAGGING, sluggish)
+    weak = ChairParams.from_dynamics(LAGGING, max_wheel_accel=0.3)  # not the table's 2.5
+    outcome, _ = recover(turns, LAGGING, weak)
+    assert outcome.outcome == "aborted" and "chair model" in outcome.reason
+
+
+def test_a_kinematic_table_for_a_lagging_chair_is_a_mismatch(turns: Path) -> None:
+    outcome, _ = recover(turns, KINEMATIC)
     assert outcome.outcome == "aborted" and "chair model" in outcome.reason
 
 
