@@ -34,10 +34,12 @@ Metadata
 
 Times
     ``log_time = publish_time = start_time_ns + round(t · 1e9)`` ns, ``t`` the record's time
-    since the start (s); ``/can/raw`` uses the frame's own timestamp (s → ns). Each channel's
-    log times are clamped to be non-decreasing and within uint64, so any reader's log-time
-    order is the file order. The recorder passes ``start_time_ns`` = its first frame's
-    timestamp to line the two clocks up.
+    since the start (s). ``/can/raw`` frames are logged at ``start_time_ns`` + their time since
+    the recorder's first frame, so every channel of a file shares one time base (a simulated
+    chair's frames are stamped from 0); the message keeps the frame's own timestamp. Each
+    channel's log times are clamped to be non-decreasing and within uint64, so any reader's
+    log-time order is the file order. The recorder passes ``start_time_ns`` = its first
+    frame's timestamp when that is an epoch time (a live bus, a dated capture).
 
 Durability
     zstd-compressed chunks. ``Writer.flush()`` (mcap ≥ 1.6) ends the open chunk, writes it and
@@ -620,8 +622,10 @@ class _LogWriter:
                 ) from None
         self._add(channel, obj, obj["t"])
 
-    def _add(self, channel: _Channel, obj: dict[str, Any], t: float) -> None:
-        """Write one message; ``t`` in s since the start (or epoch s for absolute channels)."""
+    def _add(self, channel: _Channel, obj: dict[str, Any], t: float,
+             absolute: bool | None = None) -> None:
+        """Write one message; ``t`` in s since the start (or epoch s for absolute channels,
+        unless ``absolute`` says otherwise)."""
         if self._closed:
             raise ValueError(f"{self.path}: the writer is closed")
         try:
@@ -631,7 +635,7 @@ class _LogWriter:
                 f"{self.path}: cannot write a {channel.topic} message: {exc}"
             ) from None
         cid = self._ids.get(channel.topic) or self._register(channel)
-        self._write(cid, data, self._ns(t, channel.absolute))
+        self._write(cid, data, self._ns(t, channel.absolute if absolute is None else absolute))
 
     def _ns(self, t: float, absolute: bool = False) -> int:
         """Log time of ``t`` s since the start (or since the epoch, ``absolute``), ns."""
@@ -669,6 +673,14 @@ class _LogWriter:
         self._write(cid, _ENCODER.encode(message).encode(),
                     stamp["sec"] * 1_000_000_000 + stamp["nsec"])
 
+    def add_path(self, poses: Iterable[Pose], stops: Iterable[Pose]) -> None:
+        """The recorded path, for Foxglove: its poses and its stops (t = 0)."""
+        ns = self._ns(0.0)
+        self.add_foxglove("/foxglove/path", foxglove.POSES_IN_FRAME,
+                          foxglove.poses_in_frame(ns, poses))
+        self.add_foxglove("/foxglove/path/stops", foxglove.POSES_IN_FRAME,
+                          foxglove.poses_in_frame(ns, stops))
+
     def _write_error(self, exc: OSError) -> BadInputError:
         return BadInputError(f"{self.path}: cannot write: {exc.strerror or exc}")
 
@@ -695,9 +707,18 @@ class RecordingWriter(_LogWriter):
         """Append one kept encoder sample (``t`` in s since the start)."""
         self._add_record(ENCODERS, sample)
 
-    def add_raw(self, msg: can.Message) -> None:
-        """Append one CAN frame to ``/can/raw`` (log time = the frame's timestamp)."""
-        self._add(CAN_RAW, frame_to_json(msg), msg.timestamp)
+    def add_raw(self, msg: can.Message, t: float | None = None) -> None:
+        """Append one CAN frame to ``/can/raw``.
+
+        Log time: ``t`` s since the start on the file's clock (the recorder passes the
+        frame's time since its first frame, so a simulated chair's frames, stamped from 0,
+        share the encoders' time base), else the frame's own timestamp. The message keeps
+        the frame's timestamp either way.
+        """
+        if t is None:
+            self._add(CAN_RAW, frame_to_json(msg), msg.timestamp)
+        else:
+            self._add(CAN_RAW, frame_to_json(msg), t, absolute=False)
 
 
 class RunLogWriter(_LogWriter):
@@ -735,14 +756,6 @@ class RunLogWriter(_LogWriter):
                           foxglove.pose_in_frame(ns, xyphi))
         self.add_foxglove("/tf", foxglove.FRAME_TRANSFORM,
                           foxglove.frame_transform(ns, xyphi, foxglove.BASE_LINK_TRUE))
-
-    def add_path(self, poses: Iterable[Pose], stops: Iterable[Pose]) -> None:
-        """The path to recover, for Foxglove: its poses and its stops (t = 0)."""
-        ns = self._ns(0.0)
-        self.add_foxglove("/foxglove/path", foxglove.POSES_IN_FRAME,
-                          foxglove.poses_in_frame(ns, poses))
-        self.add_foxglove("/foxglove/path/stops", foxglove.POSES_IN_FRAME,
-                          foxglove.poses_in_frame(ns, stops))
 
     def set_outcome(self, outcome: str, reason: str) -> None:
         """Record how the replay ended; stored in the metadata when the log closes."""

@@ -23,7 +23,11 @@ Choices
       frame), so the encoder and ``/can/raw`` log times line up: the writer is opened at
       the first frame with ``start_time_ns`` = that frame's timestamp when it is an epoch
       time (after 1973), else the wall time (simulated time and relative log timestamps
-      start near 0). The output path is probed for writing when the recorder is made, so
+      start near 0); ``/can/raw`` frames are logged on that same clock. A capture keeps its
+      own start time where the format holds one (ASC's ``Begin Triggerblock`` date; BLF,
+      TRC, candump and SQLite stamp frames in epoch time already). The Foxglove path
+      (``/foxglove/path``, ``/foxglove/path/stops``) is written when the recorder closes.
+      The output path is probed for writing when the recorder is made, so
       an unwritable path fails before any bus is opened; a recorder that saw no frame
       still leaves a complete recording with no samples.
     * **Filtering** is the bus's (python-can filters, set by whoever opens it:
@@ -61,10 +65,12 @@ from typing import Any, Final, Self
 import can
 from can.io.blf import BLFParseError
 
+from sirius_cli import foxglove
 from sirius_cli.config import SiriusConfig
 from sirius_cli.decimate import Decimator
 from sirius_cli.errors import BadInputError, BusError, FileFormatError, FrameError
 from sirius_cli.logs import FLUSH_INTERVAL_S, RecordingWriter
+from sirius_cli.path import build_path
 from sirius_cli.records import EncoderSample, TruthPose
 from sirius_drivers.codec import ChairCodec, ChairStatus
 from sirius_drivers.driving import drive_frames
@@ -244,6 +250,7 @@ class Recorder:
         self._t0 = self._first_ts = self._last_ts = 0.0
         self._last_enc_ts = -math.inf
         self._prev: EncoderSample | None = None
+        self._kept: list[EncoderSample] = []  # for the Foxglove path at close
         self._distance_counts = 0
         self._closed = False
         self._late_meta: dict[str, Any] = {}
@@ -342,7 +349,7 @@ class Recorder:
         writer = self._writer
         assert writer is not None
         try:
-            writer.add_raw(msg)
+            writer.add_raw(msg, msg.timestamp - self._t0)  # the encoders' time base
         except BadInputError as exc:
             self.failure = exc
             raise
@@ -355,6 +362,7 @@ class Recorder:
             self._distance_counts += abs(sample.n_right - prev.n_right
                                          + sample.n_left - prev.n_left)
         self._prev = sample
+        self._kept.append(sample)
         self._last_ts = sample.t + self._t0
         writer = self._writer
         assert writer is not None
@@ -452,6 +460,7 @@ class Recorder:
         if last is not None:
             self._keep(last)
         writer.update_meta({**self._late_meta, "stats": self.stats.to_dict(), "end": end})
+        _add_foxglove_path(writer, self._kept, self.config)
         writer.close()
 
     def _abandon(self) -> None:
@@ -474,6 +483,17 @@ class Recorder:
         else:
             with contextlib.suppress(BadInputError):
                 self.close("error")
+
+
+def _add_foxglove_path(writer: RecordingWriter, samples: list[EncoderSample],
+                       config: SiriusConfig) -> None:
+    """The recorded path and its stops in Foxglove's schemas, as run logs carry them; none
+    for a recording with no path (fewer than two samples, wheels that never moved)."""
+    try:
+        model = build_path(samples, config.geometry, source=str(writer.path))
+    except BadInputError:
+        return
+    writer.add_path(foxglove.path_poses(model), foxglove.stop_poses(model))
 
 
 # --------------------------------------------------------------------------- the loops
@@ -707,6 +727,15 @@ def _log_frames(reader: Iterable[can.Message], path: Path) -> Iterator[can.Messa
         yield msg
 
 
+def _dated(path: Path) -> dict[str, Any]:
+    """Reader options that keep a capture's own start time where python-can drops it.
+
+    BLF, TRC, candump ``.log`` and SQLite give epoch timestamps already; an ASC capture's
+    timestamps are relative unless asked, its date is in the ``Begin Triggerblock`` line.
+    """
+    return {"relative_timestamp": False} if ".asc" in path.suffixes[-2:] else {}
+
+
 def open_log(path: str | Path) -> can.io.generic.MessageReader:
     """``can.LogReader`` of a capture; :class:`FileFormatError` for a missing or unknown file."""
     path = Path(path)
@@ -714,7 +743,7 @@ def open_log(path: str | Path) -> can.io.generic.MessageReader:
         raise FileFormatError(path, "no such capture file" if not path.exists()
                               else "not a regular file")
     try:
-        return can.LogReader(path)
+        return can.LogReader(path, **_dated(path))
     except ValueError as exc:
         raise FileFormatError(path, f"{exc} (python-can reads .asc, .blf, .csv, .db, .log, "
                               ".trc, .mcap, and their .gz)") from None

@@ -47,6 +47,38 @@ def wrap_int32(count: int) -> int:
     return (count + 2**31) % INT32_SPAN - 2**31
 
 
+def signal_range(signal: Any) -> tuple[int, int]:
+    """The raw integers a DBC signal can carry: its bit width and signedness, narrowed by
+    the signal's [minimum|maximum] where the DBC gives them (in scaled units)."""
+    low = -(2 ** (signal.length - 1)) if signal.is_signed else 0
+    high = low + 2**signal.length - 1
+    scale, offset = signal.scale, signal.offset
+    bounds = [(signal.minimum - offset) / scale if signal.minimum is not None else None,
+              (signal.maximum - offset) / scale if signal.maximum is not None else None]
+    if scale < 0:
+        bounds.reverse()
+    if bounds[0] is not None:
+        low = max(low, math.ceil(bounds[0] - 1e-9))
+    if bounds[1] is not None:
+        high = min(high, math.floor(bounds[1] + 1e-9))
+    return low, high
+
+
+def wrap_to_signal(signal: Any, value: int) -> float:
+    """A free-running integer (counts, a rolling counter) as the signal carries it.
+
+    The raw value ``(value − offset) / scale`` wraps into :func:`signal_range` as a
+    register of that width does (``k mod span`` above the low end), then is scaled back:
+    an int32, an unsigned 32-bit register, a 4-bit alive counter or a counter the DBC
+    stops at 6 all wrap where the chair's own would.
+    """
+    low, high = signal_range(signal)
+    raw = round((value - signal.offset) / signal.scale)
+    wrapped = low + (raw - low) % (high - low + 1)
+    scaled = wrapped * signal.scale + signal.offset
+    return int(scaled) if float(scaled).is_integer() else float(scaled)
+
+
 class ChairState(IntEnum):
     """The ``State`` signal of ``ChairStatus``."""
 
@@ -90,6 +122,9 @@ class ChairCodec:
         self._sta = self._message(
             db, lay.status_message, lay.status_state, lay.status_estop, lay.status_counter
         )
+        self._count_signals = (self._enc.get_signal_by_name(lay.counts_right),
+                               self._enc.get_signal_by_name(lay.counts_left))
+        self._counter_signal = self._sta.get_signal_by_name(lay.status_counter)
 
     def _message(self, db: Any, name: str, *signals: str) -> Any:
         try:
@@ -112,6 +147,11 @@ class ChairCodec:
         """Arbitration id of the wheel-speed command message."""
         return int(self._cmd.frame_id)
 
+    def is_command(self, msg: can.Message) -> bool:
+        """Whether a frame has the command message's id, 11- or 29-bit as the DBC says."""
+        return (msg.arbitration_id == self._cmd.frame_id
+                and bool(msg.is_extended_id) == bool(self._cmd.is_extended_frame))
+
     @property
     def status_id(self) -> int:
         """Arbitration id of the chair-status message."""
@@ -122,9 +162,10 @@ class ChairCodec:
         return [_exact(self._enc), _exact(self._sta)]
 
     def encode_counts(self, n_right: int, n_left: int, timestamp: float = 0.0) -> can.Message:
-        """An encoder-counts frame; counts are wrapped into int32 first."""
+        """An encoder-counts frame; counts wrap as the DBC's registers do (int32 built in)."""
         lay = self.layout
-        data = {lay.counts_right: wrap_int32(n_right), lay.counts_left: wrap_int32(n_left)}
+        data = {lay.counts_right: wrap_to_signal(self._count_signals[0], n_right),
+                lay.counts_left: wrap_to_signal(self._count_signals[1], n_left)}
         return self._frame(self._enc, data, timestamp)
 
     def decode_counts(self, msg: can.Message) -> tuple[int, int]:
@@ -216,7 +257,7 @@ class ChairCodec:
         data = {
             lay.status_state: status.state,
             lay.status_estop: int(status.estop),
-            lay.status_counter: status.counter % 256,
+            lay.status_counter: wrap_to_signal(self._counter_signal, status.counter),
         }
         return self._frame(self._sta, data, timestamp)
 

@@ -345,7 +345,7 @@ class ChairNode:
 
     def handle(self, msg: can.Message) -> bool:
         """Take a frame from the bus; True when it was a wheel-speed command and is obeyed."""
-        if msg.arbitration_id != self.codec.command_id or msg.is_extended_id:
+        if not self.codec.is_command(msg):
             return False
         try:
             right, left = self.codec.decode_command(msg)
