@@ -36,6 +36,9 @@ class _Commands(LazyGroup):
         LazyCommand("info", "sirius_cli.commands.info",
                     "Show what a sirius file or capture holds: kind, times, samples, outcome, "
                     "channels."),
+        LazyCommand("export", "sirius_cli.commands.export",
+                    "Export a recording or a run log as a ROS 2 bag (nav_msgs/Path, "
+                    "PoseStamped, /tf)."),
         LazyCommand("plot", "sirius_cli.commands.plot",
                     "Plot a run log (errors, paths, inputs) or a recording (path, singular "
                     "points)."),

@@ -14,12 +14,18 @@ File names: the type is ``--format`` or the suffix of ``-o`` (png by default). W
 ``run.inputs.png``, ``run.csv``. With ``-o out.png`` a single figure is ``out.png``, several
 are ``out.errors.png``, ...; ``-o DIR`` puts the default names in DIR.
 
+``--truth FILE`` draws a separate truth file's poses (``sirius sim --truth`` beside a replay
+on a bus) in the ``xy`` figure, retimed onto the run log's clock; a truth file whose times do
+not overlap the run is refused.
+
 Exit codes: 0 the files were written (also for an aborted run or a path with violations);
 2 bad input (not a sirius run log or recording, bad options, an unwritable output).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import datetime
 import logging
 import shutil
 import tempfile
@@ -30,6 +36,7 @@ from typing import TYPE_CHECKING, Annotated, Final
 
 import typer
 
+from sirius_cli import clock
 from sirius_cli.bound import CheckReport, CheckSettings
 from sirius_cli.commands.check import check_recording
 from sirius_cli.config import SiriusConfig, load_config
@@ -40,6 +47,7 @@ from sirius_cli.logs import (
     file_sha256,
     read_recording,
     read_run_log,
+    read_truth,
     recording_geometry,
 )
 from sirius_cli.path import PathModel, build_path
@@ -181,6 +189,38 @@ def source_path(log: RunLog, result: PlotResult) -> SourcePath | None:
         return None
 
 
+def _when(span: tuple[float, float]) -> str:
+    first, last = (datetime.datetime.fromtimestamp(t, tz=datetime.UTC) for t in span)
+    return f"{first.isoformat(timespec='seconds')} to {last.isoformat(timespec='seconds')}"
+
+
+def with_truth(log: RunLog, truth_file: Path, result: PlotResult) -> RunLog:
+    """The run log with the true poses of a separate truth file (``sirius sim --truth``),
+    retimed onto the run log's clock and cut to the run.
+
+    Raises
+    ------
+    FileFormatError
+        The file is not a truth file, or its times do not overlap the run's.
+    """
+    truth = read_truth(truth_file)
+    run_span = clock.epoch_span(log.meta["start_time_ns"], [s.t for s in log.states])
+    truth_span = clock.epoch_span(truth.meta["start_time_ns"], [p.t for p in truth.truth])
+    if truth_span is None:
+        raise FileFormatError(truth_file, "holds no true pose")
+    if run_span is None or clock.overlap(run_span, truth_span) < 0:
+        run_when = "no control step" if run_span is None else _when(run_span)
+        raise FileFormatError(truth_file, f"its times ({_when(truth_span)}) do not overlap "
+                              f"the run in {log.path} ({run_when}): the truth of another run?")
+    if log.truth:
+        result.notes.append(f"{log.path} has its own true poses; drawing {truth_file}'s")
+    if truth.recovered:
+        result.notes.append(f"{truth_file}: {truth.recovery_note}")
+    poses = clock.rebase(truth.truth, truth.meta["start_time_ns"], log.meta["start_time_ns"])
+    first, last = log.states[0].t, log.states[-1].t
+    return dataclasses.replace(log, truth=tuple(p for p in poses if first <= p.t <= last))
+
+
 # -- output names -----------------------------------------------------------------------------
 
 
@@ -282,8 +322,10 @@ def plot_recording(recording: Recording, paths: Mapping[str, Path], fmt: str,
 
 
 def plot_file(path: Path, output: Path | None, fmt: str | None, what: str,
-              config: SiriusConfig, style: PlotStyle | None = None) -> PlotResult:
-    """Read ``path``, make the requested outputs and write them; prints nothing."""
+              config: SiriusConfig, style: PlotStyle | None = None,
+              truth: Path | None = None) -> PlotResult:
+    """Read ``path`` (and a separate ``truth`` file for a run log), make the requested
+    outputs and write them; prints nothing."""
     from sirius_cli.plot import PlotStyle  # noqa: PLC0415
 
     if what not in WHATS:
@@ -295,7 +337,12 @@ def plot_file(path: Path, output: Path | None, fmt: str | None, what: str,
     if data.recovered:
         result.notes.append(f"{path}: read from a damaged or unfinished file: "
                             f"{data.recovery_note}")
+    if truth is not None and not isinstance(data, RunLog):
+        raise BadInputError(f"--truth {truth}: {path} is a recording; a truth file goes with "
+                            "the run log of its replay")
     if isinstance(data, RunLog):
+        if truth is not None:
+            data = with_truth(data, truth, result)
         plot_run_log(data, paths, kind, style, result)
     else:
         plot_recording(data, paths, kind, config, style, result)
@@ -313,12 +360,15 @@ def command(
         "--what", help="errors, xy, inputs or all (a recording: its path).")] = "all",
     config: Annotated[Path | None, typer.Option(
         "--config", help="sirius config for checking a recording (limits, gains).")] = None,
+    truth: Annotated[Path | None, typer.Option(
+        "--truth", help="The simulated chair's true pose from a separate file (sirius sim "
+        "--truth) of a bus replay; its times must overlap the run's.")] = None,
 ) -> None:
     """Plot a run log (errors, paths, inputs) or a recording (path, singular points)."""
     if is_std(output):
-        _plot_to_stdout(path, fmt, what, load_config(config))
+        _plot_to_stdout(path, fmt, what, load_config(config), truth)
         return
-    result = plot_file(path, output, fmt, what, load_config(config))
+    result = plot_file(path, output, fmt, what, load_config(config), truth=truth)
     _notes(result)
     for written in result.written:
         typer.echo(str(written))
@@ -329,11 +379,12 @@ def _notes(result: PlotResult) -> None:
         typer.echo(f"note: {note}", err=True)
 
 
-def _plot_to_stdout(path: Path, fmt: str | None, what: str, config: SiriusConfig) -> None:
+def _plot_to_stdout(path: Path, fmt: str | None, what: str, config: SiriusConfig,
+                    truth: Path | None = None) -> None:
     """``-o -``: the one figure or table to standard output (several files are refused)."""
     kind = resolve_format(fmt, None)
     with tempfile.TemporaryDirectory(prefix="sirius-plot-") as folder:
-        result = plot_file(path, Path(folder), kind, what, config)
+        result = plot_file(path, Path(folder), kind, what, config, truth=truth)
         _notes(result)
         if len(result.written) != 1:
             raise BadInputError(
