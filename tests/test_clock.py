@@ -113,7 +113,7 @@ def test_plot_takes_a_truth_file_of_the_run_only(raw_recording: Path, tmp_path: 
     assert "other.mcap" in err and "do not overlap" in err
     assert not (tmp_path / "xy.png").exists()
     mine = _truth_file(tmp_path / "mine.mcap", start - 1_000_000_000, 30.0)
-    code, out, err = sirius(["plot", str(log), "--truth", str(mine), "-o",
+    code, _, err = sirius(["plot", str(log), "--truth", str(mine), "-o",
                              str(tmp_path / "table.csv")], capsys)
     assert code == 0, err
     assert "has its own true poses" in err  # the simulated replay's own are replaced

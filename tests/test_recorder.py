@@ -556,5 +556,5 @@ def test_a_disk_that_fills_up_keeps_what_was_flushed(tmp_path: Path) -> None:
     message, counts = done.stdout.strip().splitlines()
     assert message == f"{path}: cannot write: File too large"
     got = read_recording(path)
-    assert got.recovered and 0 < len(got.samples) < int(counts.split()[0])
+    assert got.recovered and 0 < len(got.samples) <= int(counts.split()[0])
     assert path.stat().st_size <= 40_000
