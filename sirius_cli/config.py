@@ -206,6 +206,8 @@ class RecoveryTuning(Section):
     encoder_timeout: float = num_field(
         0.2, Range(0, 5, "s", lo_open=True), "abort without encoders")
     stall_time: float = num_field(10.0, Range(0, 600, "s", lo_open=True), "abort without progress")
+    rest_distance: float = num_field(0.003, Range(0, 1, "m", lo_open=True),
+                                     "the end: the chair's predicted rest within this")
     response_time: float = num_field(0.03, Range(0, 5, "s", lo_open=True),
                                 "wheel response the inner loop asks of the chair model")
     accel_share: float = num_field(0.5, Range(0, 1, lo_open=True),

@@ -83,7 +83,8 @@ ARRIVED = "reached the start of the recording"
 _GAINS = ("k_phi", "b_phi", "tau_xy", "tau_phi", "k_mov")
 _LIMITS = ("e_x_max", "e_y_max", "e_phi_max")
 _TUNING = ("ramp_distance", "k_mov_min", "jump_distance", "jump_speed", "ramp_up_time",
-           "encoder_timeout", "stall_time", "response_time", "mismatch_speed", "mismatch_time")
+           "encoder_timeout", "stall_time", "rest_distance", "response_time", "mismatch_speed",
+           "mismatch_time")
 _GEOMETRY = ("wheel_radius", "half_track", "counts_per_rad")
 _CHAIR = ("motor_lag", "delay", "max_wheel_accel", "max_wheel_speed")
 
@@ -111,6 +112,7 @@ class Settings:
     ramp_up_time: FloatArray
     encoder_timeout: FloatArray
     stall_time: FloatArray
+    rest_distance: FloatArray
     response_time: FloatArray
     mismatch_speed: FloatArray
     mismatch_time: FloatArray
@@ -582,8 +584,13 @@ class RecoveryEngine:
         self._best[ids] = best
         self._put(ids, since=since, remaining=remaining)
         breach = breached(v.e_x, v.e_y, v.e_phi, v.d_q, v.nu, v.omega, s, s.k_phi)
+        # a jump goes on driving: it waits for the chair to be within jump_distance; the end
+        # stops it: it comes when a zero command lets the chair coast to within rest_distance
+        last = legs == self.legs - 1
+        within = np.where(last, s.rest_distance, s.jump_distance)
+        coasting = np.where(last, self._coast(ids, s), 0.0)
         code: IntArray = verdict(v.status, breach, t - since, remaining, speed, s, s.e_x_max,
-                                 self._coast(ids, s), mismatched)
+                                 coasting, mismatched, within)
         return code, t - since
 
     # -- the inner loop and the mismatch guard ---------------------------------------------------
