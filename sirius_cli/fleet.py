@@ -409,10 +409,10 @@ class Fleet:
             return
         ids = np.concatenate([i for i, _ in self._settling])
         slots = np.concatenate([k for _, k in self._settling])
-        mask = self._mask(chairs, slots)
-        first = round(float(np.max(chairs.t[slots])) * RATE)
-        for k in range(first + 1, first + round(REST_WAIT * RATE) + 1):  # the node's ticks
-            chairs.advance_to(k / RATE, mask)
+        ends = np.rint(chairs.t[slots] * RATE).astype(np.intp)  # each chair's end tick
+        wait = round(REST_WAIT * RATE)
+        for k in range(int(ends.min()) + 1, int(ends.max()) + wait + 1):  # the node's ticks
+            chairs.advance_to(k / RATE, self._mask(chairs, slots[(ends < k) & (k <= ends + wait)]))
         xy = np.column_stack((chairs.x[slots], chairs.y[slots]))
         for trial, (x, y) in zip(ids.tolist(), xy.tolist(), strict=True):
             out = self.outcomes[trial]
