@@ -103,18 +103,23 @@ def checked(paths: Sequence[Path]) -> tuple[list[Path], list[Path]]:
     return good, bad
 
 
-def replay(paths: Sequence[Path], chair: Chair, model: ChairDynamics, workers: int,
-           extra: dict[str, float] | None = None, guard: bool = True) -> list[TrialResult]:
-    """The path follower's replays of ``paths`` on ``chair`` with the ``[chair]`` ``model``
-    (``guard`` False: without the model-mismatch guard, as before issue 15)."""
+def scenario(name: str, chair: Chair, model: ChairDynamics, guard: bool = True,
+             extra: dict[str, float] | None = None) -> Scenario:
+    """The trials of one model case: the simulated ``chair`` (``chair.*``), the ``[chair]``
+    ``model`` (``model.*``), and, with ``guard`` False, no model-mismatch guard (as before
+    issue 15)."""
     settings = {f"chair.{k}": v for k, v in {**chair.params(), **(extra or {})}.items()}
-    axes = tuple((key, (value,)) for key, value in settings.items())
-    scenario = Scenario("envelope", axes=axes, seeds=(7,))
-    config = replace(SiriusConfig(), chair=model)
+    settings |= {f"model.{k}": getattr(model, k) for k in
+                 ("motor_lag", "delay", "max_wheel_accel", "max_wheel_speed")}
     if not guard:
-        config = replace(config, recovery=replace(config.recovery, mismatch_time=60.0))
-    return evaluate(list(paths), [scenario], controllers=("pf",), workers=workers,
-                    config=config)
+        settings["recovery.mismatch_time"] = 60.0
+    return Scenario(name, axes=tuple((k, (v,)) for k, v in settings.items()), seeds=(7,))
+
+
+def replay(paths: Sequence[Path], scenarios: Sequence[Scenario], workers: int,
+           ) -> list[TrialResult]:
+    """The path follower's replays of ``paths`` under each of ``scenarios``."""
+    return evaluate(list(paths), list(scenarios), controllers=("pf",), workers=workers)
 
 
 def summary(label: str, rows: Sequence[tuple[Chair, TrialResult]]) -> str:
@@ -149,18 +154,16 @@ def main() -> None:
             folder.mkdir()
             good, bad = checked([record(chair, s, folder) for s in SCRIPTS])
             refused += [f"{p.stem} on {chair.name}" for p in bad]
-            for case, scale in CASES.items():
-                rows = replay(good, chair, chair.model(scale), args.workers)
-                results[case] += [(chair, r) for r in rows]
             kinematic = ChairDynamics(motor_lag=0.0, delay=0.0, max_wheel_accel=1e4,
                                       max_wheel_speed=200.0)
-            results["before"] += [(chair, r) for r in replay(good, chair, kinematic,
-                                                             args.workers, guard=False)]
+            cases = [scenario(case, chair, chair.model(scale)) for case, scale in CASES.items()]
+            cases.append(scenario("before", chair, kinematic, guard=False))
             corner = chair.lag in (LAGS[0], LAGS[-1]) and chair.delay in (DELAYS[0], DELAYS[-1])
             if corner and chair.accel == ACCELS[1]:
-                delayed = replay(good, chair, chair.model(1.0), args.workers,
-                                 {"delay_rate": 0.05, "delay_max": 0.05})
-                results["delayed"] += [(chair, r) for r in delayed]
+                cases.append(scenario("delayed", chair, chair.model(1.0),
+                                      extra={"delay_rate": 0.05, "delay_max": 0.05}))
+            for row in replay(good, cases, args.workers):
+                results[row.scenario].append((chair, row))
             print(f"chair {n + 1}: {chair.name}: {len(good)} recordings pass check, "
                   f"{len(bad)} refused ({time.perf_counter() - start:.0f} s)", flush=True)
     print()
