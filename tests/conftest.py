@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import uuid
 from collections.abc import Iterator
@@ -59,6 +60,14 @@ def sirius(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, st
     code = run(args)
     out, err = capsys.readouterr()
     return code, out, err
+
+
+def popen(args: list[str], prefix: list[str] | None = None) -> subprocess.Popen[str]:
+    """Start ``args`` (under the command ``prefix``, e.g. the ``netns`` fixture's), its
+    output unbuffered and piped as text."""
+    return subprocess.Popen([*(prefix or []), *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
 
 
 def segment_samples(
