@@ -242,8 +242,8 @@ class ChairDynamics(Section):
 
     SECTION = "chair"
     motor_lag: float = num_field(0.2, Range(0, 10, "s"), "τ_m, motor lag (0: none)")
-    delay: float = num_field(0.0, Range(0, 1, "s"), "command-to-motor delay")
-    max_wheel_accel: float = num_field(15.0, Range(0, 1e4, "rad/s²", lo_open=True),
+    delay: float = num_field(0.03, Range(0, 1, "s"), "command-to-motor delay")
+    max_wheel_accel: float = num_field(3.0, Range(0, 1e4, "rad/s²", lo_open=True),
                                   "wheel accel limit")
     max_wheel_speed: float = num_field(10.0, Range(0, 200, "rad/s", lo_open=True),
                                        "wheel speed limit")

@@ -51,6 +51,7 @@ import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
+from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
@@ -140,6 +141,21 @@ def _seed_range(trials: int, seed: int, where: str) -> tuple[int, ...]:
     return tuple(range(seed, seed + trials))
 
 
+def shipped_scenarios() -> list[str]:
+    """Names of the scenarios shipped with sirius (``ideal``: the chair before issue 15;
+    ``chairs``: a family of ordinary chairs)."""
+    return sorted(p.stem for p in Path(str(files("sirius_drivers") / "scenarios")).glob("*.toml"))
+
+
+def shipped_scenario(name: str) -> Path:
+    """The file of a shipped scenario; BadInputError naming the known ones."""
+    path = Path(str(files("sirius_drivers") / "scenarios")) / f"{name}.toml"
+    if not path.is_file():
+        raise BadInputError(f"{name}: no such scenario file, nor a shipped scenario "
+                            f"(shipped: {', '.join(shipped_scenarios())})")
+    return path
+
+
 def load_scenario(path: str | Path, trials: int | None = None, seed: int = 0) -> Scenario:
     """Read a scenario file (module docstring); ``trials`` replaces the file's seeds.
 
@@ -150,6 +166,8 @@ def load_scenario(path: str | Path, trials: int | None = None, seed: int = 0) ->
         wrong type or out of range; the message names the file, the line and the key.
     """
     file = Path(path)
+    if not file.suffix and not file.exists():  # a scenario shipped with sirius, by name
+        file = shipped_scenario(str(path))
     try:
         text = file.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:

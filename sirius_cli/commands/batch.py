@@ -133,7 +133,8 @@ def command(
     ],
     scenarios: Annotated[
         list[Path] | None,
-        typer.Option("--scenarios", "-s", help="Scenario TOML sweep (repeatable)."),
+        typer.Option("--scenarios", "-s", help="Scenario TOML sweep, or a shipped one by name "
+                     "(ideal, chairs); repeatable."),
     ] = None,
     trials: Annotated[
         int | None, typer.Option("--trials", "-n", help="Seeds per scenario point.")

@@ -71,6 +71,7 @@ from sirius_cli.recorder import (
     record_sim,
 )
 from sirius_cli.streams import output_path
+from sirius_drivers.chair import ChairParams
 from sirius_drivers.codec import ChairCodec
 from sirius_drivers.script import DriveScript, load_script, sample_script, sample_scripts
 from sirius_drivers.simbus import INTERFACE_NAME, SimChairBus
@@ -245,6 +246,7 @@ def _sim_run(source: _Source, settings: SiriusConfig, out: Path, raw: bool,
     script = resolve_script(source.script)
     bus = open_bus(INTERFACE_NAME, source.channel, source.bitrate,
                    **{"geometry": settings.geometry, "layout": settings.can,
+                      "params": ChairParams.from_dynamics(settings.chair),
                       "receive_own_messages": raw, **source.bus_kwargs})
     assert isinstance(bus, SimChairBus)
     try:

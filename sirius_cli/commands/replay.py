@@ -62,8 +62,9 @@ class ReplayRequest:
     initial_error: Pose = (0.0, 0.0, 0.0)
     force: bool = False
     seed: int | None = None
-    chair: ChairParams = field(default_factory=ChairParams)
-    """The in-process simulated chair's parameters (motor lag, slip, faults)."""
+    chair: ChairParams | None = None
+    """The in-process simulated chair's parameters (motor lag, slip, faults); ``None``: the
+    configuration's ``[chair]`` (so a configured chair and its simulation agree)."""
     bus_kwargs: Mapping[str, object] = field(default_factory=dict)
     """More keyword arguments for the python-can bus (``--bus-kwargs``); they win."""
 
