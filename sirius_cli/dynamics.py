@@ -1,7 +1,7 @@
 """The chair's wheel drive as the controller models it: delay, lag, limits (issue 15).
 
 A powered wheelchair does not obey a wheel-speed command at once. Its drive is modelled per
-wheel (docs/design.md §7) as a command delay d, then a first-order lag τ with an
+wheel (docs/design.md §12) as a command delay d, then a first-order lag τ with an
 acceleration limit A:
 
     dθ̇/dt(t) = sat_A((u(t − d) − θ̇(t)) / τ).

@@ -154,7 +154,7 @@ def progress_mark(best: Real, since: Real, t: Real, remaining: Real) -> tuple[Re
 
 def breached(e_x: Real, e_y: Real, e_phi: Real, d_q: Real, nu: Real, omega: Real,
              limits: LimitsLike, k_phi: Real) -> Real:
-    """Whether errors or command are unsafe (DESIGN §8): non-finite, out of a limit, or
+    """Whether errors or command are unsafe (docs/design.md §8): non-finite, out of a limit, or
     d_q ≥ 2K_φ (the convergence ball of Theorem 2). A bool, or one per trial."""
     finite = (ew.isfinite(e_x) & ew.isfinite(e_y) & ew.isfinite(e_phi) & ew.isfinite(d_q)
               & ew.isfinite(nu) & ew.isfinite(omega))
@@ -208,7 +208,7 @@ def verdict(status: Real, breach: Real, stalled_for: Real, remaining: Real, spee
 
 
 def limit_breach(step: StepResult, config: SiriusConfig) -> str | None:
-    """Why the errors of ``step`` are unsafe (DESIGN §8), or ``None``."""
+    """Why the errors of ``step`` are unsafe (docs/design.md §8), or ``None``."""
     lim, k_phi = config.limits, config.gains.k_phi
     errors = (step.e_x, step.e_y, step.e_phi, step.d_q, step.nu, step.omega)
     if not breached(*errors, lim, k_phi):

@@ -1,4 +1,4 @@
-"""The replay loop: encoder frames in, recovery steps, wheel-speed commands out (DESIGN §8).
+"""The replay loop: encoder frames in, recovery steps, wheel-speed commands out (docs/design.md §8).
 
 :func:`run_replay` drives a :class:`~sirius_cli.recovery.Recovery` from a python-can bus. It
 is paced by the chair's ``EncoderCounts`` frames: each one updates the odometry, runs one
