@@ -1,4 +1,4 @@
-"""The paper's path follower (sections 3–5, docs/design.md §6): projection, ṙ, motion exigency ∩ law.
+"""The paper's path follower (sections 3–5; docs/design.md §6): projection, ṙ, exigency ∩ law.
 
 Errors live in the path frame at the projected point q_des(r) (paper section 2)::
 

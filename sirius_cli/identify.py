@@ -55,7 +55,7 @@ from sirius_drivers.codec import ChairCodec
 FloatArray = NDArray[np.float64]
 
 WATCHDOG = ChairParams().watchdog
-"""s: the chair stops this long after the last command (DESIGN §4)."""
+"""s: the chair stops this long after the last command (docs/design.md §4)."""
 BRAKE = ChairParams().brake_speed
 """rad/s: the chair's brake and dead band, as the simulated chair has it."""
 _MIN_SAMPLES = 20
