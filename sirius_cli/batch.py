@@ -98,6 +98,8 @@ FloatArray = NDArray[np.float64]
 
 CONTROLLERS = ("pf", "kanayama", "pure-pursuit")
 """Controller names: the paper's path follower and its two peers (:mod:`sirius_cli.peers`)."""
+LOCK_STEP = "lock-step"
+"""A row's ``engine`` when the fleet ran it (:mod:`sirius_cli.fleet`)."""
 ERROR = "error"
 """Outcome of a trial that raised (the reason names the exception); the batch goes on."""
 REFUSED = "refused"
@@ -492,6 +494,9 @@ class TrialResult:
     end_distance_true: float
     max_deviation: float
     deviation_reference: str
+    engine: str = "per-trial"
+    """How the trial ran: ``lock-step`` (the fleet), or ``per-trial`` (the loop: peers, run
+    logs, delayed frames, ``--engine loop``, or a fleet that failed — logged)."""
 
     @property
     def metrics(self) -> TrialMetrics:
@@ -508,6 +513,7 @@ class TrialResult:
         }
         row.update(dict(self.settings))
         row.update(asdict(self.metrics))
+        row["engine"] = self.engine
         return row
 
 
@@ -633,7 +639,8 @@ def _run_fleets(chunk: Chunk, model: PathModel, reference: PathReference,
             continue
         for (spec, _), out in zip(group, outcomes, strict=True):
             if out.supported:
-                results[spec.index] = _result(spec, chunk.source, fleet_metrics(out, reference))
+                row = _result(spec, chunk.source, fleet_metrics(out, reference))
+                results[spec.index] = replace(row, engine=LOCK_STEP)
     return results
 
 

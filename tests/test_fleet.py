@@ -77,6 +77,8 @@ def assert_same_rows(fleet: list[TrialResult], loop: list[TrialResult]) -> None:
         a, b = mine.to_dict(), theirs.to_dict()
         assert a.keys() == b.keys()
         for key, value in b.items():
+            if key == "engine":  # which engine ran the row: the one thing that differs
+                continue
             if isinstance(value, float):
                 assert a[key] == pytest.approx(value, rel=0, abs=1e-9, nan_ok=True), (
                     mine.index, key)
@@ -132,6 +134,24 @@ def test_peers_and_delayed_frames_are_left_to_the_loop(recording: Path) -> None:
     both = ("pf", "kanayama")
     assert_same_rows(evaluate([recording], [scenario], controllers=both, engine="fleet"),
                      evaluate([recording], [scenario], controllers=both, engine="loop"))
+
+
+def test_each_row_says_which_engine_ran_it_and_a_failed_fleet_is_logged(
+    recording: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture,
+) -> None:
+    both = ("pf", "kanayama")
+    rows = evaluate([recording], controllers=both)
+    assert [r.engine for r in rows] == [batch.LOCK_STEP, "per-trial"]
+
+    def broken(self: Fleet) -> list[Any]:
+        raise RuntimeError("a fleet that fails")
+
+    monkeypatch.setattr(Fleet, "run", broken)
+    with caplog.at_level("WARNING", logger="sirius_cli.batch"):
+        fallen = evaluate([recording], controllers=("pf",))
+    assert [r.engine for r in fallen] == ["per-trial"]
+    assert fallen[0].outcome == rows[0].outcome
+    assert "lock-step engine failed" in caplog.text
 
 
 def test_a_fleet_needs_one_b_phi(recording: Path) -> None:

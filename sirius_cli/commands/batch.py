@@ -35,6 +35,7 @@ from sirius_cli.batch import (
     CONTROLLERS,
     ENGINES,
     ERROR,
+    LOCK_STEP,
     NO_TRUE_PATH,
     REFUSED,
     ControllerSummary,
@@ -92,8 +93,10 @@ def render(console: Console, results: Sequence[TrialResult], seconds: float) -> 
     """The summary after a batch: counts, the table, and notes."""
     steps = sum(r.steps for r in results)
     rate = steps / seconds if seconds > 0 else math.inf
+    fast = sum(1 for r in results if r.engine == LOCK_STEP)
     console.print(f"{len(results)} trials, {steps} control steps in {seconds:.1f} s "
-                  f"({rate:,.0f} steps/s)")
+                  f"({rate:,.0f} steps/s); {fast} in the lock-step engine, "
+                  f"{len(results) - fast} in the per-trial loop")
     console.print(summary_table(summarise(results)))
     console.print(f"deviation measured against the {NO_TRUE_PATH}")
     refused = {r.recording: r.reason for r in results if r.outcome == REFUSED}
