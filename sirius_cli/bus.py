@@ -27,8 +27,9 @@ def python_can_configured() -> bool:
     try:
         return bool(can.util.load_config().get("interface"))
     except (can.CanInterfaceNotImplementedError, ValueError) as exc:
-        logger.warning("ignoring python-can's configuration, which python-can cannot use: %s",
-                       exc)
+        if 'type "None"' not in str(exc):  # python-can's way of saying "none configured"
+            logger.warning("ignoring python-can's configuration, which python-can cannot use:"
+                           " %s", exc)
         return False
 
 

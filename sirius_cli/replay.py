@@ -137,7 +137,8 @@ class ReplayOutcome:
     ``outcome`` is ``completed``, ``aborted`` or ``interrupted``; ``reason`` says why it
     stopped; ``steps`` counts control steps; ``max_e_y`` is max |e_y| (m); ``pose`` the last
     odometry pose — where the chair came to rest once a step ended the recovery, ``rested``
-    telling whether the wheels did stand still within ``REST_WAIT``; ``duration`` the
+    telling whether the wheels did stand still within ``REST_WAIT`` and ``rest_truth`` the
+    simulated chair's true pose then (``None`` on a real bus); ``duration`` the
     replay's length in bus time (s, to its last control step); ``zero_sent`` whether the
     final zero wheel-speed command went out.
     """
@@ -151,6 +152,7 @@ class ReplayOutcome:
     duration: float = 0.0
     zero_sent: bool = False
     rested: bool = False
+    rest_truth: Pose | None = None
     malformed: int = 0
     events: list[Event] = field(default_factory=list)
 
@@ -333,9 +335,11 @@ def _settle(loop: _Loop) -> None:
         elif loop.clock() - still_since >= STILL_TIME:
             break
     loop.outcome.rested = loop.clock() - still_since >= STILL_TIME
-    if loop.sink is not None and loop.truth is not None:
+    if loop.truth is not None:
         true = loop.truth()
-        loop.sink.add_truth(TruthPose(rest_t, true.x, true.y, true.phi))
+        loop.outcome.rest_truth = (true.x, true.y, true.phi)
+        if loop.sink is not None:
+            loop.sink.add_truth(TruthPose(rest_t, true.x, true.y, true.phi))
 
 
 def _send_zero(bus: can.BusABC, codec: ChairCodec) -> bool:

@@ -134,7 +134,7 @@ def replay(request: ReplayRequest) -> ReplayReport:
             log.set_outcome(outcome.outcome, outcome.reason)
     finally:
         bus.shutdown()
-    x, y, _ = outcome.pose
+    x, y, _ = outcome.rest_truth or outcome.pose  # the true pose where the chair is simulated
     x0, y0, _ = model.start_pose
     return ReplayReport(outcome, request.output, len(model.pieces), math.hypot(x - x0, y - y0),
                         recording.recovered, simulated)
@@ -171,7 +171,10 @@ def _render(report: ReplayReport) -> None:
     typer.echo(
         f"  {o.steps} control steps, {o.duration:.1f} s, {o.jumps} jump(s) over "
         f"{report.pieces} piece(s); max |e_y| {o.max_e_y * 100:.2f} cm; "
-        f"stopped {report.distance_to_start * 100:.1f} cm from the start (odometry)"
+        f"{'came to rest' if o.rested else 'stopped'} {report.distance_to_start * 100:.1f} cm"
+        f" from the start ({'true pose' if o.rest_truth else 'odometry'})"
+        + ("" if o.rested or o.outcome != COMPLETED else
+           "; the wheels were still turning 3 s after the end")
     )
     if report.recovered_file:
         typer.echo("  note: the recording was recovered from a file without a footer")
