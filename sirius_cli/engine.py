@@ -20,6 +20,7 @@ follower's, so every controller meets the same guards).
 from __future__ import annotations
 
 import dataclasses
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple, Protocol
@@ -351,13 +352,28 @@ class MotionTables:
 
 def _leg_plan(piece: Piece, grid: FloatArray, metres: FloatArray,
               limits: PlanLimits) -> FloatArray:
-    """The planned K_mov on a leg's grid (r increasing), travelled from r_max to 0."""
-    points = piece.points(grid)
-    rates = wheel_rates(points.nu, points.omega, limits)
-    travel = (metres[-1] - metres)[::-1]
-    planned = plan_speeds(travel, (rates[0][::-1], rates[1][::-1]), limits)
-    flipped: FloatArray = planned[::-1]
-    return flipped
+    """The planned K_mov on a leg's grid (r increasing), travelled from r_max to 0.
+
+    Planned on every ``PLAN_STRIDE``-th grid point (a quarter sample: the plan is smooth at
+    that scale) and interpolated back; kept per piece and limits, since every replay and
+    batch trial of a recording asks for the same plans.
+    """
+    known = _PLANS.setdefault(piece, {})
+    if limits not in known:
+        coarse = np.unique(np.append(np.arange(0, len(grid), PLAN_STRIDE), len(grid) - 1))
+        points = piece.points(grid[coarse])
+        rates = wheel_rates(points.nu, points.omega, limits)
+        travel = (metres[-1] - metres[coarse])[::-1]
+        planned = plan_speeds(travel, (rates[0][::-1], rates[1][::-1]), limits)[::-1]
+        known[limits] = np.interp(metres, metres[coarse], planned)
+    return known[limits]
+
+
+PLAN_STRIDE = 2
+"""Grid points (of eight per sample) per point of the K_mov plan."""
+_PLANS: weakref.WeakKeyDictionary[Piece, dict[PlanLimits, FloatArray]] = (
+    weakref.WeakKeyDictionary())
+"""The plans made so far, per piece (forgotten with the piece)."""
 
 
 # -- one step's result --------------------------------------------------------------------------
