@@ -356,8 +356,10 @@ def _segment_distance(p: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray
 class TrialMetrics:
     """What one trial measured (SI units, radians); NaN where there was no control step.
 
-    ``mean_speed``: odometry distance over ``duration``. ``end_distance_odometry`` /
-    ``end_distance_true``: the final pose's distance from the recording's start.
+    ``mean_speed``: odometry distance over ``duration``. ``end_distance_odometry``: the
+    odometry pose's distance from the recording's start at the last control step;
+    ``end_distance_true``: the true pose's where the chair came to rest (the loop waits for
+    the wheels to stand still after the end), m.
     ``max_deviation``: largest distance of the true position from ``deviation_reference``.
     """
 

@@ -57,8 +57,8 @@ LABELS: dict[str, tuple[str, float, str]] = {
     "duration": ("duration, s", 1.0, ".1f"),
     "jumps": ("jumps", 1.0, ".0f"),
     "mean_speed": ("mean speed, m/s", 1.0, ".3f"),
-    "end_distance_odometry": ("end to start (odometry), cm", 100.0, ".2f"),
-    "end_distance_true": ("end to start (true), cm", 100.0, ".2f"),
+    "end_distance_odometry": ("end to start (odometry, last step), cm", 100.0, ".2f"),
+    "end_distance_true": ("end to start (true, at rest), cm", 100.0, ".2f"),
     "max_deviation": ("max deviation from path, cm", 100.0, ".2f"),
 }
 """Summary rows: label with unit, scale to that unit, number format."""
