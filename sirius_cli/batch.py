@@ -57,380 +57,76 @@ import statistics
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from contextlib import ExitStack
-from dataclasses import asdict, dataclass, field, fields, replace
-from functools import cached_property
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
-from sirius_cli.bound import CheckSettings, check_path
-from sirius_cli.config import Gains, RobotGeometry, SiriusConfig
-from sirius_cli.control import Controller, PathFollower
-from sirius_cli.engine import COMPLETED, Recovery
+from sirius_cli.config import RobotGeometry, SiriusConfig
+from sirius_cli.engine import COMPLETED
 from sirius_cli.errors import BadInputError
-from sirius_cli.fleet import Fleet, FleetOutcome, FleetTrial, Sums
+from sirius_cli.fleet import Fleet, FleetOutcome, FleetTrial
 from sirius_cli.fleet import supported as fleet_supports
 from sirius_cli.kinematics import offset_pose
 from sirius_cli.logs import (
-    Recording,
-    RunLog,
     RunLogWriter,
     file_sha256,
-    read_recording,
-    recording_geometry,
 )
-from sirius_cli.path import PathModel, build_path
-from sirius_cli.peers import Kanayama, KanayamaGains, PurePursuit, PursuitParams
-from sirius_cli.records import EncoderSample, Event, ReplayState, TruthPose
-from sirius_cli.replay import Reading, ReplayOutcome, ReplaySink, run_link
+from sirius_cli.metrics import (
+    NO_TRUE_PATH,
+    PathReference,
+    Sums,
+    TrialMetrics,
+    metrics_of,
+    run_log_metrics,
+    trial_metrics,
+)
+from sirius_cli.path import PathModel
+from sirius_cli.records import EncoderSample
 from sirius_cli.scenarios import Scenario, ScenarioPoint, default_scenario, load_scenario
-from sirius_drivers.chair import ChairParams
-from sirius_drivers.codec import ChairCodec, wrap_int32
-from sirius_drivers.simbus import ChairNode, ChairReport, SimOptions, chair_node
+from sirius_cli.trial import (
+    CONTROLLERS,
+    LoadedPath,
+    SimLink,
+    TrialLog,
+    TrialPlan,
+    load_path,
+    make_controller,
+    parse_controllers,
+    path_model,
+    plan_trial,
+    refuse_failing,
+    simulate_trial,
+)
+from sirius_drivers.codec import ChairCodec
+
+__all__ = [
+    "CONTROLLERS", "NO_TRUE_PATH", "LoadedPath", "PathReference", "SimLink", "Sums",
+    "TrialLog", "TrialMetrics", "TrialPlan", "load_path", "make_controller", "metrics_of",
+    "parse_controllers", "path_model", "plan_trial", "refuse_failing", "run_log_metrics",
+    "simulate_trial", "trial_metrics",
+]
+"""Trial set-up (:mod:`sirius_cli.trial`) and metrics (:mod:`sirius_cli.metrics`) are
+importable from here too, as before they had modules of their own."""
 
 logger = logging.getLogger(__name__)
 
 Pose = tuple[float, float, float]
 FloatArray = NDArray[np.float64]
 
-CONTROLLERS = ("pf", "kanayama", "pure-pursuit")
-"""Controller names: the paper's path follower and its two peers (:mod:`sirius_cli.peers`)."""
 LOCK_STEP = "lock-step"
 """A row's ``engine`` when the fleet ran it (:mod:`sirius_cli.fleet`)."""
 ERROR = "error"
 """Outcome of a trial that raised (the reason names the exception); the batch goes on."""
 REFUSED = "refused"
 """Outcome of the trials of a recording that fails ``sirius check`` (without ``force``)."""
-NO_TRUE_PATH = "path model (the recording carries no true path)"
 Executor = Literal["process", "dask"]
 Engine = Literal["fleet", "loop"]
 ENGINES = ("fleet", "loop")
 """``fleet``: the lock-step engine (:mod:`sirius_cli.fleet`) where it models the trial, the
 per-trial loop elsewhere; ``loop``: the per-trial loop for every trial (the reference)."""
-
-
-# -- controllers --------------------------------------------------------------------------------
-
-
-def make_controller(name: str, gains: Gains) -> Controller:
-    """The controller ``name`` (one of :data:`CONTROLLERS`) with K_φ and b_φ from ``gains``.
-
-    The peers report d_q with the same K_φ and regulate their speed on the same ellipse (5)
-    (b_φ); their own gains keep the defaults of :mod:`sirius_cli.peers`.
-    """
-    if name == "pf":
-        return PathFollower(gains)
-    if name == "kanayama":
-        return Kanayama(KanayamaGains(b_phi=gains.b_phi, k_phi=gains.k_phi))
-    if name == "pure-pursuit":
-        return PurePursuit(PursuitParams(b_phi=gains.b_phi, k_phi=gains.k_phi))
-    raise BadInputError(f"unknown controller {name!r} (known: {', '.join(CONTROLLERS)})")
-
-
-def parse_controllers(text: str) -> tuple[str, ...]:
-    """``"pf,kanayama"`` → ("pf", "kanayama"); BadInputError for an unknown or empty list."""
-    names = tuple(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
-    if not names:
-        raise BadInputError("--controller needs at least one of " + ", ".join(CONTROLLERS))
-    for name in names:
-        if name not in CONTROLLERS:
-            raise BadInputError(f"unknown controller {name!r} (known: {', '.join(CONTROLLERS)})")
-    return names
-
-
-# -- one trial, as sirius replay builds it --------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class LoadedPath:
-    """A recording read back, the configuration with its geometry, and its path model."""
-
-    recording: Recording
-    config: SiriusConfig
-    model: PathModel
-
-
-def load_path(path: Path, config: SiriusConfig) -> LoadedPath:
-    """Read a recording and build its path model with the recording's own geometry."""
-    recording = read_recording(path)
-    geometry = recording_geometry(recording, config.geometry)
-    model = path_model(recording.samples, geometry, str(path))
-    return LoadedPath(recording, replace(config, geometry=geometry), model)
-
-
-def path_model(
-    samples: Sequence[EncoderSample], geometry: RobotGeometry, source: str
-) -> PathModel:
-    """The path model of a recording's samples (the one call replay and batch both make)."""
-    return build_path(samples, geometry, source=source)
-
-
-def refuse_failing(model: PathModel, config: SiriusConfig, source: str, force: bool) -> None:
-    """BadInputError when the path fails ``sirius check`` (unless ``force``)."""
-    report = check_path(model, CheckSettings.from_config(config))
-    if report.ok or force:
-        return
-    listed = "; ".join(v.describe() for v in report.violations[:3])
-    more = f" (+{len(report.violations) - 3} more)" if len(report.violations) > 3 else ""
-    raise BadInputError(
-        f"{source}: fails sirius check: {listed}{more}; use --force to replay anyway"
-    )
-
-
-@dataclass(frozen=True)
-class TrialPlan:
-    """One replay on the simulated chair: the recovery, the start pose and the chair.
-
-    ``chair`` holds what :class:`~sirius_drivers.simbus.SimChairBus` (``sirius replay``) and
-    :class:`SimLink` (batch) both build the chair and its node from (simulated clock).
-    """
-
-    recovery: Recovery
-    start: Pose
-    chair: SimOptions
-
-
-def plan_trial(
-    model: PathModel,
-    config: SiriusConfig,
-    controller: Controller,
-    initial_error: Pose = (0.0, 0.0, 0.0),
-    chair: ChairParams | None = None,
-    seed: int | None = None,
-) -> TrialPlan:
-    """The recovery of ``model`` from its end pose ⊕ ``initial_error`` (e_x, e_y m; e_φ rad).
-
-    ``config.geometry`` is the replaying chair's (odometry and the simulated chair); the path
-    model keeps the recording's.
-    """
-    start = offset_pose(model.end_pose, initial_error)
-    params = chair or ChairParams.from_dynamics(config.chair)
-    options = SimOptions(clock="sim", seed=seed, pose=start, params=params,
-                         geometry=config.geometry, layout=config.can)
-    return TrialPlan(Recovery(model, controller, config), start, options)
-
-
-@dataclass
-class SimLink:
-    """The simulated chair without a bus, as :class:`SimChairBus` shows it in simulated time.
-
-    :meth:`receive` advances the node to its next delivery (or to the deadline) exactly as
-    ``SimChairBus.recv`` does, and hands over the reports' contents instead of frames:
-    counts wrapped to int32 as on the wire. Commands reach the chair quantised as the
-    ``WheelSpeedCmd`` frame quantises them.
-    """
-
-    node: ChairNode
-    _pending: list[ChairReport] = field(default_factory=list)
-
-    @classmethod
-    def open(cls, options: SimOptions, codec: ChairCodec | None = None) -> SimLink:
-        """The link to a chair built from ``options`` (as :class:`SimChairBus` builds it)."""
-        return cls(chair_node(options, codec=codec))
-
-    @property
-    def now(self) -> float:
-        """Simulated time, s."""
-        return self.node.now
-
-    def truth(self) -> TruthPose:
-        """The chair's true pose now."""
-        return self.node.chair.truth()
-
-    def receive(self, timeout: float) -> Reading | None:
-        """The next report within ``timeout`` simulated seconds, decoded; else ``None``."""
-        node = self.node
-        deadline = node.now + max(timeout, 0.0)
-        while not self._pending:
-            upcoming = node.next_time()
-            if upcoming > deadline:
-                node.advance_reports(deadline)
-                return None
-            self._pending = node.advance_reports(upcoming)[::-1]
-        report = self._pending.pop()
-        stamp = node.epoch + report.arrival
-        if report.counts is not None:
-            return Reading(stamp, counts=(wrap_int32(report.counts[0]),
-                                          wrap_int32(report.counts[1])))
-        assert report.status is not None
-        return Reading(stamp, estop=report.status.estop)
-
-    def command(self, wheel_right: float, wheel_left: float) -> None:
-        """Apply a command now, quantised as its ``WheelSpeedCmd`` frame quantises it."""
-        self.node.chair.command(*self.node.codec.quantise_command(wheel_right, wheel_left))
-
-    def stop(self) -> bool:
-        """Command zero; always delivered."""
-        self.command(0.0, 0.0)
-        return True
-
-
-@dataclass
-class TrialLog:
-    """A :class:`~sirius_cli.replay.ReplaySink` that keeps a trial in memory (and a run log).
-
-    ``writer``: also write every record to a run log (``--keep-logs``); ``None`` for none.
-    """
-
-    writer: RunLogWriter | None = None
-    states: list[ReplayState] = field(default_factory=list)
-    events: list[Event] = field(default_factory=list)
-    truth: list[TruthPose] = field(default_factory=list)
-
-    def add_state(self, state: ReplayState) -> None:
-        """Keep one control step."""
-        self.states.append(state)
-        if self.writer is not None:
-            self.writer.add_state(state)
-
-    def add_event(self, event: Event) -> None:
-        """Keep one event."""
-        self.events.append(event)
-        if self.writer is not None:
-            self.writer.add_event(event)
-
-    def add_truth(self, pose: TruthPose) -> None:
-        """Keep one true pose."""
-        self.truth.append(pose)
-        if self.writer is not None:
-            self.writer.add_truth(pose)
-
-
-def simulate_trial(plan: TrialPlan, sink: ReplaySink, codec: ChairCodec | None = None,
-                   ) -> ReplayOutcome:
-    """Run one planned trial on a bus-free chair to its end (no I/O unless ``sink`` writes)."""
-    link = SimLink.open(plan.chair, codec)
-    return run_link(link, plan.recovery, plan.start, sink, truth=link.truth,
-                    clock=lambda: link.node.chair.t)
-
-
-# -- metrics ---------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, eq=False)
-class PathReference:
-    """The recorded path as a dense polyline, for the true pose's deviation from it, m."""
-
-    start: Pose
-    points: FloatArray
-    label: str = NO_TRUE_PATH
-
-    @classmethod
-    def from_model(cls, model: PathModel, per_sample: int = 4) -> PathReference:
-        """The path model's positions, ``per_sample`` points per sample interval."""
-        xy = [np.column_stack(piece.dense(per_sample)[1][:2]) for piece in model.pieces]
-        return cls(model.start_pose, np.concatenate(xy))
-
-    @cached_property
-    def _tree(self) -> Any:
-        return cKDTree(self.points)
-
-    def distances(self, xy: FloatArray) -> FloatArray:
-        """Distance of each point (rows of ``xy``) from the polyline, m."""
-        if len(xy) == 0:
-            return np.zeros(0)
-        nearest = np.asarray(self._tree.query(xy)[1], dtype=np.intp)
-        best: FloatArray = np.full(len(xy), np.inf)
-        last = len(self.points) - 1
-        for shift in (-1, 0):
-            a = np.clip(nearest + shift, 0, max(last - 1, 0))
-            b = np.minimum(a + 1, last)
-            best = np.minimum(best, _segment_distance(xy, self.points[a], self.points[b]))
-        return best
-
-
-def _segment_distance(p: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
-    """Distance of points p from segments a–b (row-wise), m."""
-    ab = b - a
-    length2 = np.einsum("ij,ij->i", ab, ab)
-    u = np.einsum("ij,ij->i", p - a, ab) / np.where(length2 > 0.0, length2, 1.0)
-    gap = p - (a + np.clip(u, 0.0, 1.0)[:, None] * ab)
-    distance: FloatArray = np.hypot(gap[:, 0], gap[:, 1])
-    return distance
-
-
-@dataclass(frozen=True)
-class TrialMetrics:
-    """What one trial measured (SI units, radians); NaN where there was no control step.
-
-    ``mean_speed``: odometry distance over ``duration``. ``end_distance_odometry``: the
-    odometry pose's distance from the recording's start at the last control step;
-    ``end_distance_true``: the true pose's where the chair came to rest (the loop waits for
-    the wheels to stand still after the end), m.
-    ``max_deviation``: largest distance of the true position from ``deviation_reference``.
-    """
-
-    outcome: str
-    reason: str
-    steps: int
-    duration: float
-    jumps: int
-    max_e_y: float
-    rms_e_y: float
-    max_e_phi: float
-    mean_speed: float
-    end_distance_odometry: float
-    end_distance_true: float
-    max_deviation: float
-    deviation_reference: str
-
-
-def trial_metrics(
-    outcome: str,
-    reason: str,
-    states: Sequence[ReplayState],
-    events: Sequence[Event],
-    truth: Sequence[TruthPose],
-    reference: PathReference,
-) -> TrialMetrics:
-    """The metrics of a trial from its states, events and true poses (a run log's content)."""
-    jumps = sum(1 for e in events if e.kind == "jump")
-    if not states:
-        return metrics_of(outcome, reason, Sums(jumps=jumps), reference)
-    e_y = np.array([s.e_y for s in states])
-    odo = np.array([(s.x, s.y) for s in states])
-    true_xy = np.array([(p.x, p.y) for p in truth]).reshape(-1, 2)
-    deviation = reference.distances(true_xy)
-    sums = Sums(
-        jumps=jumps, states=len(states), duration=states[-1].t,
-        sum_e_y2=float(np.sum(e_y * e_y)), max_e_y=float(np.max(np.abs(e_y))),
-        max_e_phi=max(abs(s.e_phi) for s in states),
-        travelled=float(np.sum(np.hypot(*np.diff(odo, axis=0).T))),
-        last_odometry=(float(odo[-1, 0]), float(odo[-1, 1])),
-        last_truth=((float(true_xy[-1, 0]), float(true_xy[-1, 1])) if len(true_xy)
-                    else (math.nan, math.nan)),
-        max_deviation=float(np.max(deviation)) if len(deviation) else math.nan,
-    )
-    return metrics_of(outcome, reason, sums, reference)
-
-
-def metrics_of(outcome: str, reason: str, sums: Sums, reference: PathReference) -> TrialMetrics:
-    """The metrics of a trial (NaN where there was no logged step)."""
-    if sums.states == 0:
-        nan = math.nan
-        return TrialMetrics(outcome, reason, 0, 0.0, sums.jumps, nan, nan, nan, nan, nan, nan,
-                            nan, reference.label)
-    x0, y0, _ = reference.start
-    return TrialMetrics(
-        outcome, reason, sums.states, sums.duration, sums.jumps,
-        max_e_y=sums.max_e_y,
-        rms_e_y=math.sqrt(sums.sum_e_y2 / sums.states),
-        max_e_phi=sums.max_e_phi,
-        mean_speed=sums.travelled / sums.duration if sums.duration > 0.0 else 0.0,
-        end_distance_odometry=math.hypot(sums.last_odometry[0] - x0, sums.last_odometry[1] - y0),
-        end_distance_true=math.hypot(sums.last_truth[0] - x0, sums.last_truth[1] - y0),
-        max_deviation=sums.max_deviation,
-        deviation_reference=reference.label,
-    )
-
-
-def run_log_metrics(log: RunLog, model: PathModel) -> TrialMetrics:
-    """:func:`trial_metrics` of a run log written by ``sirius replay`` (or ``--keep-logs``)."""
-    return trial_metrics(str(log.meta["outcome"]), str(log.meta["reason"]), log.states,
-                         log.events, log.truth, PathReference.from_model(model))
 
 
 # -- trials, results -------------------------------------------------------------------------------

@@ -15,12 +15,12 @@ steps every trial at once:
 - the recovery: :func:`~sirius_cli.recovery.k_mov_at`, :func:`~sirius_cli.recovery.breached`,
   :func:`~sirius_cli.recovery.verdict` and the same jump (a Newton search from the next
   piece's end);
-- the schedule of :class:`~sirius_cli.batch.SimLink` and :func:`sirius_cli.replay.run_link`:
+- the schedule of :class:`~sirius_cli.trial.SimLink` and :func:`sirius_cli.replay.run_link`:
   encoder frames at 100 Hz with the node's seeded losses, status frames at 10 Hz, the
   200 ms encoder timeout counted exactly as the loop counts it, commands quantised as the
   ``WheelSpeedCmd`` frame quantises them.
 
-So a trial gives the same metrics here as one :func:`~sirius_cli.batch.simulate_trial`
+So a trial gives the same metrics here as one :func:`~sirius_cli.trial.simulate_trial`
 (tested to 1e-9). What the engine does not model it leaves to that per-trial loop, by
 returning ``None`` for the trial: delayed frames (``chair.delay_rate > 0``), a command outside
 the DBC signal's range (which the frame encoder refuses), a node schedule other than
@@ -46,6 +46,7 @@ from sirius_cli.engine import (
     RecoveryEngine,
     Settings,
 )
+from sirius_cli.metrics import Sums
 from sirius_cli.odometry import odometry_step
 from sirius_cli.path import PathModel, StackedGrids
 from sirius_cli.replay import REST_WAIT, timeout_reason
@@ -69,7 +70,7 @@ FLUSH_EVERY = 8
 
 
 class Reference(Protocol):
-    """The recorded path as a polyline (:class:`sirius_cli.batch.PathReference`)."""
+    """The recorded path as a polyline (:class:`sirius_cli.metrics.PathReference`)."""
 
     @property
     def points(self) -> FloatArray: ...
@@ -85,29 +86,6 @@ class FleetTrial:
     start: Pose
     chair: ChairParams
     seed: int
-
-
-@dataclass(frozen=True)
-class Sums:
-    """What a trial's metrics are made of: counts, sums and extremes over its logged steps.
-
-    The per-trial loop takes them from the run log's records
-    (:func:`sirius_cli.batch.trial_metrics`), the lock-step engine accumulates them step by
-    step; :func:`sirius_cli.batch.metrics_of` turns either into the metrics. ``states``:
-    finite logged steps; ``duration``: the last one's t, s; ``sum_e_y2``: Σ e_y², m²;
-    ``travelled``: odometry path length, m; positions in m, angles in rad.
-    """
-
-    jumps: int = 0
-    states: int = 0
-    duration: float = 0.0
-    sum_e_y2: float = 0.0
-    max_e_y: float = 0.0
-    max_e_phi: float = 0.0
-    travelled: float = 0.0
-    last_odometry: tuple[float, float] = (math.nan, math.nan)
-    last_truth: tuple[float, float] = (math.nan, math.nan)
-    max_deviation: float = math.nan
 
 
 @dataclass
@@ -127,7 +105,7 @@ class FleetOutcome:
 def receive_until(now: float, deadline: FloatArray) -> FloatArray:
     """Until when a receive waits for the next frame, s: the loop asks for the time left to
     its deadline (never negative) and the link adds it to its clock, as
-    :meth:`sirius_cli.batch.SimLink.receive` does — rounded twice, like the loop."""
+    :meth:`sirius_cli.trial.SimLink.receive` does — rounded twice, like the loop."""
     until: FloatArray = now + np.maximum(deadline - now, 0.0)
     return until
 

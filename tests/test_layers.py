@@ -146,7 +146,6 @@ def test_the_bus_side_uses_only_public_names_of_the_core() -> None:
     assert private == []
 
 
-@pytest.mark.xfail(reason="engine split in progress by lead", strict=False)
 def test_the_replay_command_imports_nothing_from_batch() -> None:
     batch = {"sirius_cli.batch", "sirius_cli.commands.batch"}
     assert {t for t, _ in imports_of("sirius_cli.commands.replay")} & batch == set()

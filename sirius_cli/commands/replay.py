@@ -25,7 +25,6 @@ import can
 import typer
 
 from sirius_cli import foxglove
-from sirius_cli.batch import TrialPlan, load_path, plan_trial, refuse_failing
 from sirius_cli.bus import open_bus, python_can_configured, sigterm_interrupts
 from sirius_cli.commands.options import BusKwargs, parse_bus_kwargs
 from sirius_cli.config import Gains, SiriusConfig, load_config
@@ -36,6 +35,7 @@ from sirius_cli.logs import RunLogWriter, file_sha256
 from sirius_cli.records import TruthPose
 from sirius_cli.replay import ReplayOutcome, run_replay
 from sirius_cli.streams import output_path
+from sirius_cli.trial import TrialPlan, load_path, plan_trial, refuse_failing
 from sirius_drivers.chair import ChairParams
 from sirius_drivers.codec import ChairCodec
 from sirius_drivers.simbus import INTERFACE_NAME, SimChairBus
@@ -88,7 +88,7 @@ def _open(request: ReplayRequest, plan: TrialPlan) -> tuple[can.BusABC, bool]:
         interface = INTERFACE_NAME
     extra: dict[str, Any] = {}
     if interface == INTERFACE_NAME:
-        chair = plan.chair  # the chair a batch trial builds too (sirius_cli.batch.plan_trial)
+        chair = plan.chair  # the chair a batch trial builds too (sirius_cli.trial.plan_trial)
         extra = {
             "pose": ",".join(repr(v) for v in chair.pose),
             "clock": "real" if request.realtime else "sim",
