@@ -35,6 +35,7 @@ from sirius_cli.batch import (
     CONTROLLERS,
     ENGINES,
     ERROR,
+    LOCK_STEP,
     NO_TRUE_PATH,
     REFUSED,
     ControllerSummary,
@@ -56,8 +57,8 @@ LABELS: dict[str, tuple[str, float, str]] = {
     "duration": ("duration, s", 1.0, ".1f"),
     "jumps": ("jumps", 1.0, ".0f"),
     "mean_speed": ("mean speed, m/s", 1.0, ".3f"),
-    "end_distance_odometry": ("end to start (odometry), cm", 100.0, ".2f"),
-    "end_distance_true": ("end to start (true), cm", 100.0, ".2f"),
+    "end_distance_odometry": ("end to start (odometry, last step), cm", 100.0, ".2f"),
+    "end_distance_true": ("end to start (true, at rest), cm", 100.0, ".2f"),
     "max_deviation": ("max deviation from path, cm", 100.0, ".2f"),
 }
 """Summary rows: label with unit, scale to that unit, number format."""
@@ -92,8 +93,10 @@ def render(console: Console, results: Sequence[TrialResult], seconds: float) -> 
     """The summary after a batch: counts, the table, and notes."""
     steps = sum(r.steps for r in results)
     rate = steps / seconds if seconds > 0 else math.inf
+    fast = sum(1 for r in results if r.engine == LOCK_STEP)
     console.print(f"{len(results)} trials, {steps} control steps in {seconds:.1f} s "
-                  f"({rate:,.0f} steps/s)")
+                  f"({rate:,.0f} steps/s); {fast} in the lock-step engine, "
+                  f"{len(results) - fast} in the per-trial loop")
     console.print(summary_table(summarise(results)))
     console.print(f"deviation measured against the {NO_TRUE_PATH}")
     refused = {r.recording: r.reason for r in results if r.outcome == REFUSED}
@@ -133,7 +136,8 @@ def command(
     ],
     scenarios: Annotated[
         list[Path] | None,
-        typer.Option("--scenarios", "-s", help="Scenario TOML sweep (repeatable)."),
+        typer.Option("--scenarios", "-s", help="Scenario TOML sweep, or a shipped one by name "
+                     "(ideal, chairs); repeatable."),
     ] = None,
     trials: Annotated[
         int | None, typer.Option("--trials", "-n", help="Seeds per scenario point.")

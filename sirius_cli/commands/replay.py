@@ -25,7 +25,6 @@ import can
 import typer
 
 from sirius_cli import foxglove
-from sirius_cli.batch import TrialPlan, load_path, plan_trial, refuse_failing
 from sirius_cli.bus import open_bus, python_can_configured, sigterm_interrupts
 from sirius_cli.commands.options import BusKwargs, parse_bus_kwargs
 from sirius_cli.config import Gains, SiriusConfig, load_config
@@ -36,6 +35,7 @@ from sirius_cli.logs import RunLogWriter, file_sha256
 from sirius_cli.records import TruthPose
 from sirius_cli.replay import ReplayOutcome, run_replay
 from sirius_cli.streams import output_path
+from sirius_cli.trial import TrialPlan, load_path, plan_trial, refuse_failing
 from sirius_drivers.chair import ChairParams
 from sirius_drivers.codec import ChairCodec
 from sirius_drivers.simbus import INTERFACE_NAME, SimChairBus
@@ -62,8 +62,9 @@ class ReplayRequest:
     initial_error: Pose = (0.0, 0.0, 0.0)
     force: bool = False
     seed: int | None = None
-    chair: ChairParams = field(default_factory=ChairParams)
-    """The in-process simulated chair's parameters (motor lag, slip, faults)."""
+    chair: ChairParams | None = None
+    """The in-process simulated chair's parameters (motor lag, slip, faults); ``None``: the
+    configuration's ``[chair]`` (so a configured chair and its simulation agree)."""
     bus_kwargs: Mapping[str, object] = field(default_factory=dict)
     """More keyword arguments for the python-can bus (``--bus-kwargs``); they win."""
 
@@ -87,7 +88,7 @@ def _open(request: ReplayRequest, plan: TrialPlan) -> tuple[can.BusABC, bool]:
         interface = INTERFACE_NAME
     extra: dict[str, Any] = {}
     if interface == INTERFACE_NAME:
-        chair = plan.chair  # the chair a batch trial builds too (sirius_cli.batch.plan_trial)
+        chair = plan.chair  # the chair a batch trial builds too (sirius_cli.trial.plan_trial)
         extra = {
             "pose": ",".join(repr(v) for v in chair.pose),
             "clock": "real" if request.realtime else "sim",
@@ -133,7 +134,7 @@ def replay(request: ReplayRequest) -> ReplayReport:
             log.set_outcome(outcome.outcome, outcome.reason)
     finally:
         bus.shutdown()
-    x, y, _ = outcome.pose
+    x, y, _ = outcome.rest_truth or outcome.pose  # the true pose where the chair is simulated
     x0, y0, _ = model.start_pose
     return ReplayReport(outcome, request.output, len(model.pieces), math.hypot(x - x0, y - y0),
                         recording.recovered, simulated)
@@ -170,7 +171,10 @@ def _render(report: ReplayReport) -> None:
     typer.echo(
         f"  {o.steps} control steps, {o.duration:.1f} s, {o.jumps} jump(s) over "
         f"{report.pieces} piece(s); max |e_y| {o.max_e_y * 100:.2f} cm; "
-        f"stopped {report.distance_to_start * 100:.1f} cm from the start (odometry)"
+        f"{'came to rest' if o.rested else 'stopped'} {report.distance_to_start * 100:.1f} cm"
+        f" from the start ({'true pose' if o.rest_truth else 'odometry'})"
+        + ("" if o.rested or o.outcome != COMPLETED else
+           "; the wheels were still turning 3 s after the end")
     )
     if report.recovered_file:
         typer.echo("  note: the recording was recovered from a file without a footer")
