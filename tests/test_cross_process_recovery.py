@@ -55,11 +55,19 @@ def run(args: list[str], prefix: list[str], timeout: float) -> subprocess.Comple
                           timeout=timeout, check=False)
 
 
-def pose_at(truth: list[TruthPose], t: float) -> tuple[float, float]:
-    """The true position (m) at truth time ``t`` s, linearly interpolated."""
+def pose_at(truth: list[TruthPose], t: float) -> tuple[float, float, float]:
+    """The true pose (m, m, rad) at truth time ``t`` s, linearly interpolated."""
     times = np.array([p.t for p in truth])
     return (float(np.interp(t, times, [p.x for p in truth])),
-            float(np.interp(t, times, [p.y for p in truth])))
+            float(np.interp(t, times, [p.y for p in truth])),
+            float(np.interp(t, times, [p.phi for p in truth])))
+
+
+def since(log_meta: dict[str, object], truth_meta: dict[str, object]) -> float:
+    """When a file began, in the truth file's time (s), from both files' ``start_time_ns``."""
+    began, origin = log_meta["start_time_ns"], truth_meta["start_time_ns"]
+    assert isinstance(began, int) and isinstance(origin, int)
+    return (began - origin) * 1e-9
 
 
 @pytest.mark.slow
@@ -110,15 +118,22 @@ def test_record_identify_replay_as_separate_processes_on_a_lagging_chair(
     # the true pose at rest is within 1.5 cm of where the recording began
     truth = read_truth(truth_file)
     poses = truth.truth
-    began = (read_recording(rec).meta["start_time_ns"] - truth.meta["start_time_ns"]) * 1e-9
-    x0, y0 = pose_at(poses, began)
+    recording = read_recording(rec)
+    began = since(recording.meta, truth.meta)
+    x0, y0, _ = pose_at(poses, began)
     last = [p for p in poses if p.t >= poses[-1].t - REST / 2]
     creep = max(math.hypot(p.x - last[-1].x, p.y - last[-1].y) for p in last)
     assert creep < 1e-3, f"still moving: {creep * 1e3:.1f} mm in the last {REST / 2} s"
     moved = max(math.hypot(p.x - x0, p.y - y0) for p in poses)
     assert moved > 0.7, f"drove only {moved:.2f} m from the start"  # the 0.8 m straight
     rest = math.hypot(last[-1].x - x0, last[-1].y - y0)
+    # what identify's manoeuvre left between the recording's end and the replay's start (the
+    # replay's odometry starts from the recording's end pose): not asserted, reported
+    x1, y1, phi1 = pose_at(poses, began + recording.meta["stats"]["elapsed"])
+    x2, y2, phi2 = pose_at(poses, since(log.meta, truth.meta))
+    turned = math.degrees(math.remainder(phi2 - phi1, math.tau))
     print(f"figures: lag {found['motor_lag']:.4f} s, delay {found['delay'] * 1e3:.1f} ms, "
           f"accel {found['max_wheel_accel']:.3f} rad/s2, max |e_y| {max_e_y * 100:.2f} cm, "
-          f"rest {rest * 100:.2f} cm from the start")
+          f"rest {rest * 100:.2f} cm from the start; identify moved the chair "
+          f"{math.hypot(x2 - x1, y2 - y1) * 100:.2f} cm, {turned:.2f} deg")
     assert rest <= 0.015
