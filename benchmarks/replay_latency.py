@@ -7,8 +7,8 @@ Measured: ``sirius replay``'s loop (:func:`sirius_cli.replay.run_link`, the loop
 recovering a sample recording on the in-process simulated chair in **real time**
 (``SimChairBus(clock="real")``, a python-can bus whose frames come at their wall-clock times),
 with the run-log writer ``sirius replay`` uses (:class:`~sirius_cli.logs.RunLogWriter`, to a
-temporary file) and the set-up it makes (:func:`sirius_cli.batch.load_path`,
-:func:`~sirius_cli.batch.refuse_failing`, :func:`~sirius_cli.batch.plan_trial` with the path
+temporary file) and the set-up it makes (:func:`sirius_cli.trial.load_path`,
+:func:`~sirius_cli.trial.refuse_failing`, :func:`~sirius_cli.trial.plan_trial` with the path
 follower). As on a real bus, no true pose is logged. A :class:`TimedLink` wraps the
 ``BusLink`` and, per encoder frame that a command answers, takes
 
@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from sirius_cli import foxglove
-from sirius_cli.batch import load_path, plan_trial, refuse_failing
+from sirius_cli.trial import load_path, plan_trial, refuse_failing
 from sirius_cli.config import SiriusConfig, load_config
 from sirius_cli.control import PathFollower
 from sirius_cli.logs import RunLogWriter
