@@ -43,12 +43,12 @@ from pathlib import Path
 import numpy as np
 
 from sirius_cli import foxglove
-from sirius_cli.trial import load_path, plan_trial, refuse_failing
 from sirius_cli.config import SiriusConfig, load_config
 from sirius_cli.control import PathFollower
 from sirius_cli.logs import RunLogWriter
 from sirius_cli.records import Event, ReplayState, TruthPose
 from sirius_cli.replay import BusLink, Reading, run_link
+from sirius_cli.trial import load_path, plan_trial, refuse_failing
 from sirius_drivers.codec import ChairCodec
 from sirius_drivers.simbus import SimChairBus, SimOptions
 
