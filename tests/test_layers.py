@@ -11,8 +11,6 @@ import ast
 import functools
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = {"sirius_cli": ROOT / "sirius_cli",
             "sirius_drivers": ROOT / "drivers" / "sirius_drivers"}

@@ -159,7 +159,7 @@ def command(
         help="Run log, --raw recording or capture (default: drive the manoeuvre live).")]
     = None,
     output: Annotated[Path | None, typer.Option(
-        "--output", "-o", help="Write the [chair] table here (TOML).")] = None,
+        "--output", "-o", help="Write the chair table here (TOML, for --config).")] = None,
     interface: Annotated[str | None, typer.Option(
         "--interface", "-i", help="python-can interface for the live manoeuvre; "
         f"{INTERFACE_NAME}: the in-process simulated chair.")] = None,
@@ -167,7 +167,7 @@ def command(
         "--channel", "-c", help="python-can channel.")] = None,
     bitrate: Annotated[int | None, typer.Option("--bitrate", help="Bus bit rate, bit/s.")] = None,
     config: Annotated[Path | None, typer.Option(
-        "--config", help="sirius config file (geometry, CAN layout, [chair]).")] = None,
+        "--config", help="sirius config file (geometry, CAN layout, chair).")] = None,
     dbc: Annotated[Path | None, typer.Option("--dbc", help="The chair's DBC file.")] = None,
     seed: Annotated[int | None, typer.Option(
         "--seed", help="Seed of the in-process simulated chair.")] = None,

@@ -176,14 +176,14 @@ def command(
     pose: Annotated[str, typer.Option("--pose", help="Initial true pose x,y,phi (m, m, rad).")]
     = "0,0,0",
     motor_tau: Annotated[float | None, typer.Option(
-        "--motor-tau", help="Motor time constant τ_m, s (default: [chair] motor_lag).")]
+        "--motor-tau", help="Motor time constant τ_m, s (default: the config's chair.motor_lag).")]
     = None,
     motor_tau_left: Annotated[float | None, typer.Option(
         "--motor-tau-left", help="The left motor's τ_m, s (default: --motor-tau).")] = None,
     delay: Annotated[float | None, typer.Option(
-        "--delay", help="Command-to-motor delay, s (default: [chair] delay).")] = None,
+        "--delay", help="Command-to-motor delay, s (default: the config's chair.delay).")] = None,
     max_wheel_accel: Annotated[float | None, typer.Option(
-        "--max-wheel-accel", help="Wheel acceleration limit, rad/s² (default: [chair]).")]
+        "--max-wheel-accel", help="Wheel acceleration limit, rad/s² (default: the config's chair table).")]
     = None,
     max_wheel_accel_left: Annotated[float | None, typer.Option(
         "--max-wheel-accel-left", help="The left wheel's limit, rad/s² (default: as right).")]
@@ -210,7 +210,7 @@ def command(
         "--duration", help="Stop after this many seconds (default: run until stopped).")]
     = None,
     config: Annotated[Path | None, typer.Option(
-        "--config", help="sirius config file (geometry, CAN layout, [chair]).")] = None,
+        "--config", help="sirius config file (geometry, CAN layout, chair).")] = None,
     dbc: Annotated[Path | None, typer.Option("--dbc", help="The chair's DBC file.")] = None,
     bus_kwargs: BusKwargs = None,
 ) -> None:
