@@ -183,7 +183,8 @@ def command(
     delay: Annotated[float | None, typer.Option(
         "--delay", help="Command-to-motor delay, s (default: the config's chair.delay).")] = None,
     max_wheel_accel: Annotated[float | None, typer.Option(
-        "--max-wheel-accel", help="Wheel acceleration limit, rad/s² (default: the config's chair table).")]
+        "--max-wheel-accel",
+        help="Wheel acceleration limit, rad/s² (default: the config's chair table).")]
     = None,
     max_wheel_accel_left: Annotated[float | None, typer.Option(
         "--max-wheel-accel-left", help="The left wheel's limit, rad/s² (default: as right).")]
