@@ -502,7 +502,7 @@ class RecoveryEngine:
         step of a trial starts it on its first leg from that leg's end; a trial whose step
         is ``done`` must not be stepped again.
         """
-        s = self.settings.take(ids)
+        s = self.settings if self._all(ids) else self.settings.take(ids)
         started = ~self._flags["started"][ids]
         if np.any(started):
             self._open(ids[started], np.zeros(int(started.sum()), dtype=np.intp), t[started],
@@ -525,6 +525,12 @@ class RecoveryEngine:
         command = self._lead(ids, s, dt, law, done)
         return EngineStep(ids, values, k_mov, law, command, code, done, legs, stalled,
                           started, ramped, jumped)
+
+    def _all(self, ids: IntArray) -> bool:
+        """Whether ``ids`` are all the trials, in order (a replay's step; most batch steps)."""
+        n = len(self.configs)
+        return len(ids) == n and (n == 1 or bool(ids[0] == 0 and ids[-1] == n - 1
+                                                 and np.all(np.diff(ids) == 1)))
 
     def reason(self, step: EngineStep, j: int) -> tuple[str, str]:
         """(outcome, reason) of the trial at position ``j`` of a ``done`` step."""
@@ -624,8 +630,9 @@ class RecoveryEngine:
         w, col = self._wheels, (slice(None), None)
         sent, h = w["sent"][ids], dt[col]
         lag, accel = s.motor_lag[col], s.max_wheel_accel[col]
-        w["model"][ids] = _drive(w["model"][ids], sent, h, lag, accel)
-        guard = _drive(w["guard"][ids], sent, h, lag + s.delay[col], accel)
+        both = _drive(np.hstack((w["model"][ids], w["guard"][ids])), np.hstack((sent, sent)),
+                      h, np.hstack((lag, lag, lag + s.delay[col], lag + s.delay[col])), accel)
+        w["model"][ids], guard = both[:, :2], both[:, 2:]  # one drive, two lags
         w["guard"][ids] = guard
         if wheels is None:
             return np.zeros(len(ids), dtype=bool)
