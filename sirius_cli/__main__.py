@@ -1,5 +1,5 @@
 """``python -m sirius_cli`` runs the command-line interface."""
 
-from sirius_cli.cli import main
+from sirius_cli.entry import main
 
 main()

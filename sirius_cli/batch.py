@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import csv
 import importlib
+import io
 import json
 import logging
 import math
@@ -83,6 +84,7 @@ from sirius_cli.metrics import (
     run_log_metrics,
     trial_metrics,
 )
+from sirius_cli.outputs import write_text
 from sirius_cli.path import PathModel
 from sirius_cli.records import EncoderSample
 from sirius_cli.scenarios import Scenario, ScenarioPoint, default_scenario, load_scenario
@@ -588,13 +590,11 @@ def write_csv(results: Iterable[TrialResult], path: str | Path) -> Path:
     """Write the rows as CSV (one column per parameter and metric); returns the path."""
     table = rows(results)
     out = Path(path)
-    try:
-        with out.open("w", newline="", encoding="utf-8") as stream:
-            writer = csv.DictWriter(stream, fieldnames=_columns(table), restval="")
-            writer.writeheader()
-            writer.writerows(table)
-    except OSError as exc:
-        raise BadInputError(f"{out}: cannot write results: {exc.strerror or exc}") from None
+    stream = io.StringIO(newline="")
+    writer = csv.DictWriter(stream, fieldnames=_columns(table), restval="")
+    writer.writeheader()
+    writer.writerows(table)
+    write_text(out, stream.getvalue())  # atomic (sirius_cli.outputs)
     return out
 
 
@@ -602,10 +602,7 @@ def write_json(results: Iterable[TrialResult], path: str | Path) -> Path:
     """Write the rows as a JSON array (NaN as null); returns the path."""
     table = [{k: _json_value(v) for k, v in row.items()} for row in rows(results)]
     out = Path(path)
-    try:
-        out.write_text(json.dumps(table, indent=1) + "\n", encoding="utf-8")
-    except OSError as exc:
-        raise BadInputError(f"{out}: cannot write results: {exc.strerror or exc}") from None
+    write_text(out, json.dumps(table, indent=1) + "\n")  # atomic (sirius_cli.outputs)
     return out
 
 

@@ -72,7 +72,8 @@ class McapCanWriter(MessageWriter):
         if append:
             raise ValueError("appending to an MCAP file is not supported (it ends with a footer)")
         self.path = _path(file, "writer")
-        self._writer = RecordingWriter(self.path, {"source": "python-can", "raw": True})
+        self._writer = RecordingWriter(self.path, {"source": "python-can", "raw": True},
+                                       live=True)  # can.logger: a live capture
         self.frames = 0
 
     def on_message_received(self, msg: can.Message) -> None:

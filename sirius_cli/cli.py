@@ -18,6 +18,7 @@ from typer._click import exceptions as click_exceptions
 from sirius_cli import __version__
 from sirius_cli.commands.group import LazyCommand, LazyGroup
 from sirius_cli.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_SOFTWARE, SiriusError
+from sirius_cli.outputs import os_error_line
 
 
 class _Commands(LazyGroup):
@@ -118,6 +119,12 @@ def run(argv: list[str] | None = None) -> int:
     except click_exceptions.ClickException as exc:
         exc.show()
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:  # outside click's own handling (a signal in a finally)
+        return _fail("interrupted", EXIT_INTERRUPTED)
+    except OSError as exc:  # no space, name too long, permission, exists: a line naming it
+        if STATE.debug:
+            raise
+        return _fail(os_error_line(exc), EXIT_BAD_INPUT)
     except Exception as exc:  # a bug: one line, never a traceback; --debug shows it
         if STATE.debug:
             raise

@@ -308,6 +308,25 @@ def default_config_path() -> Path:
     return Path(xdg) / "sirius" / "config.toml"
 
 
+def config_file(path: Path | None) -> Path | None:
+    """The file :func:`load_config` reads: ``path``, else ``$SIRIUS_CONFIG``, else the
+    user's file if it exists, else None (the defaults).
+
+    Raises
+    ------
+    ConfigError
+        ``$SIRIUS_CONFIG`` names a file that does not exist (never silently ignored).
+    """
+    if path is not None:
+        return path
+    candidate = default_config_path()
+    if os.environ.get("SIRIUS_CONFIG") and not candidate.is_file():
+        problem = "is not a file" if candidate.exists() else "no such file"
+        raise ConfigError(f"$SIRIUS_CONFIG={candidate}: {problem} (unset it to use the "
+                          "defaults)")
+    return candidate if candidate.is_file() else None
+
+
 def load_config(
     path: Path | None = None, overrides: Mapping[str, Any] | None = None
 ) -> SiriusConfig:
@@ -321,9 +340,7 @@ def load_config(
         Dotted keys to values, e.g. ``{"gains.k_mov": 0.3}``; ``None`` values are ignored.
     """
     config = SiriusConfig()
-    if path is None:
-        candidate = default_config_path()
-        path = candidate if candidate.is_file() else None
+    path = config_file(path)
     if path is not None:
         try:
             config = _merge(config, _read_toml(path))
@@ -342,3 +359,6 @@ def _read_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: cannot read config: {exc.strerror or exc}") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start}): a config file is "
+                          "TOML") from exc

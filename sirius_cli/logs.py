@@ -80,6 +80,7 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 from sirius_cli import __version__, foxglove
 from sirius_cli.config import RobotGeometry
 from sirius_cli.errors import BadInputError, ConfigError, FileFormatError
+from sirius_cli.outputs import Output, write_error
 from sirius_cli.records import EVENT_KINDS, EncoderSample, Event, ReplayState, TruthPose
 
 Pose = tuple[float, float, float]
@@ -508,15 +509,6 @@ def _decode_meta(path: Path, name: str, strings: Mapping[str, str]) -> dict[str,
 # --------------------------------------------------------------------------- writing
 
 
-def _create(path: Path) -> IO[bytes]:
-    if path.is_dir():
-        raise BadInputError(f"{path}: cannot create the file: it is a directory")
-    try:
-        return path.open("wb")
-    except OSError as exc:
-        raise BadInputError(f"{path}: cannot create the file: {exc.strerror}") from None
-
-
 class _LogWriter:
     """The one MCAP writer behind :class:`RecordingWriter`, :class:`RunLogWriter` and
     :class:`TruthWriter`: header, metadata, lazily registered channels, timed flushes.
@@ -524,7 +516,7 @@ class _LogWriter:
     Parameters
     ----------
     path
-        The file to create (an existing file is replaced).
+        The file to create (an existing file is replaced, only when this one is complete).
     meta
         Settings stored in the metadata record (see the module docstring); may not use
         :data:`WRITER_KEYS`.
@@ -532,6 +524,11 @@ class _LogWriter:
         Start of the file's clock, ns since the Unix epoch; the time of opening if None.
     flush_interval
         Seconds between time-based flushes (what a killed writer may lose).
+    live
+        Write the file in place (a live recording, readable up to its last flush after a
+        SIGKILL) instead of atomically (:class:`sirius_cli.outputs.Output`).
+    overwrite
+        For a live file: replace an existing one (False refuses it).
     """
 
     _metadata_name: str = ""
@@ -543,6 +540,8 @@ class _LogWriter:
         *,
         start_time_ns: int | None = None,
         flush_interval: float = FLUSH_INTERVAL_S,
+        live: bool = False,
+        overwrite: bool = True,
     ) -> None:
         self.path = Path(path)
         if WRITER_KEYS & set(meta):
@@ -558,14 +557,15 @@ class _LogWriter:
         self._last_ns: dict[int, int] = {}
         self._closed = False
         self._due = 0.0
-        self._stream = _create(self.path)
+        self._output = Output(self.path, atomic=not live, overwrite=overwrite)
+        self._stream = self._output.stream
         self._mcap = Writer(self._stream, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
         try:
             self._mcap.start(profile=PROFILE, library=f"sirius/{__version__} {LIBRARY_IDENTIFIER}")
             self._mcap.add_metadata(self._metadata_name, self._meta)
             self.flush()  # header and metadata on disk before the first sample
         except OSError as exc:
-            self._stream.close()
+            self._output.discard()
             raise self._write_error(exc) from None
 
     def update_meta(self, meta: Mapping[str, Any]) -> None:
@@ -595,9 +595,18 @@ class _LogWriter:
                 self._mcap.add_metadata(self._metadata_name, self._meta)
             self._mcap.finish()  # type: ignore[no-untyped-call]
         except OSError as exc:
+            self._output.discard()
             raise self._write_error(exc) from None
-        finally:
-            self._stream.close()
+        except BaseException:
+            self._output.discard()
+            raise
+        self._output.commit()
+
+    def discard(self) -> None:
+        """Give the file up: an atomic file leaves nothing (the old file stays), a live one
+        keeps what it flushed; idempotent."""
+        self._closed = True
+        self._output.discard()
 
     def __enter__(self) -> Self:
         return self
@@ -608,7 +617,10 @@ class _LogWriter:
         exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None:
-        self.close()
+        if exc is not None and self._output.atomic:
+            self.discard()
+        else:
+            self.close()
 
     def _add_record(self, channel: _Channel, record: Any) -> None:
         """Write a records.py dataclass: each field coerced to its JSON type, checked finite."""
@@ -685,7 +697,7 @@ class _LogWriter:
                           foxglove.poses_in_frame(ns, stops))
 
     def _write_error(self, exc: OSError) -> BadInputError:
-        return BadInputError(f"{self.path}: cannot write: {exc.strerror or exc}")
+        return write_error(self.path, exc)
 
 
 def _clock_meta(start_ns: int) -> dict[str, Any]:

@@ -50,6 +50,7 @@ from sirius_cli.bound import (
 )
 from sirius_cli.errors import BadInputError
 from sirius_cli.logs import Recording, RunLog
+from sirius_cli.outputs import write_bytes
 from sirius_cli.path import PathModel, Piece
 from sirius_cli.records import Event, ReplayState
 
@@ -684,10 +685,7 @@ def render(fig: Figure, fmt: str) -> bytes:
 
 
 def _write(path: Path, data: bytes) -> None:
-    try:
-        path.write_bytes(data)
-    except OSError as exc:
-        raise BadInputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+    write_bytes(path, data)  # atomic: a failure leaves the old file, never half a figure
 
 
 def save(fig: Figure, path: str | Path, fmt: str) -> Path:

@@ -27,9 +27,15 @@ Choices
       own start time where the format holds one (ASC's ``Begin Triggerblock`` date; BLF,
       TRC, candump and SQLite stamp frames in epoch time already). The Foxglove path
       (``/foxglove/path``, ``/foxglove/path/stops``) is written when the recorder closes.
-      The output path is probed for writing when the recorder is made, so
-      an unwritable path fails before any bus is opened; a recorder that saw no frame
-      still leaves a complete recording with no samples.
+      The output path is probed for writing when the recorder is made
+      (nothing existing is touched), so an unwritable path fails before any bus is
+      opened; a recorder that saw no frame still leaves a complete recording with no
+      samples (``sirius record`` refuses that for a capture).
+    * **Atomicity**: a recording from a capture or a script is written beside its target
+      and renamed into place at :meth:`Recorder.close`; a failure leaves the old file. A
+      live recording (``live``) is written in place, so a SIGKILLed recorder leaves a file
+      that reads back up to its last flush, and never over an existing file without
+      ``overwrite``.
     * **Filtering** is the bus's (python-can filters, set by whoever opens it:
       ``sirius record`` passes :meth:`~sirius_drivers.codec.ChairCodec.chair_filters`
       unless ``--raw``); the recorder itself picks the chair's ids out of whatever it is
@@ -70,6 +76,7 @@ from sirius_cli.config import SiriusConfig
 from sirius_cli.decimate import Decimator
 from sirius_cli.errors import BadInputError, BusError, FileFormatError, FrameError
 from sirius_cli.logs import FLUSH_INTERVAL_S, RecordingWriter
+from sirius_cli.outputs import probe
 from sirius_cli.path import build_path
 from sirius_cli.records import EncoderSample, TruthPose
 from sirius_drivers.codec import ChairCodec, ChairStatus
@@ -179,23 +186,15 @@ def _no_fast_path(data: bytes | bytearray) -> tuple[int, int]:
     raise struct.error("no struct layout")
 
 
-def _probe_writable(path: Path) -> None:
-    """Create (truncate) the output file now, so an unwritable path fails at once."""
-    if path.is_dir():
-        raise BadInputError(f"{path}: cannot create the recording: it is a directory")
-    try:
-        path.open("wb").close()
-    except OSError as exc:
-        raise BadInputError(f"{path}: cannot create the recording: {exc.strerror}") from None
-
-
 class Recorder:
     """Decode, decimate and write a stream of CAN frames, one :meth:`feed` at a time.
 
     Parameters
     ----------
     path
-        The recording to write (created or replaced at once, written from the first frame).
+        The recording to write, from the first frame: in place when ``live`` (a bus
+        recording, which must survive SIGKILL), else atomically (the target appears, or is
+        replaced, only at :meth:`close`; :meth:`discard` leaves it untouched).
     config
         Geometry, decimation (Δ_max, stop time) and CAN layout; the defaults if None.
     meta
@@ -209,11 +208,15 @@ class Recorder:
         Seconds between timed flushes (what a killed recorder may lose).
     clock
         Monotonic wall clock of the flush timer, s.
+    live
+        Write the file in place (see ``path``).
+    overwrite
+        A live recording may replace an existing file (False refuses it at once).
 
     Raises
     ------
     BadInputError
-        The output path cannot be created.
+        The output path cannot be created (probed at once, nothing existing is touched).
     """
 
     def __init__(
@@ -226,13 +229,16 @@ class Recorder:
         codec: ChairCodec | None = None,
         flush_interval: float = FLUSH_INTERVAL_S,
         clock: Callable[[], float] = time.monotonic,
+        live: bool = False,
+        overwrite: bool = True,
     ) -> None:
         self.path = Path(path)
+        self.live, self.overwrite = live, overwrite
         self.config = config or SiriusConfig()
         self.codec = codec or ChairCodec(self.config.can)
         self.raw = raw
         self.meta = {**recording_meta(self.config, self.codec, raw), **(meta or {})}
-        _probe_writable(self.path)
+        probe(self.path, live=live, overwrite=overwrite)
         self._decimator = Decimator(self.config.decimation)
         self._push = self._decimator.push
         self._writer: RecordingWriter | None = None
@@ -342,8 +348,9 @@ class Recorder:
         self._open(round(ts * 1e9) if math.isfinite(ts) and ts > _EPOCH_MIN else None)
 
     def _open(self, start_ns: int | None) -> None:
-        self._writer = self._guard(lambda: RecordingWriter(self.path, self.meta,
-                                                           start_time_ns=start_ns))
+        self._writer = self._guard(lambda: RecordingWriter(
+            self.path, self.meta, start_time_ns=start_ns, live=self.live,
+            overwrite=self.overwrite))
 
     def _write_raw(self, msg: can.Message) -> None:
         writer = self._writer
@@ -464,10 +471,24 @@ class Recorder:
         writer.close()
 
     def _abandon(self) -> None:
-        """After a write error: release the file, keeping what reached the disk."""
+        """After a write error: release the file (a live one keeps what reached the disk)."""
         if self._writer is not None:
             with contextlib.suppress(BadInputError, OSError, ValueError):
-                self._writer.close()
+                if self.live:
+                    self._writer.close()
+                else:
+                    self._writer.discard()
+
+    def discard(self) -> None:
+        """Give the recording up (a bad capture, a bad script): an atomic one leaves the
+        old file or none; a live one is finished as far as it can be. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._writer is not None and not self.live:
+            self._writer.discard()
+            return
+        self._abandon()
 
     def __enter__(self) -> Self:
         return self
@@ -480,9 +501,11 @@ class Recorder:
     ) -> None:
         if exc is None:
             self.close()
-        else:
+        elif self.live:
             with contextlib.suppress(BadInputError):
                 self.close("error")
+        else:
+            self.discard()
 
 
 def _add_foxglove_path(writer: RecordingWriter, samples: list[EncoderSample],

@@ -211,7 +211,7 @@ def test_unwritable_json_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture
     target = tmp_path / "no-such-dir" / "r.json"
     code, _, err = sirius(["check", str(rec), "--json", str(target)], capsys)
     assert code == 2
-    assert err.strip() == f"sirius: error: {target}: cannot write the JSON report: " \
+    assert err.strip() == f"sirius: error: {target}: cannot create the file: " \
         "No such file or directory"
 
 

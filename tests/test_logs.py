@@ -627,7 +627,12 @@ def test_close_is_idempotent_and_the_context_closes_on_error(tmp_path: Path):
     with pytest.raises(KeyboardInterrupt), RecordingWriter(tmp_path / "b.mcap", META) as second:
         second.add(EncoderSample(0.0, 5, 6))
         raise KeyboardInterrupt
-    back = read_recording(tmp_path / "b.mcap")
+    assert list(tmp_path.iterdir()) == [tmp_path / "a.mcap"]  # atomic: given up, no leftover
+    live = tmp_path / "c.mcap"
+    with pytest.raises(KeyboardInterrupt), RecordingWriter(live, META, live=True) as third:
+        third.add(EncoderSample(0.0, 5, 6))
+        raise KeyboardInterrupt
+    back = read_recording(live)  # a live file is finished however it ends
     assert back.samples == (EncoderSample(0.0, 5, 6),) and not back.recovered
 
 
@@ -659,7 +664,7 @@ def snapshot(path: Path, into: Path) -> Path:
 
 
 def test_timed_flush_puts_samples_on_disk_while_writing(tmp_path: Path):
-    writer = RecordingWriter(tmp_path / "r.mcap", META, flush_interval=0.1)
+    writer = RecordingWriter(tmp_path / "r.mcap", META, flush_interval=0.1, live=True)
     samples = ramp(50)
     for sample in samples[:49]:
         writer.add(sample)
@@ -673,7 +678,7 @@ def test_timed_flush_puts_samples_on_disk_while_writing(tmp_path: Path):
 
 
 def test_a_run_log_never_closed_reads_with_unknown_outcome(tmp_path: Path):
-    writer = RunLogWriter(tmp_path / "run.mcap", {"gains": {"k_mov": 0.3}})
+    writer = RunLogWriter(tmp_path / "run.mcap", {"gains": {"k_mov": 0.3}}, live=True)
     writer.add_state(ReplayState(0.0, 0, *[0.0] * 16))
     writer.set_outcome("completed", "never stored: the log is not closed")
     writer.flush()
@@ -689,8 +694,8 @@ KILLED_WRITER = textwrap.dedent(
     import sys, time
     from sirius_cli.logs import RecordingWriter, RunLogWriter
     from sirius_cli.records import EncoderSample, Event
-    rec = RecordingWriter(sys.argv[1], {"bus": "test"})
-    run = RunLogWriter(sys.argv[2], {"gains": {}})
+    rec = RecordingWriter(sys.argv[1], {"bus": "test"}, live=True)
+    run = RunLogWriter(sys.argv[2], {"gains": {}}, live=True)
     run.add_event(Event(0.0, "start"))
     run.flush()  # nothing more goes to this writer, so no timed flush would come
     k, told = 0, time.monotonic()

@@ -352,7 +352,7 @@ def test_save_refuses_unknown_formats_and_unwritable_paths(files: Files, tmp_pat
     fig = plot.inputs_figure(files.aborted)
     with pytest.raises(BadInputError, match="jpg"):
         plot.save(fig, tmp_path / "x.jpg", "jpg")
-    with pytest.raises(BadInputError, match="cannot write"):
+    with pytest.raises(BadInputError, match="cannot create the file"):
         plot.save(fig, tmp_path / "missing" / "x.png", "png")
-    with pytest.raises(BadInputError, match="cannot write"):
+    with pytest.raises(BadInputError, match="cannot (write|create the file)"):
         plot.save_table(plot.trace_table(files.aborted), tmp_path)

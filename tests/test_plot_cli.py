@@ -199,7 +199,7 @@ def test_run_config_reads_the_replays_settings(inputs: Inputs) -> None:
         (["{run}", "-o", "x.png", "--format", "svg"], "is a .png name but --format is 'svg'"),
         (["{run}", "--what", "speed"], "--what 'speed'"),
         (["{recording}", "--what", "errors"], "is a recording: it has no errors"),
-        (["{run}", "-o", "{folder}/no/such/dir/x.png", "--what", "xy"], "cannot write"),
+        (["{run}", "-o", "{folder}/no/such/dir/x.png", "--what", "xy"], "cannot create the file"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(

@@ -132,8 +132,8 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.Capture
 
 
 @pytest.mark.parametrize(("out", "message"), [
-    ("{tmp}", "cannot create the recording: it is a directory"),
-    ("{tmp}/no/dir/x.mcap", "cannot create the recording: No such file or directory"),
+    ("{tmp}", "cannot create the file: it is a directory"),
+    ("{tmp}/no/dir/x.mcap", "cannot create the file: No such file or directory"),
     ("/dev/full", "/dev/full: cannot write: No space left on device"),
 ])
 def test_unwritable_output_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str],

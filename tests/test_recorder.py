@@ -490,7 +490,7 @@ def test_a_failing_bus_is_a_bus_error_and_the_file_survives(
 
 def test_poll_flushes_so_an_open_recording_reads_back(tmp_path: Path) -> None:
     now = [0.0]
-    recorder = Recorder(tmp_path / "open.mcap", clock=lambda: now[0])
+    recorder = Recorder(tmp_path / "open.mcap", clock=lambda: now[0], live=True)
     frames = encoder_frames(*counts_drive())
     for frame in frames[:300]:
         recorder.feed(frame)
@@ -511,8 +511,8 @@ def test_no_frames_still_gives_a_complete_recording(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(("where", "problem"), [
-    ("dir", "cannot create the recording: it is a directory"),
-    ("missing/x.mcap", "cannot create the recording: No such file or directory"),
+    ("dir", "cannot create the file: it is a directory"),
+    ("missing/x.mcap", "cannot create the file: No such file or directory"),
 ])
 def test_unwritable_path_fails_at_once(tmp_path: Path, where: str, problem: str) -> None:
     path = tmp_path if where == "dir" else tmp_path / where
@@ -537,7 +537,8 @@ FILLED = textwrap.dedent("""
     frames = encoder_frames(*counts_drive(rate=2000.0)) * 1
     resource.setrlimit(resource.RLIMIT_FSIZE, (40_000, 40_000))
     tick = iter(range(10**9))
-    recorder = Recorder(sys.argv[1], raw=True, clock=lambda: float(next(tick)))
+    recorder = Recorder(sys.argv[1], raw=True, clock=lambda: float(next(tick)),
+                        live=sys.argv[2] == "live")
     try:
         record_frames(frames, recorder)
     except BadInputError as exc:
@@ -548,13 +549,17 @@ FILLED = textwrap.dedent("""
 
 
 @pytest.mark.slow
-def test_a_disk_that_fills_up_keeps_what_was_flushed(tmp_path: Path) -> None:
+@pytest.mark.parametrize("mode", ["live", "atomic"])
+def test_a_disk_that_fills_up_keeps_what_was_flushed(tmp_path: Path, mode: str) -> None:
     path = tmp_path / "full.mcap"
-    done = subprocess.run([sys.executable, "-c", FILLED, str(path)], capture_output=True,
+    done = subprocess.run([sys.executable, "-c", FILLED, str(path), mode], capture_output=True,
                           text=True, timeout=60, check=False, cwd=Path(__file__).parent.parent)
     assert done.returncode == 0, done.stderr
     message, counts = done.stdout.strip().splitlines()
     assert message == f"{path}: cannot write: File too large"
+    if mode == "atomic":  # no file, and no half-written leftover beside it
+        assert list(tmp_path.iterdir()) == []
+        return
     got = read_recording(path)
     assert got.recovered and 0 < len(got.samples) <= int(counts.split()[0])
     assert path.stat().st_size <= 40_000

@@ -46,8 +46,9 @@ from sirius_cli.batch import (
     write_csv,
     write_json,
 )
-from sirius_cli.config import load_config
+from sirius_cli.config import config_file, load_config
 from sirius_cli.errors import BadInputError
+from sirius_cli.outputs import refuse_inputs
 from sirius_cli.scenarios import Scenario, default_scenario, load_scenario
 
 LABELS: dict[str, tuple[str, float, str]] = {
@@ -146,7 +147,7 @@ def command(
         str, typer.Option("--controller", help="Controllers, comma-separated.")
     ] = ",".join(CONTROLLERS),
     workers: Annotated[int, typer.Option("--workers", "-w", help="Parallel workers.")] = 1,
-    seed: Annotated[int, typer.Option("--seed", help="Base seed of the trials.")] = 0,
+    seed: Annotated[int, typer.Option("--seed", min=0, help="Base seed of the trials.")] = 0,
     output: Annotated[
         Path | None, typer.Option("-o", "--output", help="Results file (.csv or .json).")
     ] = None,
@@ -170,6 +171,9 @@ def command(
     ] = "fleet",
 ) -> None:
     """Replay recordings × scenarios × controllers on the simulated chair; summarise."""
+    refuse_inputs([("-o", output)], [
+        *(("recording", r) for r in recordings), *(("scenario file", s) for s in scenarios or []),
+        ("config file", config_file(config))])
     if executor not in ("process", "dask"):
         raise BadInputError(f"--executor must be process or dask, not {executor!r}")
     if scheduler is not None and executor != "dask":

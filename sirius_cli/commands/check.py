@@ -25,9 +25,10 @@ from rich.console import Console
 from rich.table import Table
 
 from sirius_cli.bound import CheckReport, CheckSettings, PieceStats, check_path
-from sirius_cli.config import RobotGeometry, load_config
-from sirius_cli.errors import BadInputError, ViolationError
+from sirius_cli.config import RobotGeometry, config_file, load_config
+from sirius_cli.errors import ViolationError
 from sirius_cli.logs import Recording, read_recording, recording_geometry
+from sirius_cli.outputs import probe, refuse_inputs, write_text
 from sirius_cli.path import build_path
 from sirius_cli.streams import STDIN_NAME, input_path, is_std, output_path
 
@@ -59,12 +60,8 @@ def report_payload(
 
 
 def write_json(path: Path, payload: Mapping[str, Any]) -> None:
-    """Write ``payload`` as strict JSON; :class:`BadInputError` naming the file if it cannot."""
-    try:
-        path.write_text(json.dumps(payload, indent=2, allow_nan=False) + "\n", encoding="utf-8")
-    except OSError as exc:
-        problem = exc.strerror or str(exc)
-        raise BadInputError(f"{path}: cannot write the JSON report: {problem}") from None
+    """Write ``payload`` as strict JSON, atomically; :class:`BadInputError` naming the file."""
+    write_text(path, json.dumps(payload, indent=2, allow_nan=False) + "\n")
 
 
 # -- rendering ---------------------------------------------------------------------------------
@@ -176,6 +173,10 @@ def command(
     = None,
 ) -> None:
     """Check that a recorded path may be recovered (curvature bounds, singular points)."""
+    refuse_inputs([("--json", json_path)],
+                  [("recording", path), ("config file", config_file(config))])
+    if json_path is not None:
+        probe(json_path)  # an unwritable report fails before the work, touching nothing
     settings = load_config(
         config, {"limits.epsilon": eps, "limits.delta": delta, "gains.k_phi": kphi}
     )

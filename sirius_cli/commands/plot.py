@@ -39,7 +39,7 @@ import typer
 from sirius_cli import clock
 from sirius_cli.bound import CheckReport, CheckSettings
 from sirius_cli.commands.check import check_recording
-from sirius_cli.config import SiriusConfig, load_config
+from sirius_cli.config import SiriusConfig, config_file, load_config
 from sirius_cli.errors import BadInputError, ConfigError, FileFormatError
 from sirius_cli.logs import (
     Recording,
@@ -50,6 +50,7 @@ from sirius_cli.logs import (
     read_truth,
     recording_geometry,
 )
+from sirius_cli.outputs import refuse_inputs
 from sirius_cli.path import PathModel, build_path
 from sirius_cli.streams import STD, is_std, output_path
 
@@ -333,6 +334,7 @@ def plot_file(path: Path, output: Path | None, fmt: str | None, what: str,
     kind = resolve_format(fmt, output)
     data = load_input(path)
     paths = output_paths(path, output, kind, figure_names(what, data, kind))
+    refuse_inputs([("-o", p) for p in paths.values()], [("input", path)])
     result, style = PlotResult(), style or PlotStyle()
     if data.recovered:
         result.notes.append(f"{path}: read from a damaged or unfinished file: "
@@ -365,6 +367,7 @@ def command(
         "--truth) of a bus replay; its times must overlap the run's.")] = None,
 ) -> None:
     """Plot a run log (errors, paths, inputs) or a recording (path, singular points)."""
+    refuse_inputs([("-o", output)], [("input", path), ("config file", config_file(config))])
     if is_std(output):
         _plot_to_stdout(path, fmt, what, load_config(config), truth)
         return

@@ -53,11 +53,12 @@ import can
 import can.util
 import typer
 
-from sirius_cli.bus import open_bus, python_can_configured
+from sirius_cli.bus import open_bus, python_can_configured, signals_held
 from sirius_cli.commands.options import BusKwargs, parse_bus_kwargs
 from sirius_cli.commands.rendering import live_line
-from sirius_cli.config import SiriusConfig, load_config
-from sirius_cli.errors import EXIT_INTERRUPTED, BadInputError, SiriusError
+from sirius_cli.config import SiriusConfig, config_file, load_config
+from sirius_cli.errors import EXIT_INTERRUPTED, BadInputError, FileFormatError, SiriusError
+from sirius_cli.outputs import probe, refuse_inputs
 from sirius_cli.recorder import (
     END_DURATION,
     END_STOPPED,
@@ -76,6 +77,8 @@ from sirius_drivers.codec import ChairCodec
 from sirius_drivers.script import DriveScript, load_script, sample_script, sample_scripts
 from sirius_drivers.simbus import INTERFACE_NAME, SimChairBus
 
+MAX_DURATION_S = 7 * 24 * 3600.0
+"""Longest ``--duration``, s: a week (a longer number is a typo)."""
 DEFAULT_SCRIPT = "corridor"
 """The shipped drive script ``-i sirius_sim`` drives when no ``--script`` is given."""
 
@@ -196,15 +199,19 @@ class _Outcome:
     stats: RecordStats
     sim: SimRecording | None = None
     failure: SiriusError | None = None
+    live: bool = False
 
 
 def _run_bus(source: _Source, settings: SiriusConfig, out: Path, raw: bool,
-             duration: float | None, hooks: LoopHooks) -> tuple[Recorder, Callable[[], str]]:
+             duration: float | None, hooks: LoopHooks, overwrite: bool,
+             ) -> tuple[Recorder, Callable[[], str]]:
     codec = ChairCodec(settings.can)
+    probe(out, live=True, overwrite=overwrite)  # before the bus: an existing file is refused
     bus = open_bus(source.interface, source.channel, source.bitrate,
                    can_filters=None if raw else codec.chair_filters(), **source.bus_kwargs)
     try:
-        recorder = Recorder(out, settings, raw=raw, codec=codec, meta={
+        recorder = Recorder(out, settings, raw=raw, codec=codec, live=True,
+                            overwrite=overwrite, meta={
             "source": "bus", "bus": _bus_meta(source, bus),
             "bus_filter": "none (--raw)" if raw else "chair encoder and status frames"})
     except BaseException:
@@ -241,7 +248,7 @@ def _run_log(source: _Source, settings: SiriusConfig, out: Path, raw: bool,
 
 def _sim_run(source: _Source, settings: SiriusConfig, out: Path, raw: bool,
              duration: float | None, hooks: LoopHooks, holder: list[SimRecording],
-             ) -> tuple[Recorder, Callable[[], str]]:
+             overwrite: bool) -> tuple[Recorder, Callable[[], str]]:
     assert source.script is not None
     script = resolve_script(source.script)
     bus = open_bus(INTERFACE_NAME, source.channel, source.bitrate,
@@ -249,8 +256,12 @@ def _sim_run(source: _Source, settings: SiriusConfig, out: Path, raw: bool,
                       "params": ChairParams.from_dynamics(settings.chair),
                       "receive_own_messages": raw, **source.bus_kwargs})
     assert isinstance(bus, SimChairBus)
+    live = bus.options.clock == "real"  # a chair in real time: recorded as a live bus is
     try:
-        recorder = Recorder(out, settings, raw=raw, codec=bus.node.codec, meta={
+        if live:
+            probe(out, live=True, overwrite=overwrite)
+        recorder = Recorder(out, settings, raw=raw, codec=bus.node.codec, live=live,
+                            overwrite=overwrite, meta={
             "source": "sim", "script": script.source,
             "bus": {**_bus_meta(source, bus), "clock": bus.options.clock}})
     except BaseException:
@@ -270,33 +281,63 @@ def _sim_run(source: _Source, settings: SiriusConfig, out: Path, raw: bool,
 
 
 def _record(source: _Source, settings: SiriusConfig, out: Path, raw: bool,
-            duration: float | None, hooks: LoopHooks) -> _Outcome:
-    """Run the source into a recorder; the file is finished however the loop ends."""
+            duration: float | None, hooks: LoopHooks, overwrite: bool) -> _Outcome:
+    """Run the source into a recorder; the file is finished or given up however it ends.
+
+    A live recording is finished whatever stopped it; one from a capture or a script is
+    renamed into place only when the run succeeded (or was interrupted: what came before
+    is a complete recording), else given up, leaving the old file.
+    """
     sims: list[SimRecording] = []
     if source.kind == "bus":
-        recorder, run = _run_bus(source, settings, out, raw, duration, hooks)
+        recorder, run = _run_bus(source, settings, out, raw, duration, hooks, overwrite)
     elif source.kind == "log":
         recorder, run = _run_log(source, settings, out, raw, duration, hooks)
     else:
-        recorder, run = _sim_run(source, settings, out, raw, duration, hooks, sims)
+        recorder, run = _sim_run(source, settings, out, raw, duration, hooks, sims, overwrite)
     end, failure = "error", None
     try:
         end = run()
-    except SiriusError as exc:  # a bus or write error: finish the file, then report it
+    except SiriusError as exc:  # a bus, capture or write error: report it after the file
         failure = exc
-    finally:
-        failure = _close(recorder, end) or failure
-    return _Outcome(end, recorder.stats, sims[0] if sims else None, failure)
+    except BaseException:  # a second Ctrl-C: a live file is finished, another given up
+        with signals_held():
+            _give_up(recorder)
+        raise
+    if failure is None and source.kind == "log" and recorder.encoder_frames == 0:
+        failure = _empty_capture(source, recorder)
+    with signals_held():  # a second Ctrl-C must not leave a file without its footer
+        failure = _close(recorder, end, failure) or failure
+    return _Outcome(end, recorder.stats, sims[0] if sims else None, failure, recorder.live)
 
 
-def _close(recorder: Recorder, end: str) -> SiriusError | None:
-    """Finish the file; the write error that stopped the recorder, if any."""
+def _empty_capture(source: _Source, recorder: Recorder) -> FileFormatError:
+    codec, frames = recorder.codec, recorder.frames
+    what = f"{frames} frame(s) of other ids" if frames else "no CAN frame at all"
+    return FileFormatError(
+        source.log or "", f"no encoder frame of the chair ({codec.layout.encoder_message}, "
+        f"0x{codec.encoder_id:X}) in the capture ({what}); nothing recorded")
+
+
+def _give_up(recorder: Recorder) -> None:
+    if recorder.live:
+        with contextlib.suppress(SiriusError):
+            recorder.close("error")
+    else:
+        recorder.discard()
+
+
+def _close(recorder: Recorder, end: str, failure: SiriusError | None) -> SiriusError | None:
+    """Finish the file (or give it up after ``failure``); the write error, if any."""
+    if failure is not None and not recorder.live:
+        recorder.discard()
+        return None
     try:
         recorder.close(end)
     except BadInputError as exc:
         return exc
-    failure = recorder.failure
-    return failure if isinstance(failure, SiriusError) else None
+    failed = recorder.failure
+    return failed if isinstance(failed, SiriusError) else None
 
 
 # --------------------------------------------------------------------------- rendering
@@ -379,10 +420,17 @@ def command(
         "--script", help="Drive script (file, or a shipped sample: corridor, bathroom) for "
         "the in-process simulated chair.")] = None,
     bus_kwargs: BusKwargs = None,
+    overwrite: Annotated[bool, typer.Option(
+        "--overwrite", help="A live bus recording may replace an existing -o file.")] = False,
 ) -> None:
     """Record a drive's encoder counts into a recording (Δ_max rule, stop labels)."""
+    refuse_inputs([("-o", output)], [
+        ("capture", from_log), ("drive script", Path(script) if script else None),
+        ("config file", config_file(config)), ("DBC", dbc)])
     if duration is not None and not duration > 0.0:
         raise BadInputError(f"--duration {duration} must be positive")
+    if duration is not None and not duration <= MAX_DURATION_S:
+        raise BadInputError(f"--duration {duration} s is more than a week ({MAX_DURATION_S:g} s)")
     settings = load_config(config, {"can.dbc": str(dbc) if dbc else None,
                                     "decimation.delta_max": delta_max,
                                     "decimation.stop_time": stop_time})
@@ -396,7 +444,8 @@ def command(
         with stopper.installed(), live_line() as update:
             hooks = LoopHooks(should_stop=stopper, on_warning=_warn,
                               on_status=lambda stats: update(status_line(output, stats)))
-            outcome = _record(source, settings, target, raw, duration, hooks)
+            outcome = _record(source, settings, target, raw, duration, hooks,
+                              overwrite)
         _report(output, source, outcome, stopper.signal)
     code = exit_code(source, outcome, duration)
     if code:
@@ -406,7 +455,7 @@ def command(
 def _report(output: Path, source: _Source, outcome: _Outcome, signal_name: str | None) -> None:
     """The summary and warnings; the recorder's failure, raised."""
     if outcome.failure is not None:
-        if outcome.stats.frames:
+        if outcome.stats.frames and outcome.live:  # the live file keeps them
             typer.echo(summary(output, source, outcome, None))
         raise outcome.failure
     typer.echo(summary(output, source, outcome, _signal_name(signal_name)))

@@ -27,11 +27,12 @@ import typer
 from sirius_cli import foxglove
 from sirius_cli.bus import open_bus, python_can_configured, sigterm_interrupts
 from sirius_cli.commands.options import BusKwargs, parse_bus_kwargs
-from sirius_cli.config import Gains, SiriusConfig, load_config
+from sirius_cli.config import Gains, SiriusConfig, config_file, load_config
 from sirius_cli.control import PathFollower
 from sirius_cli.engine import ABORTED, COMPLETED, Recovery
 from sirius_cli.errors import EXIT_INTERRUPTED, BadInputError, ViolationError
 from sirius_cli.logs import RunLogWriter, file_sha256
+from sirius_cli.outputs import refuse_inputs
 from sirius_cli.records import TruthPose
 from sirius_cli.replay import ReplayOutcome, run_replay
 from sirius_cli.streams import output_path
@@ -213,13 +214,16 @@ def command(
         str, typer.Option("--initial-error", help="Start offset e_x,e_y,e_phi (m, m, rad).")
     ] = "0,0,0",
     force: Annotated[bool, typer.Option("--force", help="Replay a path that fails check.")] = False,
-    seed: Annotated[int | None, typer.Option("--seed", help="Seed of the simulated chair.")] = None,
+    seed: Annotated[int | None, typer.Option(
+        "--seed", min=0, help="Seed of the simulated chair.")] = None,
     bus_kwargs: BusKwargs = None,
 ) -> None:
     """Recover a recorded path in reverse with the paper's path follower."""
+    output = output or recording.with_name(recording.stem + ".run.mcap")
+    refuse_inputs([("-o", output)],
+                  [("recording", recording), ("config file", config_file(config))])
     overrides = {"gains.k_mov": kmov, "gains.tau_xy": tau_xy, "gains.tau_phi": tau_phi,
                  "gains.k_phi": kphi, "gains.b_phi": bphi}
-    output = output or recording.with_name(recording.stem + ".run.mcap")
     with output_path(output, ".mcap") as target:
         request = ReplayRequest(
             recording=recording, output=target, config=load_config(config, overrides),

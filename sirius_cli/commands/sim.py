@@ -28,9 +28,10 @@ import typer
 from sirius_cli.bus import StopFlag, open_bus
 from sirius_cli.commands.options import BusKwargs, parse_bus_kwargs
 from sirius_cli.commands.rendering import live_line
-from sirius_cli.config import SiriusConfig, load_config
+from sirius_cli.config import SiriusConfig, config_file, load_config
 from sirius_cli.errors import BadInputError, BusError
 from sirius_cli.logs import TruthWriter
+from sirius_cli.outputs import refuse_inputs
 from sirius_cli.streams import output_path
 from sirius_drivers.chair import Chair, ChairParams, ChairSnapshot
 from sirius_drivers.codec import ChairCodec
@@ -200,7 +201,7 @@ def command(
         "--encoder-noise", help="Std of count noise, counts.")] = None,
     drop_rate: Annotated[float | None, typer.Option(
         "--drop-rate", help="Probability of losing an encoder frame.")] = None,
-    seed: Annotated[int | None, typer.Option("--seed", help="Seed of slip, noise, faults.")]
+    seed: Annotated[int | None, typer.Option("--seed", min=0, help="Seed of slip, noise, faults.")]
     = None,
     rate: Annotated[float, typer.Option("--rate", help="Encoder frames per second, Hz.")]
     = 100.0,
@@ -220,6 +221,7 @@ def command(
     Exit 0 on SIGTERM or after --duration, 130 on Ctrl-C, 2 on bad options or bus errors.
     SIGUSR1 toggles the e-stop.
     """
+    refuse_inputs([("--truth", truth)], [("config file", config_file(config)), ("DBC", dbc)])
     if interface == INTERFACE_NAME:
         raise BadInputError(f"sirius sim needs a real bus; {INTERFACE_NAME} is itself a chair")
     if not 0.0 < rate <= 10_000.0:

@@ -1,0 +1,65 @@
+"""The ``sirius`` console script: signals are handled from the first line on (issue 16).
+
+Importing the command line (typer, numpy, python-can, matplotlib's helpers) takes a few
+hundred milliseconds; a Ctrl-C or SIGTERM in that time used to print a traceback. This
+module imports nothing heavy: while the command line is imported, SIGINT and SIGTERM are
+only noted (never cutting an import in half), and one noted afterwards ends sirius with
+the one line ``sirius: error: interrupted`` and exit 130
+(:data:`sirius_cli.errors.EXIT_INTERRUPTED`); inside a command its own handlers take over.
+A signal in the interpreter's own first ~50 ms, before this module runs, ends the process
+by the signal's default action (no output; a shell shows 128 + the signal number).
+"""
+
+from __future__ import annotations
+
+import signal
+
+_CAUGHT: list[int] = []
+
+
+def _note(signum: int, frame: object) -> None:
+    """Only note the signal: an import is never cut in half (a ``KeyboardInterrupt`` inside
+    a C extension's initialisation becomes an ``ImportError``)."""
+    _CAUGHT.append(signum)
+
+
+# Installed on import, before anything else runs: the console script imports this module
+# first. main() puts the previous handlers back once the command line is imported.
+_PREVIOUS = [(sig, signal.signal(sig, _note)) for sig in (signal.SIGINT, signal.SIGTERM)]
+
+import contextlib  # noqa: E402  (after the handlers: these imports may be interrupted)
+import os  # noqa: E402
+import sys  # noqa: E402
+from typing import NoReturn  # noqa: E402
+
+_INTERRUPTED = 130  # sirius_cli.errors.EXIT_INTERRUPTED, without importing anything
+
+
+def _quit_interrupted() -> NoReturn:
+    """The one line and exit 130, without running anything more."""
+    try:
+        sys.stderr.write("sirius: error: interrupted\n")
+        sys.stderr.flush()
+    finally:
+        os._exit(_INTERRUPTED)
+
+
+def main() -> None:
+    """Console-script entry point: :func:`sirius_cli.cli.run` with start-up signals handled."""
+    try:
+        from sirius_cli.cli import run  # noqa: PLC0415  (after the handlers are in place)
+
+        for sig, handler in _PREVIOUS:
+            signal.signal(sig, handler)
+        if _CAUGHT:
+            _quit_interrupted()
+        code = run()
+    except KeyboardInterrupt:
+        _quit_interrupted()
+    with contextlib.suppress(KeyboardInterrupt, OSError):
+        sys.stdout.flush()
+    sys.exit(code)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
