@@ -7,7 +7,10 @@ Bus selection follows python-can (docs/design.md §4): ``--interface/-i``, ``--c
 
 from __future__ import annotations
 
+import configparser
+import json
 import logging
+import os
 import signal
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -17,20 +20,64 @@ from typing import Any
 import can
 import can.util
 
-from sirius_cli.errors import BusError, SiriusError
+from sirius_cli.errors import BusError, ConfigError, SiriusError
+
+
+def _config_files() -> str:
+    found = [p for p in (os.path.expanduser(f) for f in can.util.CONFIG_FILES)
+             if p and os.path.isfile(p)]
+    return ", ".join(found) or "python-can's config file"
+
+
+def python_can_config() -> dict[str, Any]:
+    """python-can's own configuration (``~/.canrc``, ``can.ini``, ``CAN_*`` variables).
+
+    Raises
+    ------
+    ConfigError
+        A config file that does not parse (naming it), ``$CAN_CONFIG`` that is not a JSON
+        object, or a value python-can refuses — one line naming the file or variable,
+        never blamed on the bus.
+    """
+    try:
+        return dict(can.util.load_config())
+    except configparser.Error as exc:
+        source = getattr(exc, "source", None) or _config_files()
+        why = str(exc).splitlines()[0].rstrip(".")
+        raise ConfigError(f"{source}: not a valid python-can config file: {why}") from None
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"$CAN_CONFIG is not JSON: {exc}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{_config_files()}: a python-can config file is not text (UTF-8)"
+                          ) from None
+    except (AttributeError, TypeError):
+        raise ConfigError("$CAN_CONFIG must be a JSON object, e.g. "
+                          "'{\"interface\": \"socketcan\"}'") from None
+    except can.CanInterfaceNotImplementedError as exc:
+        if not _named_interface():  # settings without an interface: python-can not set up
+            return {}
+        raise ConfigError(f"python-can configuration ({_config_files()}, CAN_* variables): "
+                          f"{exc}") from None
+    except ValueError as exc:
+        raise ConfigError(f"python-can configuration ({_config_files()}, CAN_* variables): "
+                          f"{exc}") from None
+
+
+def _named_interface() -> str:
+    """The interface python-can's environment or files name ("" for none); after a
+    :func:`can.util.load_config` that parsed them."""
+    for source in (can.util.load_environment_config(), can.util.load_file_config()):
+        name = source.get("interface") or source.get("bustype")
+        if name:
+            return str(name)
+    return ""
 
 logger = logging.getLogger(__name__)
 
 
 def python_can_configured() -> bool:
-    """Whether python-can's own configuration names an interface."""
-    try:
-        return bool(can.util.load_config().get("interface"))
-    except (can.CanInterfaceNotImplementedError, ValueError) as exc:
-        if 'type "None"' not in str(exc):  # python-can's way of saying "none configured"
-            logger.warning("ignoring python-can's configuration, which python-can cannot use:"
-                           " %s", exc)
-        return False
+    """Whether python-can's own configuration names an interface (ConfigError if broken)."""
+    return bool(python_can_config().get("interface"))
 
 
 def open_bus(
@@ -42,9 +89,12 @@ def open_bus(
     ------
     BusError
         The bus cannot be opened (unknown interface, missing driver, no such channel, …).
+    ConfigError
+        python-can's own configuration is broken (:func:`python_can_config`).
     """
     if bitrate is not None:
         kwargs["bitrate"] = bitrate
+    python_can_config()  # a broken ~/.canrc or $CAN_CONFIG is named as such, not as the bus
     try:
         return can.Bus(channel=channel, interface=interface, **kwargs)
     except SiriusError:

@@ -8,6 +8,7 @@ so it is never mistaken for bad input. ``--debug`` re-raises so the traceback sh
 
 from __future__ import annotations
 
+import logging
 import sys
 from dataclasses import dataclass
 from typing import Annotated
@@ -20,6 +21,9 @@ from sirius_cli.commands.group import LazyCommand, LazyGroup
 from sirius_cli.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_SOFTWARE, SiriusError
 from sirius_cli.outputs import os_error_line
 
+# python-can's readers log parse warnings (TRC, ASC) through the root "last resort" handler;
+# sirius reports a bad capture in its own one line instead.
+logging.getLogger("can").addHandler(logging.NullHandler())
 
 class _Commands(LazyGroup):
     """The subcommands in the order a user meets them, each imported only when used."""

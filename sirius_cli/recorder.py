@@ -57,8 +57,10 @@ The module prints nothing.
 from __future__ import annotations
 
 import contextlib
+import gzip
 import itertools
 import math
+import sqlite3
 import struct
 import time
 import zlib
@@ -74,7 +76,7 @@ from can.io.blf import BLFParseError
 from sirius_cli import foxglove
 from sirius_cli.config import SiriusConfig
 from sirius_cli.decimate import Decimator
-from sirius_cli.errors import BadInputError, BusError, FileFormatError, FrameError
+from sirius_cli.errors import BadInputError, BusError, FileFormatError, FrameError, SiriusError
 from sirius_cli.logs import FLUSH_INTERVAL_S, RecordingWriter
 from sirius_cli.outputs import probe
 from sirius_cli.path import build_path
@@ -730,12 +732,27 @@ def _drain(bus: can.BusABC, feed: Callable[[can.Message], None], timeout: float)
 # --------------------------------------------------------------------------- logs
 
 
-_PARSE_ERRORS: Final = (ValueError, IndexError, KeyError, struct.error, zlib.error,
-                        BLFParseError, EOFError)
+def _capture_problem(exc: BaseException) -> str:
+    """What a python-can reader's exception says about the capture, in a few words.
+
+    python-can's readers fail on a damaged or foreign file in many ways (``ValueError``,
+    ``struct.error``, ``BLFParseError``, ``sqlite3.DatabaseError``, ``gzip.BadGzipFile``,
+    ``EOFError``, ``UnicodeDecodeError`` …); each is a problem of the file, never a bug.
+    """
+    if isinstance(exc, UnicodeDecodeError):
+        return f"not a text capture (byte {exc.start} is not UTF-8)"
+    if isinstance(exc, gzip.BadGzipFile | zlib.error | EOFError):
+        return f"not a complete gzip file ({exc})"
+    if isinstance(exc, sqlite3.Error):
+        return f"not a python-can SQLite capture ({exc})"
+    if isinstance(exc, struct.error):
+        return f"too short or damaged ({exc})"
+    text = str(exc) or type(exc).__name__
+    return text if isinstance(exc, BLFParseError | ValueError) else f"{type(exc).__name__}: {text}"
 
 
 def _log_frames(reader: Iterable[can.Message], path: Path) -> Iterator[can.Message]:
-    """The reader's frames; a parse error becomes a FileFormatError naming the file."""
+    """The reader's frames; any reader failure becomes a FileFormatError naming the file."""
     frames = iter(reader)
     count = 0
     while True:
@@ -743,9 +760,12 @@ def _log_frames(reader: Iterable[can.Message], path: Path) -> Iterator[can.Messa
             msg = next(frames)
         except StopIteration:
             return
-        except _PARSE_ERRORS as exc:
+        except SiriusError:
+            raise
+        except Exception as exc:  # a third-party parser on a bad file: the file's problem
             raise FileFormatError(
-                path, f"cannot read frame {count + 1} of the capture: {exc}") from None
+                path, f"cannot read frame {count + 1} of the capture: "
+                f"{_capture_problem(exc)}") from None
         count += 1
         yield msg
 
@@ -760,18 +780,32 @@ def _dated(path: Path) -> dict[str, Any]:
 
 
 def open_log(path: str | Path) -> can.io.generic.MessageReader:
-    """``can.LogReader`` of a capture; :class:`FileFormatError` for a missing or unknown file."""
+    """``can.LogReader`` of a capture; :class:`FileFormatError` for a missing, unknown or
+    unreadable file (python-can may read the header at once: a bad one fails here)."""
     path = Path(path)
     if not path.is_file():
         raise FileFormatError(path, "no such capture file" if not path.exists()
                               else "not a regular file")
     try:
         return can.LogReader(path, **_dated(path))
+    except SiriusError:
+        raise
+    except NotImplementedError as exc:  # e.g. .mf4 without the asammdf package
+        raise FileFormatError(path, f"python-can cannot read this format here: {exc}") from None
     except ValueError as exc:
-        raise FileFormatError(path, f"{exc} (python-can reads .asc, .blf, .csv, .db, .log, "
-                              ".trc, .mcap, and their .gz)") from None
+        if "unknown log format" in str(exc).lower():
+            raise FileFormatError(path, f"{exc} (python-can reads {_FORMATS})") from None
+        raise FileFormatError(path, f"not a readable capture: {_capture_problem(exc)}") from None
     except OSError as exc:
+        if isinstance(exc, gzip.BadGzipFile):
+            raise FileFormatError(path, f"not a readable capture: {_capture_problem(exc)}"
+                                  ) from None
         raise FileFormatError(path, f"cannot read: {exc.strerror or exc}") from None
+    except Exception as exc:  # a parser that reads the header at once
+        raise FileFormatError(path, f"not a readable capture: {_capture_problem(exc)}") from None
+
+
+_FORMATS: Final = ".asc, .blf, .csv, .db, .log, .trc, .mf4 (with asammdf), .mcap, and their .gz"
 
 
 def record_log(

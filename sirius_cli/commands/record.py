@@ -53,7 +53,7 @@ import can
 import can.util
 import typer
 
-from sirius_cli.bus import open_bus, python_can_configured, signals_held
+from sirius_cli.bus import open_bus, python_can_config, signals_held
 from sirius_cli.commands.options import BusKwargs, parse_bus_kwargs
 from sirius_cli.commands.rendering import live_line
 from sirius_cli.config import SiriusConfig, config_file, load_config
@@ -133,9 +133,7 @@ class _Source:
 
 
 def _configured_interface() -> str | None:
-    if not python_can_configured():
-        return None
-    interface = can.util.load_config().get("interface")
+    interface = python_can_config().get("interface")
     return str(interface) if interface else None
 
 
@@ -181,9 +179,7 @@ def resolve_script(name: str) -> DriveScript:
 def _bus_meta(source: _Source, bus: can.BusABC) -> dict[str, Any]:
     interface, channel = source.interface, source.channel
     if interface is None or channel is None:  # from python-can's configuration
-        found: Mapping[str, Any] = {}
-        with contextlib.suppress(can.CanInterfaceNotImplementedError, ValueError):
-            found = can.util.load_config()
+        found: Mapping[str, Any] = python_can_config()
         interface = interface or found.get("interface")
         channel = channel if channel is not None else found.get("channel")
     return {"interface": interface, "channel": None if channel is None else str(channel),
