@@ -128,6 +128,14 @@ class Scenario:
         )
 
 
+MAX_POINTS = 100_000
+"""Most points (trials before the controllers) one sweep may have."""
+MAX_VALUES = 10_000
+"""Most values one swept key may list."""
+MAX_OFFSET_M = 10.0
+"""Largest initial position offset, m: the chair starts near the path, not across town."""
+
+
 def default_scenario(trials: int = 1, seed: int = 0) -> Scenario:
     """No changes: ``trials`` trials with chair seeds ``seed`` … ``seed + trials − 1``."""
     return Scenario("default", seeds=_seed_range(trials, seed, "--trials"))
@@ -136,6 +144,8 @@ def default_scenario(trials: int = 1, seed: int = 0) -> Scenario:
 def _seed_range(trials: int, seed: int, where: str) -> tuple[int, ...]:
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
         raise BadInputError(f"{where} = {trials!r} must be a whole number ≥ 1")
+    if trials > MAX_POINTS:
+        raise BadInputError(f"{where} = {trials} is more than {MAX_POINTS} trials")
     if seed < 0:
         raise BadInputError(f"seed {seed} must be ≥ 0")
     return tuple(range(seed, seed + trials))
@@ -207,8 +217,12 @@ class _Parser:
                                 "scenario", key)
         axes = [axis for table, values in data.items() if table != "scenario"
                 for axis in self.axes(table, values)]  # file order (tomllib keeps it)
-        return Scenario(self.name(head), tuple(axes), self.errors(head),
-                        self.seeds(head, trials, seed))
+        scenario = Scenario(self.name(head), tuple(axes), self.errors(head),
+                            self.seeds(head, trials, seed))
+        if scenario.size > MAX_POINTS:
+            raise self.fail(f"the sweep has {scenario.size} points; at most {MAX_POINTS} "
+                            "(fewer values, errors or seeds)", "scenario")
+        return scenario
 
     def name(self, head: Mapping[str, Any]) -> str:
         name = head.get("name", self.file.stem)
@@ -222,6 +236,9 @@ class _Parser:
             listed = tuple(value) if isinstance(value, list) else (value,)
             if not listed:
                 raise self.fail(f"{table}.{key} lists no values", table, key)
+            if len(listed) > MAX_VALUES:
+                raise self.fail(f"{table}.{key} lists {len(listed)} values; at most "
+                                f"{MAX_VALUES}", table, key)
             for item in listed:
                 self.validate(table, key, item)
             out.append((f"{table}.{key}", listed))
@@ -253,6 +270,10 @@ class _Parser:
         if not ok:
             raise self.fail(f"scenario.initial_error {item!r} must be [e_x, e_y, e_phi] "
                             "(m, m, rad) or a list of such triples", "scenario", "initial_error")
+        if not (abs(numbers[0]) <= MAX_OFFSET_M and abs(numbers[1]) <= MAX_OFFSET_M
+                and abs(numbers[2]) <= math.pi):
+            raise self.fail(f"scenario.initial_error {item!r}: |e_x|, |e_y| ≤ {MAX_OFFSET_M:g} m "
+                            "and |e_phi| ≤ π rad", "scenario", "initial_error")
         return float(numbers[0]), float(numbers[1]), float(numbers[2])
 
     def seeds(self, head: Mapping[str, Any], trials: int | None, seed: int) -> tuple[int, ...]:

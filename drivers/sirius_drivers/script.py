@@ -69,6 +69,15 @@ class Joystick:
     turn_speed: float = 0.5
 
 
+MAX_SEGMENT_S = 3600.0
+"""Longest segment, s: an hour of one joystick position (a longer one is a typo)."""
+MAX_SCRIPT_S = 4 * 3600.0
+"""Longest script (sum of its segments), s."""
+MAX_SEGMENTS = 10_000
+"""Most segments in one script."""
+MAX_COMMANDS = 2_000_000
+"""Most commands a script may become (duration × rate): bounds the memory it takes."""
+
 _JOYSTICK_MAX = {"rate": 1000.0, "linear_accel": 10.0, "angular_accel": 20.0,
                  "max_linear": 5.0, "max_angular": 10.0, "turn_speed": 10.0}
 
@@ -174,6 +183,9 @@ def script_commands(
     hz = joy.rate if rate is None else rate
     if not 0.0 < hz <= _JOYSTICK_MAX["rate"]:
         raise BadInputError(f"{script.source}: command rate {hz} must be in (0, 1000] Hz")
+    if not script.duration * hz <= MAX_COMMANDS:
+        raise BadInputError(f"{script.source}: {script.duration:.6g} s at {hz:g} Hz is "
+                            f"{script.duration * hz:.3g} commands; at most {MAX_COMMANDS:g}")
     targets = _target_samples(script, hz)
     dv, dw = joy.linear_accel / hz, joy.angular_accel / hz
     nu: list[float] = []
@@ -272,10 +284,16 @@ def parse_script(text: str, source: str = "<script>") -> DriveScript:
     raw = table.get("segment")
     if not isinstance(raw, list) or not raw:
         raise _error(source, 0, "no [[segment]] tables: a script needs at least one segment")
+    if len(raw) > MAX_SEGMENTS:
+        raise _error(source, 0, f"{len(raw)} segments; a script has at most {MAX_SEGMENTS}")
     segments = tuple(
         _segment(entry, i, joystick, source, finder) for i, entry in enumerate(raw)
     )
-    return DriveScript(segments=segments, joystick=joystick, source=source)
+    script = DriveScript(segments=segments, joystick=joystick, source=source)
+    if not script.duration <= MAX_SCRIPT_S:
+        raise _error(source, 0, f"the segments last {script.duration:.6g} s together; a script "
+                     f"lasts at most {MAX_SCRIPT_S:g} s")
+    return script
 
 
 def _error(source: str, line: int, problem: str) -> FileFormatError:
@@ -409,6 +427,12 @@ class _SegmentSpec:
         return number
 
     def _make(self, kind: str, linear: float, angular: float, duration: float) -> Segment:
+        if not duration <= MAX_SEGMENT_S:
+            key = next((k for k in ("stop", "duration", "distance", "angle", "turn", "turn_deg")
+                        if k in self.entry), None)
+            given = f"{key} = {self.entry[key]!r} makes " if key else ""
+            raise self.fail(f"{given}a segment of {duration:.6g} s; one segment lasts at most "
+                            f"{MAX_SEGMENT_S:g} s (split it, or check the units)", key)
         if abs(linear) > self.joy.max_linear:
             raise self.fail(f"linear = {linear} exceeds max_linear = {self.joy.max_linear} m/s",
                             "linear")
