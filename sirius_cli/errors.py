@@ -64,3 +64,11 @@ class ViolationError(SiriusError):
 
 class FrameError(BadInputError):
     """A CAN frame that does not decode as the layout says (wrong DLC, bad payload)."""
+
+
+class ReplayAbort(Exception):  # noqa: N818  (an abort, not an error of the user's)
+    """Raised by a replay sink (the run log) to stop the control loop: the loop aborts with
+    this message as its reason, and still sends its final zero command.
+
+    Not a :class:`SiriusError`: it never leaves :func:`sirius_cli.replay.run_link`.
+    """

@@ -36,7 +36,7 @@ import can
 from sirius_cli.bus import signals_held
 from sirius_cli.decimate import Unwrapper
 from sirius_cli.engine import ABORTED, ARRIVED, COMPLETED, INTERRUPTED, Recovery
-from sirius_cli.errors import FrameError
+from sirius_cli.errors import FrameError, ReplayAbort
 from sirius_cli.odometry import Odometer
 from sirius_cli.records import Event, ReplayState, TruthPose
 from sirius_cli.recovery import StepOutput
@@ -274,6 +274,8 @@ def run_link(
         loop.event("abort", "interrupted by a signal")
     except can.CanError as exc:
         loop.abort(f"CAN bus failed: {exc}")
+    except ReplayAbort as exc:  # the sink (run log) cannot keep up or cannot write
+        loop.abort(str(exc))
     except Exception as exc:  # a bug or a failed log write must still stop the chair, and say so
         loop.abort(f"internal error: {type(exc).__name__}: {exc}")
     finally:

@@ -248,6 +248,11 @@ def test_initial_error_is_refused_on_a_real_bus(recordings: dict[str, Path], tmp
     assert not (tmp_path / "straight.run.mcap").exists()
 
 
+def _part_size(folder: Path) -> int:
+    """Bytes of the temporary file an atomic output is being written to (0: none)."""
+    return sum(p.stat().st_size for p in folder.iterdir() if p.name.endswith(".part"))
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 130), (signal.SIGINT, 130)])
 def test_a_signal_ends_a_real_time_replay_cleanly(recordings: dict[str, Path], tmp_path: Path,
@@ -257,7 +262,8 @@ def test_a_signal_ends_a_real_time_replay_cleanly(recordings: dict[str, Path], t
                              "-o", str(log)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     try:
-        wait_for(lambda: log.exists() and log.stat().st_size > 2000, timeout=60)  # under way
+        wait_for(lambda: _part_size(tmp_path) > 2000, timeout=60)  # under way (atomic: a .part)
+        assert not log.exists()
         time.sleep(1.0)
         proc.send_signal(sig)
         _, err = proc.communicate(timeout=30)
@@ -267,5 +273,6 @@ def test_a_signal_ends_a_real_time_replay_cleanly(recordings: dict[str, Path], t
     assert proc.returncode == code, err
     assert "interrupted" in err and "Traceback" not in err
     run_log = read_run_log(log)
+    assert sorted(tmp_path.iterdir()) == [log]  # renamed into place, no leftover
     assert run_log.meta["outcome"] == "interrupted" and not run_log.recovered
     assert run_log.events[-1].kind == "abort" and len(run_log.states) > 50

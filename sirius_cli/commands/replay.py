@@ -25,7 +25,7 @@ import can
 import typer
 
 from sirius_cli import foxglove
-from sirius_cli.bus import open_bus, python_can_configured, sigterm_interrupts
+from sirius_cli.bus import open_bus, python_can_configured, signals_held, sigterm_interrupts
 from sirius_cli.commands.options import BusKwargs, parse_bus_kwargs
 from sirius_cli.config import Gains, SiriusConfig, config_file, load_config
 from sirius_cli.control import PathFollower
@@ -33,8 +33,11 @@ from sirius_cli.engine import ABORTED, COMPLETED, Recovery
 from sirius_cli.errors import EXIT_INTERRUPTED, BadInputError, ViolationError
 from sirius_cli.logs import RunLogWriter, file_sha256
 from sirius_cli.outputs import refuse_inputs
+from sirius_cli.path import PathModel
+from sirius_cli.realtime import FIFO_PRIORITIES, fifo_scheduling, no_gc_pauses
 from sirius_cli.records import TruthPose
-from sirius_cli.replay import ReplayOutcome, run_replay
+from sirius_cli.replay import ReplayOutcome, ReplaySink, run_replay
+from sirius_cli.sink import ThreadedSink
 from sirius_cli.streams import output_path
 from sirius_cli.trial import TrialPlan, load_path, plan_trial, refuse_failing
 from sirius_drivers.chair import ChairParams
@@ -68,6 +71,8 @@ class ReplayRequest:
     configuration's ``[chair]`` (so a configured chair and its simulation agree)."""
     bus_kwargs: Mapping[str, object] = field(default_factory=dict)
     """More keyword arguments for the python-can bus (``--bus-kwargs``); they win."""
+    rt_priority: int | None = None
+    """``SCHED_FIFO`` priority of the control loop on a bus (None: normal scheduling)."""
 
 
 @dataclass(frozen=True)
@@ -80,6 +85,9 @@ class ReplayReport:
     distance_to_start: float
     recovered_file: bool
     simulated: bool
+    notes: tuple[str, ...] = ()
+    log_failure: BadInputError | None = None
+    """Why the run log could not be written (it was then given up), or None."""
 
 
 def _open(request: ReplayRequest, plan: TrialPlan) -> tuple[can.BusABC, bool]:
@@ -129,20 +137,42 @@ def replay(request: ReplayRequest) -> ReplayReport:
         raise BadInputError("--initial-error places the simulated chair off the path; on a "
                             "real bus the chair is where it is: leave it out")
     try:
-        with RunLogWriter(request.output, _meta(request)) as log, sigterm_interrupts():
-            log.add_path(foxglove.path_poses(model), foxglove.stop_poses(model))
-            outcome = _run(bus, codec, plan.recovery, plan.start, log)
-            log.set_outcome(outcome.outcome, outcome.reason)
+        outcome, note, failure = _logged_run(request, bus, codec, plan, model)
     finally:
         bus.shutdown()
     x, y, _ = outcome.rest_truth or outcome.pose  # the true pose where the chair is simulated
     x0, y0, _ = model.start_pose
     return ReplayReport(outcome, request.output, len(model.pieces), math.hypot(x - x0, y - y0),
-                        recording.recovered, simulated)
+                        recording.recovered, simulated, (note,) if note else (), failure)
+
+
+def _logged_run(request: ReplayRequest, bus: can.BusABC, codec: ChairCodec, plan: TrialPlan,
+                model: PathModel) -> tuple[ReplayOutcome, str, BadInputError | None]:
+    """The replay with its run log written off the control path (:mod:`sirius_cli.sink`),
+    without garbage-collector pauses and, on a bus when asked, under ``SCHED_FIFO``."""
+    writer = RunLogWriter(request.output, _meta(request))
+    try:
+        writer.add_path(foxglove.path_poses(model), foxglove.stop_poses(model))
+    except BaseException:
+        writer.discard()
+        raise
+    sink = ThreadedSink(writer)  # the thread first: it stays under the normal scheduler
+    outcome: ReplayOutcome | None = None
+    priority = None if isinstance(bus, SimChairBus) else request.rt_priority
+    try:
+        with sigterm_interrupts(), fifo_scheduling(priority) as note, no_gc_pauses():
+            outcome = _run(bus, codec, plan.recovery, plan.start, sink)
+    finally:
+        with signals_held():  # a second Ctrl-C never leaves the run log without its footer
+            if outcome is None:
+                sink.discard()
+    with signals_held():
+        failure = sink.close(outcome.outcome, outcome.reason)
+    return outcome, note, failure
 
 
 def _run(
-    bus: can.BusABC, codec: ChairCodec, recovery: Recovery, start: Pose, log: RunLogWriter
+    bus: can.BusABC, codec: ChairCodec, recovery: Recovery, start: Pose, log: ReplaySink
 ) -> ReplayOutcome:
     if isinstance(bus, SimChairBus):
         sim = bus
@@ -181,9 +211,12 @@ def _render(report: ReplayReport) -> None:
         typer.echo("  note: the recording was recovered from a file without a footer")
     if o.malformed:
         typer.echo(f"  {o.malformed} malformed frame(s) ignored")
+    for note in report.notes:
+        typer.echo(f"  note: {note}")
     if not o.zero_sent:
         typer.echo("  WARNING: the final zero wheel-speed command could not be sent", err=True)
-    typer.echo(f"  run log: {report.output}")
+    if report.log_failure is None:
+        typer.echo(f"  run log: {report.output}")
 
 
 def command(
@@ -217,6 +250,10 @@ def command(
     seed: Annotated[int | None, typer.Option(
         "--seed", min=0, help="Seed of the simulated chair.")] = None,
     bus_kwargs: BusKwargs = None,
+    rt_priority: Annotated[int | None, typer.Option(
+        "--rt-priority", min=FIFO_PRIORITIES.start, max=FIFO_PRIORITIES.stop - 1,
+        help="Run the control loop under SCHED_FIFO at this priority (1-99) on a bus, "
+        "where permitted.")] = None,
 ) -> None:
     """Recover a recorded path in reverse with the paper's path follower."""
     output = output or recording.with_name(recording.stem + ".run.mcap")
@@ -229,10 +266,12 @@ def command(
             recording=recording, output=target, config=load_config(config, overrides),
             interface=interface, channel=channel, bitrate=bitrate, realtime=realtime,
             initial_error=_parse_triple(initial_error, "--initial-error"), force=force,
-            seed=seed, bus_kwargs=parse_bus_kwargs(bus_kwargs),
+            seed=seed, bus_kwargs=parse_bus_kwargs(bus_kwargs), rt_priority=rt_priority,
         )
         report = replay(request)
         _render(replace(report, output=output))
+    if report.log_failure is not None:  # the chair is stopped; the run log is not written
+        raise report.log_failure
     if report.outcome.outcome == ABORTED:
         raise ViolationError(f"replay aborted: {report.outcome.reason}")
     if report.outcome.outcome != COMPLETED:
