@@ -95,6 +95,13 @@ _STREAM_BATCH: Final = 32  # the same for a stream, which may be slow (a real-ti
 _POLL_S: Final = 0.1  # s: longest wait on a quiet bus (stop and duration latency)
 _SETTLE_S: Final = 1.0  # s of zero commands after a script: the chair comes to rest
 
+PERIOD_FRAMES: Final = 64
+"""Encoder intervals whose median is taken as the stream's period (lost-frame counting)."""
+GAP_PERIODS: Final = 1.5
+"""An encoder interval longer than this many periods is a gap: frames were lost."""
+_CAN_ERR_CRTL: Final = 0x00000004  # SocketCAN error class: controller problems (data[1])
+_CAN_ERR_CRTL_OVERFLOW: Final = 0x01 | 0x02  # RX and TX buffer overflow
+
 END_STREAM: Final = "end"
 END_DURATION: Final = "duration"
 END_STOPPED: Final = "stopped"
@@ -127,6 +134,15 @@ class RecordStats:
         Samples kept (written) and stops labelled among them.
     raw_frames
         Frames written to ``/can/raw``.
+    lost_frames
+        Encoder frames missing from the stream: each gap longer than 1.5 periods counts
+        round(gap / period) − 1, the period being the stream's own (the median of its first
+        :data:`PERIOD_FRAMES` intervals; 10 ms for the chair's 100 Hz).
+    overruns
+        Receive overruns the interface reported (SocketCAN controller error frames with
+        ``CAN_ERR_CRTL_RX_OVERFLOW``/``TX_OVERFLOW``): frames lost before sirius saw them.
+    encoder_period
+        The encoder stream's period as measured, s (0 until measured).
     distance
         Distance driven by the wheel-axle midpoint, summed over the kept samples,
         Σ R/(2c) |ΔN_R + ΔN_L|, m.
@@ -146,6 +162,9 @@ class RecordStats:
     raw_frames: int = 0
     distance: float = 0.0
     elapsed: float = 0.0
+    lost_frames: int = 0
+    overruns: int = 0
+    encoder_period: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """The stats as a plain dict (stored in the recording's metadata at close)."""
@@ -257,6 +276,10 @@ class Recorder:
         self._written = self._flushed = 0
         self._t0 = self._first_ts = self._last_ts = 0.0
         self._last_enc_ts = -math.inf
+        self._gap_s = -math.inf  # learning the period: every interval goes to _gap
+        self._intervals: list[float] = []
+        self._period = 0.0
+        self.lost_frames = self.overruns = 0
         self._prev: EncoderSample | None = None
         self._kept: list[EncoderSample] = []  # for the Foxglove path at close
         self._distance_counts = 0
@@ -302,6 +325,8 @@ class Recorder:
         if ts < self._last_enc_ts:
             self.out_of_order += 1
             return
+        if ts - self._last_enc_ts > self._gap_s:
+            self._gap(ts - self._last_enc_ts)
         self._last_enc_ts = ts
         sample = self._push(ts - self._t0, right, left)
         if sample is not None:
@@ -322,9 +347,32 @@ class Recorder:
             self._bad("a remote encoder frame" if msg.is_remote_frame else str(exc))
             return None
 
+    def _gap(self, interval: float) -> None:
+        """An encoder interval while the period is learnt, or a gap after (frames lost)."""
+        if not math.isfinite(interval):  # the first encoder frame
+            return
+        if self._period > 0.0:
+            self.lost_frames += max(round(interval / self._period) - 1, 0)
+            return
+        self._intervals.append(interval)
+        if len(self._intervals) < PERIOD_FRAMES:
+            return
+        period = sorted(self._intervals)[PERIOD_FRAMES // 2]
+        if not period > 0.0:  # timestamps too coarse to tell a gap: do not count
+            self._gap_s = math.inf
+            return
+        self._period, self._gap_s = period, GAP_PERIODS * period
+        for earlier in self._intervals:
+            if earlier > self._gap_s:
+                self.lost_frames += max(round(earlier / period) - 1, 0)
+        self._intervals.clear()
+
     def _other(self, msg: can.Message) -> None:
         if msg.is_error_frame:
             self.error_frames += 1
+            if (msg.arbitration_id & _CAN_ERR_CRTL and len(msg.data) > 1
+                    and msg.data[1] & _CAN_ERR_CRTL_OVERFLOW):
+                self.overruns += 1
         elif (msg.arbitration_id, msg.is_extended_id) == self._status_key:
             self._status(msg)
         else:
@@ -427,7 +475,8 @@ class Recorder:
             stops=self._decimator.stops, raw_frames=self.raw_frames,
             distance=self._distance_counts * geometry.wheel_radius
             / (2.0 * geometry.counts_per_rad),
-            elapsed=self.elapsed,
+            elapsed=self.elapsed, lost_frames=self.lost_frames, overruns=self.overruns,
+            encoder_period=self._period,
         )
 
     def update_meta(self, meta: Mapping[str, Any]) -> None:
@@ -567,7 +616,8 @@ class _Housekeeper:
         self._encoders = recorder.encoder_frames
         self._quiet_since = now
         self._quiet_warned = False
-        self._malformed = self._errors = 0
+        self._malformed = self._errors = self._lost = 0
+        self._next_loss_warning = now
 
     def __call__(self, live: bool) -> bool:
         """One pass; True when the loop should stop."""
@@ -594,6 +644,31 @@ class _Housekeeper:
         if rec.error_frames and not self._errors:
             warn("CAN error frames on the bus (counted; see the summary)")
         self._malformed, self._errors = rec.malformed, rec.error_frames
+        self._warn_losses(now, warn)
+
+    def _warn_losses(self, now: float, warn: Callable[[str], None]) -> None:
+        """Warn when frames are lost: at the first loss, then at most every 10 s."""
+        rec = self.recorder
+        lost = rec.lost_frames + rec.overruns
+        if lost == self._lost or now < self._next_loss_warning:
+            return
+        self._lost, self._next_loss_warning = lost, now + LOSS_WARNING_S
+        warn(loss_text(rec.lost_frames, rec.overruns, rec.encoder_frames) + " so far")
+
+
+LOSS_WARNING_S: Final = 10.0
+"""Seconds between two lost-frame warnings while frames keep being lost."""
+
+
+def loss_text(lost: int, overruns: int, encoder_frames: int) -> str:
+    """``"N encoder frames lost (P %)[, M receive overruns]"`` — warnings and the summary."""
+    parts = []
+    if lost:
+        share = 100.0 * lost / max(lost + encoder_frames, 1)
+        parts.append(f"{lost} encoder frame(s) lost ({share:.2g} % of the stream)")
+    if overruns:
+        parts.append(f"{overruns} receive overrun(s) reported by the interface")
+    return "; ".join(parts)
 
 
 def _quiet_message(rec: Recorder, quiet: float) -> str:
@@ -909,6 +984,7 @@ __all__ = [
     "Recorder",
     "SimRecording",
     "open_log",
+    "loss_text",
     "record_bus",
     "record_frames",
     "record_log",

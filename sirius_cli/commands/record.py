@@ -66,6 +66,7 @@ from sirius_cli.recorder import (
     Recorder,
     RecordStats,
     SimRecording,
+    loss_text,
     open_log,
     record_bus,
     record_log,
@@ -364,6 +365,8 @@ def summary(out: Path, source: _Source, outcome: _Outcome, stopped_by: str | Non
                          (s.out_of_order, "out of order"), (s.raw_frames, "raw frames kept")):
         if count:
             notes.append(f"{count} {label}")
+    if s.lost_frames or s.overruns:
+        notes.append(loss_text(s.lost_frames, s.overruns, s.encoder_frames))
     line = (f"{out}: {s.samples} samples, {s.stops} stops, {s.distance:.2f} m driven in "
             f"{s.elapsed:.1f} s ({'; '.join(notes)}); {why}")
     if outcome.sim is not None:
