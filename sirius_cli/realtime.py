@@ -7,7 +7,9 @@ takes off the loop):
   take milliseconds. :func:`no_gc_pauses` collects once, freezes what exists (moved to a
   permanent generation, never scanned again) and disables the collector for the block;
   reference counting still frees everything that is not a cycle, and the loop builds no
-  cycles per step.
+  cycles per step. It also shortens Python's thread switch interval (5 ms → 0.5 ms): a
+  frame that arrives while the run-log thread holds the interpreter lock waits at most
+  that long for the loop to run.
 * **the scheduler** — on a loaded machine the loop waits for a core. :func:`fifo_scheduling`
   puts the calling thread under ``SCHED_FIFO`` at the given priority where permitted (root,
   ``CAP_SYS_NICE`` or an ``rtprio`` limit); elsewhere it leaves the scheduling alone and
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import gc
 import os
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from typing import Final
@@ -33,16 +36,22 @@ FIFO_PRIORITIES: Final = range(1, 100)
 @contextmanager
 def no_gc_pauses() -> Iterator[None]:
     """Within the block the cyclic garbage collector never runs (module docstring)."""
-    was_enabled = gc.isenabled()
+    was_enabled, interval = gc.isenabled(), sys.getswitchinterval()
     gc.collect()
     gc.freeze()
     gc.disable()
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     try:
         yield
     finally:
+        sys.setswitchinterval(interval)
         gc.unfreeze()
         if was_enabled:
             gc.enable()
+
+
+SWITCH_INTERVAL_S: Final = 0.0005
+"""Python's thread switch interval inside :func:`no_gc_pauses`, s (default 0.005)."""
 
 
 @contextmanager
@@ -76,4 +85,4 @@ def fifo_scheduling(priority: int | None) -> Iterator[str]:
             setter(0, previous[0], previous[1])
 
 
-__all__ = ["FIFO_PRIORITIES", "fifo_scheduling", "no_gc_pauses"]
+__all__ = ["FIFO_PRIORITIES", "SWITCH_INTERVAL_S", "fifo_scheduling", "no_gc_pauses"]

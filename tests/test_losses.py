@@ -70,7 +70,7 @@ def test_the_summary_names_the_losses(tmp_path: Path, capsys: pytest.CaptureFixt
     with can.Logger(capture) as logger:
         for msg in frames:
             logger(msg)
-    from tests.conftest import sirius  # noqa: PLC0415
+    from conftest import sirius  # noqa: PLC0415
     code, out, err = sirius(["record", "--from-log", str(capture), "-o",
                              str(tmp_path / "r.mcap")], capsys)
     lost = sum(1 for i in range(len(_drive())) if i % 97 == 50)

@@ -48,7 +48,7 @@ from sirius_cli.batch import (
 )
 from sirius_cli.config import config_file, load_config
 from sirius_cli.errors import BadInputError
-from sirius_cli.outputs import refuse_inputs
+from sirius_cli.outputs import probe, refuse_inputs
 from sirius_cli.scenarios import Scenario, default_scenario, load_scenario
 
 LABELS: dict[str, tuple[str, float, str]] = {
@@ -182,6 +182,8 @@ def command(
         raise BadInputError(f"--workers must be at least 1, not {workers}")
     if engine not in ENGINES:
         raise BadInputError(f"--engine must be {' or '.join(ENGINES)}, not {engine!r}")
+    if output is not None:
+        probe(output)  # an unwritable results file fails before the trials, touching nothing
     names = parse_controllers(controller)
     sweep = scenarios_from(scenarios or [], trials, seed)
     settings = load_config(config)
