@@ -354,5 +354,5 @@ def test_save_refuses_unknown_formats_and_unwritable_paths(files: Files, tmp_pat
         plot.save(fig, tmp_path / "x.jpg", "jpg")
     with pytest.raises(BadInputError, match="cannot create the file"):
         plot.save(fig, tmp_path / "missing" / "x.png", "png")
-    with pytest.raises(BadInputError, match="cannot (write|create the file)"):
+    with pytest.raises(BadInputError, match=r"cannot (write|create the file)"):
         plot.save_table(plot.trace_table(files.aborted), tmp_path)

@@ -32,10 +32,17 @@ Exit codes
     which exit 0), so ``sirius record ... ; sirius check path.mcap`` scripts work.
     130: interrupted before its planned end — Ctrl-C/SIGTERM during a ``--duration``
     recording, a capture or a script; the file is still finalised with what came before.
-    2: bad options, configuration, DBC, capture or script; a bus that cannot be opened or
-    fails while in use; an output file that cannot be written (a full disk): one-line
-    error, and what was written before is kept (a killed or failed recorder's file reads
-    back as recovered). A second Ctrl-C while the file is being finished raises at once.
+    2: bad options, configuration, DBC, capture or script; a capture without a single
+    encoder frame of the chair; an output that is one of the inputs; a live output that
+    exists (without ``--overwrite``); a bus that cannot be opened or fails while in use; an
+    output file that cannot be written (a full disk): one-line error. A recording from a
+    capture or a script is atomic: on an error the old ``-o`` file stays (or none appears).
+    A live recording (a bus, the simulated chair in real time) is written in place and
+    keeps what was written before (a killed or failed recorder's file reads back as
+    recovered). The file is finished with signals held: a second Ctrl-C cannot cut it.
+
+Lost frames (gaps in the encoder stream, interface overruns) are warned about while
+recording and counted in the summary and the recording's ``stats`` metadata.
 """
 
 from __future__ import annotations

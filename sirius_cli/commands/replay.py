@@ -9,8 +9,13 @@ The path must pass ``sirius check`` first; ``--force`` replays one that does not
 
 Exit codes: 0 the chair reached the start of the recording; 1 the safety supervisor
 aborted the replay (the reason is printed); 2 bad input (file, options, a path that fails
-the check, a bus that cannot be opened); 130 interrupted by Ctrl-C or SIGTERM. In every case
-the last frame sent is a zero wheel-speed command.
+the check, a bus that cannot be opened, an output that is an input, a run log that cannot
+be written — the replay then aborts, and the old file stays); 130 interrupted by Ctrl-C or
+SIGTERM. In every case the last frame sent is a zero wheel-speed command.
+
+The run log is written off the control path (:mod:`sirius_cli.sink`), atomically, and
+finished with signals held; the loop runs without garbage-collector pauses and, with
+``--rt-priority N`` on a bus, under ``SCHED_FIFO`` where permitted (:mod:`sirius_cli.realtime`).
 """
 
 from __future__ import annotations
