@@ -3,9 +3,12 @@
 Importing the command line (typer, numpy, python-can, matplotlib's helpers) takes a few
 hundred milliseconds; a Ctrl-C or SIGTERM in that time used to print a traceback. This
 module imports nothing heavy: while the command line is imported, SIGINT and SIGTERM are
-only noted (never cutting an import in half), and one noted afterwards ends sirius with
+only noted (never cutting an import in half) — the command line and the subcommand's own
+module, which the command line would otherwise import lazily — and one noted ends sirius with
 the one line ``sirius: error: interrupted`` and exit 130
-(:data:`sirius_cli.errors.EXIT_INTERRUPTED`); inside a command its own handlers take over.
+(:data:`sirius_cli.errors.EXIT_INTERRUPTED`). Then SIGTERM raises ``KeyboardInterrupt`` as
+Ctrl-C does (so every command ends on it with the same line and code), and a command's own
+handlers (record, sim, replay) take over while it runs.
 A signal in the interpreter's own first ~50 ms, before this module runs, ends the process
 by the signal's default action (no output; a shell shows 128 + the signal number).
 """
@@ -28,11 +31,26 @@ def _note(signum: int, frame: object) -> None:
 _PREVIOUS = [(sig, signal.signal(sig, _note)) for sig in (signal.SIGINT, signal.SIGTERM)]
 
 import contextlib  # noqa: E402  (after the handlers: these imports may be interrupted)
+import importlib  # noqa: E402
 import os  # noqa: E402
 import sys  # noqa: E402
 from typing import NoReturn  # noqa: E402
 
 _INTERRUPTED = 130  # sirius_cli.errors.EXIT_INTERRUPTED, without importing anything
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt("SIGTERM")
+
+
+def _preload(argv: list[str]) -> None:
+    """Import the subcommand's module now, while signals are only noted (the command line
+    imports its commands lazily, and a signal must not cut that import in half either)."""
+    name = next((a for a in argv if not a.startswith("-")), "")
+    if not name.isidentifier():
+        return
+    with contextlib.suppress(ImportError):
+        importlib.import_module(f"sirius_cli.commands.{name}")
 
 
 def _quit_interrupted() -> NoReturn:
@@ -49,8 +67,9 @@ def main() -> None:
     try:
         from sirius_cli.cli import run  # noqa: PLC0415  (after the handlers are in place)
 
-        for sig, handler in _PREVIOUS:
-            signal.signal(sig, handler)
+        _preload(sys.argv[1:])
+        signal.signal(signal.SIGINT, _PREVIOUS[0][1])
+        signal.signal(signal.SIGTERM, _terminate)  # as Ctrl-C; a command may install its own
         if _CAUGHT:
             _quit_interrupted()
         code = run()
