@@ -73,6 +73,8 @@ def main() -> None:
         if _CAUGHT:
             _quit_interrupted()
         code = run()
+        for sig in (signal.SIGINT, signal.SIGTERM):  # the work is done: a late signal
+            signal.signal(sig, signal.SIG_IGN)  # does not change the exit code
     except KeyboardInterrupt:
         _quit_interrupted()
     with contextlib.suppress(KeyboardInterrupt, OSError):
