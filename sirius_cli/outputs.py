@@ -13,8 +13,8 @@ Every file sirius writes goes through this module (DESIGN §10, issue 16):
   file (or no file) and no leftovers. A *live* output (a recording from a bus, which must
   survive SIGKILL) is written in place and, unless ``overwrite``, never opened over an
   existing file.
-* :func:`write_bytes`, :func:`write_text`, :func:`replacing` — the same for whole-file
-  writers (JSON, CSV, figures) and for third-party writers that want a path.
+* :func:`write_bytes`, :func:`write_text` — the same for whole-file writers (JSON, CSV,
+  figures).
 * :func:`os_error_line` — the one-line text of an :class:`OSError` (no space, name too
   long, permission denied, exists, …), naming the file.
 
@@ -26,8 +26,7 @@ from __future__ import annotations
 import contextlib
 import os
 import secrets
-from collections.abc import Iterable, Iterator
-from contextlib import contextmanager
+from collections.abc import Iterable
 from pathlib import Path
 from typing import IO, Final
 
@@ -255,37 +254,5 @@ def write_text(target: str | os.PathLike[str], text: str) -> None:
     write_bytes(target, text.encode("utf-8"))
 
 
-@contextmanager
-def replacing(target: str | os.PathLike[str]) -> Iterator[Path]:
-    """A temporary path beside ``target`` for a writer that wants a path; renamed on success.
-
-    The block writes the yielded path; on a normal exit it is fsynced and renamed over
-    ``target``, on an exception it is removed and ``target`` is untouched. An
-    :class:`OSError` of the block becomes :class:`BadInputError` naming ``target``.
-    """
-    out = Output(target)
-    out.stream.close()
-    if not out.atomic:  # a device or FIFO: the writer writes it in place
-        yield out.target
-        return
-    try:
-        yield out.path
-    except OSError as exc:
-        out.discard()
-        raise write_error(target, exc) from None
-    except BaseException:
-        out.discard()
-        raise
-    try:
-        with out.path.open("rb+") as stream:
-            os.fsync(stream.fileno())
-        os.replace(out.path, out.target)
-    except OSError as exc:
-        out.discard()
-        raise write_error(target, exc) from None
-    out.done = True
-    _sync_folder(out.target)
-
-
 __all__ = ["PART_SUFFIX", "Output", "create_error", "os_error_line", "probe", "refuse_inputs",
-           "replacing", "same_file", "write_bytes", "write_error", "write_text"]
+           "same_file", "write_bytes", "write_error", "write_text"]
