@@ -233,7 +233,7 @@ def test_export_csv_and_json(recording: Path, tmp_path: Path) -> None:
     data = json.loads((write_json(rows, tmp_path / "r.json")).read_text(encoding="utf-8"))
     assert data[0] == json.loads(json.dumps(rows[0].to_dict()))
     assert data[1]["max_e_y"] is None
-    with pytest.raises(BadInputError, match="cannot write results"):
+    with pytest.raises(BadInputError, match="cannot create the file"):
         write_csv(rows, tmp_path / "missing" / "r.csv")
 
 
