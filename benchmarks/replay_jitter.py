@@ -50,13 +50,13 @@ import can
 import numpy as np
 from can.interfaces.udp_multicast import UdpMulticastBus
 
-from sirius_cli.batch import load_path, plan_trial
 from sirius_cli.config import load_config
 from sirius_cli.control import PathFollower
 from sirius_cli.logs import RunLogWriter
 from sirius_cli.realtime import fifo_scheduling, no_gc_pauses
 from sirius_cli.replay import ABORTED, BusLink, Reading, ReplayOutcome, ReplaySink, run_link
 from sirius_cli.sink import ThreadedSink
+from sirius_cli.trial import load_path, plan_trial
 from sirius_drivers.codec import ChairCodec
 
 GROUP = UdpMulticastBus.DEFAULT_GROUP_IPv4

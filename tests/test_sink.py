@@ -9,7 +9,6 @@ from pathlib import Path
 import pytest
 from conftest import segment_samples
 
-from sirius_cli.batch import load_path, plan_trial, simulate_trial
 from sirius_cli.config import RobotGeometry, SiriusConfig
 from sirius_cli.control import PathFollower
 from sirius_cli.errors import BadInputError
@@ -18,6 +17,7 @@ from sirius_cli.realtime import fifo_scheduling, no_gc_pauses
 from sirius_cli.records import ReplayState
 from sirius_cli.replay import ABORTED, COMPLETED
 from sirius_cli.sink import ThreadedSink, overflow_reason
+from sirius_cli.trial import load_path, plan_trial, simulate_trial
 
 LEGS = [("line", 0.6, 40), ("spin", math.pi / 4, 20), ("line", 0.3, 20)]
 
