@@ -7,19 +7,18 @@ import logging
 import pytest
 
 from sirius_cli.bus import python_can_configured
+from sirius_cli.errors import ConfigError
 
 
-def test_an_unusable_python_can_configuration_is_ignored_with_a_warning(
-    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+def test_an_unusable_python_can_configuration_is_an_error_naming_it(
+    monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     # a typo in CAN_INTERFACE: without a bus named, replay and record would fall back to
-    # the simulated chair, so the user must hear why their configuration was not used
+    # the simulated chair, so the configuration is refused in one line (issue 16), not
+    # ignored
     monkeypatch.setenv("CAN_INTERFACE", "no-such-interface")
-    with caplog.at_level(logging.WARNING, logger="sirius_cli.bus"):
-        assert python_can_configured() is False
-    (record,) = caplog.records
-    assert "ignoring python-can's configuration" in record.getMessage()
-    assert "no-such-interface" in record.getMessage()
+    with pytest.raises(ConfigError, match=r"python-can configuration .*no-such-interface"):
+        python_can_configured()
 
 
 def test_a_usable_configuration_is_used_silently(

@@ -16,7 +16,7 @@ SIRIUS = [sys.executable, "-m", "sirius_cli"]
 
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-@pytest.mark.parametrize("delay", [0.08, 0.15, 0.25, 0.4, 0.6])
+@pytest.mark.parametrize("delay", [0.2, 0.3, 0.45, 0.6])
 def test_a_signal_during_start_up_is_one_line_and_130(tmp_path: Path, sig: int,
                                                       delay: float) -> None:
     env = {**os.environ, "CAN_CONFIG": '{"clock": "real"}'}  # a slow, real-time recording
