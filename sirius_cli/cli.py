@@ -8,6 +8,7 @@ so it is never mistaken for bad input. ``--debug`` re-raises so the traceback sh
 
 from __future__ import annotations
 
+import logging
 import sys
 from dataclasses import dataclass
 from typing import Annotated
@@ -18,7 +19,11 @@ from typer._click import exceptions as click_exceptions
 from sirius_cli import __version__
 from sirius_cli.commands.group import LazyCommand, LazyGroup
 from sirius_cli.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_SOFTWARE, SiriusError
+from sirius_cli.outputs import os_error_line
 
+# python-can's readers log parse warnings (TRC, ASC) through the root "last resort" handler;
+# sirius reports a bad capture in its own one line instead.
+logging.getLogger("can").addHandler(logging.NullHandler())
 
 class _Commands(LazyGroup):
     """The subcommands in the order a user meets them, each imported only when used."""
@@ -118,6 +123,12 @@ def run(argv: list[str] | None = None) -> int:
     except click_exceptions.ClickException as exc:
         exc.show()
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:  # outside click's own handling (a signal in a finally)
+        return _fail("interrupted", EXIT_INTERRUPTED)
+    except OSError as exc:  # no space, name too long, permission, exists: a line naming it
+        if STATE.debug:
+            raise
+        return _fail(os_error_line(exc), EXIT_BAD_INPUT)
     except Exception as exc:  # a bug: one line, never a traceback; --debug shows it
         if STATE.debug:
             raise

@@ -27,9 +27,15 @@ Choices
       own start time where the format holds one (ASC's ``Begin Triggerblock`` date; BLF,
       TRC, candump and SQLite stamp frames in epoch time already). The Foxglove path
       (``/foxglove/path``, ``/foxglove/path/stops``) is written when the recorder closes.
-      The output path is probed for writing when the recorder is made, so
-      an unwritable path fails before any bus is opened; a recorder that saw no frame
-      still leaves a complete recording with no samples.
+      The output path is probed for writing when the recorder is made
+      (nothing existing is touched), so an unwritable path fails before any bus is
+      opened; a recorder that saw no frame still leaves a complete recording with no
+      samples (``sirius record`` refuses that for a capture).
+    * **Atomicity**: a recording from a capture or a script is written beside its target
+      and renamed into place at :meth:`Recorder.close`; a failure leaves the old file. A
+      live recording (``live``) is written in place, so a SIGKILLed recorder leaves a file
+      that reads back up to its last flush, and never over an existing file without
+      ``overwrite``.
     * **Filtering** is the bus's (python-can filters, set by whoever opens it:
       ``sirius record`` passes :meth:`~sirius_drivers.codec.ChairCodec.chair_filters`
       unless ``--raw``); the recorder itself picks the chair's ids out of whatever it is
@@ -51,8 +57,10 @@ The module prints nothing.
 from __future__ import annotations
 
 import contextlib
+import gzip
 import itertools
 import math
+import sqlite3
 import struct
 import time
 import zlib
@@ -68,8 +76,9 @@ from can.io.blf import BLFParseError
 from sirius_cli import foxglove
 from sirius_cli.config import SiriusConfig
 from sirius_cli.decimate import Decimator
-from sirius_cli.errors import BadInputError, BusError, FileFormatError, FrameError
+from sirius_cli.errors import BadInputError, BusError, FileFormatError, FrameError, SiriusError
 from sirius_cli.logs import FLUSH_INTERVAL_S, RecordingWriter
+from sirius_cli.outputs import probe
 from sirius_cli.path import build_path
 from sirius_cli.records import EncoderSample, TruthPose
 from sirius_drivers.codec import ChairCodec, ChairStatus
@@ -85,6 +94,13 @@ _MORE: Final = range(_BATCH - 1)
 _STREAM_BATCH: Final = 32  # the same for a stream, which may be slow (a real-time chair)
 _POLL_S: Final = 0.1  # s: longest wait on a quiet bus (stop and duration latency)
 _SETTLE_S: Final = 1.0  # s of zero commands after a script: the chair comes to rest
+
+PERIOD_FRAMES: Final = 64
+"""Encoder intervals whose median is taken as the stream's period (lost-frame counting)."""
+GAP_PERIODS: Final = 1.5
+"""An encoder interval longer than this many periods is a gap: frames were lost."""
+_CAN_ERR_CRTL: Final = 0x00000004  # SocketCAN error class: controller problems (data[1])
+_CAN_ERR_CRTL_OVERFLOW: Final = 0x01 | 0x02  # RX and TX buffer overflow
 
 END_STREAM: Final = "end"
 END_DURATION: Final = "duration"
@@ -118,6 +134,15 @@ class RecordStats:
         Samples kept (written) and stops labelled among them.
     raw_frames
         Frames written to ``/can/raw``.
+    lost_frames
+        Encoder frames missing from the stream: each gap longer than 1.5 periods counts
+        round(gap / period) − 1, the period being the stream's own (the median of its first
+        :data:`PERIOD_FRAMES` intervals; 10 ms for the chair's 100 Hz).
+    overruns
+        Receive overruns the interface reported (SocketCAN controller error frames with
+        ``CAN_ERR_CRTL_RX_OVERFLOW``/``TX_OVERFLOW``): frames lost before sirius saw them.
+    encoder_period
+        The encoder stream's period as measured, s (0 until measured).
     distance
         Distance driven by the wheel-axle midpoint, summed over the kept samples,
         Σ R/(2c) |ΔN_R + ΔN_L|, m.
@@ -137,6 +162,9 @@ class RecordStats:
     raw_frames: int = 0
     distance: float = 0.0
     elapsed: float = 0.0
+    lost_frames: int = 0
+    overruns: int = 0
+    encoder_period: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """The stats as a plain dict (stored in the recording's metadata at close)."""
@@ -179,23 +207,15 @@ def _no_fast_path(data: bytes | bytearray) -> tuple[int, int]:
     raise struct.error("no struct layout")
 
 
-def _probe_writable(path: Path) -> None:
-    """Create (truncate) the output file now, so an unwritable path fails at once."""
-    if path.is_dir():
-        raise BadInputError(f"{path}: cannot create the recording: it is a directory")
-    try:
-        path.open("wb").close()
-    except OSError as exc:
-        raise BadInputError(f"{path}: cannot create the recording: {exc.strerror}") from None
-
-
 class Recorder:
     """Decode, decimate and write a stream of CAN frames, one :meth:`feed` at a time.
 
     Parameters
     ----------
     path
-        The recording to write (created or replaced at once, written from the first frame).
+        The recording to write, from the first frame: in place when ``live`` (a bus
+        recording, which must survive SIGKILL), else atomically (the target appears, or is
+        replaced, only at :meth:`close`; :meth:`discard` leaves it untouched).
     config
         Geometry, decimation (Δ_max, stop time) and CAN layout; the defaults if None.
     meta
@@ -209,11 +229,15 @@ class Recorder:
         Seconds between timed flushes (what a killed recorder may lose).
     clock
         Monotonic wall clock of the flush timer, s.
+    live
+        Write the file in place (see ``path``).
+    overwrite
+        A live recording may replace an existing file (False refuses it at once).
 
     Raises
     ------
     BadInputError
-        The output path cannot be created.
+        The output path cannot be created (probed at once, nothing existing is touched).
     """
 
     def __init__(
@@ -226,13 +250,16 @@ class Recorder:
         codec: ChairCodec | None = None,
         flush_interval: float = FLUSH_INTERVAL_S,
         clock: Callable[[], float] = time.monotonic,
+        live: bool = False,
+        overwrite: bool = True,
     ) -> None:
         self.path = Path(path)
+        self.live, self.overwrite = live, overwrite
         self.config = config or SiriusConfig()
         self.codec = codec or ChairCodec(self.config.can)
         self.raw = raw
         self.meta = {**recording_meta(self.config, self.codec, raw), **(meta or {})}
-        _probe_writable(self.path)
+        probe(self.path, live=live, overwrite=overwrite)
         self._decimator = Decimator(self.config.decimation)
         self._push = self._decimator.push
         self._writer: RecordingWriter | None = None
@@ -249,6 +276,10 @@ class Recorder:
         self._written = self._flushed = 0
         self._t0 = self._first_ts = self._last_ts = 0.0
         self._last_enc_ts = -math.inf
+        self._gap_s = -math.inf  # learning the period: every interval goes to _gap
+        self._intervals: list[float] = []
+        self._period = 0.0
+        self.lost_frames = self.overruns = 0
         self._prev: EncoderSample | None = None
         self._kept: list[EncoderSample] = []  # for the Foxglove path at close
         self._distance_counts = 0
@@ -294,6 +325,8 @@ class Recorder:
         if ts < self._last_enc_ts:
             self.out_of_order += 1
             return
+        if ts - self._last_enc_ts > self._gap_s:
+            self._gap(ts - self._last_enc_ts)
         self._last_enc_ts = ts
         sample = self._push(ts - self._t0, right, left)
         if sample is not None:
@@ -314,9 +347,32 @@ class Recorder:
             self._bad("a remote encoder frame" if msg.is_remote_frame else str(exc))
             return None
 
+    def _gap(self, interval: float) -> None:
+        """An encoder interval while the period is learnt, or a gap after (frames lost)."""
+        if not math.isfinite(interval):  # the first encoder frame
+            return
+        if self._period > 0.0:
+            self.lost_frames += max(round(interval / self._period) - 1, 0)
+            return
+        self._intervals.append(interval)
+        if len(self._intervals) < PERIOD_FRAMES:
+            return
+        period = sorted(self._intervals)[PERIOD_FRAMES // 2]
+        if not period > 0.0:  # timestamps too coarse to tell a gap: do not count
+            self._gap_s = math.inf
+            return
+        self._period, self._gap_s = period, GAP_PERIODS * period
+        for earlier in self._intervals:
+            if earlier > self._gap_s:
+                self.lost_frames += max(round(earlier / period) - 1, 0)
+        self._intervals.clear()
+
     def _other(self, msg: can.Message) -> None:
         if msg.is_error_frame:
             self.error_frames += 1
+            if (msg.arbitration_id & _CAN_ERR_CRTL and len(msg.data) > 1
+                    and msg.data[1] & _CAN_ERR_CRTL_OVERFLOW):
+                self.overruns += 1
         elif (msg.arbitration_id, msg.is_extended_id) == self._status_key:
             self._status(msg)
         else:
@@ -342,8 +398,9 @@ class Recorder:
         self._open(round(ts * 1e9) if math.isfinite(ts) and ts > _EPOCH_MIN else None)
 
     def _open(self, start_ns: int | None) -> None:
-        self._writer = self._guard(lambda: RecordingWriter(self.path, self.meta,
-                                                           start_time_ns=start_ns))
+        self._writer = self._guard(lambda: RecordingWriter(
+            self.path, self.meta, start_time_ns=start_ns, live=self.live,
+            overwrite=self.overwrite))
 
     def _write_raw(self, msg: can.Message) -> None:
         writer = self._writer
@@ -418,7 +475,8 @@ class Recorder:
             stops=self._decimator.stops, raw_frames=self.raw_frames,
             distance=self._distance_counts * geometry.wheel_radius
             / (2.0 * geometry.counts_per_rad),
-            elapsed=self.elapsed,
+            elapsed=self.elapsed, lost_frames=self.lost_frames, overruns=self.overruns,
+            encoder_period=self._period,
         )
 
     def update_meta(self, meta: Mapping[str, Any]) -> None:
@@ -464,10 +522,24 @@ class Recorder:
         writer.close()
 
     def _abandon(self) -> None:
-        """After a write error: release the file, keeping what reached the disk."""
+        """After a write error: release the file (a live one keeps what reached the disk)."""
         if self._writer is not None:
             with contextlib.suppress(BadInputError, OSError, ValueError):
-                self._writer.close()
+                if self.live:
+                    self._writer.close()
+                else:
+                    self._writer.discard()
+
+    def discard(self) -> None:
+        """Give the recording up (a bad capture, a bad script): an atomic one leaves the
+        old file or none; a live one is finished as far as it can be. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._writer is not None and not self.live:
+            self._writer.discard()
+            return
+        self._abandon()
 
     def __enter__(self) -> Self:
         return self
@@ -480,9 +552,11 @@ class Recorder:
     ) -> None:
         if exc is None:
             self.close()
-        else:
+        elif self.live:
             with contextlib.suppress(BadInputError):
                 self.close("error")
+        else:
+            self.discard()
 
 
 def _add_foxglove_path(writer: RecordingWriter, samples: list[EncoderSample],
@@ -542,7 +616,8 @@ class _Housekeeper:
         self._encoders = recorder.encoder_frames
         self._quiet_since = now
         self._quiet_warned = False
-        self._malformed = self._errors = 0
+        self._malformed = self._errors = self._lost = 0
+        self._next_loss_warning = now
 
     def __call__(self, live: bool) -> bool:
         """One pass; True when the loop should stop."""
@@ -569,6 +644,31 @@ class _Housekeeper:
         if rec.error_frames and not self._errors:
             warn("CAN error frames on the bus (counted; see the summary)")
         self._malformed, self._errors = rec.malformed, rec.error_frames
+        self._warn_losses(now, warn)
+
+    def _warn_losses(self, now: float, warn: Callable[[str], None]) -> None:
+        """Warn when frames are lost: at the first loss, then at most every 10 s."""
+        rec = self.recorder
+        lost = rec.lost_frames + rec.overruns
+        if lost == self._lost or now < self._next_loss_warning:
+            return
+        self._lost, self._next_loss_warning = lost, now + LOSS_WARNING_S
+        warn(loss_text(rec.lost_frames, rec.overruns, rec.encoder_frames) + " so far")
+
+
+LOSS_WARNING_S: Final = 10.0
+"""Seconds between two lost-frame warnings while frames keep being lost."""
+
+
+def loss_text(lost: int, overruns: int, encoder_frames: int) -> str:
+    """``"N encoder frames lost (P %)[, M receive overruns]"`` — warnings and the summary."""
+    parts = []
+    if lost:
+        share = 100.0 * lost / max(lost + encoder_frames, 1)
+        parts.append(f"{lost} encoder frame(s) lost ({share:.2g} % of the stream)")
+    if overruns:
+        parts.append(f"{overruns} receive overrun(s) reported by the interface")
+    return "; ".join(parts)
 
 
 def _quiet_message(rec: Recorder, quiet: float) -> str:
@@ -707,12 +807,27 @@ def _drain(bus: can.BusABC, feed: Callable[[can.Message], None], timeout: float)
 # --------------------------------------------------------------------------- logs
 
 
-_PARSE_ERRORS: Final = (ValueError, IndexError, KeyError, struct.error, zlib.error,
-                        BLFParseError, EOFError)
+def _capture_problem(exc: BaseException) -> str:
+    """What a python-can reader's exception says about the capture, in a few words.
+
+    python-can's readers fail on a damaged or foreign file in many ways (``ValueError``,
+    ``struct.error``, ``BLFParseError``, ``sqlite3.DatabaseError``, ``gzip.BadGzipFile``,
+    ``EOFError``, ``UnicodeDecodeError`` …); each is a problem of the file, never a bug.
+    """
+    if isinstance(exc, UnicodeDecodeError):
+        return f"not a text capture (byte {exc.start} is not UTF-8)"
+    if isinstance(exc, gzip.BadGzipFile | zlib.error | EOFError):
+        return f"not a complete gzip file ({exc})"
+    if isinstance(exc, sqlite3.Error):
+        return f"not a python-can SQLite capture ({exc})"
+    if isinstance(exc, struct.error):
+        return f"too short or damaged ({exc})"
+    text = str(exc) or type(exc).__name__
+    return text if isinstance(exc, BLFParseError | ValueError) else f"{type(exc).__name__}: {text}"
 
 
 def _log_frames(reader: Iterable[can.Message], path: Path) -> Iterator[can.Message]:
-    """The reader's frames; a parse error becomes a FileFormatError naming the file."""
+    """The reader's frames; any reader failure becomes a FileFormatError naming the file."""
     frames = iter(reader)
     count = 0
     while True:
@@ -720,9 +835,12 @@ def _log_frames(reader: Iterable[can.Message], path: Path) -> Iterator[can.Messa
             msg = next(frames)
         except StopIteration:
             return
-        except _PARSE_ERRORS as exc:
+        except SiriusError:
+            raise
+        except Exception as exc:  # a third-party parser on a bad file: the file's problem
             raise FileFormatError(
-                path, f"cannot read frame {count + 1} of the capture: {exc}") from None
+                path, f"cannot read frame {count + 1} of the capture: "
+                f"{_capture_problem(exc)}") from None
         count += 1
         yield msg
 
@@ -737,18 +855,32 @@ def _dated(path: Path) -> dict[str, Any]:
 
 
 def open_log(path: str | Path) -> can.io.generic.MessageReader:
-    """``can.LogReader`` of a capture; :class:`FileFormatError` for a missing or unknown file."""
+    """``can.LogReader`` of a capture; :class:`FileFormatError` for a missing, unknown or
+    unreadable file (python-can may read the header at once: a bad one fails here)."""
     path = Path(path)
     if not path.is_file():
         raise FileFormatError(path, "no such capture file" if not path.exists()
                               else "not a regular file")
     try:
         return can.LogReader(path, **_dated(path))
+    except SiriusError:
+        raise
+    except NotImplementedError as exc:  # e.g. .mf4 without the asammdf package
+        raise FileFormatError(path, f"python-can cannot read this format here: {exc}") from None
     except ValueError as exc:
-        raise FileFormatError(path, f"{exc} (python-can reads .asc, .blf, .csv, .db, .log, "
-                              ".trc, .mcap, and their .gz)") from None
+        if "unknown log format" in str(exc).lower():
+            raise FileFormatError(path, f"{exc} (python-can reads {_FORMATS})") from None
+        raise FileFormatError(path, f"not a readable capture: {_capture_problem(exc)}") from None
     except OSError as exc:
+        if isinstance(exc, gzip.BadGzipFile):
+            raise FileFormatError(path, f"not a readable capture: {_capture_problem(exc)}"
+                                  ) from None
         raise FileFormatError(path, f"cannot read: {exc.strerror or exc}") from None
+    except Exception as exc:  # a parser that reads the header at once
+        raise FileFormatError(path, f"not a readable capture: {_capture_problem(exc)}") from None
+
+
+_FORMATS: Final = ".asc, .blf, .csv, .db, .log, .trc, .mf4 (with asammdf), .mcap, and their .gz"
 
 
 def record_log(
@@ -851,6 +983,7 @@ __all__ = [
     "RecordStats",
     "Recorder",
     "SimRecording",
+    "loss_text",
     "open_log",
     "record_bus",
     "record_frames",
