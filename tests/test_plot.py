@@ -129,7 +129,8 @@ def test_trace_table_equals_the_run_log(files: Files) -> None:
     assert table.columns[-3:] == ("x_true_m", "y_true_m", "phi_true_rad")
     for field, name in plot.TRACE_COLUMNS:
         assert list(table.column(name)) == [getattr(s, field) for s in log.states]
-    assert_allclose(np.array(table.column("x_true_m"), float), [p.x for p in log.truth])
+    # a true pose beside each state; the last one is where the chair came to rest
+    assert_allclose(np.array(table.column("x_true_m"), float), [p.x for p in log.truth[:-1]])
 
 
 def test_csv_reads_back_exactly(files: Files) -> None:

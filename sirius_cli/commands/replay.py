@@ -136,13 +136,19 @@ def replay(request: ReplayRequest) -> ReplayReport:
     plan = plan_trial(model, config, PathFollower(config.gains), request.initial_error,
                       request.chair, request.seed)
     codec = ChairCodec(config.can)
-    bus, simulated = _open(request, plan)
+    writer = _run_log(request, model)  # before the bus: no frame waits while the path is written
+    try:
+        bus, simulated = _open(request, plan)
+    except BaseException:
+        writer.discard()
+        raise
     if not simulated and any(request.initial_error):
         bus.shutdown()  # odometry would start off a pose the real chair is not at
+        writer.discard()
         raise BadInputError("--initial-error places the simulated chair off the path; on a "
                             "real bus the chair is where it is: leave it out")
     try:
-        outcome, note, failure = _logged_run(request, bus, codec, plan, model)
+        outcome, note, failure = _logged_run(request, bus, codec, plan, writer)
     finally:
         bus.shutdown()
     x, y, _ = outcome.rest_truth or outcome.pose  # the true pose where the chair is simulated
@@ -151,16 +157,21 @@ def replay(request: ReplayRequest) -> ReplayReport:
                         recording.recovered, simulated, (note,) if note else (), failure)
 
 
-def _logged_run(request: ReplayRequest, bus: can.BusABC, codec: ChairCodec, plan: TrialPlan,
-                model: PathModel) -> tuple[ReplayOutcome, str, BadInputError | None]:
-    """The replay with its run log written off the control path (:mod:`sirius_cli.sink`),
-    without garbage-collector pauses and, on a bus when asked, under ``SCHED_FIFO``."""
+def _run_log(request: ReplayRequest, model: PathModel) -> RunLogWriter:
+    """The run log, opened, with the recorded path in it."""
     writer = RunLogWriter(request.output, _meta(request))
     try:
         writer.add_path(foxglove.path_poses(model), foxglove.stop_poses(model))
     except BaseException:
         writer.discard()
         raise
+    return writer
+
+
+def _logged_run(request: ReplayRequest, bus: can.BusABC, codec: ChairCodec, plan: TrialPlan,
+                writer: RunLogWriter) -> tuple[ReplayOutcome, str, BadInputError | None]:
+    """The replay with its run log written off the control path (:mod:`sirius_cli.sink`),
+    without garbage-collector pauses and, on a bus when asked, under ``SCHED_FIFO``."""
     sink = ThreadedSink(writer)  # the thread first: it stays under the normal scheduler
     outcome: ReplayOutcome | None = None
     priority = None if isinstance(bus, SimChairBus) else request.rt_priority
