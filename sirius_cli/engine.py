@@ -43,7 +43,7 @@ from sirius_cli.control import (
     step_values,
 )
 from sirius_cli.dynamics import coast, lead_command, limit_command, motor_response
-from sirius_cli.kinematics import wheel_speeds
+from sirius_cli.kinematics import arc_step, body_speeds, wheel_speeds
 from sirius_cli.path import PathArrays, PathModel, Piece, PieceStack, StackedGrids
 from sirius_cli.planner import PlanLimits, plan_speeds, wheel_rates
 from sirius_cli.records import Event, ReplayState
@@ -513,7 +513,7 @@ class RecoveryEngine:
         dt = t - self._cols["t_prev"][ids]
         mismatched = self._watch(ids, s, t, dt, wheels)
         speed, k_mov, ramped = self._inputs(ids, legs, s, t, q)
-        values = self._follow(ids, legs, s, t, q, k_mov)
+        values = self._follow(ids, legs, s, t, q, self._ahead(ids, s, q), k_mov)
         code, stalled = self._supervise(ids, legs, s, t, values, speed, mismatched)
         last = legs == self.legs - 1
         done = (code != int(Verdict.GO)) & ((code != int(Verdict.ARRIVED)) | last)
@@ -585,11 +585,12 @@ class RecoveryEngine:
         return speed, k_mov, ramped
 
     def _follow(self, ids: IntArray, legs: IntArray, s: Settings, t: FloatArray, q: Poses,
-                k_mov: FloatArray) -> StepResult:
-        """The controller's step, kept as the next step's previous state."""
+                ahead: Poses, k_mov: FloatArray) -> StepResult:
+        """The controller's step at the pose ``ahead`` (where the command will act), kept as
+        the next step's previous state; ``q`` is the measured pose."""
         c = self._cols
         prev = Previous(c["r"][ids], c["r_dot"][ids], c["nu"][ids], c["omega"][ids])
-        values = self.follower.step(self.stack, ids, legs, q, prev, t - c["t_prev"][ids],
+        values = self.follower.step(self.stack, ids, legs, ahead, prev, t - c["t_prev"][ids],
                                     k_mov, s)
         self._put(ids, t_prev=t, px=q[0], py=q[1], pphi=q[2], r=values.r, r_dot=values.r_dot,
                   nu=values.nu, omega=values.omega)
@@ -649,6 +650,18 @@ class RecoveryEngine:
         self._off[ids] = since
         lasted: BoolArray = off & (t - since >= s.mismatch_time)
         return lasted
+
+    def _ahead(self, ids: IntArray, s: Settings, q: Poses) -> Poses:
+        """The pose each chair will have when the command sent now acts, ``delay`` seconds
+        ahead: the odometry pose moved on by the wheels' mean speed over that time (measured
+        now and modelled then), exactly along the arc (:func:`arc_step`). The law is stepped
+        there, so its command suits the pose it will act from (a Smith predictor); with no
+        delay it is the pose itself."""
+        w = self._wheels
+        speeds = 0.5 * (w["measured"][ids] + w["model"][ids]) * s.delay[:, None]
+        ds, dphi = body_speeds(speeds[:, 0], speeds[:, 1], s.wheel_radius, s.half_track)
+        x, y, phi = arc_step(q[0], q[1], q[2], ds, dphi)
+        return x, y, phi
 
     def _coast(self, ids: IntArray, s: Settings) -> FloatArray:
         """How far each chair still moves after a zero command (motion distance, m): its

@@ -10,7 +10,7 @@ R and half-track d (both m), wheel angular speeds θ̇_R, θ̇_L (rad/s) give (p
 from __future__ import annotations
 
 import math
-from typing import TypeVar
+from typing import Any, TypeVar, overload
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,24 +22,37 @@ _TWO_PI = 2.0 * math.pi
 
 Wheels = TypeVar("Wheels", float, "NDArray[np.float64]")
 Real = ew.Real
+FloatArray = NDArray[np.float64]
+Length = float | NDArray[np.float64]
+"""A geometry length, m: one chair's (float) or one per trial (array)."""
 
 
-def body_speeds(
-    wheel_right: Wheels, wheel_left: Wheels, wheel_radius: float, half_track: float
-) -> tuple[Wheels, Wheels]:
+@overload
+def body_speeds(wheel_right: float, wheel_left: float, wheel_radius: float,
+                half_track: float) -> tuple[float, float]: ...
+@overload
+def body_speeds(wheel_right: FloatArray, wheel_left: FloatArray, wheel_radius: Length,
+                half_track: Length) -> tuple[FloatArray, FloatArray]: ...
+def body_speeds(wheel_right: Any, wheel_left: Any, wheel_radius: Any,
+                half_track: Any) -> tuple[Any, Any]:
     """(ν, ω) in m/s and rad/s from wheel angular speeds in rad/s (the paper's matrix D).
 
     The map is linear, so it turns wheel *angles* (rad) into the arc travelled by P_o (m)
-    and the heading turned (rad) just as well; floats or numpy arrays alike.
+    and the heading turned (rad) just as well; floats, or numpy arrays (one chair's
+    geometry, or one per trial) alike.
     """
     nu = 0.5 * wheel_radius * (wheel_right + wheel_left)
     omega = 0.5 * wheel_radius * (wheel_right - wheel_left) / half_track
     return nu, omega
 
 
-def wheel_speeds(
-    nu: Wheels, omega: Wheels, wheel_radius: Wheels, half_track: Wheels
-) -> tuple[Wheels, Wheels]:
+@overload
+def wheel_speeds(nu: float, omega: float, wheel_radius: float,
+                 half_track: float) -> tuple[float, float]: ...
+@overload
+def wheel_speeds(nu: FloatArray, omega: FloatArray, wheel_radius: Length,
+                 half_track: Length) -> tuple[FloatArray, FloatArray]: ...
+def wheel_speeds(nu: Any, omega: Any, wheel_radius: Any, half_track: Any) -> tuple[Any, Any]:
     """Wheel angular speeds (θ̇_R, θ̇_L) in rad/s: θ̇ = (ν ± d ω) / R (floats or arrays)."""
     return (nu + half_track * omega) / wheel_radius, (nu - half_track * omega) / wheel_radius
 

@@ -91,6 +91,16 @@ def test_the_inner_loop_keeps_a_lagging_chair_on_a_tight_arc(arc: Path) -> None:
     assert max_e_y(without) > 3 * max_e_y(with_model)
 
 
+def test_a_long_command_delay_is_predicted_away(tmp_path: Path) -> None:
+    # 60 ms at 0.4 m/s is 2.4 cm of travel: stepped on the odometry pose, the law acts on a
+    # pose the chair has left (max |e_y| 1.5 cm on this S); on the pose 60 ms ahead, 0.5 cm
+    slow = ChairDynamics(motor_lag=0.1, delay=0.06, max_wheel_accel=15.0)
+    path = record("reverse_s", tmp_path, slow)
+    outcome, log = recover(path, slow, ChairParams.from_dynamics(slow))
+    assert outcome.outcome == COMPLETED
+    assert max_e_y(log) < 0.008
+
+
 def test_a_lagging_chair_comes_to_rest_on_the_start(turns: Path) -> None:
     outcome, log = recover(turns, LAGGING)
     assert outcome.outcome == COMPLETED and outcome.jumps == 2 and outcome.rested

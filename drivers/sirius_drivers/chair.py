@@ -694,7 +694,7 @@ class ChairFleet:
         self.theta[sel] += travel
         ground = travel * self._scale[sel] * (1.0 + self.slip[sel])
         radius, half_track = self._radius[sel], self._half_track[sel]  # one R, d per chair
-        ds, dphi = body_speeds(ground[:, 0], ground[:, 1], radius, half_track)  # type: ignore[arg-type]
+        ds, dphi = body_speeds(ground[:, 0], ground[:, 1], radius, half_track)
         self.x[sel], self.y[sel], self.phi[sel] = arc_step(self.x[sel], self.y[sel],
                                                            self.phi[sel], ds, dphi)
         self.t[sel] = end
