@@ -412,10 +412,15 @@ class EngineStep:
 
 _COLUMNS = ("r", "r_dot", "nu", "omega", "leg_start", "t_prev", "px", "py", "pphi", "since",
             "remaining")
-_WHEELS = ("model", "guard", "residual", "measured", "sent", "theta")
-"""Per-wheel columns (N, 2): the inner loop's model speed at t + delay, the guard's model
-speed now, the filtered residual measured − guard, the measured speed, the last command
-sent (rad/s), and the last measured wheel angle (rad)."""
+_WHEELS = ("model", "fast", "slow", "residual", "measured", "sent", "theta")
+"""Per-wheel columns (N, 2): the inner loop's model speed at t + delay; the guard's band of
+speeds now (the drive ``MODEL_SPREAD`` times faster and slower than the model); the
+filtered residual of the measured speed outside that band; the measured speed; the last
+command sent (rad/s); and the last measured wheel angle (rad)."""
+MODEL_SPREAD = 2.0
+"""How far off the ``[chair]`` model the guard still expects a chair to be: lag and delay
+up to this factor shorter or longer, acceleration this factor higher or lower — wide
+enough for any table within ±50 % of the chair, narrow enough for a blocked wheel."""
 RESIDUAL_TIME = 0.1
 """s: time constant of the low-pass filter on the mismatch guard's residual."""
 MISMATCH_SHARE = 0.2
@@ -558,8 +563,9 @@ class RecoveryEngine:
         w = self._wheels
         side = int(np.argmax(np.abs(w["residual"][trial])))
         lasted = float(self._cols["t_prev"][trial] - self._off[trial])
+        ends = sorted((float(w["fast"][trial, side]), float(w["slow"][trial, side])))
         return mismatch_reason(("right", "left")[side], float(w["measured"][trial, side]),
-                               float(w["guard"][trial, side]), lasted)
+                               (ends[0], ends[1]), lasted)
 
     # -- parts of a step ------------------------------------------------------------------------
 
@@ -623,28 +629,38 @@ class RecoveryEngine:
         """Advance both wheel models over ``dt`` with the command last sent; whether each
         trial's wheels have been off the model's prediction for ``mismatch_time``.
 
-        The inner loop's model runs ``delay`` ahead (the command sent now acts then); the
-        guard's model is the same drive with the delay folded into the lag, compared with
-        the measured speeds through a low-pass filter, so encoder steps and frame jitter
-        do not count — a blocked wheel or a wrong ``[chair]`` does.
+        The inner loop's model runs ``delay`` ahead (the command sent now acts then). The
+        guard runs the same drive with the delay folded into the lag, ``MODEL_SPREAD``
+        times faster and slower than the table says: a measured speed between the two is
+        expected; how far it falls outside, through a low-pass filter (so encoder steps and
+        frame jitter do not count), is the mismatch — a blocked wheel, or a ``[chair]``
+        table far from the chair's.
         """
         w, col = self._wheels, (slice(None), None)
         sent, h = w["sent"][ids], dt[col]
-        lag, accel = s.motor_lag[col], s.max_wheel_accel[col]
-        both = _drive(np.hstack((w["model"][ids], w["guard"][ids])), np.hstack((sent, sent)),
-                      h, np.hstack((lag, lag, lag + s.delay[col], lag + s.delay[col])), accel)
-        w["model"][ids], guard = both[:, :2], both[:, 2:]  # one drive, two lags
-        w["guard"][ids] = guard
+        lag, accel, late = s.motor_lag[col], s.max_wheel_accel[col], s.delay[col]
+        spread = MODEL_SPREAD
+        drives = _drive(np.hstack((w["model"][ids], w["fast"][ids], w["slow"][ids])),
+                        np.hstack((sent, sent, sent)), h,
+                        np.hstack([lag] * 2 + [(lag + late) / spread] * 2
+                                  + [(lag + late) * spread] * 2),
+                        np.hstack([accel] * 2 + [accel * spread] * 2 + [accel / spread] * 2))
+        w["model"][ids], w["fast"][ids], w["slow"][ids] = (drives[:, :2], drives[:, 2:4],
+                                                          drives[:, 4:])
+        low = np.minimum(drives[:, 2:4], drives[:, 4:])
+        high = np.maximum(drives[:, 2:4], drives[:, 4:])
         if wheels is None:
             return np.zeros(len(ids), dtype=bool)
         theta = np.column_stack(wheels)
         seen = self._flags["measured"][ids][col] & (h > 0.0)
-        measured = np.where(seen, (theta - w["theta"][ids]) / np.where(seen, h, 1.0), guard)
+        middle = 0.5 * (low + high)
+        measured = np.where(seen, (theta - w["theta"][ids]) / np.where(seen, h, 1.0), middle)
+        outside = measured - np.clip(measured, low, high)  # 0 inside the band
         blend = h / (RESIDUAL_TIME + h)
-        residual = w["residual"][ids] + blend * (measured - guard - w["residual"][ids])
+        residual = w["residual"][ids] + blend * (outside - w["residual"][ids])
         w["theta"][ids], w["measured"][ids], w["residual"][ids] = theta, measured, residual
         self._flags["measured"][ids] = True
-        bound = s.mismatch_speed[col] + MISMATCH_SHARE * np.abs(guard)
+        bound = s.mismatch_speed[col] + MISMATCH_SHARE * np.abs(middle)
         off = np.any(np.abs(residual) > bound, axis=1)
         since = np.where(off, np.where(np.isnan(self._off[ids]), t, self._off[ids]), np.nan)
         self._off[ids] = since

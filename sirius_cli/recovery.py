@@ -230,11 +230,12 @@ def stall_reason(piece: int, stalled: float) -> str:
     return f"no progress along piece {piece} for {stalled:.1f} s (blocked?)"
 
 
-def mismatch_reason(wheel: str, measured: float, expected: float, lasted: float) -> str:
+def mismatch_reason(wheel: str, measured: float, expected: tuple[float, float],
+                    lasted: float) -> str:
     """The abort reason of the model-mismatch guard (speeds in rad/s, ``lasted`` in s)."""
     return (f"the {wheel} wheel turns at {measured:+.2f} rad/s where the chair model expects"
-            f" {expected:+.2f} rad/s, for {lasted:.1f} s (a blocked wheel, or a [chair] table"
-            " that is not this chair's)")
+            f" {expected[0]:+.2f} to {expected[1]:+.2f} rad/s, for {lasted:.1f} s (a blocked"
+            " wheel, or a [chair] table that is not this chair's)")
 
 
 def overshoot_reason(piece: int, beyond: float, limit: float) -> str:
