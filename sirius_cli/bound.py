@@ -94,7 +94,6 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import minimize_scalar
 
 from sirius_cli.config import SiriusConfig
 from sirius_cli.kinematics import body_speeds
@@ -561,7 +560,10 @@ def _fixed_points(piece: Piece, grid: _Grid, settings: CheckSettings) -> list[fl
     is_min = (speed2[inner] <= speed2[inner - 1]) & (speed2[inner] <= speed2[inner + 1])
     low = speed2[inner] < _CANDIDATE_SPEED**2 * scale2
     found: list[float] = []
-    for i in inner[is_min & low].tolist():
+    candidates = inner[is_min & low].tolist()
+    if candidates:  # scipy's optimizer costs 0.3 s to import: only when there is work for it
+        from scipy.optimize import minimize_scalar  # noqa: PLC0415
+    for i in candidates:
         lo, hi = float(grid.r[i - 1]), float(grid.r[i + 1])
         best = minimize_scalar(
             lambda r: _speed2(piece, r, k_phi), bounds=(lo, hi), method="bounded",
