@@ -84,8 +84,9 @@ from sirius_cli.logs import (
 )
 from sirius_cli.path import PathModel, build_path
 from sirius_cli.peers import Kanayama, KanayamaGains, PurePursuit, PursuitParams
-from sirius_cli.records import EncoderSample, Event, ReplayState, TruthPose
+from sirius_cli.records import Event, ReplayState, TruthPose
 from sirius_cli.replay import Reading, ReplayOutcome, ReplaySink, run_link
+from sirius_cli.samples import SampleColumns
 from sirius_cli.scenarios import Scenario, ScenarioPoint, default_scenario, load_scenario
 from sirius_drivers.chair import ChairParams
 from sirius_drivers.codec import ChairCodec, wrap_int32
@@ -159,9 +160,7 @@ def load_path(path: Path, config: SiriusConfig) -> LoadedPath:
     return LoadedPath(recording, replace(config, geometry=geometry), model)
 
 
-def path_model(
-    samples: Sequence[EncoderSample], geometry: RobotGeometry, source: str
-) -> PathModel:
+def path_model(samples: SampleColumns, geometry: RobotGeometry, source: str) -> PathModel:
     """The path model of a recording's samples (the one call replay and batch both make)."""
     return build_path(samples, geometry, source=source)
 
@@ -438,7 +437,7 @@ class Source:
 
     name: str
     sha256: str
-    samples: tuple[EncoderSample, ...]
+    samples: SampleColumns
     geometry: RobotGeometry
     refusal: str | None = None
     """Why ``sirius check`` refuses the recording (its trials are not run), else None."""

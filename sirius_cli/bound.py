@@ -673,7 +673,7 @@ def _sample_pose(model: PathModel, index: int) -> tuple[Pose, int, float]:
 
 def boundary_points(model: PathModel) -> list[SingularPoint]:
     """Labelled stops, and unlabelled standstills where the path model split, in time order."""
-    indices = {k: KIND_STOP for k, s in enumerate(model.samples) if s.stop}
+    indices = dict.fromkeys(np.flatnonzero(model.samples.stop).tolist(), KIND_STOP)
     for before, after in zip(model.pieces, model.pieces[1:], strict=False):
         if after.first_sample > before.last_sample:
             indices.setdefault(after.first_sample, KIND_STANDSTILL)
@@ -682,7 +682,8 @@ def boundary_points(model: PathModel) -> list[SingularPoint]:
         pose, piece, r = _sample_pose(model, index)
         kind = indices[index]
         points.append(
-            SingularPoint(kind, index, model.samples[index].t, pose, piece, r, kind == KIND_STOP)
+            SingularPoint(kind, index, float(model.samples.t[index]), pose, piece, r,
+                          kind == KIND_STOP)
         )
     return points
 

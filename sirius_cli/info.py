@@ -177,7 +177,7 @@ def _recording_details(path: Path, base: FileInfo) -> FileInfo:
         kind = f"{KIND_CAPTURE} (sirius MCAP, /can/raw)"
     return dataclasses.replace(
         base, kind=kind, samples=len(samples), pieces=pieces,
-        stops=sum(1 for s in samples if s.stop), geometry=_geometry_dict(geometry),
+        stops=int(samples.stop.sum()), geometry=_geometry_dict(geometry),
         **_common(recording.meta))
 
 

@@ -53,8 +53,10 @@ Durability
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime
+import functools
 import hashlib
 import json
 import math
@@ -68,19 +70,27 @@ from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any, Final, Self, cast
+from typing import IO, TYPE_CHECKING, Any, Final, Self
 
-import can
+import msgspec
+import numpy as np
 import zstandard
-from mcap.exceptions import EndOfFile, McapError
-from mcap.records import Channel, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
-from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+from mcap.exceptions import McapError
 
-from sirius_cli import __version__, foxglove
+from sirius_cli import __version__, foxglove, mcapfile
 from sirius_cli.config import RobotGeometry
 from sirius_cli.errors import BadInputError, ConfigError, FileFormatError
 from sirius_cli.records import EVENT_KINDS, EncoderSample, Event, ReplayState, TruthPose
+from sirius_cli.samples import (
+    BLOCK_MEDIA_TYPE,
+    BLOCK_NAME,
+    SampleColumns,
+    decode_block,
+    encode_block,
+)
+
+if TYPE_CHECKING:
+    import can
 
 Pose = tuple[float, float, float]
 
@@ -98,10 +108,12 @@ UNKNOWN_OUTCOME: Final = "unknown"
 WRITER_KEYS: Final = frozenset({"sirius_version", "start_time_ns", "start_time"})
 """Metadata keys the writers set themselves; callers may not pass them."""
 
-_MAGIC: Final = b"\x89MCAP0\r\n"
+_MAGIC: Final = mcapfile.MAGIC
 _NS_MAX: Final = 2**64 - 1
+_INT64_MIN: Final = -(2**63)
+_INT64_MAX: Final = 2**63 - 1
 _NOT_CLOSED: Final = "the run log was not closed (its writer stopped before the end)"
-_ENCODER: Final = json.JSONEncoder(allow_nan=False, separators=(",", ":"))
+_ENCODER: Final = msgspec.json.Encoder()  # compact JSON; the callers check floats are finite
 _DECODER: Final = json.JSONDecoder()  # decode(str): no per-message encoding detection
 
 
@@ -279,8 +291,8 @@ ENCODERS: Final = _Channel(
     "A kept encoder pair: unwrapped counts, the first and last sample always, stops labelled.",
     (
         _number("t", _T_DOC),
-        _integer("n_right", "unwrapped right-wheel encoder count, counts (any size, signed)"),
-        _integer("n_left", "unwrapped left-wheel encoder count, counts (any size, signed)"),
+        _integer("n_right", "unwrapped right-wheel encoder count, counts (signed 64-bit)"),
+        _integer("n_left", "unwrapped left-wheel encoder count, counts (signed 64-bit)"),
         _boolean("stop", "true on the one sample that labels a stop"),
     ),
     EncoderSample,
@@ -301,6 +313,8 @@ def _frame_from_values(
     channel: str | int | None,
     is_rx: bool,
 ) -> can.Message:
+    import can  # noqa: PLC0415  (python-can only for /can/raw)
+
     return can.Message(
         timestamp=timestamp,
         arbitration_id=arbitration_id,
@@ -558,6 +572,12 @@ class _LogWriter:
         self._last_ns: dict[int, int] = {}
         self._closed = False
         self._due = 0.0
+        from mcap.writer import (  # noqa: PLC0415  (the readers do not need it)
+            LIBRARY_IDENTIFIER,
+            CompressionType,
+            Writer,
+        )
+
         self._stream = _create(self.path)
         self._mcap = Writer(self._stream, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
         try:
@@ -591,6 +611,7 @@ class _LogWriter:
             return
         self._closed = True
         try:
+            self._finish_data()
             if self._dirty:
                 self._mcap.add_metadata(self._metadata_name, self._meta)
             self._mcap.finish()  # type: ignore[no-untyped-call]
@@ -598,6 +619,9 @@ class _LogWriter:
             raise self._write_error(exc) from None
         finally:
             self._stream.close()
+
+    def _finish_data(self) -> None:
+        """What a writer adds to the data section when it is finished (nothing here)."""
 
     def __enter__(self) -> Self:
         return self
@@ -612,6 +636,11 @@ class _LogWriter:
 
     def _add_record(self, channel: _Channel, record: Any) -> None:
         """Write a records.py dataclass: each field coerced to its JSON type, checked finite."""
+        obj = self._coerced(channel, record)
+        self._add(channel, obj, obj["t"])
+
+    def _coerced(self, channel: _Channel, record: Any) -> dict[str, Any]:
+        """A records.py dataclass's fields, each coerced to its JSON type and checked."""
         obj = {}
         for f, name in zip(channel.fields, channel.names, strict=True):
             value = getattr(record, name)
@@ -623,7 +652,7 @@ class _LogWriter:
                 raise BadInputError(
                     f"{self.path}: cannot write a {channel.topic} message: field {name!r} {exc}"
                 ) from None
-        self._add(channel, obj, obj["t"])
+        return obj
 
     def _add(self, channel: _Channel, obj: dict[str, Any], t: float,
              absolute: bool | None = None) -> None:
@@ -632,8 +661,10 @@ class _LogWriter:
         if self._closed:
             raise ValueError(f"{self.path}: the writer is closed")
         try:
-            data = _ENCODER.encode(obj).encode()
-        except (TypeError, ValueError) as exc:
+            if not math.isfinite(t):
+                raise ValueError(f"time {t} is not finite")
+            data = _ENCODER.encode(obj)
+        except (TypeError, ValueError, OverflowError) as exc:
             raise BadInputError(
                 f"{self.path}: cannot write a {channel.topic} message: {exc}"
             ) from None
@@ -673,7 +704,7 @@ class _LogWriter:
         cid = self._ids.get(topic) or self._register_topic(
             topic, schema, foxglove.schema_data(schema))
         stamp = message["timestamp"]
-        self._write(cid, _ENCODER.encode(message).encode(),
+        self._write(cid, _ENCODER.encode(message),
                     stamp["sec"] * 1_000_000_000 + stamp["nsec"])
 
     def add_path(self, poses: Iterable[Pose], stops: Iterable[Pose]) -> None:
@@ -706,9 +737,32 @@ class RecordingWriter(_LogWriter):
 
     _metadata_name = RECORDING_METADATA
 
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._kept: tuple[list[float], list[int], list[int], list[bool]] = ([], [], [], [])
+
     def add(self, sample: EncoderSample) -> None:
         """Append one kept encoder sample (``t`` in s since the start)."""
-        self._add_record(ENCODERS, sample)
+        t, right, left, stop = sample.t, sample.n_right, sample.n_left, sample.stop
+        if not (type(t) is float and type(right) is int and type(left) is int
+                and type(stop) is bool and t - t == 0.0):  # not the decimator's: coerce, check
+            obj = self._coerced(ENCODERS, sample)  # (or refuse, naming the field)
+            t, right, left, stop = obj["t"], obj["n_right"], obj["n_left"], obj["stop"]
+        if not (_INT64_MIN <= right <= _INT64_MAX and _INT64_MIN <= left <= _INT64_MAX):
+            raise BadInputError(f"{self.path}: cannot write a {ENCODERS.topic} message: an "
+                                f"encoder count ({right}, {left}) does not fit in 64 bits")
+        self._add(ENCODERS, {"t": t, "n_right": right, "n_left": left, "stop": stop}, t)
+        kept = self._kept
+        kept[0].append(t)
+        kept[1].append(right)
+        kept[2].append(left)
+        kept[3].append(stop)
+
+    def _finish_data(self) -> None:
+        """The kept samples once more, as the ``sirius.samples`` block (README, File formats)."""
+        columns = SampleColumns.of(*self._kept)
+        self._mcap.add_attachment(self._start_ns, self._start_ns, BLOCK_NAME,
+                                  BLOCK_MEDIA_TYPE, encode_block(columns))
 
     def add_raw(self, msg: can.Message, t: float | None = None) -> None:
         """Append one CAN frame to ``/can/raw``.
@@ -783,10 +837,10 @@ class TruthWriter(_LogWriter):
 
 @dataclass(frozen=True)
 class Recording:
-    """A recording read back: its metadata, kept samples, and whether it was recovered."""
+    """A recording read back: its metadata, kept samples (columns), whether it was recovered."""
 
     meta: dict[str, Any]
-    samples: tuple[EncoderSample, ...]
+    samples: SampleColumns
     recovered: bool
     path: Path
     recovery_note: str = ""
@@ -828,11 +882,12 @@ _RUN_LOG: Final = _FileKind("run log", REPLAY_METADATA, (STATES, EVENTS, TRUTH))
 _TRUTH: Final = _FileKind("simulated-truth file", SIM_METADATA, (TRUTH,))
 _LABELS: Final = {k.metadata_name: k.label for k in (_RECORDING, _RUN_LOG, _TRUTH)}
 
-# What a file cut or damaged inside a record raises from mcap 1.6's stream reader (found by
-# cutting a file at every byte and by flipping random bytes): its own errors (EndOfFile,
-# RecordLengthLimitExceeded, InvalidMagic), a short read unpacked (struct.error), a cut zstd
-# frame, a chunk CRC mismatch or bad UTF-8 (ValueError), and a damaged length field — a read
-# of ≥ 2**63 bytes (OverflowError) or a chunk whose uncompressed size zstd cannot allocate.
+# What mcap 1.6's own stream reader raises on a file cut or damaged inside a record (found by
+# cutting a file at every byte and by flipping random bytes), for the scans that use it
+# (``sirius info``): its own errors (EndOfFile, RecordLengthLimitExceeded, InvalidMagic), a
+# short read unpacked (struct.error), a cut zstd frame, a chunk CRC mismatch or bad UTF-8
+# (ValueError), and a damaged length field — a read of ≥ 2**63 bytes (OverflowError) or a
+# chunk whose uncompressed size zstd cannot allocate. The readers here use mcapfile instead.
 READ_ERRORS: Final = (
     McapError,
     struct.error,
@@ -879,41 +934,43 @@ class _Scan:
     """One linear, file-order pass over a sirius MCAP file of a given kind.
 
     :meth:`messages` yields ``(channel, data)`` for the channels in ``load``, checking the
-    header profile and each known channel's encoding and schema name on the way. A read that
-    stops early (no footer, a cut or damaged record) ends the iteration quietly, with
-    ``complete`` False and the reason in ``note``.
+    header profile and each known channel's encoding and schema name on the way;
+    :meth:`encoder_columns` reads a recording's samples. A file cut short (no footer, cut
+    inside a record) ends the read quietly, with ``complete`` False and the reason in
+    ``note``; a damaged chunk or record anywhere is a :class:`FileFormatError` naming its
+    byte offset (:mod:`sirius_cli.mcapfile`).
     """
 
     def __init__(self, path: Path, kind: _FileKind, load: frozenset[str]) -> None:
         self.path = path
         self.kind = kind
         self.load = load
-        self.metadata: list[Metadata] = []
+        self.metadata: list[tuple[str, dict[str, str]]] = []
+        self.block: mcapfile.Attachment | None = None
         self.complete = False
         self.note = ""
         self.count = 0
         self._known = {c.topic: c for c in kind.channels}
-        self._schemas: dict[int, Schema] = {}
+        self._schemas: dict[int, mcapfile.Schema] = {}
         self._topics: dict[int, _Channel | None] = {}
+        self._wanted: set[int] = set()
 
     def messages(self) -> Iterator[tuple[_Channel, bytes]]:
-        """The messages of the loaded channels, in file order."""
-        with _open_mcap(self.path) as stream:
-            reader = StreamReader(
-                cast(IO[bytes], stream), validate_crcs=True, record_size_limit=len(stream)
-            )
-            records = reader.records
-            try:
-                self._check_header(next(records))
-                for record in records:
-                    item = self._take(record)
+        """The messages of the loaded channels, in file order (chunks expanded as met)."""
+        with _open_mcap(self.path) as buf, self._reading():
+            for op, offset, body in self._top(buf):
+                if op == mcapfile.OP_CHUNK:
+                    data = mcapfile.chunk_records(body, offset)
+                    for inner_op, inner in mcapfile.inner_records(data, offset):
+                        item = self._take(inner_op, inner, offset)
+                        if item is not None:
+                            self.count += 1
+                            yield item
+                else:
+                    item = self._take(op, body, offset)
                     if item is not None:
                         self.count += 1
                         yield item
-            except READ_ERRORS as exc:
-                self.note = self._describe(exc, stream.tell())
-            else:
-                self.complete = True
 
     def collect(self) -> dict[str, list[bytes]]:
         """All messages of the loaded channels, by topic."""
@@ -922,48 +979,132 @@ class _Scan:
             out[channel.topic].append(data)
         return out
 
+    def encoder_columns(self) -> SampleColumns:
+        """A recording's samples: from its block if intact, else from its messages.
+
+        Every chunk is decompressed and CRC-checked either way; the messages are walked
+        only without an intact block.
+        """
+        units: list[tuple[int, int, bytes]] = []  # (opcode, offset, body) in file order
+        with _open_mcap(self.path) as buf, self._reading():
+            for op, offset, body in self._top(buf):
+                if op == mcapfile.OP_CHUNK:
+                    units.append((op, offset, mcapfile.chunk_records(body, offset)))
+                elif op == mcapfile.OP_MESSAGE:
+                    units.append((op, offset, body))
+                elif op == mcapfile.OP_ATTACHMENT:
+                    self._attachment(body, offset)
+                else:
+                    self._take(op, body, offset)
+        columns = self._block_columns()
+        if columns is not None:
+            self.count = len(columns)
+            return columns
+        datas: list[bytes] = []
+        self._expand(units, datas)
+        self.count = len(datas)
+        return _encoder_columns(self.path, datas)
+
+    def _expand(self, units: list[tuple[int, int, bytes]], out: list[bytes]) -> None:
+        """The loaded channels' payloads of chunks and top-level messages, in file order."""
+        with self._damage():  # a damaged record inside a chunk is an error, as above
+            for op, offset, data in units:
+                if op == mcapfile.OP_CHUNK:
+                    mcapfile.chunk_messages(data, offset, self._wanted, self._topics, out,
+                                            functools.partial(self._take_at, offset))
+                else:
+                    item = self._take(op, data, offset)
+                    if item is not None:
+                        out.append(item[1])
+
+    def _take_at(self, offset: int, op: int, body: bytes) -> None:
+        self._take(op, body, offset)
+
+    def _attachment(self, body: bytes, offset: int) -> None:
+        found = mcapfile.attachment(body, offset)
+        if found.name == BLOCK_NAME and found.media_type == BLOCK_MEDIA_TYPE:
+            self.block = found
+
+    def _block_columns(self) -> SampleColumns | None:
+        block = self.block
+        if block is None or not block.intact:
+            return None
+        return decode_block(block.data)
+
+    @contextlib.contextmanager
+    def _reading(self) -> Iterator[None]:
+        """Around the walk of the file: a cut ends it with a note, damage is an error."""
+        try:
+            with self._damage():
+                yield
+        except mcapfile.CutError as exc:
+            self.note = exc.problem
+        else:
+            self.complete = True
+
+    @contextlib.contextmanager
+    def _damage(self) -> Iterator[None]:
+        """Damage anywhere is a FileFormatError naming its byte offset."""
+        try:
+            yield
+        except mcapfile.DamageError as exc:
+            raise FileFormatError(
+                self.path, f"damaged at byte {exc.offset}: {exc.problem}; not read"
+            ) from None
+
+    def _top(self, buf: mcapfile.Buffer) -> Iterator[tuple[int, int, bytes]]:
+        """The top-level records after the header, whose profile is checked first."""
+        records = mcapfile.records(buf)
+        first = next(records)
+        if first[0] != mcapfile.OP_HEADER:
+            raise FileFormatError(self.path, "the MCAP file does not begin with a header record")
+        profile = mcapfile.header_profile(first[2], first[1])
+        if profile != PROFILE:
+            raise FileFormatError(
+                self.path, f"MCAP profile is {profile!r}, not {PROFILE!r}: not a sirius file"
+            )
+        yield from records
+
     def meta(self) -> dict[str, Any]:
         """The merged metadata record of the file's kind (call after the pass)."""
         name = self.kind.metadata_name
         strings: dict[str, str] = {}
-        for record in self.metadata:
-            if record.name == name:
-                strings.update(record.metadata)
+        for record_name, pairs in self.metadata:
+            if record_name == name:
+                strings.update(pairs)
         if strings:
             return _decode_meta(self.path, name, strings)
-        others = sorted(_LABELS[m.name] for m in self.metadata if m.name in _LABELS)
+        others = sorted(_LABELS[m] for m, _ in self.metadata if m in _LABELS)
         if others:
             raise FileFormatError(self.path, f"is a sirius {others[0]}, not a {self.kind.label}")
         cut = f": {self.note}" if self.note else ""
         raise FileFormatError(self.path, f"no {name!r} metadata record{cut}")
 
-    def _check_header(self, record: object) -> None:
-        if not isinstance(record, Header):
-            raise FileFormatError(self.path, "the MCAP file does not begin with a header record")
-        if record.profile != PROFILE:
-            raise FileFormatError(
-                self.path, f"MCAP profile is {record.profile!r}, not {PROFILE!r}: not a sirius file"
-            )
-
-    def _take(self, record: object) -> tuple[_Channel, bytes] | None:
-        if isinstance(record, Message):
+    def _take(self, op: int, body: bytes, offset: int) -> tuple[_Channel, bytes] | None:
+        if op == mcapfile.OP_MESSAGE:
+            cid, data = mcapfile.message_channel(body, offset)
             try:
-                channel = self._topics[record.channel_id]
+                channel = self._topics[cid]
             except KeyError:
-                raise FileFormatError(
-                    self.path, f"a message on undeclared channel id {record.channel_id}"
+                raise mcapfile.DamageError(
+                    offset, f"a message on undeclared channel id {cid}"
                 ) from None
             if channel is not None and channel.topic in self.load:
-                return channel, record.data
-        elif isinstance(record, Schema):
-            self._schemas[record.id] = record
-        elif isinstance(record, Channel):
-            self._topics[record.id] = self._check_channel(record)
-        elif isinstance(record, Metadata):
-            self.metadata.append(record)
+                return channel, data
+        elif op == mcapfile.OP_SCHEMA:
+            found = mcapfile.schema(body, offset)
+            self._schemas[found.id] = found
+        elif op == mcapfile.OP_CHANNEL:
+            record = mcapfile.channel(body, offset)
+            known = self._check_channel(record)
+            self._topics[record.id] = known
+            if known is not None and known.topic in self.load:
+                self._wanted.add(record.id)
+        elif op == mcapfile.OP_METADATA:
+            self.metadata.append(mcapfile.metadata(body, offset))
         return None
 
-    def _check_channel(self, record: Channel) -> _Channel | None:
+    def _check_channel(self, record: mcapfile.Channel) -> _Channel | None:
         known = self._known.get(record.topic)
         if known is None:
             return None
@@ -988,13 +1129,44 @@ class _Scan:
         """What a reader tells its user about a file read only in part ("" if complete)."""
         return f"{self.note}; kept the {self.count} messages before it" if self.note else ""
 
-    @staticmethod
-    def _describe(exc: Exception, offset: int) -> str:
-        if isinstance(exc, EndOfFile):
-            return (
-                "the file ends without the MCAP footer (its writer was killed or is still writing?)"
-            )
-        return f"the file is cut or damaged near byte {offset} ({type(exc).__name__}: {exc})"
+
+class _EncoderMessage(msgspec.Struct, gc=False):
+    """A ``/sirius/encoders`` message as msgspec decodes it (the fields of :data:`ENCODERS`)."""
+
+    t: float
+    n_right: int
+    n_left: int
+    stop: bool
+
+
+_ENCODER_MESSAGES: Final = msgspec.json.Decoder(list[_EncoderMessage])
+
+
+def _encoder_columns(path: Path, datas: list[bytes]) -> SampleColumns:
+    """The columns of ``/sirius/encoders`` payloads: one msgspec decode of them all.
+
+    Where that fails, or lets through what the field checks refuse (a non-finite time,
+    invalid UTF-8), the messages are decoded one by one so the error names the first bad
+    message and field exactly as for every other channel.
+    """
+    try:
+        # str, not bytes: the per-message check refuses invalid UTF-8 even where unused
+        items = _ENCODER_MESSAGES.decode("[" + b",".join(datas).decode() + "]")
+        columns = SampleColumns(
+            np.array([m.t for m in items], dtype=np.float64),
+            np.array([m.n_right for m in items], dtype=np.int64),
+            np.array([m.n_left for m in items], dtype=np.int64),
+            np.array([m.stop for m in items], dtype=np.bool_),
+        )
+        if np.all(np.isfinite(columns.t)):
+            return columns
+    except (msgspec.DecodeError, UnicodeDecodeError, OverflowError):
+        pass
+    samples = [_decode_one(path, ENCODERS, i, d) for i, d in enumerate(datas)]
+    try:
+        return SampleColumns.from_samples(samples)
+    except ValueError as exc:
+        raise FileFormatError(path, f"{ENCODERS.topic}: {exc}") from None
 
 
 def _decode_one(path: Path, channel: _Channel, index: int, data: bytes) -> Any:
@@ -1032,18 +1204,21 @@ def _read(path: str | os.PathLike[str], kind: _FileKind) -> tuple[_Scan, dict[st
 
 
 def read_recording(path: str | os.PathLike[str]) -> Recording:
-    """Read a recording (not its ``/can/raw`` frames: see :class:`RawFrameReader`).
+    """Read a recording's samples as columns (not its ``/can/raw`` frames: see
+    :class:`RawFrameReader`), from its ``sirius.samples`` block if that is intact, else from
+    its ``/sirius/encoders`` messages.
 
     Raises
     ------
     FileFormatError
-        Missing, empty, not MCAP, cut before its metadata, not a sirius recording, a wrong
-        schema, or a message with missing, mistyped or non-finite fields.
+        Missing, empty, not MCAP, damaged (a chunk failing its CRC or decompression, a
+        malformed record), cut before its metadata, not a sirius recording, a wrong schema,
+        or a message with missing, mistyped or non-finite fields.
     """
-    scan, meta, records = _read(path, _RECORDING)
-    return Recording(
-        meta, records[ENCODERS.topic], not scan.complete, scan.path, scan.recovery_note
-    )
+    scan = _Scan(Path(path), _RECORDING, frozenset({ENCODERS.topic}))
+    columns = scan.encoder_columns()
+    meta = scan.meta()
+    return Recording(meta, columns, not scan.complete, scan.path, scan.recovery_note)
 
 
 def read_run_log(path: str | os.PathLike[str]) -> RunLog:

@@ -34,7 +34,6 @@ constant-curvature continuation: u_des held at its end value, u_des' = 0.
 
 from __future__ import annotations
 
-import math
 from bisect import bisect_right
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -51,9 +50,13 @@ from sirius_cli.elementwise import Real
 from sirius_cli.errors import BadInputError
 from sirius_cli.kinematics import arc_step, body_speeds
 from sirius_cli.records import EncoderSample
+from sirius_cli.samples import SampleColumns
 
 FloatArray = NDArray[np.float64]
 Pose = tuple[float, float, float]
+
+Samples = SampleColumns | Sequence[EncoderSample]
+"""What :func:`build_path` takes: a recording's columns, or records."""
 
 SUB = 4
 """Sub-intervals per sample interval for the X, Y quadrature and Hermite interpolation."""
@@ -534,7 +537,7 @@ class PathModel:
 
     pieces: tuple[Piece, ...]
     geometry: RobotGeometry
-    samples: tuple[EncoderSample, ...]
+    samples: SampleColumns
     start_pose: Pose
 
     @property
@@ -552,25 +555,26 @@ class PathModel:
         return tuple(reversed(self.pieces))
 
 
-def piece_bounds(samples: Sequence[EncoderSample]) -> list[tuple[int, int]]:
+def piece_bounds(samples: Samples) -> list[tuple[int, int]]:
     """Inclusive (first, last) sample indices of each piece.
 
     A labelled stop ends one piece and starts the next; a zero-length interval (both counts
     unchanged) separates pieces and belongs to neither. Pieces of one sample are dropped.
     """
+    columns = sample_columns(samples)
+    right, left = columns.n_right, columns.n_left
+    still = (right[1:] == right[:-1]) & (left[1:] == left[:-1])
     bounds: list[tuple[int, int]] = []
     first = 0
-    for k in range(1, len(samples)):
-        prev, cur = samples[k - 1], samples[k]
-        if cur.n_right == prev.n_right and cur.n_left == prev.n_left:
+    for k in (np.flatnonzero(still | columns.stop[1:]) + 1).tolist():  # where a piece ends
+        if still[k - 1]:
             if k - 1 > first:
                 bounds.append((first, k - 1))
-            first = k
-        elif cur.stop:
+        else:
             bounds.append((first, k))
-            first = k
-    if len(samples) - 1 > first:
-        bounds.append((first, len(samples) - 1))
+        first = k
+    if len(columns) - 1 > first:
+        bounds.append((first, len(columns) - 1))
     return bounds
 
 
@@ -601,20 +605,32 @@ def trim_short_ends(theta: FloatArray, first: int, last: int) -> list[int]:
     return rows
 
 
-def _validate(samples: Sequence[EncoderSample], source: str) -> None:
-    if len(samples) < 2:
-        raise BadInputError(f"{source}: {len(samples)} sample(s); a path needs at least two")
-    previous = -math.inf
-    for k, sample in enumerate(samples):
-        if not math.isfinite(sample.t):
-            raise BadInputError(f"{source}: sample {k} has a non-finite time {sample.t!r}")
-        if sample.t < previous:
-            raise BadInputError(f"{source}: sample {k} goes back in time ({sample.t} s)")
-        previous = sample.t
+def sample_columns(samples: Samples, source: str = "recording") -> SampleColumns:
+    """The samples as columns (records are converted; columns pass through)."""
+    if isinstance(samples, SampleColumns):
+        return samples
+    try:
+        return SampleColumns.from_samples(samples)
+    except ValueError as exc:
+        raise BadInputError(f"{source}: {exc}") from None
+
+
+def _validate(columns: SampleColumns, source: str) -> None:
+    if len(columns) < 2:
+        raise BadInputError(f"{source}: {len(columns)} sample(s); a path needs at least two")
+    t = columns.t
+    bad = np.flatnonzero(~np.isfinite(t))
+    back = np.flatnonzero(t[1:] < t[:-1]) + 1
+    if len(bad) and (not len(back) or bad[0] < back[0]):
+        k = int(bad[0])
+        raise BadInputError(f"{source}: sample {k} has a non-finite time {float(t[k])!r}")
+    if len(back):
+        k = int(back[0])
+        raise BadInputError(f"{source}: sample {k} goes back in time ({float(t[k])} s)")
 
 
 def build_path(
-    samples: Sequence[EncoderSample],
+    samples: Samples,
     geometry: RobotGeometry,
     start_pose: Pose = (0.0, 0.0, 0.0),
     source: str = "recording",
@@ -624,7 +640,8 @@ def build_path(
     Parameters
     ----------
     samples
-        The kept encoder samples, in time order (unwrapped counts).
+        The kept encoder samples, in time order (unwrapped counts): columns, as a recording
+        reads, or a sequence of records.
     geometry
         Wheel radius (m), half-track (m) and counts per wheel revolution.
     start_pose
@@ -637,11 +654,12 @@ def build_path(
     BadInputError
         Fewer than two samples, non-finite or decreasing times, or no motion at all.
     """
-    _validate(samples, source)
-    counts = np.array([(s.n_right, s.n_left) for s in samples], dtype=np.float64)
+    columns = sample_columns(samples, source)
+    _validate(columns, source)
+    counts = np.column_stack((columns.n_right, columns.n_left)).astype(np.float64)
     theta = (counts - counts[0]) / geometry.counts_per_rad
-    times = np.array([s.t for s in samples], dtype=np.float64)
-    bounds = piece_bounds(samples)
+    times = columns.t
+    bounds = piece_bounds(columns)
     if not bounds:
         raise BadInputError(f"{source}: the wheels never moved; there is no path to follow")
     pieces: list[Piece] = []
@@ -652,5 +670,5 @@ def build_path(
         rows = trim_short_ends(theta, first, last)
         pieces.append(Piece(index, first, times[rows], theta[rows, 0], theta[rows, 1], geometry,
                             pose, tuple(rows)))
-    return PathModel(tuple(pieces), geometry, tuple(samples), start_pose)
+    return PathModel(tuple(pieces), geometry, columns, start_pose)
 

@@ -541,7 +541,7 @@ def xy_figure(log: RunLog, model: PathModel | None = None, report: CheckReport |
 
 
 def _path_title(recording: Recording, model: PathModel, report: CheckReport | None) -> str:
-    duration = model.samples[-1].t - model.samples[0].t
+    duration = float(model.samples.t[-1] - model.samples.t[0])
     head = (f"{recording.path.name} — {len(model.pieces)} piece(s), {model.length:.2f} m, "
             f"{duration:.1f} s")
     if report is None:
@@ -640,8 +640,8 @@ def sample_table(model: PathModel) -> Table:
     return Table(
         ("t_s", "n_right_counts", "n_left_counts", "stop", "piece", "x_m", "y_m", "phi_rad"),
         (
-            [s.t for s in samples], [s.n_right for s in samples], [s.n_left for s in samples],
-            [s.stop for s in samples], [p[0] for p in full], [p[1] for p in full],
+            samples.t.tolist(), samples.n_right.tolist(), samples.n_left.tolist(),
+            samples.stop.tolist(), [p[0] for p in full], [p[1] for p in full],
             [p[2] for p in full], [p[3] for p in full],
         ),
     )

@@ -356,7 +356,7 @@ def test_line_stop_turn_stop_line_structure() -> None:
     assert all(p.labelled for p in stops)
     assert_allclose(stops[0].pose, (2.0, 0.0, 0.0), atol=2e-3)
     assert_allclose(stops[1].pose, (2.0, 0.0, math.pi / 2), atol=2e-3)
-    assert [model.samples[p.index].stop for p in stops] == [True, True]
+    assert [bool(model.samples.stop[p.index]) for p in stops] == [True, True]
     turn = report.pieces[1]
     assert turn.max_abs_k == math.inf
     assert turn.margin_uniqueness is not None and turn.margin_uniqueness > 0.5

@@ -55,7 +55,7 @@ START_NS = 1_700_000_000_000_000_000
 META = {"geometry": {"wheel_radius": 0.165, "half_track": 0.28}, "bus": "virtual"}
 
 finite = st.floats(allow_nan=False, allow_infinity=False)
-big_counts = st.integers(-(2**80), 2**80)  # unwrapped: far beyond int32 and int64
+big_counts = st.integers(-(2**63), 2**63 - 1)  # unwrapped: far beyond int32, all of int64
 samples_st = st.lists(st.builds(EncoderSample, finite, big_counts, big_counts, st.booleans()))
 states_st = st.builds(
     ReplayState,
@@ -121,8 +121,8 @@ def test_recording_round_trips(scratch: Path, samples: list[EncoderSample], meta
         k: v for k, v in meta.items() if k not in {"sirius_version", "start_time_ns", "start_time"}
     }
     back = read_recording(record(scratch / "rec.mcap", samples, meta=meta))
-    assert back.samples == tuple(samples)
-    assert all(type(s.n_right) is int and type(s.t) is float for s in back.samples)
+    assert back.samples.records() == tuple(samples)
+    assert back.samples.t.dtype == np.float64 and back.samples.n_right.dtype == np.int64
     assert not back.recovered and back.recovery_note == ""
     assert back.meta == {
         **meta,
@@ -191,7 +191,8 @@ def test_writers_coerce_numpy_values_and_check_each_field(tmp_path: Path):
         ]:
             with pytest.raises(BadInputError, match=re.escape(field)):
                 writer.add(bad)
-    assert read_recording(tmp_path / "r.mcap").samples == (EncoderSample(0.5, 2**40, -7, True),)
+    assert read_recording(tmp_path / "r.mcap").samples.records() == (
+        EncoderSample(0.5, 2**40, -7, True),)
 
 
 # ----------------------------------------------------------------------------- CAN frames
@@ -237,7 +238,7 @@ def test_raw_channel_round_trips_python_can_frames(scratch: Path, frames: list[c
     assert len(back) == len(frames)
     assert all(same_frame(a, b) for a, b in zip(back, frames, strict=True))
     assert not reader.recovered
-    assert read_recording(path).samples == (EncoderSample(0.0, 0, 0),)  # frames not loaded
+    assert read_recording(path).samples.records() == (EncoderSample(0.0, 0, 0),)  # no frames
 
 
 def test_frame_from_json_names_the_bad_field():
@@ -461,7 +462,7 @@ def test_truncated_at_every_offset_recovers_a_prefix_or_says_why(tmp_path: Path)
         except FileFormatError as err:
             assert err.problem.startswith(("truncated", "no 'sirius.recording' metadata record"))
             continue
-        assert back.recovered and back.samples == tuple(samples[: len(back.samples)])
+        assert back.recovered and back.samples.records() == tuple(samples[: len(back.samples)])
         assert back.recovery_note.startswith("the file ")
         recovered_counts.add(len(back.samples))
     assert recovered_counts == set(range(13))  # every chunk boundary reached, all 12 at the end
@@ -473,12 +474,12 @@ def test_truncation_messages(tmp_path: Path):
     cut.write_bytes(whole[:5])
     assert problem(cut) == "truncated: 5 bytes, inside the MCAP magic"
     cut.write_bytes(whole[:40])  # inside the header record
-    assert problem(cut).startswith("no 'sirius.recording' metadata record: the file is cut or")
+    assert problem(cut).startswith("no 'sirius.recording' metadata record: the file is cut")
     cut.write_bytes(whole[: len(whole) // 2])
     back = read_recording(cut)
     assert back.recovered and 0 < len(back.samples) < 30
     cut.write_bytes(whole[: len(whole) - 8])  # only the closing magic missing
-    assert read_recording(cut).samples == tuple(ramp(30))
+    assert read_recording(cut).samples.records() == tuple(ramp(30))
 
 
 @pytest.mark.parametrize(
@@ -552,11 +553,11 @@ def test_unknown_fields_and_channels_are_ignored(tmp_path: Path):
     path = hand_written(
         tmp_path / "h.mcap", ['{"t":0.5,"n_right":1,"n_left":2,"stop":true,"temp":3}']
     )
-    assert read_recording(path).samples == (EncoderSample(0.5, 1, 2, True),)
+    assert read_recording(path).samples.records() == (EncoderSample(0.5, 1, 2, True),)
     other = hand_written(
         tmp_path / "o.mcap", ['{"anything": 1}'], topic="/diagnostics", schema_name="x"
     )
-    assert read_recording(other).samples == ()
+    assert len(read_recording(other).samples) == 0
 
 
 def test_an_unknown_event_kind_is_refused_by_writer_and_reader(tmp_path: Path):
@@ -628,7 +629,7 @@ def test_close_is_idempotent_and_the_context_closes_on_error(tmp_path: Path):
         second.add(EncoderSample(0.0, 5, 6))
         raise KeyboardInterrupt
     back = read_recording(tmp_path / "b.mcap")
-    assert back.samples == (EncoderSample(0.0, 5, 6),) and not back.recovered
+    assert back.samples.records() == (EncoderSample(0.0, 5, 6),) and not back.recovered
 
 
 def test_bad_metadata_is_refused_when_the_writer_opens(tmp_path: Path):
@@ -646,7 +647,7 @@ def test_log_times_are_monotonic_per_channel_even_when_t_is_not(tmp_path: Path):
     with (tmp_path / "r.mcap").open("rb") as stream:
         times = [m.log_time for _, _, m in make_reader(stream).iter_messages(log_time_order=False)]
     assert times == sorted(times) and times[0] == START_NS + 500_000_000 and times[3] == 2**64 - 1
-    assert [s.t for s in read_recording(tmp_path / "r.mcap").samples] == ts
+    assert read_recording(tmp_path / "r.mcap").samples.t.tolist() == ts
 
 
 # ----------------------------------------------------------------------------- durability
@@ -663,11 +664,11 @@ def test_timed_flush_puts_samples_on_disk_while_writing(tmp_path: Path):
     samples = ramp(50)
     for sample in samples[:49]:
         writer.add(sample)
-    assert read_recording(snapshot(writer.path, tmp_path / "s0.mcap")).samples == ()
+    assert len(read_recording(snapshot(writer.path, tmp_path / "s0.mcap")).samples) == 0
     time.sleep(0.12)
     writer.add(samples[49])  # the add that finds the second over flushes
     back = read_recording(snapshot(writer.path, tmp_path / "s1.mcap"))
-    assert back.recovered and back.samples == tuple(samples)
+    assert back.recovered and back.samples.records() == tuple(samples)
     assert "ends without the MCAP footer" in back.recovery_note
     writer.close()
 
@@ -734,7 +735,7 @@ def test_sigkilled_writer_loses_at_most_about_a_second(tmp_path: Path):
     back = read_recording(rec)
     assert back.recovered and back.meta["bus"] == "test"
     assert added_by > 0 and len(back.samples) >= added_by  # at most ~1 s (+ slack) lost
-    assert back.samples == tuple(ramp(len(back.samples)))
+    assert back.samples.records() == tuple(ramp(len(back.samples)))
     log = read_run_log(run)
     assert (
         log.recovered and log.meta["outcome"] == "unknown" and log.events == (Event(0.0, "start"),)

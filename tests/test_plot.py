@@ -152,8 +152,8 @@ def test_table_cells_bools_and_missing() -> None:
 def test_sample_table_poses_match_the_singular_points(files: Files) -> None:
     table = plot.sample_table(files.model)
     samples = files.recording.samples
-    assert list(table.column("n_right_counts")) == [s.n_right for s in samples]
-    assert list(table.column("stop")) == [s.stop for s in samples]
+    assert list(table.column("n_right_counts")) == samples.n_right.tolist()
+    assert list(table.column("stop")) == samples.stop.tolist()
     stops = [p for p in files.report.singular_points if p.kind == KIND_STOP]
     assert len(stops) == 2
     for p in stops:

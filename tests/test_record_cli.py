@@ -66,7 +66,7 @@ def test_scripted_drive_makes_a_recording_check_reads(tmp_path: Path) -> None:
     assert math.hypot(float(end[1]) - 2.0, float(end[2]) - 1.0) < 0.01
     got = read_recording(out)
     assert int(found["samples"]) == len(got.samples) > 200
-    assert int(found["stops"]) == sum(s.stop for s in got.samples) >= 1
+    assert int(found["stops"]) == int(got.samples.stop.sum()) >= 1
     meta = got.meta
     assert set(meta) >= {"geometry", "decimation", "bus", "dbc", "signals", "start_time",
                          "stats", "script", "sim_end_pose"}
@@ -245,7 +245,7 @@ def test_ctrl_c_during_a_script_is_130_and_the_file_is_finalised(tmp_path: Path)
     assert found is not None and "stopped by Ctrl-C" in stdout
     got = read_recording(out)
     assert not got.recovered and len(got.samples) == int(found["samples"]) > 20
-    assert got.samples[-1].t > 1.5
+    assert got.samples.t[-1] > 1.5
 
 
 @pytest.mark.slow
@@ -259,7 +259,7 @@ def test_sigkill_leaves_a_recovered_recording_losing_about_a_second(tmp_path: Pa
     proc.communicate(timeout=20)
     got = read_recording(out)
     assert got.recovered and "footer" in got.recovery_note
-    recorded_until = got.meta["start_time_ns"] / 1e9 + got.samples[-1].t
+    recorded_until = got.meta["start_time_ns"] / 1e9 + float(got.samples.t[-1])
     assert killed_at - recorded_until < 1.3  # flushed once a second (+ one Δ_max step)
     assert len(got.samples) > 20
     checked = subprocess.run([*SIRIUS, "check", str(out)], capture_output=True, text=True,
@@ -320,7 +320,7 @@ def test_sim_drive_and_record_as_three_processes_over_udp_multicast(
     assert curve_gap(dense_xy(model), poses) < 0.01
     # the standstill before the drive started is a stop (the chair creeps to rest for over
     # a second after a drive, so the script's short pauses need not be)
-    assert recording.meta["stats"]["stops"] >= 1 and recording.samples[1].stop
+    assert recording.meta["stats"]["stops"] >= 1 and recording.samples.stop[1]
 
 
 def test_sample_scripts_exist() -> None:

@@ -41,6 +41,7 @@ from sirius_cli.recorder import (
     record_sim,
 )
 from sirius_cli.records import EncoderSample, TruthPose
+from sirius_cli.samples import SampleColumns
 from sirius_drivers.codec import ChairCodec, ChairStatus, default_dbc_path, wrap_int32
 from sirius_drivers.script import load_script, parse_script, sample_script
 from sirius_drivers.simbus import SimChairBus
@@ -94,12 +95,12 @@ def test_recorder_keeps_exactly_what_the_decimator_keeps(tmp_path: Path) -> None
     frames = encoder_frames(*counts_drive())
     recorder = record(tmp_path / "r.mcap", frames)
     got = read_recording(tmp_path / "r.mcap")
-    assert list(got.samples) == expected(frames)
+    assert list(got.samples.records()) == expected(frames)
     assert not got.recovered
     stats = recorder.stats
     assert (stats.frames, stats.encoder_frames, stats.malformed) == (len(frames), len(frames), 0)
     assert stats.samples == len(got.samples) and stats.stops == 2
-    assert got.samples[0].n_right == wrap_int32(NEAR_WRAP) and got.samples[-1].n_right > 2**31
+    assert got.samples.n_right[0] == wrap_int32(NEAR_WRAP) and got.samples.n_right[-1] > 2**31
     assert stats.elapsed == pytest.approx(5.2)
 
 
@@ -182,7 +183,7 @@ def test_malformed_and_foreign_frames_are_counted_never_fatal(
     assert stats.other_frames == count.get("other", 0) + count.get("ext", 0)
     assert (stats.out_of_order, stats.encoder_frames) == (late, len(used))
     if used:
-        samples = read_recording(tmp_path / "m.mcap").samples
+        samples = read_recording(tmp_path / "m.mcap").samples.records()
         shift = used[0].timestamp - frames[0].timestamp
         assert [(s.n_right, s.n_left, s.stop) for s in samples] == [
             (s.n_right, s.n_left, s.stop) for s in expected(used)]
@@ -232,21 +233,21 @@ def test_another_layout_falls_back_to_cantools(tmp_path: Path) -> None:
     config = SiriusConfig(can=CanLayout(dbc=str(dbc)))
     record(tmp_path / "r.mcap", frames, config=config)
     got = read_recording(tmp_path / "r.mcap")
-    assert list(got.samples) == expected(encoder_frames(t, right, left))
+    assert list(got.samples.records()) == expected(encoder_frames(t, right, left))
     assert got.meta["dbc"] == str(dbc)
 
 
 # --------------------------------------------------------------------------- the drive
 
 
-def true_path_error(model: PathModel, samples: tuple[EncoderSample, ...],
+def true_path_error(model: PathModel, samples: SampleColumns,
                     truth: dict[float, TruthPose]) -> tuple[float, float, float]:
     """Largest position and heading error at the samples, and of the truth off the path."""
     worst_xy = worst_phi = 0.0
     for piece in model.pieces:
         for index in range(piece.first_sample, piece.first_sample + piece.n_samples):
             x, y, phi = piece.pose(piece.r_at_sample(index))
-            true = truth[samples[index].t]
+            true = truth[float(samples.t[index])]
             worst_xy = max(worst_xy, math.hypot(x - true.x, y - true.y))
             worst_phi = max(worst_phi, abs(wrap_angle(phi - true.phi)))
     dense = np.concatenate([np.column_stack(p.dense(8)[1][:2]) for p in model.pieces])
@@ -299,7 +300,7 @@ def test_scripted_drive_matches_the_true_path_within_1_cm(tmp_path: Path, script
     assert xy < 0.01 and off < 0.01 and phi < 0.01, (xy, off, phi)
     end = result.truth
     assert math.hypot(model.end_pose[0] - end.x, model.end_pose[1] - end.y) < 0.01
-    stops = [s for s in got.samples if s.stop]
+    stops = [s for s in got.samples.records() if s.stop]
     assert len(stops) == recorder.stats.stops
     if script == "reversing":
         assert len(stops) >= 2  # its two 2.5 s stops
@@ -360,8 +361,8 @@ def test_capture_gives_the_recording_of_the_live_bus(
     recorder = Recorder(tmp_path / "from_log.mcap")
     end = record_log(tmp_path / f"cap{suffix}", recorder)
     recorder.close(end)
-    want = read_recording(tmp_path / "live.mcap").samples
-    got = read_recording(tmp_path / "from_log.mcap").samples
+    want = read_recording(tmp_path / "live.mcap").samples.records()
+    got = read_recording(tmp_path / "from_log.mcap").samples.records()
     assert end == END_STREAM and len(got) == len(want) > 200
     assert [(s.n_right, s.n_left, s.stop) for s in got] == [
         (s.n_right, s.n_left, s.stop) for s in want]
@@ -437,7 +438,7 @@ def test_bus_loop_records_what_was_sent_and_filters_at_the_bus(
     assert record_bus(rx, recorder, duration=0.3) == END_DURATION
     recorder.close()
     assert recorder.stats.frames == len(frames)  # the commands never reached the recorder
-    assert list(read_recording(tmp_path / "bus.mcap").samples) == expected(frames)
+    assert list(read_recording(tmp_path / "bus.mcap").samples.records()) == expected(frames)
 
 
 def test_bus_loop_warns_when_no_encoder_frame_comes(
@@ -454,7 +455,7 @@ def test_bus_loop_warns_when_no_encoder_frame_comes(
     assert any("no encoder frame (EncoderCounts, 0x181) for 0 s — 2 frame(s) of other ids" in w
                for w in warnings), warnings
     assert len(warnings) == 2  # each warning once
-    assert read_recording(tmp_path / "quiet.mcap").samples == ()
+    assert len(read_recording(tmp_path / "quiet.mcap").samples) == 0
 
 
 def test_bus_loop_stops_on_request_and_reports_status(
@@ -507,7 +508,7 @@ def test_no_frames_still_gives_a_complete_recording(tmp_path: Path) -> None:
     recorder = Recorder(tmp_path / "empty.mcap")
     assert recorder.close().frames == 0
     got = read_recording(tmp_path / "empty.mcap")
-    assert got.samples == () and not got.recovered and got.meta["stats"]["frames"] == 0
+    assert len(got.samples) == 0 and not got.recovered and got.meta["stats"]["frames"] == 0
 
 
 @pytest.mark.parametrize(("where", "problem"), [
