@@ -42,7 +42,6 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.interpolate import CubicSpline
 
 from sirius_cli import elementwise as ew
 from sirius_cli.config import RobotGeometry
@@ -51,6 +50,7 @@ from sirius_cli.errors import BadInputError
 from sirius_cli.kinematics import arc_step, body_speeds
 from sirius_cli.records import EncoderSample
 from sirius_cli.samples import SampleColumns
+from sirius_cli.spline import not_a_knot_coefficients
 
 FloatArray = NDArray[np.float64]
 Pose = tuple[float, float, float]
@@ -94,8 +94,7 @@ class PathArrays(NamedTuple):
 
 def _spline_table(r: FloatArray, values: FloatArray) -> FloatArray:
     """Per-interval cubic coefficients (highest power first), shape (n − 1, 4)."""
-    spline = CubicSpline(r, values, bc_type="not-a-knot")
-    return np.ascontiguousarray(spline.c.T)
+    return not_a_knot_coefficients(r, values)  # scipy's CubicSpline, without importing scipy
 
 
 def _cubic(a: Real, b: Real, c: Real, d: Real, u: Real) -> tuple[Real, Real, Real]:
