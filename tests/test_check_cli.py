@@ -227,3 +227,42 @@ def test_console_script_exit_codes(tmp_path: Path) -> None:
         for p in (rec, text)
     ]
     assert codes == [0, 2]
+
+
+def _chunk_offsets(path: Path) -> list[tuple[int, int]]:
+    """(offset, length) of every chunk record, from the file's own summary (mcap's reader)."""
+    from mcap.reader import make_reader  # noqa: PLC0415
+
+    with path.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None
+    return [(c.chunk_start_offset, c.chunk_length) for c in summary.chunk_indexes]
+
+
+def test_a_damaged_chunk_anywhere_is_exit_2_naming_the_byte(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rec = write_recording(tmp_path / "bad.mcap", line_samples(300), flush_interval=1e-9)
+    chunks = _chunk_offsets(rec)
+    offset, length = chunks[len(chunks) // 2]  # one in the middle: the footer stays intact
+    data = bytearray(rec.read_bytes())
+    data[offset + length - 20] ^= 0x5A  # inside its compressed records
+    rec.write_bytes(bytes(data))
+    code, out, err = sirius(["check", str(rec)], capsys)
+    assert code == 2 and "ok" not in out
+    (line,) = err.strip().splitlines()
+    assert line.startswith(f"sirius: error: {rec}: damaged at byte {offset}: a ")
+    assert "chunk" in line
+
+
+def test_a_truncated_recording_is_checked_and_plotted_with_a_note(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rec = write_recording(tmp_path / "cut.mcap", line_samples(300), flush_interval=1e-9)
+    data = rec.read_bytes()
+    rec.write_bytes(data[: int(len(data) * 0.7)])
+    code, out, _ = sirius(["check", str(rec)], capsys)
+    assert code == 0 and "recovered from a truncated recording: the file is cut" in out
+    code, out, err = sirius(["plot", str(rec), "-o", str(tmp_path / "cut.png")], capsys)
+    assert code == 0, err
+    assert "truncated" in out + err and (tmp_path / "cut.png").stat().st_size > 0

@@ -27,9 +27,9 @@ from hypothesis import strategies as st
 from mcap.decoder import DecoderFactory
 from mcap.reader import make_reader
 from mcap.records import Schema
-from mcap.writer import Writer
+from mcap.writer import CompressionType, Writer
 
-from sirius_cli import __version__
+from sirius_cli import __version__, mcapfile
 from sirius_cli.config import RobotGeometry
 from sirius_cli.errors import BadInputError, FileFormatError
 from sirius_cli.logs import (
@@ -49,6 +49,13 @@ from sirius_cli.logs import (
     read_truth,
 )
 from sirius_cli.records import EVENT_KINDS, EncoderSample, Event, ReplayState, TruthPose
+from sirius_cli.samples import (
+    BLOCK_MEDIA_TYPE,
+    BLOCK_NAME,
+    SampleColumns,
+    decode_block,
+    encode_block,
+)
 
 FAST = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 START_NS = 1_700_000_000_000_000_000
@@ -740,3 +747,96 @@ def test_sigkilled_writer_loses_at_most_about_a_second(tmp_path: Path):
     assert (
         log.recovered and log.meta["outcome"] == "unknown" and log.events == (Event(0.0, "start"),)
     )
+
+
+# ----------------------------------------------------------------------------- damage, block
+
+
+def _forged(path: Path, samples: Sequence[EncoderSample], block: bytes | None,
+            compression: CompressionType = CompressionType.ZSTD) -> Path:
+    """A recording by mcap's own Writer: per-sample messages, and any block attachment."""
+    with path.open("wb") as stream:
+        writer = Writer(stream, compression=compression)
+        writer.start(profile="sirius", library="test")
+        writer.add_metadata("sirius.recording", {"sirius_version": '"0.1.0"'})
+        schema = writer.register_schema(ENCODERS.schema_name, "jsonschema", b"{}")
+        channel = writer.register_channel(ENCODERS.topic, "json", schema)
+        for k, s in enumerate(samples):
+            body = json.dumps({"t": s.t, "n_right": s.n_right, "n_left": s.n_left,
+                               "stop": s.stop})
+            writer.add_message(channel, k, body.encode(), k)
+        if block is not None:
+            writer.add_attachment(0, 0, BLOCK_NAME, BLOCK_MEDIA_TYPE, block)
+        writer.finish()
+    return path
+
+
+def test_a_finished_recording_carries_its_block_for_any_mcap_reader(tmp_path: Path):
+    samples = ramp(50)
+    path = record(tmp_path / "r.mcap", samples)
+    with path.open("rb") as stream:
+        reader = make_reader(stream)
+        (attachment,) = list(reader.iter_attachments())
+        messages = list(reader.iter_messages(topics=[ENCODERS.topic]))
+    assert (attachment.name, attachment.media_type) == (BLOCK_NAME, BLOCK_MEDIA_TYPE)
+    assert decode_block(attachment.data) == SampleColumns.from_samples(samples)
+    assert len(messages) == 50  # the per-sample messages stay, for Foxglove and any reader
+
+
+def test_the_reader_uses_an_intact_block_and_falls_back_otherwise(tmp_path: Path):
+    messages, other = ramp(20), ramp(7)  # a block that disagrees shows which was read
+    block = encode_block(SampleColumns.from_samples(other))
+    used = read_recording(_forged(tmp_path / "b.mcap", messages, block))
+    assert used.samples.records() == tuple(other)
+    broken = bytearray(block)
+    broken[20] ^= 1  # the attachment's CRC is mcap's, over the broken block: only ours fails
+    fallback = read_recording(_forged(tmp_path / "f.mcap", messages, bytes(broken)))
+    assert fallback.samples.records() == tuple(messages)
+    wrong_crc = block[:-4] + bytes(4)  # an intact frame under a checksum that disagrees
+    assert read_recording(_forged(tmp_path / "w.mcap", messages, wrong_crc)).samples.records(
+        ) == tuple(messages)
+    old = read_recording(_forged(tmp_path / "o.mcap", messages, None))  # files before blocks
+    assert old.samples == fallback.samples and not old.recovered
+
+
+def test_a_chunk_failing_its_crc_is_an_error_naming_its_offset(tmp_path: Path):
+    path = _forged(tmp_path / "c.mcap", ramp(20), None, CompressionType.NONE)
+    data = bytearray(path.read_bytes())
+    at = data.index(b'"n_right": 7,')  # inside a message, inside the (uncompressed) chunk
+    data[at + 11] = ord("8")
+    path.write_bytes(bytes(data))
+    with path.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None
+    (chunk,) = summary.chunk_indexes
+    assert problem(path) == (f"damaged at byte {chunk.chunk_start_offset}: a chunk that fails "
+                             "its CRC check; not read")
+
+
+def test_a_length_running_past_the_end_of_an_intact_file_is_damage(tmp_path: Path):
+    path = record(tmp_path / "r.mcap", ramp(20))
+    data = bytearray(path.read_bytes())
+    chunk = next(at for op, at, _ in mcapfile.records(bytes(data)) if op == mcapfile.OP_CHUNK)
+    data[chunk + 1 : chunk + 9] = (len(data)).to_bytes(8, "little")
+    path.write_bytes(bytes(data))
+    assert problem(path).startswith(f"damaged at byte {chunk}: a record of {len(data)} bytes")
+
+
+def test_a_run_log_with_a_damaged_chunk_is_refused_too(tmp_path: Path):
+    path = tmp_path / "run.mcap"
+    with RunLogWriter(path, {}, flush_interval=1e-9) as log:
+        for k in range(30):
+            log.add_event(Event(k * 0.1, "start", "x" * 200))
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+    assert "damaged at byte" in problem(path, read_run_log)
+
+
+def test_a_count_beyond_64_bits_is_refused_by_writer_and_reader(tmp_path: Path):
+    with RecordingWriter(tmp_path / "w.mcap", {}) as writer, pytest.raises(
+            BadInputError, match="does not fit in 64 bits"):
+        writer.add(EncoderSample(0.0, 2**63, 0))
+    forged = hand_written(tmp_path / "h.mcap", [f'{{"t":0.0,"n_right":{2**64},"n_left":2,'
+                                                '"stop":false}'])
+    assert problem(forged) == "/sirius/encoders: an encoder count does not fit in 64 bits"

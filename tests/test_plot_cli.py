@@ -257,7 +257,7 @@ def test_a_cut_run_log_plots_with_a_note(inputs: Inputs, tmp_path: Path,
     cut.write_bytes(data[: len(data) // 2])
     code, out, err = sirius(["plot", str(cut), "--what", "errors"], capsys)
     assert code == 0 and out.strip() == str(tmp_path / "cut.run.errors.png")
-    assert "read from a damaged or unfinished file" in err
+    assert "read from a truncated file" in err
     log = read_run_log(cut)
     assert log.recovered and 100 <= len(log.states) < len(full.states)
     fig = plot.error_figure(log)

@@ -269,3 +269,37 @@ def test_a_signal_ends_a_real_time_replay_cleanly(recordings: dict[str, Path], t
     run_log = read_run_log(log)
     assert run_log.meta["outcome"] == "interrupted" and not run_log.recovered
     assert run_log.events[-1].kind == "abort" and len(run_log.states) > 50
+
+
+def _truncated(recording: Path, tmp_path: Path) -> Path:
+    """The recording cut at 80 % of its bytes, as a killed recorder leaves it."""
+    cut = tmp_path / f"{recording.stem}.cut.mcap"
+    data = recording.read_bytes()
+    cut.write_bytes(data[: int(len(data) * 0.8)])
+    assert read_recording(cut).recovered
+    return cut
+
+
+def test_a_truncated_recording_is_refused_on_a_real_bus_unless_accepted(
+        recordings: dict[str, Path], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    cut = _truncated(recordings["five_pieces"], tmp_path)
+    code, log = replay(cut, tmp_path, "-i", "virtual", "-c", "sirius-trunc")
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and log is None
+    assert line.startswith(f"sirius: error: {cut}: truncated (the file is cut off at byte")
+    assert "--accept-truncated" in line
+    code, log = replay(cut, tmp_path, "-i", "virtual", "-c", "sirius-trunc",
+                       "--accept-truncated")
+    assert code == 1 and log is not None  # accepted; no chair on this bus: encoder timeout
+    assert "encoder" in log.meta["reason"]
+
+
+def test_a_truncated_recording_replays_on_the_simulated_chair_with_a_note(
+        recordings: dict[str, Path], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    cut = _truncated(recordings["five_pieces"], tmp_path)
+    code, log = replay(cut, tmp_path)
+    out = capsys.readouterr().out
+    assert code == 0 and log is not None and log.meta["outcome"] == "completed"
+    assert "note: the recording is truncated: the file is cut off at byte" in out

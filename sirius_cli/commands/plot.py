@@ -335,7 +335,7 @@ def plot_file(path: Path, output: Path | None, fmt: str | None, what: str,
     paths = output_paths(path, output, kind, figure_names(what, data, kind))
     result, style = PlotResult(), style or PlotStyle()
     if data.recovered:
-        result.notes.append(f"{path}: read from a damaged or unfinished file: "
+        result.notes.append(f"{path}: read from a truncated file: "
                             f"{data.recovery_note}")
     if truth is not None and not isinstance(data, RunLog):
         raise BadInputError(f"--truth {truth}: {path} is a recording; a truth file goes with "

@@ -62,6 +62,8 @@ class ReplayRequest:
     initial_error: Pose = (0.0, 0.0, 0.0)
     force: bool = False
     seed: int | None = None
+    accept_truncated: bool = False
+    """Replay a truncated recording on a real bus too (the chair drove on after it ended)."""
     chair: ChairParams = field(default_factory=ChairParams)
     """The in-process simulated chair's parameters (motor lag, slip, faults)."""
     bus_kwargs: Mapping[str, object] = field(default_factory=dict)
@@ -78,6 +80,7 @@ class ReplayReport:
     distance_to_start: float
     recovered_file: bool
     simulated: bool
+    recovery_note: str = ""
 
 
 def _open(request: ReplayRequest, plan: TrialPlan) -> tuple[can.BusABC, bool]:
@@ -126,6 +129,12 @@ def replay(request: ReplayRequest) -> ReplayReport:
         bus.shutdown()  # odometry would start off a pose the real chair is not at
         raise BadInputError("--initial-error places the simulated chair off the path; on a "
                             "real bus the chair is where it is: leave it out")
+    if not simulated and recording.recovered and not request.accept_truncated:
+        bus.shutdown()  # the chair drove on after the last sample: it is not at the end pose
+        raise BadInputError(
+            f"{request.recording}: truncated ({recording.recovery_note}); the chair moved on "
+            "after its last sample, so it is not where the path ends: replay it on a real bus "
+            "only with --accept-truncated")
     try:
         with RunLogWriter(request.output, _meta(request)) as log, sigterm_interrupts():
             log.add_path(foxglove.path_poses(model), foxglove.stop_poses(model))
@@ -136,7 +145,7 @@ def replay(request: ReplayRequest) -> ReplayReport:
     x, y, _ = outcome.pose
     x0, y0, _ = model.start_pose
     return ReplayReport(outcome, request.output, len(model.pieces), math.hypot(x - x0, y - y0),
-                        recording.recovered, simulated)
+                        recording.recovered, simulated, recording.recovery_note)
 
 
 def _run(
@@ -173,7 +182,7 @@ def _render(report: ReplayReport) -> None:
         f"stopped {report.distance_to_start * 100:.1f} cm from the start (odometry)"
     )
     if report.recovered_file:
-        typer.echo("  note: the recording was recovered from a file without a footer")
+        typer.echo(f"  note: the recording is truncated: {report.recovery_note}")
     if o.malformed:
         typer.echo(f"  {o.malformed} malformed frame(s) ignored")
     if not o.zero_sent:
@@ -211,6 +220,8 @@ def command(
     force: Annotated[bool, typer.Option("--force", help="Replay a path that fails check.")] = False,
     seed: Annotated[int | None, typer.Option("--seed", help="Seed of the simulated chair.")] = None,
     bus_kwargs: BusKwargs = None,
+    accept_truncated: Annotated[bool, typer.Option(
+        "--accept-truncated", help="Replay a truncated recording on a real bus.")] = False,
 ) -> None:
     """Recover a recorded path in reverse with the paper's path follower."""
     overrides = {"gains.k_mov": kmov, "gains.tau_xy": tau_xy, "gains.tau_phi": tau_phi,
@@ -222,6 +233,7 @@ def command(
             interface=interface, channel=channel, bitrate=bitrate, realtime=realtime,
             initial_error=_parse_triple(initial_error, "--initial-error"), force=force,
             seed=seed, bus_kwargs=parse_bus_kwargs(bus_kwargs),
+            accept_truncated=accept_truncated,
         )
         report = replay(request)
         _render(replace(report, output=output))
