@@ -66,6 +66,7 @@ import can
 from can.io.blf import BLFParseError
 
 from sirius_cli import foxglove
+from sirius_cli.candump import CandumpReader
 from sirius_cli.config import SiriusConfig
 from sirius_cli.decimate import Decimator
 from sirius_cli.errors import BadInputError, BusError, FileFormatError, FrameError
@@ -743,6 +744,8 @@ def open_log(path: str | Path) -> can.io.generic.MessageReader:
         raise FileFormatError(path, "no such capture file" if not path.exists()
                               else "not a regular file")
     try:
+        if path.suffix.lower() == ".log":  # candump: python-can's frames, read faster
+            return CandumpReader(path)
         return can.LogReader(path, **_dated(path))
     except ValueError as exc:
         raise FileFormatError(path, f"{exc} (python-can reads .asc, .blf, .csv, .db, .log, "
