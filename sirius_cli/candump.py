@@ -57,13 +57,12 @@ class CandumpReader(can.CanutilsLogReader):
             if ident & CAN_ERR_FLAG:
                 yield _python_can(line)
                 continue
-            yield message(
-                timestamp=timestamp, arbitration_id=ident & 0x1FFFFFFF,
-                is_extended_id=len(can_id) > 3, is_remote_frame=False, is_fd=False,
-                is_rx=is_rx, bitrate_switch=False, error_state_indicator=False,
-                dlc=len(payload), data=payload,
-                channel=int(channel) if channel.isdigit() else channel,
-            )
+            # Positional, in can.Message's parameter order (keywords cost twice the time):
+            # timestamp, arbitration_id, is_extended_id, is_remote_frame, is_error_frame,
+            # channel, dlc, data, is_fd, is_rx, bitrate_switch, error_state_indicator.
+            yield message(timestamp, ident & 0x1FFFFFFF, len(can_id) > 3, False, False,
+                          int(channel) if channel.isdigit() else channel, len(payload),
+                          payload, False, is_rx, False, False)
 
 
 def _python_can(line: str) -> can.Message:

@@ -86,6 +86,7 @@ _MORE: Final = range(_BATCH - 1)
 _STREAM_BATCH: Final = 32  # the same for a stream, which may be slow (a real-time chair)
 _POLL_S: Final = 0.1  # s: longest wait on a quiet bus (stop and duration latency)
 _SETTLE_S: Final = 1.0  # s of zero commands after a script: the chair comes to rest
+_STATUS_MEMO: Final = 4096  # status payloads remembered (a rolling counter makes ~256 × states)
 
 END_STREAM: Final = "end"
 END_DURATION: Final = "duration"
@@ -262,6 +263,7 @@ class Recorder:
         self.last_status: int | None = None
         """The chair state of the last status frame (:class:`ChairState` value)."""
         self.status_frames = self.other_frames = 0
+        self._status_states: dict[tuple[int, bytes], int] = {}  # payload → state (cantools is slow)
         self.error_frames = self.malformed = self.out_of_order = self.raw_frames = 0
 
     # -- the hot path ----------------------------------------------------------------------
@@ -324,11 +326,17 @@ class Recorder:
             self.other_frames += 1
 
     def _status(self, msg: can.Message) -> None:
-        try:
-            self.last_status = self.codec.decode_status(msg).state
-        except FrameError as exc:
-            self._bad(str(exc))
-            return
+        key = (msg.dlc, bytes(msg.data))  # all a status decode depends on, once the id matched
+        state = self._status_states.get(key)
+        if state is None:
+            try:
+                state = self.codec.decode_status(msg).state
+            except FrameError as exc:
+                self._bad(str(exc))
+                return
+            if len(self._status_states) < _STATUS_MEMO:
+                self._status_states[key] = state
+        self.last_status = state
         self.status_frames += 1
 
     def _bad(self, problem: str) -> None:
@@ -367,7 +375,11 @@ class Recorder:
         self._last_ts = sample.t + self._t0
         writer = self._writer
         assert writer is not None
-        self._guard(lambda: writer.add(sample))
+        try:
+            writer.add(sample)
+        except BadInputError as exc:  # as _guard does, without a closure per sample
+            self.failure = exc
+            raise
         self._written += 1
 
     def _guard(self, action: Callable[[], Any]) -> Any:
@@ -714,18 +726,13 @@ _PARSE_ERRORS: Final = (ValueError, IndexError, KeyError, struct.error, zlib.err
 
 def _log_frames(reader: Iterable[can.Message], path: Path) -> Iterator[can.Message]:
     """The reader's frames; a parse error becomes a FileFormatError naming the file."""
-    frames = iter(reader)
     count = 0
-    while True:
-        try:
-            msg = next(frames)
-        except StopIteration:
-            return
-        except _PARSE_ERRORS as exc:
-            raise FileFormatError(
-                path, f"cannot read frame {count + 1} of the capture: {exc}") from None
-        count += 1
-        yield msg
+    try:  # around the loop, not each frame: the consumer's errors never come in here
+        for count, msg in enumerate(reader, 1):  # noqa: B007  (count names the bad frame)
+            yield msg
+    except _PARSE_ERRORS as exc:
+        raise FileFormatError(
+            path, f"cannot read frame {count + 1} of the capture: {exc}") from None
 
 
 def _dated(path: Path) -> dict[str, Any]:

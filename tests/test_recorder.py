@@ -559,3 +559,17 @@ def test_a_disk_that_fills_up_keeps_what_was_flushed(tmp_path: Path) -> None:
     got = read_recording(path)
     assert got.recovered and 0 < len(got.samples) <= int(counts.split()[0])
     assert path.stat().st_size <= 40_000
+
+
+def test_status_frames_give_their_state_and_bad_ones_count_every_time(tmp_path: Path) -> None:
+    recorder = Recorder(tmp_path / "s.mcap")
+    seen = []
+    for state in (1, 2, 1, 3, 3, 1):  # repeated payloads come from the memo, new ones decode
+        recorder.feed(CODEC.encode_status(ChairStatus(state, state == 3, 7), 0.1))
+        seen.append(recorder.last_status)
+    short = can.Message(arbitration_id=CODEC.status_id, data=b"\x01", is_extended_id=False)
+    recorder.feed(short)
+    recorder.feed(short)
+    recorder.close()
+    assert seen == [1, 2, 1, 3, 3, 1]
+    assert (recorder.status_frames, recorder.malformed, recorder.last_status) == (6, 2, 1)
