@@ -45,10 +45,21 @@ Durability
     zstd-compressed chunks. ``Writer.flush()`` (mcap ≥ 1.6) ends the open chunk, writes it and
     flushes the stream (no fsync); writers call it when a second has passed, checked on each
     add, so a SIGKILLed writer loses about the last second. A caller whose stream can go
-    quiet calls :meth:`flush` itself. Readers read linearly and in file order (the
-    non-seeking, non-sorting read measured in docs/design.md §10), accept a file without a
-    footer or cut inside a record, keep what came before and say so (``recovered``,
-    ``recovery_note``).
+    quiet calls :meth:`flush` itself.
+
+Reading
+    Readers read linearly and in file order (the non-seeking, non-sorting read measured in
+    docs/design.md §10) with :mod:`sirius_cli.mcapfile`, which decompresses every chunk and checks its
+    CRC. A file cut at its end — no footer, or cut inside a record — is read up to the cut
+    and says so (``recovered``, ``recovery_note``); a damaged chunk or record anywhere (a CRC
+    or decompression failure, a record overrunning its chunk or an intact file) is a
+    :class:`FileFormatError` naming its byte offset.
+
+The samples block
+    :class:`RecordingWriter` also stores the kept samples once, when it is closed, as the
+    attachment ``sirius.samples`` (layout in :mod:`sirius_cli.samples`);
+    :func:`read_recording` returns columns from it when its checksums agree, else from the
+    per-sample messages (all of them decoded by one msgspec call).
 """
 
 from __future__ import annotations

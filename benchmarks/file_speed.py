@@ -1,0 +1,145 @@
+"""Benchmark: reading, checking and converting an hour's recording (issue 18).
+
+The fixtures (:mod:`hour`): an hour's candump capture of the chair's bus written by
+python-can (396,000 frames), and the recording ``sirius record --from-log`` makes of it
+(98,552 samples, 60 pieces). A copy of the recording without its ``sirius.samples`` block,
+as sirius wrote recordings before the block, is the old-file case.
+
+Measured, each the best of ``ROUNDS`` interleaved rounds (this 2-core machine is shared):
+
+* ``sirius check`` of the recording: CPU (user + system) of the whole process, imports
+  included, target ≤ 0.5 s; beside it, in the same run, the interpreter with numpy alone
+  (the floor any numpy command pays) and the same check of the old file. The two reports
+  must be identical (the path of the file aside).
+* reading it (``read_recording``, in process): target ≤ 0.05 s; baselines the mcap
+  library's own linear read of the same file (``make_reader(...).iter_messages()``, no
+  decoding) and the old file through the same reader (per-sample messages).
+* ``load_path`` — what ``sirius batch`` and ``sirius replay`` do to a recording (read, build
+  the path), and ``sirius plot`` too (it calls the same ``read_recording``).
+* ``sirius record --from-log`` of the capture: CPU of the whole process; baseline
+  ``python -m can.logconvert`` of the same capture to a candump ``.log`` (python-can's own
+  reader and writer), target ratio ≤ 1.0.
+
+Run: ``.venv/bin/python benchmarks/file_speed.py``
+"""
+
+from __future__ import annotations
+
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from hour import make
+from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
+
+from sirius_cli.config import SiriusConfig
+from sirius_cli.logs import CHUNK_SIZE, read_recording
+
+ROUNDS = 5
+SIRIUS = [sys.executable, "-m", "sirius_cli"]
+
+
+def child_cpu(args: list[str]) -> tuple[float, str]:
+    """CPU seconds (user + system) of one child process, and its standard output."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    done = subprocess.run(args, capture_output=True, text=True, check=False)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if done.returncode not in (0, 1):
+        raise SystemExit(f"{' '.join(args)} failed: {done.stderr}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return cpu, done.stdout
+
+
+def cpu_of(work: Callable[[], object]) -> float:
+    """CPU seconds of ``work()`` in this process."""
+    start = time.process_time()
+    work()
+    return time.process_time() - start
+
+
+def without_block(src: Path, dst: Path) -> Path:
+    """The recording as sirius wrote it before the block: the same records, no attachment."""
+    with src.open("rb") as stream, dst.open("wb") as out:
+        reader = make_reader(stream)
+        writer = Writer(out, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        header = reader.get_header()
+        writer.start(profile=header.profile, library=header.library)
+        for record in reader.iter_metadata():
+            writer.add_metadata(record.name, record.metadata)
+        ids: dict[int, int] = {}
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
+            if channel.id not in ids:
+                sid = writer.register_schema(schema.name, schema.encoding, schema.data)
+                ids[channel.id] = writer.register_channel(channel.topic,
+                                                          channel.message_encoding, sid)
+            writer.add_message(ids[channel.id], message.log_time, message.data,
+                               message.publish_time)
+        writer.finish()
+    return dst
+
+
+def mcap_linear_read(path: Path) -> int:
+    """The mcap library's own linear read of every message (no decoding)."""
+    with path.open("rb") as stream:
+        return sum(1 for _ in make_reader(stream).iter_messages(log_time_order=False))
+
+
+def best(rounds: list[dict[str, float]], key: str) -> float:
+    return min(r[key] for r in rounds)
+
+
+def main() -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        capture, recording = make(folder)
+        old = without_block(recording, folder / "old.mcap")
+        samples = len(read_recording(recording).samples)
+        print(f"fixtures: {capture.name} {capture.stat().st_size / 1e6:.1f} MB, "
+              f"{recording.name} {recording.stat().st_size / 1e6:.2f} MB ({samples:,} samples),"
+              f" old.mcap {old.stat().st_size / 1e6:.2f} MB (no block)")
+        from sirius_cli.batch import load_path  # noqa: PLC0415
+
+        config = SiriusConfig()
+        rounds = []
+        reports: set[str] = set()
+        for _ in range(ROUNDS):
+            r: dict[str, float] = {}
+            r["numpy"], _ = child_cpu([sys.executable, "-c", "import numpy"])
+            r["check"], out = child_cpu([*SIRIUS, "check", str(recording)])
+            reports.add(out.replace(str(recording), "FILE"))
+            r["check_old"], out = child_cpu([*SIRIUS, "check", str(old)])
+            reports.add(out.replace(str(old), "FILE"))
+            r["read"] = cpu_of(lambda: read_recording(recording))
+            r["read_old"] = cpu_of(lambda: read_recording(old))
+            r["mcap_read"] = cpu_of(lambda: mcap_linear_read(recording))
+            r["load_path"] = cpu_of(lambda: load_path(recording, config))
+            r["record"], _ = child_cpu([*SIRIUS, "record", "--from-log", str(capture), "-o",
+                                        str(folder / "again.mcap")])
+            r["logconvert"], _ = child_cpu([sys.executable, "-m", "can.logconvert",
+                                            str(capture), str(folder / "again.log")])
+            rounds.append(r)
+        check, read, rec = best(rounds, "check"), best(rounds, "read"), best(rounds, "record")
+        conv = best(rounds, "logconvert")
+        print(f"sirius check (CPU, whole process): {check:7.3f} s   target ≤ 0.5 s: "
+              f"{'met' if check <= 0.5 else 'MISSED'}")
+        print(f"  baseline: python -c 'import numpy' {best(rounds, 'numpy'):7.3f} s; "
+              f"check of the old file {best(rounds, 'check_old'):.3f} s")
+        print(f"  reports identical for both files: {len(reports) == 1}")
+        print(f"read_recording (CPU):              {read:7.3f} s   target ≤ 0.05 s: "
+              f"{'met' if read <= 0.05 else 'MISSED'}")
+        print(f"  baseline: mcap's linear read {best(rounds, 'mcap_read'):.3f} s "
+              f"(ratio {best(rounds, 'mcap_read') / read:.1f}x); the old file "
+              f"{best(rounds, 'read_old'):.3f} s")
+        print(f"load_path (batch, replay; plot reads the same way): "
+              f"{best(rounds, 'load_path'):.3f} s")
+        print(f"record --from-log (CPU):           {rec:7.3f} s   can.logconvert {conv:.3f} s"
+              f"   ratio {rec / conv:.2f}x, target ≤ 1.0: {'met' if rec <= conv else 'MISSED'}")
+
+
+if __name__ == "__main__":
+    main()
