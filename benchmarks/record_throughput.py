@@ -169,7 +169,7 @@ def run_logger(frames: list[can.Message], out: Path) -> float:
 def check_record(out: Path, stats: RecordStats, frames: list[can.Message], want: tuple[int, ...],
                  raw: bool) -> None:
     got = read_recording(out)
-    flat = tuple(v for s in got.samples for v in (s.n_right, s.n_left, int(s.stop)))
+    flat = tuple(v for s in got.samples.records() for v in (s.n_right, s.n_left, int(s.stop)))
     lost = len(frames) - stats.frames
     if lost or flat != want or got.recovered:
         sys.exit(f"sirius record lost frames or samples: {lost} frames, samples equal: "

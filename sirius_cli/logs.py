@@ -49,11 +49,11 @@ Durability
 
 Reading
     Readers read linearly and in file order (the non-seeking, non-sorting read measured in
-    docs/design.md §10) with :mod:`sirius_cli.mcapfile`, which decompresses every chunk and checks its
-    CRC. A file cut at its end — no footer, or cut inside a record — is read up to the cut
-    and says so (``recovered``, ``recovery_note``); a damaged chunk or record anywhere (a CRC
-    or decompression failure, a record overrunning its chunk or an intact file) is a
-    :class:`FileFormatError` naming its byte offset.
+    docs/design.md §10) with :mod:`sirius_cli.mcapfile`, which decompresses every chunk and
+    checks its CRC. A file cut at its end — no footer, or cut inside a record — is read up to
+    the cut and says so (``recovered``, ``recovery_note``); a damaged chunk or record
+    anywhere (a CRC or decompression failure, a record overrunning its chunk or an intact
+    file) is a :class:`FileFormatError` naming its byte offset.
 
 The samples block
     :class:`RecordingWriter` also stores the kept samples once, when it is closed, as the
