@@ -24,10 +24,10 @@ def test_a_recording(capsys: pytest.CaptureFixture[str]) -> None:
     recording = read_recording(CORRIDOR)
     assert info.kind == KIND_RECORDING
     assert info.samples == len(recording.samples) == 1021
-    assert info.stops == sum(s.stop for s in recording.samples)
+    assert info.stops == int(recording.samples.stop.sum())
     assert info.pieces == 1
     assert info.start_time == recording.meta["start_time"]
-    assert info.duration == pytest.approx(recording.samples[-1].t - recording.samples[0].t,
+    assert info.duration == pytest.approx(recording.samples.t[-1] - recording.samples.t[0],
                                           abs=1e-6)
     assert [(c.topic, c.messages) for c in info.channels] == [("/sirius/encoders", 1021)]
     assert not info.truncated
