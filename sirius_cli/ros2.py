@@ -30,7 +30,8 @@ from typing import Any, Final
 
 from sirius_cli import foxglove
 from sirius_cli.clock import NS_PER_S
-from sirius_cli.records import EncoderSample, ReplayState, TruthPose
+from sirius_cli.records import ReplayState, TruthPose
+from sirius_cli.samples import SampleColumns
 
 Pose = tuple[float, float, float]
 Message = dict[str, Any]
@@ -160,13 +161,13 @@ def _poses(topic: str, ns: int, xyphi: Pose, child: str) -> Iterator[BagMessage]
     yield BagMessage("/tf", TF_MESSAGE, tf(ns, xyphi, child), ns)
 
 
-def recording_messages(start_ns: int, samples: Sequence[EncoderSample],
+def recording_messages(start_ns: int, samples: SampleColumns,
                        odometry: Sequence[Pose], path_poses: Sequence[Pose],
                        ) -> Iterator[BagMessage]:
     """A recording's messages in time order: the path, then the odometry at each sample."""
     yield BagMessage("/sirius/path", PATH, path(start_ns, path_poses), start_ns)
-    for sample, xyphi in zip(samples, odometry, strict=True):
-        yield from _poses("/sirius/odom", _ns(start_ns, sample.t), xyphi, BASE_LINK)
+    for t, xyphi in zip(samples.t.tolist(), odometry, strict=True):
+        yield from _poses("/sirius/odom", _ns(start_ns, t), xyphi, BASE_LINK)
 
 
 def run_log_messages(start_ns: int, states: Sequence[ReplayState],

@@ -32,11 +32,11 @@ TARGETS: Final = ("ros2",)
 
 def odometry(recording: Recording, geometry: RobotGeometry) -> list[ros2.Pose]:
     """The odometry pose at each sample of a recording, from (0, 0, 0) (paper section 6)."""
-    if not recording.samples:
+    right, left = recording.samples.n_right.tolist(), recording.samples.n_left.tolist()
+    if not right:
         return []
-    first = recording.samples[0]
-    odo = Odometer(geometry, (0.0, 0.0, 0.0), first.n_right, first.n_left)
-    return [odo.update(s.n_right, s.n_left) for s in recording.samples]
+    odo = Odometer(geometry, (0.0, 0.0, 0.0), right[0], left[0])
+    return [odo.update(r, n) for r, n in zip(right, left, strict=True)]
 
 
 def bag_messages(data: Recording | RunLog, notes: list[str]) -> Iterator[ros2.BagMessage]:
