@@ -86,9 +86,9 @@ def test_a_capture_keeps_its_start_time(raw_recording: Path, tmp_path: Path) -> 
     got = read_recording(out)
     assert abs(got.meta["start_time_ns"] / 1e9 - DATED) < 0.002  # ASC dates hold ms
     want = read_recording(raw_recording).samples
-    assert [(s.n_right, s.n_left, s.stop) for s in got.samples] == [
-        (s.n_right, s.n_left, s.stop) for s in want]
-    assert_allclose([s.t for s in got.samples], [s.t for s in want], atol=1e-5)
+    for column in ("n_right", "n_left", "stop"):
+        assert getattr(got.samples, column).tolist() == getattr(want, column).tolist()
+    assert_allclose(got.samples.t, want.t, atol=1e-5)
 
 
 def _truth_file(path: Path, start_ns: int, seconds: float) -> Path:
