@@ -25,6 +25,8 @@ from functools import cache
 from importlib import resources
 from typing import TYPE_CHECKING, Any, Final
 
+import numpy as np
+
 if TYPE_CHECKING:
     from sirius_cli.path import PathModel
 
@@ -44,6 +46,7 @@ LOG_ERROR: Final = 4
 _EVENT_LEVELS: Final = {"abort": LOG_ERROR, "jump": LOG_WARNING}
 PATH_STEP_M: Final = 0.02
 """Spacing of the path's poses along each piece, m (or rad of turn on the spot)."""
+_FINE: Final = 4  # points per sample interval of the grid the spacing is measured on
 
 
 @cache
@@ -100,8 +103,16 @@ def path_poses(model: PathModel, step: float = PATH_STEP_M) -> list[Pose]:
     """The path's poses in driving order, about ``step`` apart along each piece."""
     out: list[Pose] = []
     for piece in model.pieces:
-        count = max(2, math.ceil(piece.r_max / step) + 1)
-        out += [piece.pose(piece.r_max * k / (count - 1)) for k in range(count)]
+        r = np.linspace(0.0, piece.r_max, _FINE * max(piece.n_samples, 2))
+        fine = piece.points(r)
+        moves = np.maximum(np.hypot(np.diff(fine.x), np.diff(fine.y)), np.abs(np.diff(fine.phi)))
+        arc = np.concatenate(([0.0], np.cumsum(moves)))  # m along the path, rad turning on it
+        count = max(2, math.ceil(arc[-1] / step) + 1)
+        at = np.interp(np.linspace(0.0, arc[-1], count), arc, r) if arc[-1] > 0.0 else (
+            np.array([0.0, piece.r_max]))
+        at[0], at[-1] = 0.0, piece.r_max
+        poses = piece.points(at)
+        out += zip(poses.x.tolist(), poses.y.tolist(), poses.phi.tolist(), strict=True)
     return out
 
 

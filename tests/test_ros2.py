@@ -92,7 +92,7 @@ def test_a_recording_round_trips(files: dict[str, Path]) -> None:
     odom = bag["/sirius/odom"]
     assert len(odom) == len(rec.samples) == len(bag["/tf"])
     assert {k for k, _, _ in odom} == {ros2.POSE_STAMPED}
-    assert [t for _, t, _ in odom] == [start + round(s.t * 1e9) for s in rec.samples]
+    assert [t for _, t, _ in odom] == [start + round(t * 1e9) for t in rec.samples.t.tolist()]
     assert [ns(m.header.stamp) for _, _, m in odom] == [t for _, t, _ in odom]
     end = xyphi(odom[-1][2].pose)
     assert_allclose(end[:2], model.end_pose[:2], atol=1e-9)  # odometry ends where the path does
