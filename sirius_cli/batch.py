@@ -86,7 +86,7 @@ from sirius_cli.metrics import (
 )
 from sirius_cli.outputs import write_text
 from sirius_cli.path import PathModel
-from sirius_cli.records import EncoderSample
+from sirius_cli.samples import SampleColumns
 from sirius_cli.scenarios import Scenario, ScenarioPoint, default_scenario, load_scenario
 from sirius_cli.trial import (
     CONTROLLERS,
@@ -140,7 +140,7 @@ class Source:
 
     name: str
     sha256: str
-    samples: tuple[EncoderSample, ...]
+    samples: SampleColumns
     geometry: RobotGeometry
     refusal: str | None = None
     """Why ``sirius check`` refuses the recording (its trials are not run), else None."""

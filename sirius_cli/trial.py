@@ -10,7 +10,6 @@ link to that chair that the per-trial loop of ``sirius batch`` drives (:class:`S
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -23,8 +22,9 @@ from sirius_cli.kinematics import offset_pose
 from sirius_cli.logs import Recording, RunLogWriter, read_recording, recording_geometry
 from sirius_cli.path import PathModel, build_path
 from sirius_cli.peers import Kanayama, KanayamaGains, PurePursuit, PursuitParams
-from sirius_cli.records import EncoderSample, Event, ReplayState, TruthPose
+from sirius_cli.records import Event, ReplayState, TruthPose
 from sirius_cli.replay import Reading, ReplayOutcome, ReplaySink, run_link
+from sirius_cli.samples import SampleColumns
 from sirius_drivers.chair import ChairParams
 from sirius_drivers.codec import ChairCodec, wrap_int32
 from sirius_drivers.simbus import ChairNode, ChairReport, SimOptions, chair_node
@@ -84,9 +84,7 @@ def load_path(path: Path, config: SiriusConfig) -> LoadedPath:
     return LoadedPath(recording, replace(config, geometry=geometry), model)
 
 
-def path_model(
-    samples: Sequence[EncoderSample], geometry: RobotGeometry, source: str
-) -> PathModel:
+def path_model(samples: SampleColumns, geometry: RobotGeometry, source: str) -> PathModel:
     """The path model of a recording's samples (the one call replay and batch both make)."""
     return build_path(samples, geometry, source=source)
 

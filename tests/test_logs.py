@@ -27,9 +27,9 @@ from hypothesis import strategies as st
 from mcap.decoder import DecoderFactory
 from mcap.reader import make_reader
 from mcap.records import Schema
-from mcap.writer import Writer
+from mcap.writer import CompressionType, Writer
 
-from sirius_cli import __version__
+from sirius_cli import __version__, mcapfile
 from sirius_cli.config import RobotGeometry
 from sirius_cli.errors import BadInputError, FileFormatError
 from sirius_cli.logs import (
@@ -49,13 +49,20 @@ from sirius_cli.logs import (
     read_truth,
 )
 from sirius_cli.records import EVENT_KINDS, EncoderSample, Event, ReplayState, TruthPose
+from sirius_cli.samples import (
+    BLOCK_MEDIA_TYPE,
+    BLOCK_NAME,
+    SampleColumns,
+    decode_block,
+    encode_block,
+)
 
 FAST = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 START_NS = 1_700_000_000_000_000_000
 META = {"geometry": {"wheel_radius": 0.165, "half_track": 0.28}, "bus": "virtual"}
 
 finite = st.floats(allow_nan=False, allow_infinity=False)
-big_counts = st.integers(-(2**80), 2**80)  # unwrapped: far beyond int32 and int64
+big_counts = st.integers(-(2**63), 2**63 - 1)  # unwrapped: far beyond int32, all of int64
 samples_st = st.lists(st.builds(EncoderSample, finite, big_counts, big_counts, st.booleans()))
 states_st = st.builds(
     ReplayState,
@@ -121,8 +128,8 @@ def test_recording_round_trips(scratch: Path, samples: list[EncoderSample], meta
         k: v for k, v in meta.items() if k not in {"sirius_version", "start_time_ns", "start_time"}
     }
     back = read_recording(record(scratch / "rec.mcap", samples, meta=meta))
-    assert back.samples == tuple(samples)
-    assert all(type(s.n_right) is int and type(s.t) is float for s in back.samples)
+    assert back.samples.records() == tuple(samples)
+    assert back.samples.t.dtype == np.float64 and back.samples.n_right.dtype == np.int64
     assert not back.recovered and back.recovery_note == ""
     assert back.meta == {
         **meta,
@@ -191,7 +198,8 @@ def test_writers_coerce_numpy_values_and_check_each_field(tmp_path: Path):
         ]:
             with pytest.raises(BadInputError, match=re.escape(field)):
                 writer.add(bad)
-    assert read_recording(tmp_path / "r.mcap").samples == (EncoderSample(0.5, 2**40, -7, True),)
+    assert read_recording(tmp_path / "r.mcap").samples.records() == (
+        EncoderSample(0.5, 2**40, -7, True),)
 
 
 # ----------------------------------------------------------------------------- CAN frames
@@ -237,7 +245,7 @@ def test_raw_channel_round_trips_python_can_frames(scratch: Path, frames: list[c
     assert len(back) == len(frames)
     assert all(same_frame(a, b) for a, b in zip(back, frames, strict=True))
     assert not reader.recovered
-    assert read_recording(path).samples == (EncoderSample(0.0, 0, 0),)  # frames not loaded
+    assert read_recording(path).samples.records() == (EncoderSample(0.0, 0, 0),)  # no frames
 
 
 def test_frame_from_json_names_the_bad_field():
@@ -461,7 +469,7 @@ def test_truncated_at_every_offset_recovers_a_prefix_or_says_why(tmp_path: Path)
         except FileFormatError as err:
             assert err.problem.startswith(("truncated", "no 'sirius.recording' metadata record"))
             continue
-        assert back.recovered and back.samples == tuple(samples[: len(back.samples)])
+        assert back.recovered and back.samples.records() == tuple(samples[: len(back.samples)])
         assert back.recovery_note.startswith("the file ")
         recovered_counts.add(len(back.samples))
     assert recovered_counts == set(range(13))  # every chunk boundary reached, all 12 at the end
@@ -473,12 +481,12 @@ def test_truncation_messages(tmp_path: Path):
     cut.write_bytes(whole[:5])
     assert problem(cut) == "truncated: 5 bytes, inside the MCAP magic"
     cut.write_bytes(whole[:40])  # inside the header record
-    assert problem(cut).startswith("no 'sirius.recording' metadata record: the file is cut or")
+    assert problem(cut).startswith("no 'sirius.recording' metadata record: the file is cut")
     cut.write_bytes(whole[: len(whole) // 2])
     back = read_recording(cut)
     assert back.recovered and 0 < len(back.samples) < 30
     cut.write_bytes(whole[: len(whole) - 8])  # only the closing magic missing
-    assert read_recording(cut).samples == tuple(ramp(30))
+    assert read_recording(cut).samples.records() == tuple(ramp(30))
 
 
 @pytest.mark.parametrize(
@@ -552,11 +560,11 @@ def test_unknown_fields_and_channels_are_ignored(tmp_path: Path):
     path = hand_written(
         tmp_path / "h.mcap", ['{"t":0.5,"n_right":1,"n_left":2,"stop":true,"temp":3}']
     )
-    assert read_recording(path).samples == (EncoderSample(0.5, 1, 2, True),)
+    assert read_recording(path).samples.records() == (EncoderSample(0.5, 1, 2, True),)
     other = hand_written(
         tmp_path / "o.mcap", ['{"anything": 1}'], topic="/diagnostics", schema_name="x"
     )
-    assert read_recording(other).samples == ()
+    assert len(read_recording(other).samples) == 0
 
 
 def test_an_unknown_event_kind_is_refused_by_writer_and_reader(tmp_path: Path):
@@ -633,7 +641,7 @@ def test_close_is_idempotent_and_the_context_closes_on_error(tmp_path: Path):
         third.add(EncoderSample(0.0, 5, 6))
         raise KeyboardInterrupt
     back = read_recording(live)  # a live file is finished however it ends
-    assert back.samples == (EncoderSample(0.0, 5, 6),) and not back.recovered
+    assert back.samples.records() == (EncoderSample(0.0, 5, 6),) and not back.recovered
 
 
 def test_bad_metadata_is_refused_when_the_writer_opens(tmp_path: Path):
@@ -651,7 +659,7 @@ def test_log_times_are_monotonic_per_channel_even_when_t_is_not(tmp_path: Path):
     with (tmp_path / "r.mcap").open("rb") as stream:
         times = [m.log_time for _, _, m in make_reader(stream).iter_messages(log_time_order=False)]
     assert times == sorted(times) and times[0] == START_NS + 500_000_000 and times[3] == 2**64 - 1
-    assert [s.t for s in read_recording(tmp_path / "r.mcap").samples] == ts
+    assert read_recording(tmp_path / "r.mcap").samples.t.tolist() == ts
 
 
 # ----------------------------------------------------------------------------- durability
@@ -668,11 +676,11 @@ def test_timed_flush_puts_samples_on_disk_while_writing(tmp_path: Path):
     samples = ramp(50)
     for sample in samples[:49]:
         writer.add(sample)
-    assert read_recording(snapshot(writer.path, tmp_path / "s0.mcap")).samples == ()
+    assert len(read_recording(snapshot(writer.path, tmp_path / "s0.mcap")).samples) == 0
     time.sleep(0.12)
     writer.add(samples[49])  # the add that finds the second over flushes
     back = read_recording(snapshot(writer.path, tmp_path / "s1.mcap"))
-    assert back.recovered and back.samples == tuple(samples)
+    assert back.recovered and back.samples.records() == tuple(samples)
     assert "ends without the MCAP footer" in back.recovery_note
     writer.close()
 
@@ -739,8 +747,101 @@ def test_sigkilled_writer_loses_at_most_about_a_second(tmp_path: Path):
     back = read_recording(rec)
     assert back.recovered and back.meta["bus"] == "test"
     assert added_by > 0 and len(back.samples) >= added_by  # at most ~1 s (+ slack) lost
-    assert back.samples == tuple(ramp(len(back.samples)))
+    assert back.samples.records() == tuple(ramp(len(back.samples)))
     log = read_run_log(run)
     assert (
         log.recovered and log.meta["outcome"] == "unknown" and log.events == (Event(0.0, "start"),)
     )
+
+
+# ----------------------------------------------------------------------------- damage, block
+
+
+def _forged(path: Path, samples: Sequence[EncoderSample], block: bytes | None,
+            compression: CompressionType = CompressionType.ZSTD) -> Path:
+    """A recording by mcap's own Writer: per-sample messages, and any block attachment."""
+    with path.open("wb") as stream:
+        writer = Writer(stream, compression=compression)
+        writer.start(profile="sirius", library="test")
+        writer.add_metadata("sirius.recording", {"sirius_version": '"0.1.0"'})
+        schema = writer.register_schema(ENCODERS.schema_name, "jsonschema", b"{}")
+        channel = writer.register_channel(ENCODERS.topic, "json", schema)
+        for k, s in enumerate(samples):
+            body = json.dumps({"t": s.t, "n_right": s.n_right, "n_left": s.n_left,
+                               "stop": s.stop})
+            writer.add_message(channel, k, body.encode(), k)
+        if block is not None:
+            writer.add_attachment(0, 0, BLOCK_NAME, BLOCK_MEDIA_TYPE, block)
+        writer.finish()
+    return path
+
+
+def test_a_finished_recording_carries_its_block_for_any_mcap_reader(tmp_path: Path):
+    samples = ramp(50)
+    path = record(tmp_path / "r.mcap", samples)
+    with path.open("rb") as stream:
+        reader = make_reader(stream)
+        (attachment,) = list(reader.iter_attachments())
+        messages = list(reader.iter_messages(topics=[ENCODERS.topic]))
+    assert (attachment.name, attachment.media_type) == (BLOCK_NAME, BLOCK_MEDIA_TYPE)
+    assert decode_block(attachment.data) == SampleColumns.from_samples(samples)
+    assert len(messages) == 50  # the per-sample messages stay, for Foxglove and any reader
+
+
+def test_the_reader_uses_an_intact_block_and_falls_back_otherwise(tmp_path: Path):
+    messages, other = ramp(20), ramp(7)  # a block that disagrees shows which was read
+    block = encode_block(SampleColumns.from_samples(other))
+    used = read_recording(_forged(tmp_path / "b.mcap", messages, block))
+    assert used.samples.records() == tuple(other)
+    broken = bytearray(block)
+    broken[20] ^= 1  # the attachment's CRC is mcap's, over the broken block: only ours fails
+    fallback = read_recording(_forged(tmp_path / "f.mcap", messages, bytes(broken)))
+    assert fallback.samples.records() == tuple(messages)
+    wrong_crc = block[:-4] + bytes(4)  # an intact frame under a checksum that disagrees
+    assert read_recording(_forged(tmp_path / "w.mcap", messages, wrong_crc)).samples.records(
+        ) == tuple(messages)
+    old = read_recording(_forged(tmp_path / "o.mcap", messages, None))  # files before blocks
+    assert old.samples == fallback.samples and not old.recovered
+
+
+def test_a_chunk_failing_its_crc_is_an_error_naming_its_offset(tmp_path: Path):
+    path = _forged(tmp_path / "c.mcap", ramp(20), None, CompressionType.NONE)
+    data = bytearray(path.read_bytes())
+    at = data.index(b'"n_right": 7,')  # inside a message, inside the (uncompressed) chunk
+    data[at + 11] = ord("8")
+    path.write_bytes(bytes(data))
+    with path.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None
+    (chunk,) = summary.chunk_indexes
+    assert problem(path) == (f"damaged at byte {chunk.chunk_start_offset}: a chunk that fails "
+                             "its CRC check; not read")
+
+
+def test_a_length_running_past_the_end_of_an_intact_file_is_damage(tmp_path: Path):
+    path = record(tmp_path / "r.mcap", ramp(20))
+    data = bytearray(path.read_bytes())
+    chunk = next(at for op, at, _ in mcapfile.records(bytes(data)) if op == mcapfile.OP_CHUNK)
+    data[chunk + 1 : chunk + 9] = (len(data)).to_bytes(8, "little")
+    path.write_bytes(bytes(data))
+    assert problem(path).startswith(f"damaged at byte {chunk}: a record of {len(data)} bytes")
+
+
+def test_a_run_log_with_a_damaged_chunk_is_refused_too(tmp_path: Path):
+    path = tmp_path / "run.mcap"
+    with RunLogWriter(path, {}, flush_interval=1e-9) as log:
+        for k in range(30):
+            log.add_event(Event(k * 0.1, "start", "x" * 200))
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+    assert "damaged at byte" in problem(path, read_run_log)
+
+
+def test_a_count_beyond_64_bits_is_refused_by_writer_and_reader(tmp_path: Path):
+    with RecordingWriter(tmp_path / "w.mcap", {}) as writer, pytest.raises(
+            BadInputError, match="does not fit in 64 bits"):
+        writer.add(EncoderSample(0.0, 2**63, 0))
+    forged = hand_written(tmp_path / "h.mcap", [f'{{"t":0.0,"n_right":{2**64},"n_left":2,'
+                                                '"stop":false}'])
+    assert problem(forged) == "/sirius/encoders: an encoder count does not fit in 64 bits"

@@ -71,6 +71,8 @@ class ReplayRequest:
     initial_error: Pose = (0.0, 0.0, 0.0)
     force: bool = False
     seed: int | None = None
+    accept_truncated: bool = False
+    """Replay a truncated recording on a real bus too (the chair drove on after it ended)."""
     chair: ChairParams | None = None
     """The in-process simulated chair's parameters (motor lag, slip, faults); ``None``: the
     configuration's ``[chair]`` (so a configured chair and its simulation agree)."""
@@ -90,6 +92,7 @@ class ReplayReport:
     distance_to_start: float
     recovered_file: bool
     simulated: bool
+    recovery_note: str = ""
     notes: tuple[str, ...] = ()
     log_failure: BadInputError | None = None
     """Why the run log could not be written (it was then given up), or None."""
@@ -147,6 +150,13 @@ def replay(request: ReplayRequest) -> ReplayReport:
         writer.discard()
         raise BadInputError("--initial-error places the simulated chair off the path; on a "
                             "real bus the chair is where it is: leave it out")
+    if not simulated and recording.recovered and not request.accept_truncated:
+        bus.shutdown()  # the chair drove on after the last sample: it is not at the end pose
+        writer.discard()
+        raise BadInputError(
+            f"{request.recording}: truncated ({recording.recovery_note}); the chair moved on "
+            "after its last sample, so it is not where the path ends: replay it on a real bus "
+            "only with --accept-truncated")
     try:
         outcome, note, failure = _logged_run(request, bus, codec, plan, writer)
     finally:
@@ -154,7 +164,8 @@ def replay(request: ReplayRequest) -> ReplayReport:
     x, y, _ = outcome.rest_truth or outcome.pose  # the true pose where the chair is simulated
     x0, y0, _ = model.start_pose
     return ReplayReport(outcome, request.output, len(model.pieces), math.hypot(x - x0, y - y0),
-                        recording.recovered, simulated, (note,) if note else (), failure)
+                        recording.recovered, simulated, recording.recovery_note,
+                        (note,) if note else (), failure)
 
 
 def _run_log(request: ReplayRequest, model: PathModel) -> RunLogWriter:
@@ -224,7 +235,7 @@ def _render(report: ReplayReport) -> None:
            "; the wheels were still turning 3 s after the end")
     )
     if report.recovered_file:
-        typer.echo("  note: the recording was recovered from a file without a footer")
+        typer.echo(f"  note: the recording is truncated: {report.recovery_note}")
     if o.malformed:
         typer.echo(f"  {o.malformed} malformed frame(s) ignored")
     for note in report.notes:
@@ -270,6 +281,8 @@ def command(
         "--rt-priority", min=FIFO_PRIORITIES.start, max=FIFO_PRIORITIES.stop - 1,
         help="Run the control loop under SCHED_FIFO at this priority (1-99) on a bus, "
         "where permitted.")] = None,
+    accept_truncated: Annotated[bool, typer.Option(
+        "--accept-truncated", help="Replay a truncated recording on a real bus.")] = False,
 ) -> None:
     """Recover a recorded path in reverse with the paper's path follower."""
     output = output or recording.with_name(recording.stem + ".run.mcap")
@@ -283,6 +296,7 @@ def command(
             interface=interface, channel=channel, bitrate=bitrate, realtime=realtime,
             initial_error=_parse_triple(initial_error, "--initial-error"), force=force,
             seed=seed, bus_kwargs=parse_bus_kwargs(bus_kwargs), rt_priority=rt_priority,
+            accept_truncated=accept_truncated,
         )
         report = replay(request)
         _render(replace(report, output=output))
