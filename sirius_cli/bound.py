@@ -96,9 +96,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize_scalar
 
-from sirius_cli.config import SiriusConfig
+from sirius_cli.config import Gains, RecoveryTuning, SiriusConfig
 from sirius_cli.kinematics import body_speeds
 from sirius_cli.path import PathArrays, PathModel, Piece
+from sirius_cli.recovery import motion_distance
 
 FloatArray = NDArray[np.float64]
 Pose = tuple[float, float, float]
@@ -116,6 +117,12 @@ KIND_STOP = "stop"
 KIND_STANDSTILL = "standstill"
 KIND_FIXED_POINT = "fixed_point"
 KIND_CURVATURE_JUMP = "curvature_jump"
+
+SIDE_START = "start"
+SIDE_END = "end"
+WAIVABLE = (BOUND_SIMPLIFIED, BOUND_EQ13, BOUND_UNIQUENESS)
+"""The bounds a fixed point's neighbourhood waives: the forms of projection uniqueness.
+Fixed points inside a piece and implausible wheel speeds are never waived."""
 
 _CANDIDATE_SPEED = 0.05  # grid minima of |u| below this fraction of the median get refined
 
@@ -264,6 +271,30 @@ def simplified_crossing(k_slope: float, epsilon: float, delta: float, k_phi: flo
     return math.sqrt(ratio / SIMPLIFIED_FACTOR) / k_phi if ratio > 0.0 else 0.0
 
 
+def slow_stretch(k_nom: float, tuning: RecoveryTuning) -> tuple[float, float]:
+    """Motion distance next to a fixed point that the recovery covers below ``jump_speed``, m.
+
+    Returns (arriving, leaving). Arriving, K_mov follows the ramp down
+    (:func:`sirius_cli.recovery.ramp_down`), K² = K_min² + (K_nom² − K_min²) m / ramp_distance,
+    so K ≤ v_j for m ≤ ramp_distance (v_j² − K_min²)/(K_nom² − K_min²). Leaving (after the
+    start or a jump), it rises as K = K_min + (K_nom − K_min) t / T
+    (:func:`sirius_cli.recovery.ramp_up`), and covers ∫K dt = T (v_j² − K_min²)/(2(K_nom − K_min))
+    before reaching v_j. v_j is ``jump_speed`` capped at K_nom (a whole motion below it keeps
+    the whole ramp slow). Each is at least ``jump_distance``, where the recovery jumps.
+    """
+    k_min = min(tuning.k_mov_min, k_nom)
+    v_j = min(tuning.jump_speed, k_nom)
+    if k_nom > k_min:
+        arriving = tuning.ramp_distance * (v_j**2 - k_min**2) / (k_nom**2 - k_min**2)
+        leaving = tuning.ramp_up_time * (v_j**2 - k_min**2) / (2.0 * (k_nom - k_min))
+    else:  # K_nom ≤ K_min: no ramp, the whole motion is K_nom
+        arriving = leaving = 0.0
+    return max(arriving, tuning.jump_distance), max(leaving, tuning.jump_distance)
+
+
+_ARRIVING, _LEAVING = slow_stretch(Gains().k_mov, RecoveryTuning())
+
+
 # -- settings and report ----------------------------------------------------------------------
 
 
@@ -289,6 +320,14 @@ class CheckSettings:
     max_wheel_speed
         rad/s: a recorded wheel faster than this (5 m/s at the rim of a 0.165 m wheel) is
         not a wheelchair's drive but a corrupt or foreign recording.
+    neighbourhood_start, neighbourhood_end
+        L, m of motion distance: a uniqueness violation that lies wholly within L of a
+        piece's first sample (where the chair pulled away; the recovery arrives there) or of
+        its last (where it braked; the recovery leaves from there) is waived, not refused
+        (``docs/fixed_points.md``). From the recovery settings by :func:`slow_stretch`;
+        0 waives nothing.
+    b_phi
+        b_φ, m: the heading's weight in the motion distance √(ν² + b_φ²ω²) that measures L.
     """
 
     epsilon: float = 0.1
@@ -300,17 +339,24 @@ class CheckSettings:
     k_form_limit: float = 2.0
     fixed_point_tol: float = 1e-3
     max_wheel_speed: float = 30.0
+    neighbourhood_start: float = _ARRIVING
+    neighbourhood_end: float = _LEAVING
+    b_phi: float = 0.25
 
     @classmethod
     def from_config(cls, config: SiriusConfig) -> CheckSettings:
         """The settings of a configuration (limits, gains)."""
         limits, gains = config.limits, config.gains
+        arriving, leaving = slow_stretch(gains.k_mov, config.recovery)
         return cls(
             epsilon=limits.epsilon,
             delta=limits.delta,
             k_phi=gains.k_phi,
             e_x_max=limits.e_x_max,
             omega_limit=gains.k_mov / gains.b_phi,
+            neighbourhood_start=arriving,
+            neighbourhood_end=leaving,
+            b_phi=gains.b_phi,
         )
 
     @property
@@ -380,6 +426,26 @@ class Violation:
 
 
 @dataclass(frozen=True)
+class Waiver:
+    """A uniqueness violation not held against the path: it lies wholly in a fixed point's
+    neighbourhood (``docs/fixed_points.md``).
+
+    ``side``: ``"start"`` — the piece's first sample, where the chair pulled away (the
+    recovery arrives there and jumps); ``"end"`` — its last, where the chair braked (the
+    recovery leaves from there, at the replay's start or after a jump). ``fixed_point``: the
+    recording's sample index of that point. ``reach``: motion distance from the fixed point
+    to the far end of the violated stretch, m (≤ ``neighbourhood``, L).
+    """
+
+    violation: Violation
+    side: str
+    fixed_point: int
+    reach: float
+    neighbourhood: float
+    reason: str
+
+
+@dataclass(frozen=True)
 class CheckReport:
     """The outcome of a check: the path may be recovered when :attr:`ok`."""
 
@@ -388,6 +454,7 @@ class CheckReport:
     violations: tuple[Violation, ...]
     warnings: tuple[str, ...]
     settings: CheckSettings = field(default_factory=CheckSettings)
+    waivers: tuple[Waiver, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -474,7 +541,8 @@ def _max_abs_k(grid: _Grid) -> float:
 
 
 def _stats(piece: Piece, grid: _Grid, settings: CheckSettings) -> PieceStats:
-    dk = np.abs(grid.dk[grid.k_form])
+    """Per-piece figures of ``grid`` (with the waived stretches already masked out)."""
+    dk = np.abs(grid.dk[grid.k_form & ~np.isnan(grid.general)])
     return PieceStats(
         index=piece.index,
         first_sample=piece.first_sample,
@@ -611,13 +679,69 @@ class PieceCheck(NamedTuple):
     singular: list[SingularPoint]
     violations: list[Violation]
     warnings: list[str]
+    waivers: list[Waiver]
+
+
+def fixed_point_reach(
+    metres: FloatArray, r: FloatArray, r_start: float, r_end: float
+) -> tuple[float, float]:
+    """Motion distance (m) from each end of a piece to the far side of the stretch
+    [r_start, r_end] of grid points: (from r = 0 to r_end, from r_start to r_max).
+    ``r``, ``metres``: the table of :func:`sirius_cli.recovery.motion_distance` on the
+    check's grid."""
+    far = np.interp([r_end, r_start], r, metres)
+    return float(far[0]), float(metres[-1] - far[1])
+
+
+def _waiver(piece: Piece, violation: Violation, reach: tuple[float, float],
+            settings: CheckSettings) -> Waiver | None:
+    """The waiver of ``violation`` if it lies within L of one of the piece's ends."""
+    if violation.bound not in WAIVABLE:
+        return None
+    if reach[0] <= settings.neighbourhood_start:
+        side, point, size, what = SIDE_START, piece.first_sample, settings.neighbourhood_start, (
+            "pulled away from it; the recovery arrives there and jumps")
+    elif reach[1] <= settings.neighbourhood_end:
+        side, point, size, what = SIDE_END, piece.last_sample, settings.neighbourhood_end, (
+            "braked into it; the recovery leaves from there")
+    else:
+        return None
+    near = reach[0] if side == SIDE_START else reach[1]
+    return Waiver(
+        violation=violation, side=side, fixed_point=point, reach=near, neighbourhood=size,
+        reason=(f"within {1e3 * near:.1f} mm of the fixed point at sample {point} (the chair "
+                f"{what}), inside the {1e3 * size:.1f} mm the recovery covers there below "
+                "jump_speed"),
+    )
+
+
+def _waive(
+    piece: Piece, grid: _Grid, found: list[Violation], settings: CheckSettings
+) -> tuple[_Grid, list[Violation], list[Waiver]]:
+    """Split ``found`` into kept violations and waivers; mask the waived stretches of the
+    grid's margins (NaN) so the piece's minima describe what is required."""
+    if max(settings.neighbourhood_start, settings.neighbourhood_end) <= 0.0 or not found:
+        return grid, found, []
+    r, metres = motion_distance(piece, settings.b_phi, settings.per_sample)
+    kept, waivers = [], []
+    waived = np.zeros(len(grid.r), dtype=bool)
+    for v in found:
+        waiver = _waiver(piece, v, fixed_point_reach(metres, r, v.r_start, v.r_end), settings)
+        if waiver is None:
+            kept.append(v)
+            continue
+        waivers.append(waiver)
+        waived |= (grid.r >= v.r_start) & (grid.r <= v.r_end)
+    masked = [np.where(waived, np.nan, m) for m in (grid.simplified, grid.eq13, grid.general)]
+    return grid._replace(simplified=masked[0], eq13=masked[1], general=masked[2]), kept, waivers
 
 
 def check_piece(piece: Piece, settings: CheckSettings) -> PieceCheck:
-    """Stats, interior singular points, violations and warnings of one piece."""
+    """Stats, interior singular points, violations, waivers and warnings of one piece."""
     grid = _evaluate(piece, settings)
+    grid, violations, waivers = _waive(
+        piece, grid, _bound_violations(piece, grid, settings), settings)
     stats = _stats(piece, grid, settings)
-    violations = _bound_violations(piece, grid, settings)
     cusps = _fixed_points(piece, grid, settings)
     singular = [_interior_point(piece, KIND_FIXED_POINT, r) for r in cusps]
     singular += _jump_points(piece, violations)
@@ -629,7 +753,7 @@ def check_piece(piece: Piece, settings: CheckSettings) -> PieceCheck:
             f"piece {piece.index}: |ω_des| reached {stats.max_abs_omega:.2f} rad/s, above "
             f"K_mov/b_φ = {settings.omega_limit:.2f} rad/s (the drive may have slipped)"
         )
-    return PieceCheck(stats, singular, violations, warnings)
+    return PieceCheck(stats, singular, violations, warnings, waivers)
 
 
 def _wheel_speed_violations(piece: Piece, settings: CheckSettings) -> list[Violation]:
@@ -710,4 +834,5 @@ def check_path(model: PathModel, settings: CheckSettings | None = None) -> Check
         violations=tuple(v for res in results for v in res.violations),
         warnings=tuple(w for res in results for w in res.warnings),
         settings=settings,
+        waivers=tuple(w for res in results for w in res.waivers),
     )
