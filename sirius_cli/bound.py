@@ -683,13 +683,17 @@ class PieceCheck(NamedTuple):
 
 
 def fixed_point_reach(
-    metres: FloatArray, r: FloatArray, r_start: float, r_end: float
+    metres: FloatArray, r: FloatArray, knots: FloatArray, r_start: float, r_end: float
 ) -> tuple[float, float]:
-    """Motion distance (m) from each end of a piece to the far side of the stretch
-    [r_start, r_end] of grid points: (from r = 0 to r_end, from r_start to r_max).
-    ``r``, ``metres``: the table of :func:`sirius_cli.recovery.motion_distance` on the
-    check's grid."""
-    far = np.interp([r_end, r_start], r, metres)
+    """Motion distance (m) from each end of a piece to the stretch [r_start, r_end], at the
+    recording's resolution: (from r = 0 to the last knot at or before r_end, from the first
+    knot at or after r_start to r_max). A spline spreads a change of curvature over the
+    sample interval before it, so within one interval a stretch's far end says nothing the
+    samples do. ``r``, ``metres``: the table of :func:`sirius_cli.recovery.motion_distance`
+    on the check's grid; ``knots``: the piece's r at its samples."""
+    below = knots[max(int(np.searchsorted(knots, r_end, side="right")) - 1, 0)]
+    above = knots[min(int(np.searchsorted(knots, r_start, side="left")), len(knots) - 1)]
+    far = np.interp([below, above], r, metres)
     return float(far[0]), float(metres[-1] - far[1])
 
 
@@ -726,7 +730,8 @@ def _waive(
     kept, waivers = [], []
     waived = np.zeros(len(grid.r), dtype=bool)
     for v in found:
-        waiver = _waiver(piece, v, fixed_point_reach(metres, r, v.r_start, v.r_end), settings)
+        reach = fixed_point_reach(metres, r, piece.knots, v.r_start, v.r_end)
+        waiver = _waiver(piece, v, reach, settings)
         if waiver is None:
             kept.append(v)
             continue

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Callable
@@ -20,6 +21,8 @@ from sirius_cli.bound import (
     KIND_FIXED_POINT,
     KIND_STANDSTILL,
     KIND_STOP,
+    SIDE_END,
+    SIDE_START,
     CheckReport,
     CheckSettings,
     bound13_margin,
@@ -32,15 +35,24 @@ from sirius_cli.bound import (
     simplified_bound,
     simplified_crossing,
     simplified_margin,
+    slow_stretch,
     tan_profile,
     tan_profile_advance,
     tan_profile_asymptote,
     uniqueness_margin,
 )
-from sirius_cli.config import Decimation, Gains, Limits, RobotGeometry, SiriusConfig
+from sirius_cli.config import (
+    Decimation,
+    Gains,
+    Limits,
+    RecoveryTuning,
+    RobotGeometry,
+    SiriusConfig,
+)
 from sirius_cli.decimate import decimate
 from sirius_cli.path import PathModel, build_path
 from sirius_cli.records import EncoderSample
+from sirius_cli.recovery import ramp_down, ramp_up
 from sirius_drivers import wrap_int32
 
 EPS, DELTA, KPHI = 0.1, 2.0, 0.25
@@ -466,3 +478,128 @@ def test_an_impossible_wheel_speed_is_a_violation() -> None:
     assert not report.ok
     fine = check_path(build_path(samples[:40], RobotGeometry()), SETTINGS)
     assert not [v for v in fine.violations if v.bound == BOUND_WHEEL_SPEED]
+
+
+# -- the neighbourhood of a fixed point (docs/fixed_points.md) ------------------------------------
+
+CURL = math.radians(1.0)  # the faster motor stops first: the chair pivots on that wheel
+
+
+def curl(angle: float) -> Shape:
+    """A pivot about one wheel: P_o on a circle of radius d (K = ±1/d), as an uneven chair
+    brakes or pulls away."""
+    return arc(GEOMETRY.half_track, angle)
+
+
+def braking_curl(angle: float) -> list[tuple[float, Shape]]:
+    """A line that curls by ``angle`` as it stops, then a stop and a line on."""
+    return [(5.0, line(2.0)), (0.2, curl(angle)), (1.0, pause()), (5.0, line(2.0))]
+
+
+def waived_settings(**changes: float) -> CheckSettings:
+    return dataclasses.replace(SETTINGS, **changes)
+
+
+def test_slow_stretch_is_where_the_ramps_are_below_jump_speed() -> None:
+    tuning, k_nom = RecoveryTuning(), Gains().k_mov
+    arriving, leaving = slow_stretch(k_nom, tuning)
+    assert_allclose(float(ramp_down(arriving, k_nom, tuning)), tuning.jump_speed)
+    t = np.linspace(0.0, tuning.ramp_up_time, 200_001)
+    k = np.asarray(ramp_up(t, k_nom, tuning))
+    slow = k <= tuning.jump_speed
+    covered = float(np.sum(0.5 * (k[1:] + k[:-1]) * np.diff(t) * slow[1:]))
+    assert_allclose(leaving, covered, rtol=1e-3)
+    assert_allclose((arriving, leaving), (0.0143, 0.0107), atol=1e-4)  # the defaults
+    assert SETTINGS.neighbourhood_start == arriving
+    assert SETTINGS.neighbourhood_end == leaving
+
+
+def test_slow_stretch_is_at_least_jump_distance() -> None:
+    tuning = RecoveryTuning(jump_distance=0.05)
+    assert slow_stretch(0.4, tuning) == (0.05, 0.05)
+    assert slow_stretch(0.05, RecoveryTuning(k_mov_min=0.05)) == (0.01, 0.01)
+
+
+def test_braking_curl_is_waived_and_reported() -> None:
+    """The issue's chair: about 1° of curl over the last 5 mm before a stop."""
+    model, report = check(braking_curl(-CURL))
+    assert report.ok, report.violations
+    assert report.waivers
+    stop = model.pieces[0].last_sample
+    for waiver in report.waivers:
+        assert waiver.side == SIDE_END
+        assert waiver.fixed_point == stop
+        assert waiver.reach <= waiver.neighbourhood == SETTINGS.neighbourhood_end
+        assert waiver.violation.piece == 0
+        assert f"sample {stop}" in waiver.reason
+    assert {w.violation.bound for w in report.waivers} >= {BOUND_UNIQUENESS}
+    assert not [p for p in report.singular_points if p.kind == KIND_CURVATURE_JUMP]
+    assert report.pieces[0].margin_uniqueness is not None
+    assert report.pieces[0].margin_uniqueness > 0.0  # the waived stretch is left out
+
+
+def test_braking_curl_is_refused_without_a_neighbourhood() -> None:
+    """The guard: the same path with no neighbourhood fails (the curl is a real violation of
+    the ellipsoid-wide requirement)."""
+    model = build_path(drive(braking_curl(-CURL)), GEOMETRY)
+    report = check_path(model, waived_settings(neighbourhood_start=0.0, neighbourhood_end=0.0))
+    assert not report.ok
+    assert not report.waivers
+    assert any(v.bound == BOUND_UNIQUENESS for v in report.violations)
+
+
+def test_starting_pull_is_waived_on_the_start_side() -> None:
+    segments = [(5.0, line(2.0)), (1.0, pause()), (0.2, curl(CURL)), (5.0, line(2.0))]
+    model, report = check(segments)
+    assert report.ok, report.violations
+    assert report.waivers
+    assert {w.side for w in report.waivers} == {SIDE_START}
+    assert {w.fixed_point for w in report.waivers} == {model.pieces[1].first_sample}
+
+
+def test_curl_longer_than_the_neighbourhood_is_refused() -> None:
+    """4° of pivot is 2.6 cm of motion distance: more than the recovery crosses slowly."""
+    _, report = check(braking_curl(-4 * CURL))
+    assert not report.ok
+    assert any(v.bound == BOUND_UNIQUENESS and v.piece == 0 for v in report.violations)
+    assert [p for p in report.singular_points if p.kind == KIND_CURVATURE_JUMP]
+
+
+def test_short_turn_into_a_stop_is_refused() -> None:
+    """A line running into an in-place turn without a stop, 6° (26 mm) before a stop."""
+    segments = [(5.0, line(2.0)), (0.5, spin(math.radians(6.0))), (1.0, pause()),
+                (5.0, line(2.0))]
+    _, report = check(segments)
+    assert not report.ok
+    assert any(v.bound == BOUND_UNIQUENESS and v.piece == 0 for v in report.violations)
+
+
+def test_line_into_turn_mid_piece_is_not_waived() -> None:
+    _, report = check([(5.0, line(2.0)), (3.0, spin(math.pi / 2)), (1.0, pause()),
+                       (5.0, line(1.0))])
+    assert not report.ok
+    mid = [v for v in report.violations if v.bound == BOUND_UNIQUENESS and v.piece == 0]
+    assert mid
+    assert all(w.violation not in mid for w in report.waivers)
+
+
+def test_sharp_clothoid_mid_piece_is_refused() -> None:
+    """K' = 400 m⁻² (five times the simplified bound at K = 0) in the middle of a piece."""
+    segments = [(3.0, line(1.0)), (1.0, clothoid(400.0, 4.0)), (3.0, arc(0.25, 1.0)),
+                (1.0, pause()), (3.0, line(1.0))]
+    _, report = check(segments)
+    assert not report.ok
+    assert any(v.bound == BOUND_SIMPLIFIED and v.piece == 0 for v in report.violations)
+    assert not [w for w in report.waivers if w.violation.bound == BOUND_SIMPLIFIED
+                and w.violation.r_end < 150]
+
+
+def test_waivers_in_the_json_report() -> None:
+    _, report = check(braking_curl(-CURL))
+    data = json.loads(json.dumps(report.to_dict(), allow_nan=False))
+    assert data["ok"] is True
+    assert data["waivers"]
+    first = data["waivers"][0]
+    assert set(first) == {"violation", "side", "fixed_point", "reach", "neighbourhood", "reason"}
+    assert first["violation"]["bound"] in {"simplified", "eq13", "uniqueness"}
+    assert data["settings"]["neighbourhood_end"] == SETTINGS.neighbourhood_end

@@ -3,8 +3,10 @@
 Reads the recording, builds its path model and checks every piece against the simplified
 SIRIUS bound, bound (13) and the general uniqueness margin (:mod:`sirius_cli.bound`); lists
 the singular points (stops, unlabelled standstills, fixed points inside a piece, curvature
-jumps) and the violations, as tables on the terminal and, with ``--json``, the same content
-as a JSON file.
+jumps), the violations, and the violations waived because they lie wholly in a fixed
+point's neighbourhood (the braking creep and starting pull of an uneven chair,
+``docs/fixed_points.md``), as tables on the terminal and, with ``--json``, the same content
+as a JSON file (``waivers``).
 
 Exit codes: 0 the path may be recovered; 1 it may not (violations); 2 bad input (not MCAP,
 truncated before its data, wrong schema, fewer than two samples, non-finite values, bad
@@ -23,7 +25,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from sirius_cli.bound import CheckReport, CheckSettings, PieceStats, check_path
+from sirius_cli.bound import SIDE_START, CheckReport, CheckSettings, PieceStats, check_path
 from sirius_cli.config import RobotGeometry, load_config
 from sirius_cli.errors import BadInputError, ViolationError
 from sirius_cli.logs import Recording, read_recording, recording_geometry
@@ -94,7 +96,8 @@ def _piece_row(p: PieceStats) -> list[str]:
 
 
 def _pieces_table(report: CheckReport) -> Table:
-    table = Table(title="Pieces (margins: 1 far from the bound, 0 on it, < 0 violated)")
+    table = Table(title="Pieces (margins: 1 far from the bound, 0 on it, < 0 violated; "
+                        "waived stretches left out)")
     for name in ("piece", "samples", "length m", "time s", "max|K| 1/m", "max|K'| 1/m²",
                  "simplified", "eq. 13", "uniqueness", "max|ω| rad/s"):
         table.add_column(name, justify="right")
@@ -132,6 +135,22 @@ def _violations_table(report: CheckReport) -> Table:
     return table
 
 
+def _waivers_table(report: CheckReport) -> Table:
+    table = Table(title="Waived near fixed points (the recovery crosses them below jump_speed)")
+    for name in ("bound", "piece", "samples", "t s", "fixed point", "side", "reach mm",
+                 "allowed mm", "margin"):
+        table.add_column(name)
+    for w in report.waivers:
+        v = w.violation
+        table.add_row(
+            v.bound, str(v.piece), f"{v.index_start}–{v.index_end}",
+            f"{v.t_start:.2f}–{v.t_end:.2f}", str(w.fixed_point),
+            "pull-away" if w.side == SIDE_START else "braking", f"{1e3 * w.reach:.1f}",
+            f"{1e3 * w.neighbourhood:.1f}", _num(v.margin, 2),
+        )
+    return table
+
+
 def render(console: Console, recording: Recording, report: CheckReport) -> None:
     """Print the report as tables, warnings and a one-line verdict."""
     if recording.recovered:
@@ -145,11 +164,14 @@ def render(console: Console, recording: Recording, report: CheckReport) -> None:
     console.print(_pieces_table(report))
     if report.singular_points:
         console.print(_singular_table(report))
+    if report.waivers:
+        console.print(_waivers_table(report))
     if report.violations:
         console.print(_violations_table(report))
     for warning in report.warnings:
         console.print(f"[yellow]warning: {warning}")
-    verdict = "[green]ok: the path may be recovered" if report.ok else (
+    waived = f" ({len(report.waivers)} waived near fixed points)" if report.waivers else ""
+    verdict = f"[green]ok: the path may be recovered{waived}" if report.ok else (
         f"[red]{len(report.violations)} violation(s): the path may not be recovered"
     )
     console.print(verdict)
