@@ -93,16 +93,41 @@ def test_first_crossing_kept_relative_to_last_kept() -> None:
     assert not any(s.stop for s in out)
 
 
-def test_long_stop_labelled_once_at_stop_time() -> None:
-    config = Decimation(delta_max=100, stop_time=0.5, still_counts=0)
+def test_long_stop_labelled_once_where_the_chair_came_to_rest() -> None:
+    config = Decimation(delta_max=10**4, stop_time=0.5, still_counts=0)
     t = [0.1 * k for k in range(30)]
-    right = [20 * min(k, 5) for k in range(30)]  # moves until k = 5, then still for 2.4 s
-    out = decimate(t, right, right, config)
-    stops = [s for s in out if s.stop]
+    right = [200 * min(k, 5) for k in range(30)]  # moves until k = 5, then still for 2.4 s
+    decimator = Decimator(config)
+    returned = [(k, decimator.push(t[k], right[k], right[k])) for k in range(30)]
+    stops = [(k, s) for k, s in returned if s is not None and s.stop]
     assert len(stops) == 1
-    assert math.isclose(stops[0].t, 1.0)  # 0.5 s after the chair came to rest at t = 0.5
-    assert stops[0].n_right == 100
-    assert out[-1].t == t[-1]
+    confirmed, stop = stops[0]
+    assert confirmed == 10  # the first reading with 0.5 s of stillness behind it
+    # labelled where the chair came to rest (t = 0.5), but that reading was kept by Δ_max,
+    # so on the next one: same counts, kept samples in time order
+    assert (round(stop.t, 9), stop.n_right) == (0.6, 1000)
+    assert decimator.finish() is None  # ends inside the stop: the stop is the last sample
+
+
+def test_stop_labelled_at_the_start_of_the_still_window() -> None:
+    t = [0.1 * k for k in range(20)]
+    # brakes: 0, 400, 600, then creeps a count at a time and stands, then drives off
+    right = [0, 400, 600, 601, 602, 603, 603, 603, 603, 603, 603, 603, 603, 603, 700, 900,
+             1200, 1500, 1800, 2100]
+    for tolerance, (t_stop, n_stop) in {2: (0.3, 601), 1: (0.4, 602), 0: (0.5, 603)}.items():
+        out = decimate(t, right, right, Decimation(delta_max=10**5, stop_time=0.5),
+                       still_tolerance=tolerance)
+        # labelled where the creep fell within the tolerance for good
+        assert [(round(s.t, 9), s.n_right) for s in out if s.stop] == [(t_stop, n_stop)]
+        assert out[-1].t == t[-1] and not out[-1].stop
+
+
+def test_constant_speed_line_is_never_a_stop() -> None:
+    # 34 counts/s is 17 counts per 0.5 s: just above a tolerance of 16 (the general
+    # statement is test_constant_speed_line_has_no_stop)
+    t = [0.01 * k for k in range(1000)]
+    counts = [int(34 * x) for x in t]
+    assert not any(s.stop for s in decimate(t, counts, counts, Decimation(still_counts=16)))
 
 
 def test_default_tolerance_is_the_configured_still_counts() -> None:
@@ -128,8 +153,10 @@ def test_two_stops_each_labelled() -> None:
     t = [0.1 * k for k in range(20)]
     right = [0] * 5 + [50] * 10 + [60] * 5  # at rest at the start, moves, rests twice
     out = decimate(t, right, right, config)
+    # at rest from the start: labelled on the second reading (the first is kept anyway);
+    # then where the chair came to rest, each time; it ends in the last stop
     assert [(round(s.t, 6), s.stop) for s in out] == [
-        (0.0, False), (0.3, True), (0.8, True), (1.8, True), (1.9, False),
+        (0.0, False), (0.1, True), (0.5, True), (1.5, True),
     ]
 
 
@@ -220,20 +247,37 @@ def streams(draw: st.DrawFn, jitter: int = 0) -> Stream:
     return Stream(t, right, left)
 
 
-def expected_stops(stream: Stream, stop_time: float, tolerance: int = 0) -> set[int]:
-    """Oracle: per run of counts within ``tolerance`` of the run's first sample, the first
-    sample at least ``stop_time`` after it."""
-    labelled: set[int] = set()
-    anchor, done = 0, False
-    for k in range(1, len(stream.t)):
-        moved_r = abs(stream.right[k] - stream.right[anchor]) > tolerance
-        moved_l = abs(stream.left[k] - stream.left[anchor]) > tolerance
-        if moved_r or moved_l:
-            anchor, done = k, False
-        elif not done and stream.t[k] - stream.t[anchor] >= stop_time:
-            labelled.add(k)
-            done = True
-    return labelled
+def window_start(stream: Stream, k: int, stop_time: float) -> int | None:
+    """Oracle: the first reading of reading k's window (the last at or before t_k − T)."""
+    starts = [j for j in range(k + 1) if stream.t[j] <= stream.t[k] - stop_time]
+    return starts[-1] if starts else None
+
+
+def still_at(stream: Stream, k: int, stop_time: float, tolerance: int) -> bool:
+    """Oracle: both wheels' spread over reading k's window within ``tolerance``."""
+    first = window_start(stream, k, stop_time)
+    if first is None:
+        return False
+    return all(max(c[first : k + 1]) - min(c[first : k + 1]) <= tolerance
+               for c in (stream.right, stream.left))
+
+
+def confirmations(stream: Stream, stop_time: float, tolerance: int) -> list[int]:
+    """Oracle: the readings at which a stop is confirmed — each first still reading after
+    one that was not."""
+    still = [still_at(stream, k, stop_time, tolerance) for k in range(len(stream.t))]
+    return [k for k in range(len(still)) if still[k] and (k == 0 or not still[k - 1])]
+
+
+def run_pushes(
+    stream: Stream, config: Decimation, tolerance: int
+) -> list[tuple[int, EncoderSample]]:
+    """(push index, sample) of every sample returned, the finish as index len(t)."""
+    decimator = Decimator(config, tolerance)
+    out = [(k, s) for k, s in enumerate(map(decimator.push, stream.t, stream.raw_right,
+                                            stream.raw_left)) if s is not None]
+    last = decimator.finish()
+    return out + ([(len(stream.t), last)] if last is not None else [])
 
 
 def delta2(stream: Stream, a: int, b: int) -> int:
@@ -250,26 +294,70 @@ _configs = st.builds(
 @given(data=st.data(), config=_configs, tolerance=st.sampled_from([0, 0, 1, 3]))
 def test_decimator_properties(data: st.DataObject, config: Decimation, tolerance: int) -> None:
     stream = data.draw(streams(jitter=tolerance))
-    out = run_stream(stream, config, tolerance)
+    pushes = run_pushes(stream, config, tolerance)
+    out = [s for _, s in pushes]
     index = {t: k for k, t in enumerate(stream.t)}  # times strictly increase
     kept = [index[s.t] for s in out]
     last = len(stream.t) - 1
-    # Counts are the true unwrapped counts, in time order, first and last always kept.
+    T = config.stop_time
+    # Counts are the true unwrapped counts, in time order, the first always kept.
     assert [(s.n_right, s.n_left) for s in out] == [(stream.right[k], stream.left[k]) for k in kept]
     assert kept == sorted(set(kept))
     assert kept[0] == 0
-    assert kept[-1] == last
-    # Each stop labelled exactly once, at the first sample that reaches the stop time.
-    assert {k for k, s in zip(kept, out, strict=True) if s.stop} == expected_stops(
-        stream, config.stop_time, tolerance
-    )
-    # Between kept samples nothing crossed; a kept sample crosses unless it is a stop or last.
+    # Stops are confirmed exactly at the earliest still reading of each standstill ...
+    confirmed = [k for k, s in pushes if s.stop]
+    assert confirmed == confirmations(stream, T, tolerance)
+    for pos, (k, sample) in enumerate(pushes):
+        if not sample.stop:
+            continue
+        label, first = kept[pos], window_start(stream, k, T)
+        assert first is not None
+        # ... and labelled inside the still window that confirmed them: at its first reading,
+        # or after the sample kept before (time order), or on the confirming reading when
+        # that one crosses Δ_max; so every stop lies in ≥ stop_time of stillness
+        assert first <= label <= k and stream.t[first] <= stream.t[k] - T
+        crossing = pos > 0 and delta2(stream, kept[pos - 1], k) >= config.delta_max
+        assert label == (k if crossing else max(first, kept[pos - 1] + 1 if pos else 0))
+    # The last reading is kept unless the stream ends inside a labelled stop.
+    if still_at(stream, last, T, tolerance):
+        assert pushes[-1][0] <= last  # nothing finished: the stop stands for the rest
+    else:
+        assert kept[-1] == last
+    # Between kept samples nothing crossed, except readings still within a stop's window
+    # (within the tolerance of the label); a kept sample crosses unless it is a stop or last.
     for (prev, cur), sample in zip(itertools.pairwise(kept), out[1:], strict=True):
-        assert all(delta2(stream, prev, j) < config.delta_max for j in range(prev + 1, cur))
+        for j in range(prev + 1, cur):
+            assert delta2(stream, prev, j) < config.delta_max or (
+                out[kept.index(prev)].stop and still_at(stream, j, T, tolerance))
         if not sample.stop and cur != last:
             assert delta2(stream, prev, cur) >= config.delta_max
     # The convenience function keeps the same samples.
     assert decimate(stream.t, stream.raw_right, stream.raw_left, config, tolerance) == out
+
+
+@st.composite
+def lines(draw: st.DrawFn) -> tuple[Stream, Decimation]:
+    """A constant-speed line (wheel speeds above the stillness rate) and its settings."""
+    config = draw(_configs)
+    rate = (config.still_counts + 2) / config.stop_time  # counts/s: too fast to be still
+    speeds = [draw(st.floats(1.0, 50.0)) * rate * draw(st.sampled_from([1, -1]))
+              for _ in range(2)]
+    dt = draw(st.floats(0.001, 0.05))
+    n = draw(st.integers(2, 400))
+    t = [dt * k for k in range(n)]
+    start = draw(_start)
+    return Stream(t, [start + math.floor(speeds[0] * x) for x in t],
+                  [start + math.floor(speeds[1] * x) for x in t]), config
+
+
+@settings(max_examples=150, deadline=None)
+@given(case=lines())
+def test_constant_speed_line_has_no_stop(case: tuple[Stream, Decimation]) -> None:
+    """Faster than still_counts + 2 per stop_time (whole counts lose < 1) is never a stop."""
+    stream, config = case
+    out = run_stream(stream, config)
+    assert not any(s.stop for s in out)
+    assert out[-1].t == stream.t[-1]
 
 
 @settings(max_examples=100, deadline=None)
