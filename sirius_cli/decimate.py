@@ -3,7 +3,7 @@
 While the user drives, the chair's two free-running int32 encoder registers are read at the
 bus rate (up to about 8,000 frames/s). Only a few of those pairs are kept:
 
-* the first pair, always, and the last (unless the stream ends inside a labelled stop);
+* the first pair and the last pair, always;
 * a pair (N_R, N_L) whose increments relative to the **last kept pair** satisfy
 
       (ΔN_R)² + (ΔN_L)² ≥ Δ_max                                   (paper, section 6)
@@ -12,32 +12,28 @@ bus rate (up to about 8,000 frames/s). Only a few of those pairs are kept:
 * one pair per **stop**, labelled ``stop=True``, where the chair came to rest. The wheels are
   *still* at reading time t when, over the last ``stop_time`` T (the readings from the last
   one at or before t − T up to t), each wheel's counts stayed within ``still_counts`` of each
-  other (max − min ≤ tolerance: a sliding window, so a drifting or jittering wheel is judged
-  by its spread, not by where a run happened to start). The stop is *confirmed* at the
-  first reading at which that holds — the earliest moment the standstill is known — and
-  *labelled* on the window's first reading, where the wheels' creep fell within the
-  tolerance for good: the braking creep after it (at most ``still_counts`` per wheel) is
-  folded into the stop, not left as a stretch of its own. A stop is labelled once however
-  long the wheels stay still; it ends when a window is no longer still. If a sample was
-  kept after the window's first reading (a Δ_max crossing during the creep), the label
-  goes on the first reading after it, so kept samples stay in time order; if the
-  confirming reading itself crosses Δ_max, it carries the label. See
-  ``docs/fixed_points.md`` for why the label belongs where the chair came to rest.
+  other (max − min ≤ tolerance: a sliding window, so a creeping or jittering wheel is judged
+  by its spread, not by where a run of readings happened to start). The stop is labelled on
+  the first reading at which that holds — the earliest moment the standstill is known — so
+  every stop is preceded by ``stop_time`` of stillness, and the braking creep inside that
+  window (at most ``still_counts`` per wheel) is folded into the stop: it ends the piece it
+  belongs to as its last, short interval. A stop is labelled once however long the wheels
+  stay still; it ends when a window is no longer still. ``docs/fixed_points.md`` says why
+  the label goes there and how large the tolerance may be.
 
 Nothing else is kept. Counts are unwrapped across the int32 wraparound first
 (:class:`Unwrapper`), so kept counts are unbounded Python ints; consecutive raw readings must
 differ by less than 2³¹ counts (at 15,872 counts per wheel turn that is 135,000 turns
 between two frames).
 
-Consequences worth knowing (the path model handles them: it splits at zero-length intervals
-and drops one-sample pieces): a recording that starts at rest has a stop on its second
-reading; and one that ends inside a labelled stop ends on the stop — the last reading is
-then not kept, since the chair stood within ``still_counts`` of the stop (a last sample
-after it would make a piece of sub-millimetre creep).
+Two consequences worth knowing (the path model handles both: it splits at zero-length
+intervals and drops one-sample pieces): when the sample at which the chair came to rest
+itself crossed Δ_max, the stop label lands on a later sample with the same counts; and the
+last sample of a recording that ends at rest repeats the counts of the stop before it.
 
-Recordings made before this rule labelled the stop ``stop_time`` after a run of readings
-within the tolerance of the run's first; they read and split exactly as before (the label is
-stored with the sample, and the path model only asks where it is).
+Recordings made before this rule (a stop labelled ``stop_time`` after the first of a run of
+readings within the tolerance of that first one) read and split exactly as before: the
+label is stored with its sample, and the path model only asks where it is.
 
 The module is pure: no I/O, no clock. :meth:`Decimator.push` is the hot path of
 ``sirius record`` and is kept to a few integer operations.
@@ -103,7 +99,8 @@ class Decimator:
     config
         Δ_max (counts²) and the stop time (s).
     still_tolerance
-        Largest count change, per wheel, that still counts as standing still (counts, ≥ 0);
+        Largest spread of a wheel's counts over the last ``stop_time`` that still counts as
+        standing still (counts, ≥ 0);
         ``None`` takes ``config.still_counts``.
 
     Examples
@@ -124,7 +121,6 @@ class Decimator:
         "_delta_max",
         "_hi_left",
         "_hi_right",
-        "_kept_index",
         "_kept_left",
         "_kept_right",
         "_last",
@@ -151,16 +147,16 @@ class Decimator:
         self._tolerance = int(still_tolerance)
         self._unwrap = Unwrapper()
         self._kept_right = self._kept_left = 0
-        self._kept_index = -1
-        self._window: deque[_Reading] = deque()
-        """The readings of the last ``stop_time`` (from the last one at or before t − T)."""
+        self._window: deque[tuple[int, float]] = deque()
+        """(index, t) of the readings of the last ``stop_time`` (from the last one at or
+        before t − T)."""
         # monotone deques of (index, count): each wheel's largest and smallest in the window
         self._hi_right: deque[tuple[int, int]] = deque()
         self._lo_right: deque[tuple[int, int]] = deque()
         self._hi_left: deque[tuple[int, int]] = deque()
         self._lo_left: deque[tuple[int, int]] = deque()
         self._still = False
-        self._last: _Reading | None = None
+        self._last: tuple[float, int, int] | None = None
         self._last_kept = False
         self.pushed = 0
         """Number of pairs pushed."""
@@ -170,74 +166,57 @@ class Decimator:
         """Number of stops labelled."""
 
     def push(self, t: float, n_right_raw: int, n_left_raw: int) -> EncoderSample | None:
-        """Take one reading at time ``t`` (s) with raw int32 counts; return it if it is kept,
-        or the stop it confirms (an earlier reading, labelled)."""
+        """Take one reading at time ``t`` (s) with raw int32 counts; return it if it is kept."""
         nr, nl = self._unwrap.push(n_right_raw, n_left_raw)
-        index = self.pushed
-        reading = (index, t, nr, nl)
-        self._last = reading
+        self._last = (t, nr, nl)
         self.pushed += 1
+        if self._slide(t, nr, nl):
+            if not self._still:
+                self._still = True
+                self.stops += 1
+                return self._keep(t, nr, nl, True)
+        else:
+            self._still = False
         dr = nr - self._kept_right
         dl = nl - self._kept_left
-        crosses = index == 0 or dr * dr + dl * dl >= self._delta_max
-        if self._slide(reading) and not self._still:
-            self._still = True
-            self.stops += 1
-            return self._keep(reading if crosses else self._stop_reading(), True)
-        if crosses:
-            return self._keep(reading, False)
+        if self.pushed == 1 or dr * dr + dl * dl >= self._delta_max:
+            return self._keep(t, nr, nl, False)
         self._last_kept = False
         return None
 
     def finish(self) -> EncoderSample | None:
-        """End of the stream: the last pushed reading if it was not kept and the stream does
-        not end inside a labelled stop, else ``None``."""
-        if self._last is None or self._last_kept or self._still:
+        """End of the stream: the last pushed sample if it was not kept, else ``None``."""
+        if self._last is None or self._last_kept:
             return None
-        return self._keep(self._last, False)
+        t, nr, nl = self._last
+        return self._keep(t, nr, nl, False)
 
-    def _slide(self, reading: _Reading) -> bool:
-        """Add ``reading`` to the window; whether the wheels were still over the last
-        ``stop_time`` (each wheel's spread within the tolerance); clears the stop if not."""
-        index, t, nr, nl = reading
+    def _slide(self, t: float, nr: int, nl: int) -> bool:
+        """Add the reading to the window; whether the wheels were still over the last
+        ``stop_time`` (each wheel's spread within the tolerance)."""
+        index = self.pushed
         window = self._window
-        window.append(reading)
+        window.append((index, t))
         cut = t - self._stop_time
         while len(window) > 1 and window[1][1] <= cut:
             window.popleft()
-        first = window[0][0]
+        first, t_first = window[0]
         spread_r = _extend(self._hi_right, self._lo_right, index, nr, first)
         spread_l = _extend(self._hi_left, self._lo_left, index, nl, first)
-        still = (window[0][1] <= cut and spread_r <= self._tolerance
-                 and spread_l <= self._tolerance)
-        if not still:
-            self._still = False
-        return still
+        return t_first <= cut and spread_r <= self._tolerance and spread_l <= self._tolerance
 
-    def _stop_reading(self) -> _Reading:
-        """The reading a confirmed stop is labelled on: the window's first, or the first
-        after the last kept sample (kept samples stay in time order)."""
-        window = self._window
-        return window[max(self._kept_index + 1 - window[0][0], 0)]
-
-    def _keep(self, reading: _Reading, stop: bool) -> EncoderSample:
-        index, t, nr, nl = reading
+    def _keep(self, t: float, nr: int, nl: int, stop: bool) -> EncoderSample:
         self._kept_right = nr
         self._kept_left = nl
-        self._kept_index = index
-        self._last_kept = index == self.pushed - 1
+        self._last_kept = True
         self.kept += 1
         return EncoderSample(t, nr, nl, stop)
-
-
-_Reading = tuple[int, float, int, int]
-"""(index, t s, N_R, N_L) of one reading."""
 
 
 def _extend(hi: deque[tuple[int, int]], lo: deque[tuple[int, int]], index: int, count: int,
             first: int) -> int:
     """Push ``count`` (reading ``index``) into a wheel's monotone max/min deques, drop the
-    entries before the window's ``first`` reading, and return the spread max − min."""
+    entries before the window's ``first`` reading, and return the spread max − min, counts."""
     while hi and hi[-1][1] <= count:
         hi.pop()
     hi.append((index, count))

@@ -93,31 +93,28 @@ def test_first_crossing_kept_relative_to_last_kept() -> None:
     assert not any(s.stop for s in out)
 
 
-def test_long_stop_labelled_once_where_the_chair_came_to_rest() -> None:
-    config = Decimation(delta_max=10**4, stop_time=0.5, still_counts=0)
+def test_long_stop_labelled_once_at_stop_time() -> None:
+    config = Decimation(delta_max=100, stop_time=0.5, still_counts=0)
     t = [0.1 * k for k in range(30)]
-    right = [200 * min(k, 5) for k in range(30)]  # moves until k = 5, then still for 2.4 s
-    decimator = Decimator(config)
-    returned = [(k, decimator.push(t[k], right[k], right[k])) for k in range(30)]
-    stops = [(k, s) for k, s in returned if s is not None and s.stop]
+    right = [20 * min(k, 5) for k in range(30)]  # moves until k = 5, then still for 2.4 s
+    out = decimate(t, right, right, config)
+    stops = [s for s in out if s.stop]
     assert len(stops) == 1
-    confirmed, stop = stops[0]
-    assert confirmed == 10  # the first reading with 0.5 s of stillness behind it
-    # labelled where the chair came to rest (t = 0.5), but that reading was kept by Δ_max,
-    # so on the next one: same counts, kept samples in time order
-    assert (round(stop.t, 9), stop.n_right) == (0.6, 1000)
-    assert decimator.finish() is None  # ends inside the stop: the stop is the last sample
+    assert math.isclose(stops[0].t, 1.0)  # 0.5 s after the chair came to rest at t = 0.5
+    assert stops[0].n_right == 100
+    assert out[-1].t == t[-1]
 
 
-def test_stop_labelled_at_the_start_of_the_still_window() -> None:
+def test_stop_confirmed_at_the_earliest_still_moment() -> None:
     t = [0.1 * k for k in range(20)]
     # brakes: 0, 400, 600, then creeps a count at a time and stands, then drives off
     right = [0, 400, 600, 601, 602, 603, 603, 603, 603, 603, 603, 603, 603, 603, 700, 900,
              1200, 1500, 1800, 2100]
-    for tolerance, (t_stop, n_stop) in {2: (0.3, 601), 1: (0.4, 602), 0: (0.5, 603)}.items():
+    # within 2 counts from 601 (t = 0.3) on: still once 0.5 s of that lies behind, t = 0.8;
+    # a run anchored where it happened to start (600, then 603) would wait until t = 1.0
+    for tolerance, (t_stop, n_stop) in {2: (0.8, 603), 1: (0.9, 603), 0: (1.0, 603)}.items():
         out = decimate(t, right, right, Decimation(delta_max=10**5, stop_time=0.5),
                        still_tolerance=tolerance)
-        # labelled where the creep fell within the tolerance for good
         assert [(round(s.t, 9), s.n_right) for s in out if s.stop] == [(t_stop, n_stop)]
         assert out[-1].t == t[-1] and not out[-1].stop
 
@@ -153,10 +150,8 @@ def test_two_stops_each_labelled() -> None:
     t = [0.1 * k for k in range(20)]
     right = [0] * 5 + [50] * 10 + [60] * 5  # at rest at the start, moves, rests twice
     out = decimate(t, right, right, config)
-    # at rest from the start: labelled on the second reading (the first is kept anyway);
-    # then where the chair came to rest, each time; it ends in the last stop
     assert [(round(s.t, 6), s.stop) for s in out] == [
-        (0.0, False), (0.1, True), (0.5, True), (1.5, True),
+        (0.0, False), (0.3, True), (0.8, True), (1.8, True), (1.9, False),
     ]
 
 
@@ -269,17 +264,6 @@ def confirmations(stream: Stream, stop_time: float, tolerance: int) -> list[int]
     return [k for k in range(len(still)) if still[k] and (k == 0 or not still[k - 1])]
 
 
-def run_pushes(
-    stream: Stream, config: Decimation, tolerance: int
-) -> list[tuple[int, EncoderSample]]:
-    """(push index, sample) of every sample returned, the finish as index len(t)."""
-    decimator = Decimator(config, tolerance)
-    out = [(k, s) for k, s in enumerate(map(decimator.push, stream.t, stream.raw_right,
-                                            stream.raw_left)) if s is not None]
-    last = decimator.finish()
-    return out + ([(len(stream.t), last)] if last is not None else [])
-
-
 def delta2(stream: Stream, a: int, b: int) -> int:
     return (stream.right[b] - stream.right[a]) ** 2 + (stream.left[b] - stream.left[a]) ** 2
 
@@ -294,41 +278,23 @@ _configs = st.builds(
 @given(data=st.data(), config=_configs, tolerance=st.sampled_from([0, 0, 1, 3]))
 def test_decimator_properties(data: st.DataObject, config: Decimation, tolerance: int) -> None:
     stream = data.draw(streams(jitter=tolerance))
-    pushes = run_pushes(stream, config, tolerance)
-    out = [s for _, s in pushes]
+    out = run_stream(stream, config, tolerance)
     index = {t: k for k, t in enumerate(stream.t)}  # times strictly increase
     kept = [index[s.t] for s in out]
     last = len(stream.t) - 1
-    T = config.stop_time
-    # Counts are the true unwrapped counts, in time order, the first always kept.
+    # Counts are the true unwrapped counts, in time order, first and last always kept.
     assert [(s.n_right, s.n_left) for s in out] == [(stream.right[k], stream.left[k]) for k in kept]
     assert kept == sorted(set(kept))
     assert kept[0] == 0
-    # Stops are confirmed exactly at the earliest still reading of each standstill ...
-    confirmed = [k for k, s in pushes if s.stop]
-    assert confirmed == confirmations(stream, T, tolerance)
-    for pos, (k, sample) in enumerate(pushes):
-        if not sample.stop:
-            continue
-        label, first = kept[pos], window_start(stream, k, T)
-        assert first is not None
-        # ... and labelled inside the still window that confirmed them: at its first reading,
-        # or after the sample kept before (time order), or on the confirming reading when
-        # that one crosses Δ_max; so every stop lies in ≥ stop_time of stillness
-        assert first <= label <= k and stream.t[first] <= stream.t[k] - T
-        crossing = pos > 0 and delta2(stream, kept[pos - 1], k) >= config.delta_max
-        assert label == (k if crossing else max(first, kept[pos - 1] + 1 if pos else 0))
-    # The last reading is kept unless the stream ends inside a labelled stop.
-    if still_at(stream, last, T, tolerance):
-        assert pushes[-1][0] <= last  # nothing finished: the stop stands for the rest
-    else:
-        assert kept[-1] == last
-    # Between kept samples nothing crossed, except readings still within a stop's window
-    # (within the tolerance of the label); a kept sample crosses unless it is a stop or last.
+    assert kept[-1] == last
+    # A stop is labelled at each first still reading (the earliest moment), once per
+    # standstill: so every labelled stop is preceded by stop_time of stillness.
+    stops = [k for k, s in zip(kept, out, strict=True) if s.stop]
+    assert stops == confirmations(stream, config.stop_time, tolerance)
+    assert all(still_at(stream, k, config.stop_time, tolerance) for k in stops)
+    # Between kept samples nothing crossed; a kept sample crosses unless it is a stop or last.
     for (prev, cur), sample in zip(itertools.pairwise(kept), out[1:], strict=True):
-        for j in range(prev + 1, cur):
-            assert delta2(stream, prev, j) < config.delta_max or (
-                out[kept.index(prev)].stop and still_at(stream, j, T, tolerance))
+        assert all(delta2(stream, prev, j) < config.delta_max for j in range(prev + 1, cur))
         if not sample.stop and cur != last:
             assert delta2(stream, prev, cur) >= config.delta_max
     # The convenience function keeps the same samples.
