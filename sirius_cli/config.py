@@ -145,15 +145,18 @@ class Decimation(_Section):
 
     A pair is kept when (ΔN_R)² + (ΔN_L)² ≥ ``delta_max`` (counts²); the default keeps a pair
     about every centimetre of straight travel with the default geometry. A stop is labelled
-    when neither wheel moved more than ``still_counts`` for ``stop_time``: a braking chair
-    creeps on its motor lag for most of a second, so "unchanged counts" would miss real
-    stops; 16 counts is about 1 mm (under 2 mm/s over the default stop time).
+    where both wheels' counts stayed within ``still_counts`` of each other for ``stop_time``
+    (:mod:`sirius_cli.decimate`): a braking chair creeps on its motor lag for most of a
+    second, so "unchanged counts" would miss real stops. 48 counts is 3.1 mm of wheel travel
+    (6 mm/s over the default stop time): the creep folded into a stop stays within a third
+    of ``recovery.jump_distance`` and 8× slower than ``recovery.k_mov_min``
+    (``docs/fixed_points.md``).
     """
 
     SECTION = "decimation"
     delta_max: int = _num(50_000, Range(1, 2**40, "counts²"), "Δ_max")
     stop_time: float = _num(0.5, Range(0, 60, "s", lo_open=True), "standstill that is a stop")
-    still_counts: int = _num(16, Range(0, 10_000, "counts"), "a wheel this still stands")
+    still_counts: int = _num(48, Range(0, 10_000, "counts"), "a wheel this still stands")
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ from can.interfaces.udp_multicast import UdpMulticastBus
 from typer.testing import CliRunner
 
 from sirius_cli.cli import app, run
-from sirius_cli.config import RobotGeometry
+from sirius_cli.config import Decimation, RobotGeometry
 from sirius_cli.logs import RawFrameReader, read_recording, read_truth, recording_geometry
 from sirius_cli.path import PathModel, build_path
 from sirius_drivers.codec import ChairCodec
@@ -85,7 +85,8 @@ def test_options_reach_the_recording(tmp_path: Path) -> None:
     assert code == 0, stderr
     meta = read_recording(out).meta
     assert meta["geometry"]["wheel_radius"] == 0.17
-    assert meta["decimation"] == {"delta_max": 200000, "stop_time": 0.3, "still_counts": 16}
+    assert meta["decimation"] == {"delta_max": 200000, "stop_time": 0.3,
+                                  "still_counts": Decimation().still_counts}
     assert meta["script"].endswith("corridor.toml")  # -i sirius_sim drives the default
     assert meta["end"] == "duration" and meta["stats"]["elapsed"] == pytest.approx(5.0, abs=0.02)
 

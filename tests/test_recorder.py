@@ -110,7 +110,8 @@ def test_metadata_is_what_check_and_later_readers_need(tmp_path: Path) -> None:
            meta={"bus": {"interface": "virtual", "channel": "x", "bitrate": None}})
     meta = read_recording(tmp_path / "r.mcap").meta
     assert meta["geometry"] == {"wheel_radius": 0.2, "half_track": 0.3, "counts_per_rev": 4096}
-    assert meta["decimation"] == {"delta_max": 900, "stop_time": 0.3, "still_counts": 16}
+    assert meta["decimation"] == {"delta_max": 900, "stop_time": 0.3,
+                                  "still_counts": Decimation().still_counts}
     assert meta["dbc"] == "built-in" and meta["signals"]["counts_right"] == "CountsRight"
     assert meta["bus"]["interface"] == "virtual" and meta["end"] == END_STREAM
     assert meta["stats"]["samples"] > 10 and meta["start_time"].startswith("2023-11-14")
@@ -302,10 +303,12 @@ def test_scripted_drive_matches_the_true_path_within_1_cm(tmp_path: Path, script
     assert len(stops) == recorder.stats.stops
     if script == "reversing":
         assert len(stops) >= 2  # its two 2.5 s stops
+    geometry = RobotGeometry()  # a wheel creeps at most still_counts in a stop's window
+    creep = Decimation().still_counts / geometry.counts_per_rad * geometry.wheel_radius
     for stop in stops:  # each label marks a real standstill of the chair
         window = [p for t, p in truth.items() if stop.t - 0.5 <= t <= stop.t]
         moved = max(math.hypot(p.x - window[-1].x, p.y - window[-1].y) for p in window)
-        assert moved < 0.003, (stop, moved)
+        assert moved <= creep, (stop, moved)
 
 
 def test_sim_duration_stops_in_simulated_time(tmp_path: Path) -> None:
