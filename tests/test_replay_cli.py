@@ -265,3 +265,53 @@ def test_a_signal_ends_a_real_time_replay_cleanly(recordings: dict[str, Path], t
     run_log = read_run_log(log)
     assert run_log.meta["outcome"] == "interrupted" and not run_log.recovered
     assert run_log.events[-1].kind == "abort" and len(run_log.states) > 50
+
+
+# -- an uneven chair (issue 19): recorded and recovered across its fixed points' neighbourhoods
+
+UNEVEN = {"motor_tau": 0.15, "motor_tau_left": 0.3, "radius_scale_left": 0.996, "delay": 0.02,
+          "max_wheel_accel": 4.0}
+"""The chair of issue 19: right motor 0.15 s, left 0.3 s, left wheel 0.4 % small, 20 ms, 4 rad/s²
+(python-can's ``CAN_CONFIG`` hands them to the simulated chair, for record and replay alike)."""
+SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"
+
+
+def record_uneven(name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    monkeypatch.setenv("CAN_CONFIG", json.dumps(UNEVEN))
+    path = tmp_path / f"{name}.mcap"
+    assert run(["record", "--script", str(SAMPLES / f"{name}.toml"), "-o", str(path)]) == 0
+    return path
+
+
+@pytest.mark.slow
+def test_uneven_chair_recording_is_recovered_across_its_stops(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The bathroom drive recorded on the uneven chair: its stops are labelled where the chair
+    came to rest (3 pieces), ``check`` passes it by waiving only the braking curl and starting
+    pull, and the replay on the same chair completes with a clean jump at every fixed point."""
+    recording = record_uneven("bathroom", tmp_path, monkeypatch)
+    model = path_of(recording)
+    assert len(model.pieces) == 3
+    assert run(["check", str(recording)]) == 0
+    assert "waived near fixed points" in capsys.readouterr().out
+    code, log = replay(recording, tmp_path)
+    assert code == 0 and log is not None
+    assert log.meta["outcome"] == "completed"
+    jumps = [e for e in log.events if e.kind == "jump"]
+    assert len(jumps) == len(model.pieces) - 1
+    assert max(abs(s.e_y) for s in log.states) < 0.02  # measured 1.56 cm; the supervisor: 10 cm
+    truth = log.truth[-1]
+    assert math.hypot(truth.x, truth.y) < 0.03  # measured 2.2 cm (odometry)
+
+
+@pytest.mark.xfail(strict=True, reason="the engine loses uniqueness right after the jump onto a "
+                   "nearly in-place turn's braking curl, which check waives (docs/fixed_points.md)")
+def test_uneven_chair_five_pieces_is_recovered(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    recording = record_uneven("five_pieces", tmp_path, monkeypatch)
+    assert run(["check", str(recording)]) == 0
+    code, log = replay(recording, tmp_path)
+    assert code == 0 and log is not None
+    assert len([e for e in log.events if e.kind == "jump"]) == len(path_of(recording).pieces) - 1
