@@ -3,7 +3,7 @@
 While the user drives, the chair's two free-running int32 encoder registers are read at the
 bus rate (up to about 8,000 frames/s). Only a few of those pairs are kept:
 
-* the first pair and the last pair, always;
+* the first pair, always, and the last unless the stream ends inside a labelled stop;
 * a pair (N_R, N_L) whose increments relative to the **last kept pair** satisfy
 
       (ΔN_R)² + (ΔN_L)² ≥ Δ_max                                   (paper, section 6)
@@ -26,10 +26,11 @@ Nothing else is kept. Counts are unwrapped across the int32 wraparound first
 differ by less than 2³¹ counts (at 15,872 counts per wheel turn that is 135,000 turns
 between two frames).
 
-Two consequences worth knowing (the path model handles both: it splits at zero-length
-intervals and drops one-sample pieces): when the sample at which the chair came to rest
-itself crossed Δ_max, the stop label lands on a later sample with the same counts; and the
-last sample of a recording that ends at rest repeats the counts of the stop before it.
+Consequences worth knowing (the path model handles them: it splits at zero-length intervals
+and drops one-sample pieces): when the sample at which the chair came to rest itself crossed
+Δ_max, the stop label lands on a later sample with the same counts; and a recording that ends
+inside a labelled stop ends on the stop — a last reading after it, with the wheels still
+creeping within ``still_counts``, would make a piece of its own of that creep.
 
 Recordings made before this rule (a stop labelled ``stop_time`` after the first of a run of
 readings within the tolerance of that first one) read and split exactly as before: the
@@ -185,8 +186,9 @@ class Decimator:
         return None
 
     def finish(self) -> EncoderSample | None:
-        """End of the stream: the last pushed sample if it was not kept, else ``None``."""
-        if self._last is None or self._last_kept:
+        """End of the stream: the last pushed sample if it was not kept and the stream does
+        not end inside a labelled stop, else ``None``."""
+        if self._last is None or self._last_kept or self._still:
             return None
         t, nr, nl = self._last
         return self._keep(t, nr, nl, False)

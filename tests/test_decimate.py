@@ -102,7 +102,7 @@ def test_long_stop_labelled_once_at_stop_time() -> None:
     assert len(stops) == 1
     assert math.isclose(stops[0].t, 1.0)  # 0.5 s after the chair came to rest at t = 0.5
     assert stops[0].n_right == 100
-    assert out[-1].t == t[-1]
+    assert out[-1] == stops[0]  # it ends inside the stop: the stop stands for the rest
 
 
 def test_stop_confirmed_at_the_earliest_still_moment() -> None:
@@ -151,7 +151,7 @@ def test_two_stops_each_labelled() -> None:
     right = [0] * 5 + [50] * 10 + [60] * 5  # at rest at the start, moves, rests twice
     out = decimate(t, right, right, config)
     assert [(round(s.t, 6), s.stop) for s in out] == [
-        (0.0, False), (0.3, True), (0.8, True), (1.8, True), (1.9, False),
+        (0.0, False), (0.3, True), (0.8, True), (1.8, True),
     ]
 
 
@@ -286,7 +286,8 @@ def test_decimator_properties(data: st.DataObject, config: Decimation, tolerance
     assert [(s.n_right, s.n_left) for s in out] == [(stream.right[k], stream.left[k]) for k in kept]
     assert kept == sorted(set(kept))
     assert kept[0] == 0
-    assert kept[-1] == last
+    # the last reading is kept unless the stream ends inside a labelled stop
+    assert kept[-1] == last or still_at(stream, last, config.stop_time, tolerance)
     # A stop is labelled at each first still reading (the earliest moment), once per
     # standstill: so every labelled stop is preceded by stop_time of stillness.
     stops = [k for k, s in zip(kept, out, strict=True) if s.stop]
@@ -297,6 +298,8 @@ def test_decimator_properties(data: st.DataObject, config: Decimation, tolerance
         assert all(delta2(stream, prev, j) < config.delta_max for j in range(prev + 1, cur))
         if not sample.stop and cur != last:
             assert delta2(stream, prev, cur) >= config.delta_max
+    if kept[-1] != last:  # the stop stood for the rest: nothing finished after it
+        assert out[-1].stop or still_at(stream, kept[-1], config.stop_time, tolerance)
     # The convenience function keeps the same samples.
     assert decimate(stream.t, stream.raw_right, stream.raw_left, config, tolerance) == out
 

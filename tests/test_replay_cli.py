@@ -285,33 +285,36 @@ def record_uneven(name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) ->
 
 @pytest.mark.slow
 def test_uneven_chair_recording_is_recovered_across_its_stops(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The bathroom drive recorded on the uneven chair: its stops are labelled where the chair
-    came to rest (3 pieces), ``check`` passes it by waiving only the braking curl and starting
-    pull, and the replay on the same chair completes with a clean jump at every fixed point."""
+    came to rest (3 pieces: no line runs into the turn), and the replay on the same chair
+    completes with a clean jump at every fixed point. ``check`` refuses it today — its
+    braking curls reach 11.7–12.9 mm, past the 10.7 mm the recovery leaves below jump_speed
+    (docs/fixed_points.md) — so the replay is forced."""
     recording = record_uneven("bathroom", tmp_path, monkeypatch)
     model = path_of(recording)
     assert len(model.pieces) == 3
-    assert run(["check", str(recording)]) == 0
-    assert "waived near fixed points" in capsys.readouterr().out
-    code, log = replay(recording, tmp_path)
+    code, log = replay(recording, tmp_path, "--force")
     assert code == 0 and log is not None
     assert log.meta["outcome"] == "completed"
     jumps = [e for e in log.events if e.kind == "jump"]
     assert len(jumps) == len(model.pieces) - 1
-    assert max(abs(s.e_y) for s in log.states) < 0.02  # measured 1.56 cm; the supervisor: 10 cm
+    assert max(abs(s.e_y) for s in log.states) < 0.02  # measured 1.72 cm; supervisor: 10 cm
     truth = log.truth[-1]
-    assert math.hypot(truth.x, truth.y) < 0.03  # measured 2.2 cm (odometry)
+    assert math.hypot(truth.x, truth.y) < 0.03  # measured 2.1 cm (odometry)
 
 
-@pytest.mark.xfail(strict=True, reason="the engine loses uniqueness right after the jump onto a "
-                   "nearly in-place turn's braking curl, which check waives (docs/fixed_points.md)")
-def test_uneven_chair_five_pieces_is_recovered(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+def test_uneven_chair_curl_beyond_the_neighbourhood_is_refused_and_would_abort(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    """five_pieces on the uneven chair: the braking curl of its nearly in-place turns reaches
+    past the neighbourhood the recovery leaves below jump_speed (about 12.6 mm against 10.7),
+    so ``check`` refuses it — and rightly: forced, the replay loses uniqueness right after
+    the jump onto that curl (docs/fixed_points.md)."""
     recording = record_uneven("five_pieces", tmp_path, monkeypatch)
-    assert run(["check", str(recording)]) == 0
-    code, log = replay(recording, tmp_path)
-    assert code == 0 and log is not None
-    assert len([e for e in log.events if e.kind == "jump"]) == len(path_of(recording).pieces) - 1
+    assert run(["check", str(recording)]) == 1
+    assert "uniqueness" in capsys.readouterr().out
+    code, log = replay(recording, tmp_path, "--force")
+    assert code == 1 and log is not None
+    assert log.meta["outcome"] == "aborted" and "uniqueness" in log.meta["reason"]
