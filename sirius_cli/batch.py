@@ -1,6 +1,6 @@
 """Scripted batch evaluation: recordings × scenarios × controllers on the simulated chair.
 
-Each **trial** is one replay of a recording (DESIGN §2, "batch"): the chair starts at the
+Each **trial** is one replay of a recording (docs/design.md §2, "batch"): the chair starts at the
 recording's end pose ⊕ an initial error, and :class:`~sirius_cli.recovery.Recovery` drives it
 back with one controller — the paper's path follower (``pf``), Kanayama's tracking
 (``kanayama``) or pure pursuit with rotate-in-place (``pure-pursuit``). A trial is built by
@@ -50,6 +50,7 @@ from __future__ import annotations
 import csv
 import importlib
 import json
+import logging
 import math
 import multiprocessing
 import statistics
@@ -89,6 +90,8 @@ from sirius_cli.scenarios import Scenario, ScenarioPoint, default_scenario, load
 from sirius_drivers.chair import ChairParams
 from sirius_drivers.codec import ChairCodec, wrap_int32
 from sirius_drivers.simbus import ChairNode, ChairReport, SimOptions, chair_node
+
+logger = logging.getLogger(__name__)
 
 Pose = tuple[float, float, float]
 FloatArray = NDArray[np.float64]
@@ -202,7 +205,8 @@ def plan_trial(
     model keeps the recording's.
     """
     start = offset_pose(model.end_pose, initial_error)
-    options = SimOptions(clock="sim", seed=seed, pose=start, params=chair or ChairParams(),
+    params = chair or ChairParams.from_dynamics(config.chair)
+    options = SimOptions(clock="sim", seed=seed, pose=start, params=params,
                          geometry=config.geometry, layout=config.can)
     return TrialPlan(Recovery(model, controller, config), start, options)
 
@@ -522,10 +526,9 @@ class Chunk:
 
 
 def trial_config(base: SiriusConfig, geometry: RobotGeometry,
-                 settings: Iterable[tuple[str, float]]) -> SiriusConfig:
+                 point: ScenarioPoint) -> SiriusConfig:
     """``base`` with the recording's geometry, then the scenario's config keys on top."""
-    keys = {k: v for k, v in settings if not k.startswith("chair.")}
-    return replace(base, geometry=geometry).with_overrides(keys)
+    return replace(base, geometry=geometry).with_overrides(point.config_settings())
 
 
 def _result(spec: TrialSpec, source: Source, metrics: TrialMetrics) -> TrialResult:
@@ -546,7 +549,7 @@ def _log_meta(source: Source, spec: TrialSpec, config: SiriusConfig) -> dict[str
         "settings": config.to_dict(), "initial_error": list(p.initial_error),
         "bus": {"interface": "sirius batch (bus-free simulated chair)", "channel": None},
         "forced": False, "controller": spec.controller, "scenario": p.scenario,
-        "trial": p.index, "seed": p.seed, "chair": asdict(p.chair_params()),
+        "trial": p.index, "seed": p.seed, "chair": asdict(p.chair_params(config.chair)),
     }
 
 
@@ -554,9 +557,10 @@ def run_trial(chunk: Chunk, spec: TrialSpec, model: PathModel, reference: PathRe
               codec: ChairCodec) -> TrialResult:
     """Run one trial; any exception becomes an ``error`` row instead of ending the batch."""
     try:
-        config = trial_config(chunk.config, chunk.source.geometry, spec.point.settings)
+        config = trial_config(chunk.config, chunk.source.geometry, spec.point)
+        chair = spec.point.chair_params(chunk.config.chair)
         plan = plan_trial(model, config, make_controller(spec.controller, config.gains),
-                          spec.point.initial_error, spec.point.chair_params(), spec.point.seed)
+                          spec.point.initial_error, chair, spec.point.seed)
         if chunk.log_dir is None:
             return _finish(spec, chunk.source, plan, TrialLog(), reference, codec)
         path = _log_path(chunk.log_dir, chunk.source, spec)
@@ -600,10 +604,11 @@ def _fleet_trial(chunk: Chunk, spec: TrialSpec, model: PathModel) -> FleetTrial 
     if spec.controller != "pf" or chunk.log_dir is not None:
         return None
     try:
-        config = trial_config(chunk.config, chunk.source.geometry, spec.point.settings)
-        chair = spec.point.chair_params()
+        config = trial_config(chunk.config, chunk.source.geometry, spec.point)
+        chair = spec.point.chair_params(chunk.config.chair)
         start = offset_pose(model.end_pose, spec.point.initial_error)
-    except Exception:  # the per-trial loop words the error row
+    except Exception as exc:  # the per-trial loop words the error row
+        logger.debug("trial %d runs in the per-trial loop: %s", spec.index, exc)
         return None
     trial = FleetTrial(config, start, chair, spec.point.seed)
     return trial if fleet_supports(trial) else None
@@ -621,7 +626,10 @@ def _run_fleets(chunk: Chunk, model: PathModel, reference: PathReference,
     for group in groups.values():
         try:
             outcomes = Fleet(model, [trial for _, trial in group], codec, reference).run()
-        except Exception:  # the per-trial loop runs these trials, and words any error row
+        except Exception as exc:  # the per-trial loop runs these trials, and words any error row
+            logger.warning("lock-step engine failed on %d trial(s) of %s (%s: %s); running them"
+                           " in the per-trial loop, which is much slower", len(group),
+                           chunk.source.name, type(exc).__name__, exc)
             continue
         for (spec, _), out in zip(group, outcomes, strict=True):
             if out.supported:

@@ -1,9 +1,9 @@
 """The ``sirius`` command line: parse options, call one core function, render the result.
 
-Errors are turned into exit codes in exactly one place, :func:`run` (DESIGN §10):
-0 success, 1 violations found / replay aborted, 2 bad input or usage, 130 interrupted.
-An unexpected exception (a bug) is one line too, with exit 2. ``--debug`` re-raises so the
-traceback shows.
+Errors are turned into exit codes in exactly one place, :func:`run` (docs/design.md §10):
+0 success, 1 violations found / replay aborted, 2 bad input or usage, 70 internal error,
+130 interrupted. An unexpected exception (a bug) is one line too, with exit 70 (EX_SOFTWARE)
+so it is never mistaken for bad input. ``--debug`` re-raises so the traceback shows.
 """
 
 from __future__ import annotations
@@ -16,13 +16,45 @@ import typer
 from typer._click import exceptions as click_exceptions
 
 from sirius_cli import __version__
-from sirius_cli.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, SiriusError
+from sirius_cli.commands.group import LazyCommand, LazyGroup
+from sirius_cli.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_SOFTWARE, SiriusError
+
+
+class _Commands(LazyGroup):
+    """The subcommands in the order a user meets them, each imported only when used."""
+
+    lazy = (
+        LazyCommand("demo", "sirius_cli.commands.demo",
+                    "Record, check, recover and plot a drive on the embedded simulated chair."),
+        LazyCommand("record", "sirius_cli.commands.record",
+                    "Record a drive's encoder counts into a recording (Δ_max rule, stop labels)."),
+        LazyCommand("check", "sirius_cli.commands.check",
+                    "Check that a recorded path may be recovered (curvature bounds, singular "
+                    "points)."),
+        LazyCommand("replay", "sirius_cli.commands.replay",
+                    "Recover a recorded path in reverse with the paper's path follower."),
+        LazyCommand("info", "sirius_cli.commands.info",
+                    "Show what a sirius file or capture holds: kind, times, samples, outcome, "
+                    "channels."),
+        LazyCommand("plot", "sirius_cli.commands.plot",
+                    "Plot a run log (errors, paths, inputs) or a recording (path, singular "
+                    "points)."),
+        LazyCommand("sim", "sirius_cli.commands.sim",
+                    "Run the simulated chair in real time on a CAN bus (Ctrl-C or SIGTERM to "
+                    "stop)."),
+        LazyCommand("drive", "sirius_cli.commands.drive",
+                    "Send a drive script's wheel-speed commands on a CAN bus, in real time."),
+        LazyCommand("batch", "sirius_cli.commands.batch",
+                    "Replay recordings × scenarios × controllers on the simulated chair; "
+                    "summarise."),
+    )
+
 
 app = typer.Typer(
+    cls=_Commands,
     name="sirius",
     help="Record a wheelchair's drive from its wheel encoders and recover it in reverse.",
     no_args_is_help=True,
-    add_completion=False,
     pretty_exceptions_enable=False,
 )
 
@@ -57,30 +89,6 @@ def _root(
     STATE.debug = debug
 
 
-def _register_commands() -> None:
-    """Attach each subcommand module's command to the app, in the order a user meets them."""
-    from sirius_cli.commands import (  # noqa: PLC0415  (commands import lazily)
-        batch,
-        check,
-        demo,
-        drive,
-        plot,
-        record,
-        replay,
-        sim,
-    )
-
-    app.command("demo")(demo.command)
-    app.command("record")(record.command)
-    app.command("check")(check.command)
-    app.command("replay")(replay.command)
-    app.command("plot")(plot.command)
-    app.command("sim")(sim.command)
-    app.command("drive")(drive.command)
-    app.command("batch")(batch.command)
-
-
-_register_commands()
 
 
 def _fail(message: str, code: int) -> int:
@@ -92,7 +100,9 @@ def run(argv: list[str] | None = None) -> int:
     """Run the app on ``argv`` and return the exit code; the one error-to-code mapping."""
     STATE.debug = "--debug" in (argv if argv is not None else sys.argv[1:])
     try:
-        result = app(args=argv, prog_name="sirius", standalone_mode=False)
+        # ``obj=run``: a command that runs other commands (``demo``) gets this runner from its
+        # context instead of importing this module, which imports it.
+        result = app(args=argv, prog_name="sirius", standalone_mode=False, obj=run)
     except SiriusError as exc:
         if STATE.debug:
             raise
@@ -106,7 +116,7 @@ def run(argv: list[str] | None = None) -> int:
         if STATE.debug:
             raise
         return _fail(f"internal error: {type(exc).__name__}: {exc} (--debug shows where)",
-                     EXIT_BAD_INPUT)
+                     EXIT_SOFTWARE)
     # In non-standalone mode typer returns the code of an Exit, and turns Ctrl-C into 130.
     code = result if isinstance(result, int) else 0
     if code == EXIT_INTERRUPTED:

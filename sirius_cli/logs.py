@@ -1,4 +1,4 @@
-"""MCAP recordings, run logs and simulated-truth files (DESIGN §10).
+"""MCAP recordings, run logs and simulated-truth files (docs/design.md §10).
 
 The file format is a contract users script against; this docstring states the choices the
 design leaves open.
@@ -44,8 +44,9 @@ Durability
     flushes the stream (no fsync); writers call it when a second has passed, checked on each
     add, so a SIGKILLed writer loses about the last second. A caller whose stream can go
     quiet calls :meth:`flush` itself. Readers read linearly and in file order (the
-    non-seeking, non-sorting read DESIGN §10 measured), accept a file without a footer or cut
-    inside a record, keep what came before and say so (``recovered``, ``recovery_note``).
+    non-seeking, non-sorting read measured in docs/design.md §10), accept a file without a
+    footer or cut inside a record, keep what came before and say so (``recovered``,
+    ``recovery_note``).
 """
 
 from __future__ import annotations
@@ -61,7 +62,7 @@ import os
 import stat
 import struct
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -74,10 +75,12 @@ from mcap.records import Channel, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
-from sirius_cli import __version__
+from sirius_cli import __version__, foxglove
 from sirius_cli.config import RobotGeometry
 from sirius_cli.errors import BadInputError, ConfigError, FileFormatError
 from sirius_cli.records import EVENT_KINDS, EncoderSample, Event, ReplayState, TruthPose
+
+Pose = tuple[float, float, float]
 
 PROFILE: Final = "sirius"
 SCHEMA_ENCODING: Final = "jsonschema"
@@ -191,6 +194,8 @@ class _Field:
     write: Callable[[Any], Any]
     enum: tuple[str, ...] = ()
     pattern: str = ""
+    optional: bool = False
+    """Absent from files written before it existed; only the channel's last fields may be."""
 
     def schema(self) -> dict[str, Any]:
         """This field's JSON Schema property."""
@@ -204,6 +209,10 @@ class _Field:
 
 def _number(name: str, doc: str) -> _Field:
     return _Field(name, "number", doc, _read_number, _write_number)
+
+
+def _optional_number(name: str, doc: str) -> _Field:
+    return _Field(name, "number", doc, _read_number, _write_number, optional=True)
 
 
 def _integer(name: str, doc: str) -> _Field:
@@ -247,7 +256,7 @@ class _Channel:
             "description": self.doc,
             "type": "object",
             "properties": {f.name: f.schema() for f in self.fields},
-            "required": list(self.names),
+            "required": [f.name for f in self.fields if not f.optional],
         }
 
 
@@ -354,13 +363,16 @@ STATES: Final = _Channel(
         _number("e_y", "cross-path error, m (paper eq. 2)"),
         _number("e_phi", "heading error, rad (paper eq. 2)"),
         _number("d_q", "distance to the path in (x, y, K_φ·φ), m (paper eq. 6)"),
-        _number("nu", "commanded linear speed, m/s"),
-        _number("omega", "commanded angular speed, rad/s"),
+        _number("nu", "the control law's linear speed ν (eq. 14 on the ellipse 5), m/s"),
+        _number("omega", "the control law's angular speed ω, rad/s"),
         _number("k_mov", "motion exigency K_mov, m/s"),
         *_pose_fields("", "odometry pose"),
         *_pose_fields("_des", "projected path pose"),
-        _number("wheel_right", "commanded right wheel speed, rad/s"),
-        _number("wheel_left", "commanded left wheel speed, rad/s"),
+        _number("wheel_right", "right wheel speed the law asks for, (ν + d ω)/R, rad/s"),
+        _number("wheel_left", "left wheel speed the law asks for, (ν − d ω)/R, rad/s"),
+        _optional_number("command_right", "right wheel-speed command sent (the law's speed"
+                         " led by the inner loop for the chair's lag and delay), rad/s"),
+        _optional_number("command_left", "left wheel-speed command sent, rad/s"),
     ),
     ReplayState,
 )
@@ -436,6 +448,8 @@ def _checked_values(channel: _Channel, obj: Mapping[str, object]) -> list[object
         try:
             value = obj[f.name]
         except KeyError:
+            if f.optional:  # a file from before the field: the record's default stands
+                break
             raise ValueError(f"field {f.name!r} is missing") from None
         try:
             values.append(f.read(value))
@@ -598,8 +612,11 @@ class _LogWriter:
         """Write a records.py dataclass: each field coerced to its JSON type, checked finite."""
         obj = {}
         for f, name in zip(channel.fields, channel.names, strict=True):
+            value = getattr(record, name)
+            if f.optional and math.isnan(value):  # not known: left out (read back as NaN)
+                continue
             try:
-                obj[name] = f.write(getattr(record, name))
+                obj[name] = f.write(value)
             except (TypeError, ValueError) as exc:
                 raise BadInputError(
                     f"{self.path}: cannot write a {channel.topic} message: field {name!r} {exc}"
@@ -617,8 +634,14 @@ class _LogWriter:
                 f"{self.path}: cannot write a {channel.topic} message: {exc}"
             ) from None
         cid = self._ids.get(channel.topic) or self._register(channel)
-        base = 0 if channel.absolute else self._start_ns
-        ns = base + int(min(max(t * 1e9, -1e20), 1e20))
+        self._write(cid, data, self._ns(t, channel.absolute))
+
+    def _ns(self, t: float, absolute: bool = False) -> int:
+        """Log time of ``t`` s since the start (or since the epoch, ``absolute``), ns."""
+        base = 0 if absolute else self._start_ns
+        return base + int(min(max(t * 1e9, -1e20), 1e20))
+
+    def _write(self, cid: int, data: bytes, ns: int) -> None:
         ns = min(max(ns, self._last_ns[cid]), _NS_MAX)
         self._last_ns[cid] = ns
         try:
@@ -629,13 +652,25 @@ class _LogWriter:
             raise self._write_error(exc) from None
 
     def _register(self, channel: _Channel) -> int:
-        schema_id = self._mcap.register_schema(
-            channel.schema_name, SCHEMA_ENCODING, channel.schema_data
-        )
-        cid: int = self._mcap.register_channel(channel.topic, MESSAGE_ENCODING, schema_id)
-        self._ids[channel.topic] = cid
+        return self._register_topic(channel.topic, channel.schema_name, channel.schema_data)
+
+    def _register_topic(self, topic: str, schema_name: str, schema_data: bytes) -> int:
+        schema_id = self._mcap.register_schema(schema_name, SCHEMA_ENCODING, schema_data)
+        cid: int = self._mcap.register_channel(topic, MESSAGE_ENCODING, schema_id)
+        self._ids[topic] = cid
         self._last_ns[cid] = 0
         return cid
+
+    def add_foxglove(self, topic: str, schema: str, message: Mapping[str, Any]) -> None:
+        """Write one message in a Foxglove schema (:mod:`sirius_cli.foxglove`); log time is
+        its own ``timestamp``."""
+        if self._closed:
+            raise ValueError(f"{self.path}: the writer is closed")
+        cid = self._ids.get(topic) or self._register_topic(
+            topic, schema, foxglove.schema_data(schema))
+        stamp = message["timestamp"]
+        self._write(cid, _ENCODER.encode(message).encode(),
+                    stamp["sec"] * 1_000_000_000 + stamp["nsec"])
 
     def _write_error(self, exc: OSError) -> BadInputError:
         return BadInputError(f"{self.path}: cannot write: {exc.strerror or exc}")
@@ -677,18 +712,40 @@ class RunLogWriter(_LogWriter):
     _metadata_name = REPLAY_METADATA
 
     def add_state(self, state: ReplayState) -> None:
-        """Append one control step."""
+        """Append one control step (and its Foxglove poses and ``odom`` → ``base_link``)."""
         self._add_record(STATES, state)
+        ns = self._ns(state.t)
+        odom = (state.x, state.y, state.phi)
+        self.add_foxglove("/foxglove/odom", foxglove.POSE_IN_FRAME,
+                          foxglove.pose_in_frame(ns, odom))
+        self.add_foxglove("/foxglove/desired", foxglove.POSE_IN_FRAME,
+                          foxglove.pose_in_frame(ns, (state.x_des, state.y_des, state.phi_des)))
+        self.add_foxglove("/tf", foxglove.FRAME_TRANSFORM, foxglove.frame_transform(ns, odom))
 
     def add_event(self, event: Event) -> None:
         """Append one event; its kind must be one of :data:`~sirius_cli.records.EVENT_KINDS`."""
         if event.kind not in EVENT_KINDS:
             raise ValueError(f"event kind {event.kind!r} is not one of {', '.join(EVENT_KINDS)}")
         self._add_record(EVENTS, event)
+        self.add_foxglove("/foxglove/events", foxglove.LOG,
+                          foxglove.log(self._ns(event.t), event.kind, event.detail))
 
     def add_truth(self, pose: TruthPose) -> None:
-        """Append the simulated chair's true pose."""
+        """Append the simulated chair's true pose (and ``odom`` → ``base_link_true``)."""
         self._add_record(TRUTH, pose)
+        ns, xyphi = self._ns(pose.t), (pose.x, pose.y, pose.phi)
+        self.add_foxglove("/foxglove/truth", foxglove.POSE_IN_FRAME,
+                          foxglove.pose_in_frame(ns, xyphi))
+        self.add_foxglove("/tf", foxglove.FRAME_TRANSFORM,
+                          foxglove.frame_transform(ns, xyphi, foxglove.BASE_LINK_TRUE))
+
+    def add_path(self, poses: Iterable[Pose], stops: Iterable[Pose]) -> None:
+        """The path to recover, for Foxglove: its poses and its stops (t = 0)."""
+        ns = self._ns(0.0)
+        self.add_foxglove("/foxglove/path", foxglove.POSES_IN_FRAME,
+                          foxglove.poses_in_frame(ns, poses))
+        self.add_foxglove("/foxglove/path/stops", foxglove.POSES_IN_FRAME,
+                          foxglove.poses_in_frame(ns, stops))
 
     def set_outcome(self, outcome: str, reason: str) -> None:
         """Record how the replay ended; stored in the metadata when the log closes."""
@@ -763,7 +820,7 @@ _LABELS: Final = {k.metadata_name: k.label for k in (_RECORDING, _RUN_LOG, _TRUT
 # RecordLengthLimitExceeded, InvalidMagic), a short read unpacked (struct.error), a cut zstd
 # frame, a chunk CRC mismatch or bad UTF-8 (ValueError), and a damaged length field — a read
 # of ≥ 2**63 bytes (OverflowError) or a chunk whose uncompressed size zstd cannot allocate.
-_READ_ERRORS: Final = (
+READ_ERRORS: Final = (
     McapError,
     struct.error,
     zstandard.ZstdError,
@@ -840,7 +897,7 @@ class _Scan:
                     if item is not None:
                         self.count += 1
                         yield item
-            except _READ_ERRORS as exc:
+            except READ_ERRORS as exc:
                 self.note = self._describe(exc, stream.tell())
             else:
                 self.complete = True

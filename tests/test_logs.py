@@ -1,5 +1,5 @@
-"""MCAP recordings, run logs and truth files (DESIGN §10, issue 2): round trips, the official
-reader, every bad-file case and recovery of a writer killed with SIGKILL."""
+"""MCAP recordings, run logs and truth files (docs/design.md §10, issue 2): round trips, the
+official reader, every bad-file case and recovery of a writer killed with SIGKILL."""
 
 from __future__ import annotations
 
@@ -113,6 +113,7 @@ class JsonDecoders(DecoderFactory):
 # ----------------------------------------------------------------------------- round trips
 
 
+@pytest.mark.slow
 @FAST
 @given(samples=samples_st, meta=st.dictionaries(st.text(), json_values, max_size=5))
 def test_recording_round_trips(scratch: Path, samples: list[EncoderSample], meta: dict[str, Any]):
@@ -281,6 +282,12 @@ EXPECTED_TOPICS = {
         "/sirius/replay/state": "sirius.ReplayState",
         "/sirius/replay/events": "sirius.Event",
         "/sim/truth": "sirius.TruthPose",
+        # Foxglove-native channels beside them (sirius_cli.foxglove, tests/test_foxglove.py)
+        "/foxglove/odom": "foxglove.PoseInFrame",
+        "/foxglove/desired": "foxglove.PoseInFrame",
+        "/foxglove/truth": "foxglove.PoseInFrame",
+        "/tf": "foxglove.FrameTransform",
+        "/foxglove/events": "foxglove.Log",
     },
     "truth": {"/sim/truth": "sirius.TruthPose"},
 }
@@ -304,6 +311,8 @@ def test_official_mcap_reader_reads_every_file_kind(tmp_path: Path, kind: str):
         assert item.schema is not None and item.schema.encoding == "jsonschema"
         assert item.channel.message_encoding == "json"
         assert item.message.log_time == item.message.publish_time
+        if item.schema.name.startswith("foxglove."):
+            continue  # timed by their own timestamp: tests/test_foxglove.py
         t = item.decoded_message["timestamp" if item.channel.topic == "/can/raw" else "t"]
         base = 0 if item.channel.topic == "/can/raw" else START_NS
         assert abs(item.message.log_time - (base + t * 1e9)) < 1e3  # ns (float rounding)
@@ -341,6 +350,8 @@ def satisfies(schema: dict[str, Any], message: dict[str, Any]) -> bool:
         if name not in message:
             return False
     for name, prop in schema["properties"].items():
+        if name not in message:  # not required (checked above): absent is allowed
+            continue
         value, kinds = (
             message[name],
             prop["type"] if isinstance(prop["type"], list) else [prop["type"]],
@@ -364,7 +375,10 @@ def test_schemas_document_exactly_the_record_fields(channel: Any, record_type: t
     schema = json.loads(channel.schema_data)
     assert schema["title"] == channel.schema_name and schema["type"] == "object"
     names = [f.name for f in dataclasses.fields(record_type)]
-    assert list(schema["properties"]) == names and schema["required"] == names
+    # fields added after files existed are optional (old files lack them), the rest required
+    required = [f.name for f in channel.fields if not f.optional]
+    assert list(schema["properties"]) == names and schema["required"] == required
+    assert set(names) - set(required) <= {"command_right", "command_left"}
     assert all(prop["description"] for prop in schema["properties"].values())
 
 
@@ -373,6 +387,8 @@ def test_every_written_message_satisfies_its_schema(tmp_path: Path):
         with path.open("rb") as stream:
             for schema, _, message in make_reader(stream).iter_messages():
                 assert schema is not None
+                if schema.name.startswith("foxglove."):
+                    continue  # Foxglove's schemas: validated in tests/test_foxglove.py
                 assert satisfies(json.loads(schema.data), json.loads(message.data))
     assert not satisfies(
         json.loads(CAN_RAW.schema_data), {**frame_to_json(can.Message()), "data": "0A"}
@@ -429,6 +445,7 @@ def test_not_an_mcap_file(tmp_path: Path, content: bytes):
     assert "not an MCAP file" in problem(tmp_path / "x.mcap")
 
 
+@pytest.mark.slow
 def test_truncated_at_every_offset_recovers_a_prefix_or_says_why(tmp_path: Path):
     """Every cut of a many-chunk file reads as a prefix of its samples, or fails clearly."""
     samples = ramp(12)
@@ -693,6 +710,7 @@ def read_counts(stream: Any, into: list[tuple[float, int]]) -> None:
         into.append((time.monotonic(), int(line)))
 
 
+@pytest.mark.slow
 def test_sigkilled_writer_loses_at_most_about_a_second(tmp_path: Path):
     rec, run = tmp_path / "rec.mcap", tmp_path / "run.mcap"
     child = subprocess.Popen(

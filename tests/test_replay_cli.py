@@ -26,7 +26,8 @@ SIRIUS = [sys.executable, "-m", "sirius_cli"]
 GROUP = UdpMulticastBus.DEFAULT_GROUP_IPv4
 CODEC = ChairCodec()
 STATE_FIELDS = ["t", "piece", "r", "e_x", "e_y", "e_phi", "d_q", "nu", "omega", "k_mov", "x",
-                "y", "phi", "x_des", "y_des", "phi_des", "wheel_right", "wheel_left"]
+                "y", "phi", "x_des", "y_des", "phi_des", "wheel_right", "wheel_left",
+                "command_right", "command_left"]
 
 
 @pytest.fixture(scope="module")
@@ -57,6 +58,7 @@ def distance_to_start(log: RunLog) -> float:
     return math.hypot(last.x, last.y)  # recordings start at the origin
 
 
+@pytest.mark.slow
 def test_five_piece_drive_is_recovered(recordings: dict[str, Path], tmp_path: Path) -> None:
     code, log = replay(recordings["five_pieces"], tmp_path)
     assert code == 0 and log is not None
@@ -195,6 +197,7 @@ def wait_for(predicate: object, timeout: float = 40.0) -> None:
     raise AssertionError("timed out")
 
 
+@pytest.mark.slow
 @pytest.mark.netns
 def test_killing_the_chair_mid_replay_aborts_within_200_ms(
     recordings: dict[str, Path], tmp_path: Path, netns: list[str]
@@ -245,6 +248,7 @@ def test_initial_error_is_refused_on_a_real_bus(recordings: dict[str, Path], tmp
     assert not (tmp_path / "straight.run.mcap").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 130), (signal.SIGINT, 130)])
 def test_a_signal_ends_a_real_time_replay_cleanly(recordings: dict[str, Path], tmp_path: Path,
                                                   sig: int, code: int) -> None:
