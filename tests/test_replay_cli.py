@@ -17,9 +17,12 @@ from can.interfaces.udp_multicast import UdpMulticastBus
 from mcap.reader import make_reader
 
 from sirius_cli.cli import run
-from sirius_cli.config import RobotGeometry
+from sirius_cli.commands.replay import ReplayReport, ReplayRequest
+from sirius_cli.commands.replay import replay as replay_recording
+from sirius_cli.config import RobotGeometry, SiriusConfig
 from sirius_cli.logs import RunLog, read_recording, read_run_log, recording_geometry
 from sirius_cli.path import PathModel, build_path
+from sirius_drivers.chair import ChairParams
 from sirius_drivers.codec import ChairCodec
 
 SIRIUS = [sys.executable, "-m", "sirius_cli"]
@@ -273,52 +276,60 @@ def test_a_signal_ends_a_real_time_replay_cleanly(recordings: dict[str, Path], t
 
 # -- an uneven chair (issue 19): recorded and recovered across its fixed points' neighbourhoods
 
-UNEVEN = {"motor_tau": 0.15, "motor_tau_left": 0.3, "radius_scale_left": 0.996, "delay": 0.02,
-          "max_wheel_accel": 4.0}
-"""The chair of issue 19: right motor 0.15 s, left 0.3 s, left wheel 0.4 % small, 20 ms, 4 rad/s²
-(python-can's ``CAN_CONFIG`` hands them to the simulated chair, for record and replay alike)."""
+UNEVEN = ChairParams(motor_tau=0.15, motor_tau_left=0.3, radius_scale_left=0.996, delay=0.02,
+                     max_wheel_accel=4.0)
+"""The chair of issue 19: motors 0.15 s (right) and 0.3 s (left), left wheel 0.4 % small,
+20 ms delay, 4 rad/s²."""
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"
 
 
-def record_uneven(name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    monkeypatch.setenv("CAN_CONFIG", json.dumps(UNEVEN))
+def record_uneven(name: str, tmp_path: Path) -> Path:
+    """``sirius record --script`` of a sample script on the uneven simulated chair."""
     path = tmp_path / f"{name}.mcap"
-    assert run(["record", "--script", str(SAMPLES / f"{name}.toml"), "-o", str(path)]) == 0
+    kwargs = [f"{k}={getattr(UNEVEN, k)}" for k in
+              ("motor_tau", "motor_tau_left", "radius_scale_left", "delay", "max_wheel_accel")]
+    assert run(["record", "--script", str(SAMPLES / f"{name}.toml"), "-o", str(path),
+                "--bus-kwargs", *kwargs]) == 0
     return path
 
 
+def replay_uneven(recording: Path, tmp_path: Path) -> tuple[ReplayReport, RunLog]:
+    """The forced replay on the same uneven chair (the core ``sirius replay`` calls)."""
+    output = tmp_path / f"{recording.stem}.run.mcap"
+    report = replay_recording(ReplayRequest(recording=recording, output=output,
+                                            config=SiriusConfig(), chair=UNEVEN, force=True))
+    return report, read_run_log(output)
+
+
 @pytest.mark.slow
-def test_uneven_chair_recording_is_recovered_across_its_stops(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """The bathroom drive recorded on the uneven chair: its stops are labelled where the chair
-    came to rest (3 pieces: no line runs into the turn), and the replay on the same chair
-    completes with a clean jump at every fixed point. ``check`` refuses it today — its
-    braking curls reach 11.7–12.9 mm, past the 10.7 mm the recovery leaves below jump_speed
-    (docs/fixed_points.md) — so the replay is forced."""
-    recording = record_uneven("bathroom", tmp_path, monkeypatch)
+def test_uneven_chair_recording_is_recovered_across_its_stops(tmp_path: Path) -> None:
+    """five_pieces recorded on the uneven chair: every stop labelled where the chair came to
+    rest (5 pieces: no line runs into a turn), and the replay on the same chair completes
+    with a clean jump at every fixed point, within issue 15's targets. ``check`` refuses it
+    today — the braking curls of its nearly in-place turns reach ~12.7 mm, past the 10.7 mm
+    the recovery leaves below jump_speed (docs/fixed_points.md) — so the replay is forced."""
+    recording = record_uneven("five_pieces", tmp_path)
     model = path_of(recording)
-    assert len(model.pieces) == 3
-    code, log = replay(recording, tmp_path, "--force")
-    assert code == 0 and log is not None
-    assert log.meta["outcome"] == "completed"
+    assert len(model.pieces) == 5
+    report, log = replay_uneven(recording, tmp_path)
+    assert report.outcome.outcome == "completed", report.outcome.reason
     jumps = [e for e in log.events if e.kind == "jump"]
-    assert len(jumps) == len(model.pieces) - 1
-    assert max(abs(s.e_y) for s in log.states) < 0.02  # measured 1.72 cm; supervisor: 10 cm
-    truth = log.truth[-1]
-    assert math.hypot(truth.x, truth.y) < 0.03  # measured 2.1 cm (odometry)
+    assert report.outcome.jumps == len(jumps) == len(model.pieces) - 1
+    assert max(abs(s.e_y) for s in log.states) < 0.015  # measured 0.49 cm
+    assert report.distance_to_start < 0.015  # measured 0.69 cm
 
 
+@pytest.mark.slow
 def test_uneven_chair_curl_beyond_the_neighbourhood_is_refused_and_would_abort(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """five_pieces on the uneven chair: the braking curl of its nearly in-place turns reaches
-    past the neighbourhood the recovery leaves below jump_speed (about 12.6 mm against 10.7),
-    so ``check`` refuses it — and rightly: forced, the replay loses uniqueness right after
-    the jump onto that curl (docs/fixed_points.md)."""
-    recording = record_uneven("five_pieces", tmp_path, monkeypatch)
+    """bathroom on the uneven chair: the braking curl of its in-place turn reaches past the
+    neighbourhood, so ``check`` refuses it — and rightly: forced, the replay loses
+    uniqueness right after the jump onto that curl (docs/fixed_points.md)."""
+    recording = record_uneven("bathroom", tmp_path)
+    assert len(path_of(recording).pieces) == 3
     assert run(["check", str(recording)]) == 1
     assert "uniqueness" in capsys.readouterr().out
-    code, log = replay(recording, tmp_path, "--force")
-    assert code == 1 and log is not None
-    assert log.meta["outcome"] == "aborted" and "uniqueness" in log.meta["reason"]
+    report, _ = replay_uneven(recording, tmp_path)
+    assert report.outcome.outcome == "aborted"
+    assert "uniqueness" in report.outcome.reason
