@@ -184,7 +184,7 @@ class Verdict(IntEnum):
 
 def verdict(status: Real, breach: Real, stalled_for: Real, remaining: Real, speed: Real,
             tuning: TuningLike, overshoot: Real, coast: Real = 0.0,
-            mismatched: Real = False) -> Real:
+            mismatched: Real = False, within: Real | None = None) -> Real:
     """The :class:`Verdict` (an int, or one per trial) of a step with controller ``status``.
 
     ``remaining``: motion distance to the piece's start (m, negative past it); ``speed``:
@@ -192,11 +192,12 @@ def verdict(status: Real, breach: Real, stalled_for: Real, remaining: Real, spee
     get (m; the e_x limit), beyond which it is not slowing down to jump and must stop;
     ``coast``: how far the chair still moves after a zero command (m, from the chair model:
     its delay and lag), so the chair arrives when it will *come to rest* within
-    ``jump_distance``; ``mismatched``: the wheels left the chair model's prediction
-    (:data:`Verdict.MISMATCH`).
+    ``within`` of the point (default ``jump_distance``; the end uses ``rest_distance``);
+    ``mismatched``: the wheels left the chair model's prediction (:data:`Verdict.MISMATCH`).
     """
+    within = tuning.jump_distance if within is None else within
     failed = (status != int(Status.OK)) & (status != int(Status.END))
-    near = (remaining - coast <= tuning.jump_distance) & (speed <= tuning.jump_speed)
+    near = (remaining - coast <= within) & (speed <= tuning.jump_speed)
     arrived = (status == int(Status.END)) | near
     return ew.select(failed, int(Verdict.FAILED), ew.select(
         breach, int(Verdict.BREACH), ew.select(
