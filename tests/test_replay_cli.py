@@ -302,34 +302,24 @@ def replay_uneven(recording: Path, tmp_path: Path) -> tuple[ReplayReport, RunLog
 
 
 @pytest.mark.slow
-def test_uneven_chair_recording_is_recovered_across_its_stops(tmp_path: Path) -> None:
-    """five_pieces recorded on the uneven chair: every stop labelled where the chair came to
-    rest (5 pieces: no line runs into a turn), and the replay on the same chair completes
-    with a clean jump at every fixed point, within issue 15's targets. ``check`` refuses it
-    today — the braking curls of its nearly in-place turns reach ~12.7 mm, past the 10.7 mm
-    the recovery leaves below jump_speed (docs/fixed_points.md) — so the replay is forced."""
-    recording = record_uneven("five_pieces", tmp_path)
+@pytest.mark.parametrize(("name", "pieces"), [("five_pieces", 5), ("bathroom", 3)])
+def test_uneven_chair_recording_is_recovered_across_its_stops(
+    name: str, pieces: int, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A sample drive recorded on the uneven chair: every stop labelled where the chair came
+    to rest (no line runs into a turn), and the replay on the same chair completes with a
+    clean jump at every fixed point, within issue 15's targets. ``check`` refuses these
+    recordings today — the braking curls of their (nearly) in-place turns reach 12–13 mm,
+    past the 10.7 mm the recovery leaves below jump_speed (docs/fixed_points.md) — so the
+    replay is forced; the engine as merged recovers them all the same."""
+    recording = record_uneven(name, tmp_path)
     model = path_of(recording)
-    assert len(model.pieces) == 5
+    assert len(model.pieces) == pieces
+    assert run(["check", str(recording)]) == 1
+    assert "uniqueness" in capsys.readouterr().out
     report, log = replay_uneven(recording, tmp_path)
     assert report.outcome.outcome == "completed", report.outcome.reason
     jumps = [e for e in log.events if e.kind == "jump"]
     assert report.outcome.jumps == len(jumps) == len(model.pieces) - 1
-    assert max(abs(s.e_y) for s in log.states) < 0.015  # measured 0.49 cm
-    assert report.distance_to_start < 0.015  # measured 0.69 cm
-
-
-@pytest.mark.slow
-def test_uneven_chair_curl_beyond_the_neighbourhood_is_refused_and_would_abort(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    """bathroom on the uneven chair: the braking curl of its in-place turn reaches past the
-    neighbourhood, so ``check`` refuses it — and rightly: forced, the replay loses
-    uniqueness right after the jump onto that curl (docs/fixed_points.md)."""
-    recording = record_uneven("bathroom", tmp_path)
-    assert len(path_of(recording).pieces) == 3
-    assert run(["check", str(recording)]) == 1
-    assert "uniqueness" in capsys.readouterr().out
-    report, _ = replay_uneven(recording, tmp_path)
-    assert report.outcome.outcome == "aborted"
-    assert "uniqueness" in report.outcome.reason
+    assert max(abs(s.e_y) for s in log.states) < 0.015  # measured 0.49 and 0.51 cm
+    assert report.distance_to_start < 0.015  # measured 0.69 and 0.72 cm
