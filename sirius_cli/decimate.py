@@ -3,32 +3,38 @@
 While the user drives, the chair's two free-running int32 encoder registers are read at the
 bus rate (up to about 8,000 frames/s). Only a few of those pairs are kept:
 
-* the first pair and the last pair, always;
+* the first pair, always, and the last unless the stream ends inside a labelled stop;
 * a pair (N_R, N_L) whose increments relative to the **last kept pair** satisfy
 
       (ΔN_R)² + (ΔN_L)² ≥ Δ_max                                   (paper, section 6)
 
   — the first sample that crosses the threshold is the one kept;
-* one pair per **stop**, labelled ``stop=True``: a stop is a run of consecutive samples in
-  which both wheels are *still* for at least ``stop_time`` seconds. "Still" means that both
-  counts stay within ``still_tolerance`` counts of the counts at the first sample of the
-  run (the run's *anchor*); the default tolerance is ``decimation.still_counts`` = 16
-  counts (about 1 mm of rim travel with the default wheels), because a braking chair
-  creeps on its motor lag for most of a second and "exactly unchanged counts" would miss
-  real stops; 0 asks for counts exactly unchanged. The labelled sample is the first
-  sample of the run whose time is at least ``stop_time`` after the anchor's; a stop is
-  labelled once however long it lasts, and a new run starts when a count leaves the
-  tolerance band.
+* one pair per **stop**, labelled ``stop=True``, where the chair came to rest. The wheels are
+  *still* at reading time t when, over the last ``stop_time`` T (the readings from the last
+  one at or before t − T up to t), each wheel's counts stayed within ``still_counts`` of each
+  other (max − min ≤ tolerance: a sliding window, so a creeping or jittering wheel is judged
+  by its spread, not by where a run of readings happened to start). The stop is labelled on
+  the first reading at which that holds — the earliest moment the standstill is known — so
+  every stop is preceded by ``stop_time`` of stillness, and the braking creep inside that
+  window (at most ``still_counts`` per wheel) is folded into the stop: it ends the piece it
+  belongs to as its last, short interval. A stop is labelled once however long the wheels
+  stay still; it ends when a window is no longer still. ``docs/fixed_points.md`` says why
+  the label goes there and how large the tolerance may be.
 
 Nothing else is kept. Counts are unwrapped across the int32 wraparound first
 (:class:`Unwrapper`), so kept counts are unbounded Python ints; consecutive raw readings must
 differ by less than 2³¹ counts (at 15,872 counts per wheel turn that is 135,000 turns
 between two frames).
 
-Two consequences worth knowing (the path model handles both: it splits at zero-length
-intervals and drops one-sample pieces): when the sample at which the chair came to rest
-itself crossed Δ_max, the stop label lands on a later sample with the same counts; and the
-last sample of a recording that ends at rest repeats the counts of the stop before it.
+Consequences worth knowing (the path model handles them: it splits at zero-length intervals
+and drops one-sample pieces): when the sample at which the chair came to rest itself crossed
+Δ_max, the stop label lands on a later sample with the same counts; and a recording that ends
+inside a labelled stop ends on the stop — a last reading after it, with the wheels still
+creeping within ``still_counts``, would make a piece of its own of that creep.
+
+Recordings made before this rule (a stop labelled ``stop_time`` after the first of a run of
+readings within the tolerance of that first one) read and split exactly as before: the
+label is stored with its sample, and the path model only asks where it is.
 
 The module is pure: no I/O, no clock. :meth:`Decimator.push` is the hot path of
 ``sirius record`` and is kept to a few integer operations.
@@ -36,6 +42,7 @@ The module is pure: no I/O, no clock. :meth:`Decimator.push` is the hot path of
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 from typing import TypeVar
 
@@ -93,7 +100,8 @@ class Decimator:
     config
         Δ_max (counts²) and the stop time (s).
     still_tolerance
-        Largest count change, per wheel, that still counts as standing still (counts, ≥ 0);
+        Largest spread of a wheel's counts over the last ``stop_time`` that still counts as
+        standing still (counts, ≥ 0);
         ``None`` takes ``config.still_counts``.
 
     Examples
@@ -111,18 +119,20 @@ class Decimator:
     """
 
     __slots__ = (
-        "_anchor_left",
-        "_anchor_right",
-        "_anchor_t",
         "_delta_max",
+        "_hi_left",
+        "_hi_right",
         "_kept_left",
         "_kept_right",
-        "_labelled",
         "_last",
         "_last_kept",
+        "_lo_left",
+        "_lo_right",
+        "_still",
         "_stop_time",
         "_tolerance",
         "_unwrap",
+        "_window",
         "kept",
         "pushed",
         "stops",
@@ -138,9 +148,15 @@ class Decimator:
         self._tolerance = int(still_tolerance)
         self._unwrap = Unwrapper()
         self._kept_right = self._kept_left = 0
-        self._anchor_t = 0.0
-        self._anchor_right = self._anchor_left = 0
-        self._labelled = False
+        self._window: deque[tuple[int, float]] = deque()
+        """(index, t) of the readings of the last ``stop_time`` (from the last one at or
+        before t − T)."""
+        # monotone deques of (index, count): each wheel's largest and smallest in the window
+        self._hi_right: deque[tuple[int, int]] = deque()
+        self._lo_right: deque[tuple[int, int]] = deque()
+        self._hi_left: deque[tuple[int, int]] = deque()
+        self._lo_left: deque[tuple[int, int]] = deque()
+        self._still = False
         self._last: tuple[float, int, int] | None = None
         self._last_kept = False
         self.pushed = 0
@@ -155,36 +171,41 @@ class Decimator:
         nr, nl = self._unwrap.push(n_right_raw, n_left_raw)
         self._last = (t, nr, nl)
         self.pushed += 1
-        if self.pushed == 1:
-            self._new_run(t, nr, nl)
-            return self._keep(t, nr, nl, False)
-        tol = self._tolerance
-        if abs(nr - self._anchor_right) <= tol and abs(nl - self._anchor_left) <= tol:
-            if not self._labelled and t - self._anchor_t >= self._stop_time:
-                self._labelled = True
+        if self._slide(t, nr, nl):
+            if not self._still:
+                self._still = True
                 self.stops += 1
                 return self._keep(t, nr, nl, True)
         else:
-            self._new_run(t, nr, nl)
+            self._still = False
         dr = nr - self._kept_right
         dl = nl - self._kept_left
-        if dr * dr + dl * dl >= self._delta_max:
+        if self.pushed == 1 or dr * dr + dl * dl >= self._delta_max:
             return self._keep(t, nr, nl, False)
         self._last_kept = False
         return None
 
     def finish(self) -> EncoderSample | None:
-        """End of the stream: the last pushed sample if it was not kept, else ``None``."""
-        if self._last is None or self._last_kept:
+        """End of the stream: the last pushed sample if it was not kept and the stream does
+        not end inside a labelled stop, else ``None``."""
+        if self._last is None or self._last_kept or self._still:
             return None
         t, nr, nl = self._last
         return self._keep(t, nr, nl, False)
 
-    def _new_run(self, t: float, nr: int, nl: int) -> None:
-        self._anchor_t = t
-        self._anchor_right = nr
-        self._anchor_left = nl
-        self._labelled = False
+    def _slide(self, t: float, nr: int, nl: int) -> bool:
+        """Add the reading to the window; whether the wheels were still over the last
+        ``stop_time`` (each wheel's spread within the tolerance)."""
+        index = self.pushed
+        window = self._window
+        window.append((index, t))
+        cut = t - self._stop_time
+        while len(window) > 1 and window[1][1] <= cut:
+            window.popleft()
+        first, t_first = window[0]
+        spread_r = _extend(self._hi_right, self._lo_right, index, nr, first)
+        spread_l = _extend(self._hi_left, self._lo_left, index, nl, first)
+        return t_first <= cut and spread_r <= self._tolerance and spread_l <= self._tolerance
 
     def _keep(self, t: float, nr: int, nl: int, stop: bool) -> EncoderSample:
         self._kept_right = nr
@@ -192,6 +213,23 @@ class Decimator:
         self._last_kept = True
         self.kept += 1
         return EncoderSample(t, nr, nl, stop)
+
+
+def _extend(hi: deque[tuple[int, int]], lo: deque[tuple[int, int]], index: int, count: int,
+            first: int) -> int:
+    """Push ``count`` (reading ``index``) into a wheel's monotone max/min deques, drop the
+    entries before the window's ``first`` reading, and return the spread max − min, counts."""
+    while hi and hi[-1][1] <= count:
+        hi.pop()
+    hi.append((index, count))
+    while lo and lo[-1][1] >= count:
+        lo.pop()
+    lo.append((index, count))
+    while hi[0][0] < first:
+        hi.popleft()
+    while lo[0][0] < first:
+        lo.popleft()
+    return hi[0][1] - lo[0][1]
 
 
 def decimate(

@@ -17,9 +17,12 @@ from can.interfaces.udp_multicast import UdpMulticastBus
 from mcap.reader import make_reader
 
 from sirius_cli.cli import run
-from sirius_cli.config import RobotGeometry
+from sirius_cli.commands.replay import ReplayReport, ReplayRequest
+from sirius_cli.commands.replay import replay as replay_recording
+from sirius_cli.config import RobotGeometry, SiriusConfig
 from sirius_cli.logs import RunLog, read_recording, read_run_log, recording_geometry
 from sirius_cli.path import PathModel, build_path
+from sirius_drivers.chair import ChairParams
 from sirius_drivers.codec import ChairCodec
 
 SIRIUS = [sys.executable, "-m", "sirius_cli"]
@@ -310,3 +313,54 @@ def test_a_truncated_recording_replays_on_the_simulated_chair_with_a_note(
     out = capsys.readouterr().out
     assert code == 0 and log is not None and log.meta["outcome"] == "completed"
     assert "note: the recording is truncated: the file is cut off at byte" in out
+
+
+# -- an uneven chair (issue 19): recorded and recovered across its fixed points' neighbourhoods
+
+UNEVEN = ChairParams(motor_tau=0.15, motor_tau_left=0.3, radius_scale_left=0.996, delay=0.02,
+                     max_wheel_accel=4.0)
+"""The chair of issue 19: motors 0.15 s (right) and 0.3 s (left), left wheel 0.4 % small,
+20 ms delay, 4 rad/s²."""
+SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"
+
+
+def record_uneven(name: str, tmp_path: Path) -> Path:
+    """``sirius record --script`` of a sample script on the uneven simulated chair."""
+    path = tmp_path / f"{name}.mcap"
+    kwargs = [f"{k}={getattr(UNEVEN, k)}" for k in
+              ("motor_tau", "motor_tau_left", "radius_scale_left", "delay", "max_wheel_accel")]
+    assert run(["record", "--script", str(SAMPLES / f"{name}.toml"), "-o", str(path),
+                "--bus-kwargs", *kwargs]) == 0
+    return path
+
+
+def replay_uneven(recording: Path, tmp_path: Path) -> tuple[ReplayReport, RunLog]:
+    """The forced replay on the same uneven chair (the core ``sirius replay`` calls)."""
+    output = tmp_path / f"{recording.stem}.run.mcap"
+    report = replay_recording(ReplayRequest(recording=recording, output=output,
+                                            config=SiriusConfig(), chair=UNEVEN, force=True))
+    return report, read_run_log(output)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("name", "pieces"), [("five_pieces", 5), ("bathroom", 3)])
+def test_uneven_chair_recording_is_recovered_across_its_stops(
+    name: str, pieces: int, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A sample drive recorded on the uneven chair: every stop labelled where the chair came
+    to rest (no line runs into a turn), and the replay on the same chair completes with a
+    clean jump at every fixed point, within issue 15's targets. ``check`` refuses these
+    recordings today — the braking curls of their (nearly) in-place turns reach 12–13 mm,
+    past the 10.7 mm the recovery leaves below jump_speed (docs/fixed_points.md) — so the
+    replay is forced; the engine as merged recovers them all the same."""
+    recording = record_uneven(name, tmp_path)
+    model = path_of(recording)
+    assert len(model.pieces) == pieces
+    assert run(["check", str(recording)]) == 1
+    assert "uniqueness" in capsys.readouterr().out
+    report, log = replay_uneven(recording, tmp_path)
+    assert report.outcome.outcome == "completed", report.outcome.reason
+    jumps = [e for e in log.events if e.kind == "jump"]
+    assert report.outcome.jumps == len(jumps) == len(model.pieces) - 1
+    assert max(abs(s.e_y) for s in log.states) < 0.015  # measured 0.49 and 0.51 cm
+    assert report.distance_to_start < 0.015  # measured 0.69 and 0.72 cm
