@@ -95,8 +95,9 @@ def test_a_2x2x3_sweep_gives_12_rows_per_controller_with_their_parameters(
     pf = [r for r in sweep_rows if r.controller == "pf"]
     assert all(r.outcome == COMPLETED and r.jumps == 2 for r in pf)
     assert all(0.019 < r.max_e_y < 0.03 and r.steps > 100 for r in pf)  # starts 2 cm off
-    assert all(r.end_distance_odometry < 0.03 and r.deviation_reference == NO_TRUE_PATH
-               for r in pf)
+    # the end comes a coast before the start (odometry at the last step); at rest, nearer
+    assert all(r.end_distance_odometry < 0.04 and r.end_distance_true < 0.025
+               and r.deviation_reference == NO_TRUE_PATH for r in pf)
     slow, fast = (sorted(r.duration for r in pf if dict(r.settings)["gains.k_mov"] == k)
                   for k in (0.3, 0.4))
     assert min(slow) > max(fast)  # a larger K_mov recovers sooner
