@@ -120,6 +120,8 @@ def test_engine_loop_gives_the_fleets_rows(
     assert len(files[0]) == 3
     for mine, theirs in zip(*files, strict=True):
         for key, value in theirs.items():
+            if key == "engine":  # which engine ran the row: the one column that differs
+                continue
             try:
                 assert float(mine[key]) == pytest.approx(float(value), abs=1e-9, nan_ok=True)
             except ValueError:

@@ -33,6 +33,9 @@ from sirius_drivers.simbus import ChairNode
 GEOM = RobotGeometry()
 R, D = GEOM.wheel_radius, GEOM.half_track
 TAU = ChairParams().motor_tau
+PROMPT = {"delay": 0.0, "max_wheel_accel": 15.0}
+"""A chair that obeys at once and accelerates hard (these tests' timings assume it; the
+default chair is an ordinary one, with a delay and a 3 rad/s² limit)."""
 
 speeds = st.floats(-12.0, 12.0)
 steps = st.floats(1e-4, 1.0)
@@ -123,7 +126,7 @@ def test_limit_command_keeps_curvature() -> None:
 
 
 def test_two_metres_straight_ends_within_a_centimetre() -> None:
-    chair = Chair()
+    chair = Chair(ChairParams(**PROMPT))
     script = "[[segment]]\nlinear = 0.4\ndistance = 2.0\n"
     end = commanded_end(script_commands(parse_script(script), GEOM, rate=100.0))
     run_series(chair, script)
@@ -160,7 +163,7 @@ def cruise(chair: Chair, seconds: float = 2.0) -> float:
 
 
 def test_watchdog_stops_wheels_within_200ms_plus_motor_lag() -> None:
-    chair = Chair()
+    chair = Chair(ChairParams(**PROMPT))
     commanded = cruise(chair)
     assert chair.speed[0] == pytest.approx(commanded, rel=1e-3)
     chair.command(commanded, commanded)  # the last command, then silence
@@ -177,7 +180,7 @@ def test_watchdog_stops_wheels_within_200ms_plus_motor_lag() -> None:
 
 
 def test_watchdog_timeout_is_the_parameter() -> None:
-    chair = Chair(ChairParams(watchdog=0.5))
+    chair = Chair(ChairParams(**PROMPT, watchdog=0.5))
     commanded = cruise(chair)
     chair.command(commanded, commanded)
     last = chair.t
@@ -188,7 +191,7 @@ def test_watchdog_timeout_is_the_parameter() -> None:
 
 
 def test_estop_stops_and_release_waits_for_a_new_command() -> None:
-    chair = Chair()
+    chair = Chair(ChairParams(**PROMPT))
     right = cruise(chair, 1.0)
     chair.set_estop(True)
     for _ in range(150):
@@ -202,7 +205,7 @@ def test_estop_stops_and_release_waits_for_a_new_command() -> None:
 
 
 def test_states() -> None:
-    chair = Chair()
+    chair = Chair(ChairParams(**PROMPT))
     assert chair.state is ChairState.IDLE
     chair.step(0.01, (0.0, 0.0))
     assert chair.state is ChairState.DRIVING
@@ -222,7 +225,7 @@ def test_encoder_counts_wrap_as_int32() -> None:
 
 
 def test_speed_limit_applies_to_commands() -> None:
-    chair = Chair(ChairParams(max_wheel_speed=5.0))
+    chair = Chair(ChairParams(**PROMPT, max_wheel_speed=5.0))
     for _ in range(300):
         chair.step(0.01, (50.0, 25.0))
     assert_allclose(chair.speed, [5.0, 2.5], rtol=1e-6)
@@ -230,7 +233,7 @@ def test_speed_limit_applies_to_commands() -> None:
 
 def test_curved_drive_moves_on_the_circle_of_radius_nu_over_omega() -> None:
     """Once the motors have settled, the pose moves on a circle of radius ν/ω at rate ω."""
-    chair = Chair()
+    chair = Chair(ChairParams(**PROMPT))
     nu, omega = 0.3, 0.4
     right, left = wheel_speeds(nu, omega, R, D)
     for _ in range(400):  # 4 s = 20 τ: settled
@@ -254,7 +257,7 @@ def drift_10m(slip: float, seed: int) -> float:
 
 
 def test_no_slip_true_pose_is_odometry() -> None:
-    chair = Chair()
+    chair = Chair(ChairParams(**PROMPT))
     run_series(chair, "[[segment]]\nlinear = 0.3\nangular = 0.3\nduration = 3.0\n")
     th_r, th_l = chair.theta
     assert_allclose(chair.phi, R / (2 * D) * (th_r - th_l), atol=1e-12)
@@ -293,10 +296,11 @@ def test_params_take_their_defaults_from_the_chair_dynamics(tmp_path: Path) -> N
     dynamics, params = ChairDynamics(), ChairParams()
     assert (params.motor_tau, params.delay, params.max_wheel_accel, params.max_wheel_speed) == (
         dynamics.motor_lag, dynamics.delay, dynamics.max_wheel_accel, dynamics.max_wheel_speed)
-    assert params.taus == (params.motor_tau,) * 2 and params.accels == (15.0, 15.0)
+    assert params.taus == (params.motor_tau,) * 2
+    assert params.accels == (dynamics.max_wheel_accel,) * 2
     assert params.radius_scales == (1.0, 1.0)
     uneven = ChairParams(motor_tau=0.15, motor_tau_left=0.3, max_wheel_accel_left=4.0)
-    assert uneven.taus == (0.15, 0.3) and uneven.accels == (15.0, 4.0)
+    assert uneven.taus == (0.15, 0.3) and uneven.accels == (dynamics.max_wheel_accel, 4.0)
     path = tmp_path / "chair.toml"
     path.write_text("[chair]\nmotor_lag = 0.25\ndelay = 0.03\nmax_wheel_accel = 3.0\n")
     configured = load_config(path).chair
@@ -314,7 +318,8 @@ def test_command_delay_holds_every_target_back() -> None:
     """The motors see each command, and the watchdog's stop, ``delay`` s late; the response
     is then the undelayed one shifted in time (the motor law is exact for any step)."""
     delay = 0.025  # not a multiple of the 10 ms step
-    late, prompt = Chair(ChairParams(delay=delay)), Chair()
+    late = Chair(ChairParams(delay=delay, max_wheel_accel=15.0))
+    prompt = Chair(ChairParams(**PROMPT))
     late.command(3.0, 2.0)
     prompt.command(3.0, 2.0)
     late.advance_to(delay)
@@ -344,14 +349,14 @@ def test_command_delay_holds_every_target_back() -> None:
 
 def test_uneven_wheels_have_their_own_lag_limit_and_radius() -> None:
     params = ChairParams(motor_tau=0.15, motor_tau_left=0.3, max_wheel_accel=15.0,
-                         max_wheel_accel_left=4.0, radius_scale_left=0.996)
+                         max_wheel_accel_left=4.0, radius_scale_left=0.996, delay=0.0)
     chair = Chair(params)
     chair.step(0.15, (2.0, 2.0))  # within the watchdog
     assert_allclose(chair.speed[0], motor_response(0.0, 2.0, 0.15, 0.15, 15.0, 0.01)[0],
                     rtol=1e-12)
     assert_allclose(chair.speed[1], motor_response(0.0, 2.0, 0.15, 0.3, 4.0, 0.01)[0],
                     rtol=1e-12)
-    straight = Chair(ChairParams(radius_scale_left=0.996))
+    straight = Chair(ChairParams(**PROMPT, radius_scale_left=0.996))
     for _ in range(500):  # 5 s at equal wheel speeds: equal counts, yet a left curve
         straight.step(0.01, (2.0, 2.0))
     theta = straight.theta[0]
@@ -362,7 +367,7 @@ def test_uneven_wheels_have_their_own_lag_limit_and_radius() -> None:
 
 def test_bad_inputs_raise_sirius_errors() -> None:
     with pytest.raises(BadInputError, match="finite"):
-        Chair().command(math.nan, 0.0)
+        Chair(ChairParams(**PROMPT)).command(math.nan, 0.0)
     with pytest.raises(BadInputError, match="pose"):
         Chair(pose=(0.0, math.inf, 0.0))
 

@@ -155,7 +155,7 @@ def test_the_manoeuvre_stays_within_its_bounds() -> None:
 
 def test_the_travel_bound_stops_the_manoeuvre_with_a_zero() -> None:
     runaway = Manoeuvre(((2.0, 5.0),), max_travel=0.1)
-    with SimChairBus(seed=1) as bus:
+    with SimChairBus(seed=1, delay=0.0, max_wheel_accel=15.0) as bus:  # a prompt chair
         run = drive_manoeuvre(bus, bus.node.codec, runaway, GEOM, clock=lambda: bus.now)
         assert not run.completed and "moved 10." in run.reason and run.zero_sent
         assert bus.chair.target() == (0.0, 0.0)

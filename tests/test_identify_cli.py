@@ -62,7 +62,7 @@ def test_from_a_raw_recording_and_a_run_log(
     assert {"rec": "(raw frames)", "run": "(run log)"}[kind] in stdout
     row = next(line for line in stdout.splitlines() if "both wheels" in line)
     lag, delay = float(row.split()[2]), float(row.split()[6])
-    assert lag == pytest.approx(0.2, rel=0.05) and abs(delay) < 5.0  # the default chair
+    assert lag == pytest.approx(0.2, rel=0.05) and abs(delay - 30.0) < 5.0  # the default chair
 
 
 def test_from_any_capture_and_refusing_a_poor_fit(

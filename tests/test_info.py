@@ -23,17 +23,18 @@ def test_a_recording(capsys: pytest.CaptureFixture[str]) -> None:
     info = describe(CORRIDOR)
     recording = read_recording(CORRIDOR)
     assert info.kind == KIND_RECORDING
-    assert info.samples == len(recording.samples) == 1021
+    assert info.samples == len(recording.samples) == 1020
     assert info.stops == int(recording.samples.stop.sum())
     assert info.pieces == 1
     assert info.start_time == recording.meta["start_time"]
     assert info.duration == pytest.approx(recording.samples.t[-1] - recording.samples.t[0],
                                           abs=1e-6)
-    assert [(c.topic, c.messages) for c in info.channels] == [("/sirius/encoders", 1021)]
+    assert [(c.topic, c.messages) for c in info.channels] == [
+        ("/sirius/encoders", 1020), ("/foxglove/path", 1), ("/foxglove/path/stops", 1)]
     assert not info.truncated
     code, out, _ = sirius(["info", str(CORRIDOR)], capsys)
     assert code == 0
-    assert "samples:  1021 in 1 piece(s)" in out
+    assert "samples:  1020 in 1 piece(s)" in out
     assert "complete: yes" in out
 
 

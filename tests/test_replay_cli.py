@@ -363,4 +363,9 @@ def test_uneven_chair_recording_is_recovered_across_its_stops(
     jumps = [e for e in log.events if e.kind == "jump"]
     assert report.outcome.jumps == len(jumps) == len(model.pieces) - 1
     assert max(abs(s.e_y) for s in log.states) < 0.015  # measured 0.49 and 0.51 cm
-    assert report.distance_to_start < 0.015  # measured 0.69 and 0.72 cm
+    # by odometry: the replaying simulated chair starts at the recording's odometry end pose,
+    # not where the uneven chair (left wheel 0.4 % small) truly ended, so its true pose is
+    # off by the recording's own odometry drift
+    x, y, _ = report.outcome.pose
+    x0, y0, _ = model.start_pose
+    assert math.hypot(x - x0, y - y0) < 0.015

@@ -74,14 +74,14 @@ def test_bus_chair_equals_the_pure_model() -> None:
     """A command read after the frame at t is applied from t, before the next tick."""
     right, left = wheel_speeds(0.4, 0.2, GEOM.wheel_radius, GEOM.half_track)
     on_wire = CODEC.decode_command(CODEC.encode_command(right, left))  # 1e-4 rad/s steps
-    chair = Chair()
+    chair = Chair(ChairParams(delay=0.0, max_wheel_accel=15.0))  # the next tick shows it
     expected = []
     for k in range(60):
         expected.append(chair.counts())
         chair.command(*on_wire)
         chair.advance_to((k + 1) / 100)
     got = []
-    with sim_bus() as bus:
+    with sim_bus(delay=0.0, max_wheel_accel=15.0) as bus:
         while len(got) < 60:
             msg = bus.recv()
             assert msg is not None
@@ -310,7 +310,7 @@ def test_real_time_watchdog_and_timeout() -> None:
 
 
 def test_node_without_a_bus() -> None:
-    node = ChairNode(Chair(), CODEC, rate=100.0, status_rate=10.0, seed=0)
+    node = ChairNode(Chair(ChairParams(delay=0.0)), CODEC, rate=100.0, status_rate=10.0, seed=0)
     frames = node.advance_to(0.1)
     assert len(frames) == 11 + 2 and node.now == 0.1
     assert node.next_time() == pytest.approx(0.11)

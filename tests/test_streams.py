@@ -60,14 +60,14 @@ def test_a_bad_file_on_stdin_is_named_stdin(monkeypatch: pytest.MonkeyPatch) -> 
 def test_check_json_to_stdout_is_json_alone() -> None:
     done = _sirius(["check", str(CORRIDOR), "--json", "-"])
     assert done.returncode == 0, done.stderr
-    assert json.loads(done.stdout)["samples"] == 1021
+    assert json.loads(done.stdout)["samples"] == 1020
     assert b"the path may be recovered" in done.stderr
 
 
 def test_check_reads_stdin() -> None:
     done = _sirius(["check", "-"], stdin=CORRIDOR.read_bytes())
     assert done.returncode == 0, done.stderr
-    assert done.stdout.startswith(b"<stdin>: 1021 samples")
+    assert done.stdout.startswith(b"<stdin>: 1020 samples")
 
 
 @pytest.mark.slow
