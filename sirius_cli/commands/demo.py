@@ -32,6 +32,7 @@ import typer
 from sirius_cli.logs import read_run_log
 
 INITIAL_ERROR = "0,0.03,0.05"  # e_x, e_y (m), e_phi (rad): start 3 cm and about 3° off
+INITIAL_ERROR_TEXT = "3 cm and 3°"
 
 
 def steps(out: Path, script: str) -> list[list[str]]:
@@ -51,14 +52,14 @@ def summary(out: Path) -> list[str]:
     """The figures worth a glance, read back from the files the demo wrote."""
     log = read_run_log(out / "run.mcap")
     report = json.loads((out / "check.json").read_text())
-    last = log.states[-1]
+    rest = log.truth[-1]  # the simulated chair's true pose where it came to rest
     jumps = sum(1 for e in log.events if e.kind == "jump")
     return [
         f"recorded {report['samples']} samples in {len(report['pieces'])} pieces; "
         f"check: {'ok' if report['ok'] else 'violations'}",
-        f"recovery {log.meta['outcome']}: {jumps} jump(s), max |e_y| "
-        f"{max(abs(s.e_y) for s in log.states) * 100:.2f} cm, stopped "
-        f"{math.hypot(last.x, last.y) * 100:.1f} cm from where the drive began",
+        f"recovery {log.meta['outcome']} from {INITIAL_ERROR_TEXT} off the path: {jumps} "
+        f"jump(s), max |e_y| {max(abs(s.e_y) for s in log.states) * 100:.2f} cm, came to rest "
+        f"{math.hypot(rest.x, rest.y) * 100:.1f} cm from where the drive began (true pose)",
     ]
 
 
