@@ -107,7 +107,9 @@ def path_poses(model: PathModel, step: float = PATH_STEP_M) -> list[Pose]:
         fine = piece.points(r)
         moves = np.maximum(np.hypot(np.diff(fine.x), np.diff(fine.y)), np.abs(np.diff(fine.phi)))
         arc = np.concatenate(([0.0], np.cumsum(moves)))  # m along the path, rad turning on it
-        count = max(2, math.ceil(arc[-1] / step) + 1)
+        # about ``step`` apart, but never more poses per piece than its fine grid has
+        # (a path of a wild capture can be kilometres long: its poses must not be millions)
+        count = max(2, min(math.ceil(arc[-1] / step) + 1, len(r)))
         at = np.interp(np.linspace(0.0, arc[-1], count), arc, r) if arc[-1] > 0.0 else (
             np.array([0.0, piece.r_max]))
         at[0], at[-1] = 0.0, piece.r_max
