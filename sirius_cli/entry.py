@@ -79,7 +79,12 @@ def main() -> None:
         _quit_interrupted()
     with contextlib.suppress(KeyboardInterrupt, OSError):
         sys.stdout.flush()
-    sys.exit(code)
+        sys.stderr.flush()
+    # The command has finished and closed what it opened: leave with its code now. Through
+    # the interpreter's shutdown a signal that came during the command's last moments could
+    # still surface as a KeyboardInterrupt and end the process by SIGINT instead (seen about
+    # once in three SIGTERMs at 0.3 s of a real-time recording).
+    os._exit(code)
 
 
 if __name__ == "__main__":  # pragma: no cover
