@@ -300,6 +300,7 @@ def test_sim_drive_and_record_as_three_processes_over_udp_multicast(
         assert sim.stdout is not None and rec.stdout is not None
         assert "sirius sim: chair on" in sim.stdout.readline()
         assert rec.stdout.readline().startswith("sirius record: recording")
+        time.sleep(1.0)  # a standstill longer than stop_time before the drive: a stop
         drive = subprocess.run([*netns, *SIRIUS, "drive", str(script), *bus],
                                capture_output=True, text=True, timeout=60, check=False)
         assert drive.returncode == 0, drive.stderr
