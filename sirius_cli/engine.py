@@ -20,14 +20,16 @@ follower's, so every controller meets the same guards).
 from __future__ import annotations
 
 import dataclasses
+import math
 import weakref
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
+from sirius_cli import elementwise as ew
 from sirius_cli.config import RecoveryTuning, SiriusConfig
 from sirius_cli.control import (
     Controller,
@@ -43,8 +45,9 @@ from sirius_cli.control import (
     step_values,
 )
 from sirius_cli.dynamics import coast, lead_command, limit_command, motor_response
+from sirius_cli.elementwise import Real
 from sirius_cli.kinematics import arc_step, body_speeds, wheel_speeds
-from sirius_cli.path import PathArrays, PathModel, Piece, PieceStack, StackedGrids
+from sirius_cli.path import PathArrays, PathModel, PathPoint, Piece, PieceStack, StackedGrids
 from sirius_cli.planner import PlanLimits, plan_speeds, wheel_rates
 from sirius_cli.records import Event, ReplayState
 from sirius_cli.recovery import (
@@ -68,8 +71,11 @@ from sirius_cli.recovery import (
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 BoolArray = NDArray[np.bool_]
-Poses = tuple[FloatArray, FloatArray, FloatArray]
+Poses = tuple[Real, Real, Real]
 Pose = tuple[float, float, float]
+Rows = int | IntArray
+"""The trials a step is for: one trial's number — a replay, whose values are then floats, as
+fast as :mod:`math` — or an array of them (the batch), whose values are arrays."""
 
 COMPLETED = "completed"
 ABORTED = "aborted"
@@ -98,34 +104,36 @@ class Settings:
     ``e_y_max``, ``jump_speed``, ``motor_lag`` … from it (each a float array).
     """
 
-    k_phi: FloatArray
-    b_phi: FloatArray
-    tau_xy: FloatArray
-    tau_phi: FloatArray
-    k_mov: FloatArray
-    e_x_max: FloatArray
-    e_y_max: FloatArray
-    e_phi_max: FloatArray
-    ramp_distance: FloatArray
-    k_mov_min: FloatArray
-    jump_distance: FloatArray
-    jump_speed: FloatArray
-    ramp_up_time: FloatArray
-    encoder_timeout: FloatArray
-    stall_time: FloatArray
-    rest_distance: FloatArray
-    response_time: FloatArray
-    mismatch_speed: FloatArray
-    mismatch_time: FloatArray
-    wheel_radius: FloatArray
-    half_track: FloatArray
-    counts_per_rad: FloatArray
-    motor_lag: FloatArray
-    delay: FloatArray
-    max_wheel_accel: FloatArray
-    max_wheel_speed: FloatArray
+    k_phi: Real
+    b_phi: Real
+    tau_xy: Real
+    tau_phi: Real
+    k_mov: Real
+    e_x_max: Real
+    e_y_max: Real
+    e_phi_max: Real
+    ramp_distance: Real
+    k_mov_min: Real
+    jump_distance: Real
+    jump_speed: Real
+    ramp_up_time: Real
+    encoder_timeout: Real
+    stall_time: Real
+    rest_distance: Real
+    response_time: Real
+    mismatch_speed: Real
+    mismatch_time: Real
+    wheel_radius: Real
+    half_track: Real
+    counts_per_rad: Real
+    motor_lag: Real
+    delay: Real
+    max_wheel_accel: Real
+    max_wheel_speed: Real
+    drive_lag: Real
+    drive_accel: Real
 
-    def __init__(self, columns: dict[str, FloatArray]) -> None:
+    def __init__(self, columns: dict[str, Real]) -> None:
         self.columns = columns
         for name, values in columns.items():
             setattr(self, name, values)
@@ -133,18 +141,37 @@ class Settings:
     @classmethod
     def of(cls, configs: Sequence[SiriusConfig]) -> Settings:
         """The settings of ``configs``, in order."""
-        columns: dict[str, FloatArray] = {}
+        columns: dict[str, Real] = {}
         for section, names in (("gains", _GAINS), ("limits", _LIMITS),
                                ("recovery", _TUNING), ("geometry", _GEOMETRY),
                                ("chair", _CHAIR)):
             for name in names:
                 columns[name] = np.array([getattr(getattr(c, section), name) for c in configs],
                                          dtype=np.float64)
+        columns["drive_lag"], columns["drive_accel"] = _drives(columns)
         return cls(columns)
 
     def take(self, rows: IntArray | BoolArray) -> Settings:
         """The settings of the trials at ``rows``."""
         return Settings({k: v[rows] for k, v in self.columns.items()})
+
+    def row(self, trial: int) -> Settings:
+        """The settings of one trial, as floats (the drives' as arrays of six)."""
+        return Settings({k: v[trial] if v.ndim > 1 else float(v[trial])
+                         for k, v in self.columns.items()})
+
+
+def _drives(columns: dict[str, Real]) -> tuple[FloatArray, FloatArray]:
+    """Per trial (rows), the lag (s) and acceleration limit (rad/s²) of the six wheel drives
+    the engine models (columns: :data:`DRIVES`): the ``[chair]`` table's for the inner loop,
+    and for the mismatch guard's band the drive with the delay folded into the lag,
+    ``MODEL_SPREAD`` times faster and slower."""
+    lag, late, accel = columns["motor_lag"], columns["delay"], columns["max_wheel_accel"]
+    spread = MODEL_SPREAD
+    lags = np.repeat(np.column_stack((lag, (lag + late) / spread, (lag + late) * spread)), 2,
+                     axis=1)
+    accels = np.repeat(np.column_stack((accel, accel * spread, accel / spread)), 2, axis=1)
+    return lags, accels
 
 
 # -- the controllers ----------------------------------------------------------------------------
@@ -153,22 +180,22 @@ class Settings:
 class Previous(NamedTuple):
     """What a controller carries between steps, per trial: r, ṙ (1/s), the last (ν, ω)."""
 
-    r: FloatArray
-    r_dot: FloatArray
-    nu: FloatArray
-    omega: FloatArray
+    r: Real
+    r_dot: Real
+    nu: Real
+    omega: Real
 
 
 class Follower(Protocol):
-    """A controller over arrays: start each trial on a leg, then step it."""
+    """A controller of the trials ``ids`` (one: floats; many: arrays): start each trial on a
+    leg, then step it."""
 
-    def open(self, stack: PieceStack, ids: IntArray, legs: IntArray, q: Poses,
-             s: Settings) -> FloatArray:
+    def open(self, stack: PieceStack, ids: Rows, legs: Rows, q: Poses, s: Settings) -> Real:
         """The r each trial starts its leg from (its end, r_max, the shared fixed point)."""
         ...
 
-    def step(self, stack: PieceStack, ids: IntArray, legs: IntArray, q: Poses, prev: Previous,
-             dt: FloatArray, k_mov: FloatArray, s: Settings) -> StepResult:
+    def step(self, stack: PieceStack, ids: Rows, legs: Rows, q: Poses, prev: Previous,
+             dt: Real, k_mov: Real, s: Settings) -> StepResult:
         """One control step of each trial; errors as the supervisor judges them (by (7))."""
         ...
 
@@ -179,31 +206,26 @@ class PaperFollower:
 
     settings: SolverSettings = field(default_factory=SolverSettings)
 
-    def open(self, stack: PieceStack, ids: IntArray, legs: IntArray, q: Poses,
-             s: Settings) -> FloatArray:
+    def open(self, stack: PieceStack, ids: Rows, legs: Rows, q: Poses, s: Settings) -> Real:
         """:meth:`PathFollower.start` from r_max: Newton's projection, or r_max if it fails."""
         r_end = stack.r_max[legs]
-        proj = newton(stack.at(legs), q, r_end, s.k_phi, self.settings)
-        r: FloatArray = start_r(proj.r, proj.status, r_end)
-        return r
+        proj = newton(_path_of(stack, legs), q, r_end, s.k_phi, self.settings)
+        return start_r(proj.r, proj.status, r_end)
 
-    def step(self, stack: PieceStack, ids: IntArray, legs: IntArray, q: Poses, prev: Previous,
-             dt: FloatArray, k_mov: FloatArray, s: Settings) -> StepResult:
-        """:func:`~sirius_cli.control.control_step` over arrays.
-
-        One trial (a replay) takes the same formulas on floats (:mod:`sirius_cli.elementwise`
-        dispatches them to :mod:`math`), which is 20 times faster than on arrays of one.
-        """
-        if len(ids) == 1:
-            piece, seed = stack.pieces[int(legs[0])], float(prev.r[0] + prev.r_dot[0] * dt[0])
-            gains = _OneGains(float(s.k_phi[0]), float(s.b_phi[0]), float(s.tau_xy[0]),
-                              float(s.tau_phi[0]))
-            proj = newton(piece.point, _pose(q, 0), seed, gains.k_phi, self.settings)
-            return _arrays(step_values(proj, gains, SIGMA, float(k_mov[0]),
-                                       (float(prev.nu[0]), float(prev.omega[0])),
-                                       self.settings))
-        proj = newton(stack.at(legs), q, prev.r + prev.r_dot * dt, s.k_phi, self.settings)
+    def step(self, stack: PieceStack, ids: Rows, legs: Rows, q: Poses, prev: Previous,
+             dt: Real, k_mov: Real, s: Settings) -> StepResult:
+        """:func:`~sirius_cli.control.control_step`, over arrays or (one trial) floats."""
+        proj = newton(_path_of(stack, legs), q, prev.r + prev.r_dot * dt, s.k_phi,
+                      self.settings)
         return step_values(proj, s, SIGMA, k_mov, (prev.nu, prev.omega), self.settings)
+
+
+def _path_of(stack: PieceStack, legs: Rows) -> Callable[[Real], PathArrays | PathPoint]:
+    """The path of each trial's leg as a function of r: one piece's scalar
+    :meth:`Piece.point` for one trial, the stacked tables for many."""
+    if isinstance(legs, np.ndarray):
+        return stack.at(legs)
+    return stack.pieces[int(legs)].point
 
 
 @dataclass
@@ -220,21 +242,31 @@ class PeerFollower:
     settings: SolverSettings = field(default_factory=SolverSettings)
     _judge: dict[int, float] = field(default_factory=dict)
 
-    def open(self, stack: PieceStack, ids: IntArray, legs: IntArray, q: Poses,
-             s: Settings) -> FloatArray:
+    def open(self, stack: PieceStack, ids: Rows, legs: Rows, q: Poses, s: Settings) -> Real:
         """Each trial's :meth:`Controller.start` on its leg from r_max."""
+        if not isinstance(ids, np.ndarray):
+            return self._start(stack.pieces[int(legs)], ids, (q[0], q[1], q[2]), s.k_mov_min)
+        assert isinstance(legs, np.ndarray)
         out = np.empty(len(ids))
         for j, (i, leg) in enumerate(zip(ids.tolist(), legs.tolist(), strict=True)):
-            piece = stack.pieces[leg]
-            self._judge.pop(i, None)
-            start = self.controller.start(piece, _pose(q, j), SIGMA, float(s.k_mov_min[j]),
-                                          r_guess=piece.r_max)
-            out[j] = start.r
+            out[j] = self._start(stack.pieces[leg], i, _pose(q, j), float(s.k_mov_min[j]))
         return out
 
-    def step(self, stack: PieceStack, ids: IntArray, legs: IntArray, q: Poses, prev: Previous,
-             dt: FloatArray, k_mov: FloatArray, s: Settings) -> StepResult:
-        """Each trial's scalar step, judged by the projection, stacked into arrays."""
+    def _start(self, piece: Piece, trial: int, q: Pose, k_mov_min: float) -> float:
+        self._judge.pop(trial, None)
+        start = self.controller.start(piece, q, SIGMA, k_mov_min, r_guess=piece.r_max)
+        return float(start.r)
+
+    def step(self, stack: PieceStack, ids: Rows, legs: Rows, q: Poses, prev: Previous,
+             dt: Real, k_mov: Real, s: Settings) -> StepResult:
+        """Each trial's scalar step, judged by the projection (stacked into arrays for many
+        trials)."""
+        if not isinstance(ids, np.ndarray):
+            one = self._one(stack.pieces[int(legs)], ids, (q[0], q[1], q[2]),
+                            ControllerState(prev.r, prev.r_dot, prev.nu, prev.omega), dt,
+                            k_mov, s.k_phi)
+            return one._replace(status=int(one.status), law=int(one.law))
+        assert isinstance(legs, np.ndarray)
         steps = [self._one(stack.pieces[leg], i, _pose(q, j), _state(prev, j), float(dt[j]),
                            float(k_mov[j]), float(s.k_phi[j]))
                  for j, (i, leg) in enumerate(zip(ids.tolist(), legs.tolist(), strict=True))]
@@ -267,20 +299,6 @@ def _pose(q: Poses, j: int) -> Pose:
 def _state(prev: Previous, j: int) -> ControllerState:
     return ControllerState(float(prev.r[j]), float(prev.r_dot[j]), float(prev.nu[j]),
                            float(prev.omega[j]))
-
-
-class _OneGains(NamedTuple):
-    """One trial's K_φ, b_φ (m), τ_xy, τ_φ (s), as the law's formulas read them."""
-
-    k_phi: float
-    b_phi: float
-    tau_xy: float
-    tau_phi: float
-
-
-def _arrays(step: StepResult) -> StepResult:
-    """One scalar step as a :class:`StepResult` of one-element arrays."""
-    return _stacked((step,))
 
 
 def _stacked(steps: Sequence[StepResult]) -> StepResult:
@@ -326,28 +344,32 @@ class MotionTables:
                    np.concatenate([m for _, m in tables]), slope,
                    np.array([m[-1] for _, m in tables]), plans)
 
-    def _interval(self, leg: IntArray, r: FloatArray) -> IntArray:
-        found: IntArray = self.grids.first[leg] + self.grids.interval(leg, r)
-        return found
+    def _interval(self, leg: Rows, r: Real) -> Rows:
+        """The stacked index of the grid interval holding r on each leg (one leg: an int)."""
+        grids = self.grids
+        if isinstance(leg, np.ndarray):
+            found: IntArray = grids.first[leg] + grids.interval(leg, r)
+            return found
+        grid = grids.grids[leg]
+        local = int(np.searchsorted(grid, r, side="right")) - 1  # bisect, as interval settles
+        return int(grids.first[leg]) + min(max(local, 0), len(grid) - 2)
 
-    def remaining(self, leg: IntArray, r: FloatArray) -> FloatArray:
+    def remaining(self, leg: Rows, r: Real) -> Real:
         """:func:`~sirius_cli.recovery.remaining_in` of each trial on its leg, m."""
         k = self._interval(leg, r)
         g, m = self.grids.values, self.metres
-        value: FloatArray = remaining_in(r, (g[k], g[k + 1]), (m[k], m[k + 1]), self.slope[leg],
-                                         (self.grids.end[leg], self.end[leg]))
-        return value
+        return remaining_in(r, (g[k], g[k + 1]), (m[k], m[k + 1]), self.slope[leg],
+                            (self.grids.end[leg], self.end[leg]))
 
-    def planned(self, plan: IntArray, leg: IntArray, r: FloatArray) -> FloatArray:
+    def planned(self, plan: Rows, leg: Rows, r: Real) -> Real:
         """Each trial's planned K_mov at r on its leg (plan row ``plan``), m/s: linear
         between grid points, the end values past the ends."""
-        inside = np.clip(r, 0.0, self.grids.end[leg])
+        inside = ew.clip(r, 0.0, self.grids.end[leg])
         k = self._interval(leg, inside)
         g = self.grids.values
         share = (inside - g[k]) / (g[k + 1] - g[k])
         low, high = self.plans[plan, k], self.plans[plan, k + 1]
-        value: FloatArray = low + (high - low) * share
-        return value
+        return low + (high - low) * share
 
 
 def _leg_plan(piece: Piece, grid: FloatArray, metres: FloatArray,
@@ -383,7 +405,8 @@ _PLANS: weakref.WeakKeyDictionary[Piece, dict[PlanLimits, FloatArray]] = (
 class EngineStep:
     """What one :meth:`RecoveryEngine.step` did for the trials ``ids``.
 
-    ``values``: the controller's step (errors, the law's (ν, ω), r …, arrays); ``k_mov``
+    Arrays, one element per trial; floats (ints, bools) for a step of one trial number.
+    ``values``: the controller's step (errors, the law's (ν, ω), r …); ``k_mov``
     the whole motion used, m/s; ``law_wheels``: the wheel speeds the law asks for,
     θ̇ = (ν ± d ω)/R, rad/s; ``command``: the wheel-speed command to send — the law's
     speeds led by the inner loop so the chair's wheels realise them — rad/s, zero where
@@ -393,18 +416,18 @@ class EngineStep:
     began ramping down, or jumped to its next leg at this step.
     """
 
-    ids: IntArray
+    ids: Rows
     values: StepResult
-    k_mov: FloatArray
-    law_wheels: tuple[FloatArray, FloatArray]
-    command: tuple[FloatArray, FloatArray]
-    code: IntArray
-    done: BoolArray
-    legs: IntArray
-    stalled: FloatArray
-    started: BoolArray
-    ramped: BoolArray
-    jumped: BoolArray
+    k_mov: Real
+    law_wheels: tuple[Real, Real]
+    command: tuple[Real, Real]
+    code: Real
+    done: Real
+    legs: Rows
+    stalled: Real
+    started: Real
+    ramped: Real
+    jumped: Real
 
 
 # -- the engine ---------------------------------------------------------------------------------
@@ -412,11 +435,17 @@ class EngineStep:
 
 _COLUMNS = ("r", "r_dot", "nu", "omega", "leg_start", "t_prev", "px", "py", "pphi", "since",
             "remaining")
-_WHEELS = ("model", "fast", "slow", "residual", "measured", "sent", "theta")
-"""Per-wheel columns (N, 2): the inner loop's model speed at t + delay; the guard's band of
-speeds now (the drive ``MODEL_SPREAD`` times faster and slower than the model); the
-filtered residual of the measured speed outside that band; the measured speed; the last
-command sent (rad/s); and the last measured wheel angle (rad)."""
+_WHEELS = ("residual", "measured", "sent", "theta")
+"""Per-wheel columns (N, 2): the filtered residual of the measured speed outside the
+mismatch guard's band; the measured speed; the last command sent (rad/s); and the last
+measured wheel angle (rad)."""
+DRIVES = ("model", "fast", "slow")
+"""The modelled drives, each for both wheels (right, left), side by side in the engine's
+``drives`` (N, 6) array of wheel speeds (rad/s): the inner loop's model at t + delay, and the
+guard's band of speeds now (the drive ``MODEL_SPREAD`` times faster and slower than the
+model)."""
+_SENT = np.array([0, 1] * len(DRIVES), dtype=np.intp)
+"""The command's columns for each of the six drives."""
 MODEL_SPREAD = 2.0
 """How far off the ``[chair]`` model the guard still expects a chair to be: lag and delay
 up to this factor shorter or longer, acceleration this factor higher or lower — wide
@@ -454,6 +483,8 @@ class RecoveryEngine:
     settings: Settings = field(init=False)
     _cols: dict[str, FloatArray] = field(init=False)
     _wheels: dict[str, FloatArray] = field(init=False)
+    _drives: FloatArray = field(init=False)
+    _rows: dict[int, Settings] = field(init=False, default_factory=dict)
     _leg: IntArray = field(init=False)
     _plan: IntArray = field(init=False)
     _jumps: IntArray = field(init=False)
@@ -474,6 +505,7 @@ class RecoveryEngine:
         n = len(self.configs)
         self._cols = {name: np.zeros(n) for name in _COLUMNS}
         self._wheels = {name: np.zeros((n, 2)) for name in _WHEELS}
+        self._drives = np.zeros((n, 2 * len(DRIVES)))
         self._best = np.full(n, np.inf)
         self._off = np.full(n, np.nan)
         self._leg = np.zeros(n, dtype=np.intp)
@@ -498,22 +530,24 @@ class RecoveryEngine:
         """The recording's piece number of leg ``leg`` (legs count in recovery order)."""
         return self.stack.pieces[leg].index
 
-    def step(self, ids: IntArray, t: FloatArray, q: Poses,
-             wheels: tuple[FloatArray, FloatArray] | None = None) -> EngineStep:
+    def step(self, ids: Rows, t: Real, q: Poses,
+             wheels: tuple[Real, Real] | None = None) -> EngineStep:
         """One control step of the trials ``ids`` at recovery times ``t`` (s), poses ``q``.
 
-        ``wheels``: the measured wheel angles (θ_R, θ_L) from the encoders, rad, for the
-        model-mismatch guard (``None``: not measured, the guard cannot trip). The first
-        step of a trial starts it on its first leg from that leg's end; a trial whose step
-        is ``done`` must not be stepped again.
+        ``ids``: an array of trial numbers, with ``t``, ``q`` and ``wheels`` arrays of theirs;
+        or one trial's number, with floats (a replay: the same formulas on floats, as fast as
+        :mod:`math`; the step's values are then floats too). ``wheels``: the measured wheel
+        angles (θ_R, θ_L) from the encoders, rad, for the model-mismatch guard (``None``: not
+        measured, the guard cannot trip). The first step of a trial starts it on its first
+        leg from that leg's end; a trial whose step is ``done`` must not be stepped again.
         """
-        s = self.settings if self._all(ids) else self.settings.take(ids)
-        started = ~self._flags["started"][ids]
-        if np.any(started):
-            self._open(ids[started], np.zeros(int(started.sum()), dtype=np.intp), t[started],
-                       _take(q, started), s.take(started))
-            self._flags["started"][ids[started]] = True
-            self._cols["t_prev"][ids[started]] = t[started]
+        s = self._settings(ids)
+        started = ew.negate(self._flags["started"][ids])
+        if ew.any_true(started):
+            self._open(_pick(ids, started), _pick(self._leg[ids] * 0, started),
+                       _pick(t, started), _pick_pose(q, started), _pick_settings(s, started))
+            self._flags["started"][ids] = True
+            self._cols["t_prev"][ids] = ew.select(started, t, self._cols["t_prev"][ids])
         legs = self._leg[ids]
         dt = t - self._cols["t_prev"][ids]
         mismatched = self._watch(ids, s, t, dt, wheels)
@@ -522,40 +556,49 @@ class RecoveryEngine:
         code, stalled = self._supervise(ids, legs, s, t, values, speed, mismatched)
         last = legs == self.legs - 1
         done = (code != int(Verdict.GO)) & ((code != int(Verdict.ARRIVED)) | last)
-        jumped = (code == int(Verdict.ARRIVED)) & ~done
-        if np.any(jumped):
-            self._jumps[ids[jumped]] += 1
-            self._open(ids[jumped], legs[jumped] + 1, t[jumped], _take(q, jumped), s.take(jumped))
+        jumped = (code == int(Verdict.ARRIVED)) & ew.negate(done)
+        if ew.any_true(jumped):
+            self._jumps[_pick(ids, jumped)] += 1
+            self._open(_pick(ids, jumped), _pick(legs, jumped) + 1, _pick(t, jumped),
+                       _pick_pose(q, jumped), _pick_settings(s, jumped))
         law = wheel_speeds(values.nu, values.omega, s.wheel_radius, s.half_track)
         command = self._lead(ids, s, dt, law, done)
         return EngineStep(ids, values, k_mov, law, command, code, done, legs, stalled,
                           started, ramped, jumped)
 
-    def _all(self, ids: IntArray) -> bool:
-        """Whether ``ids`` are all the trials, in order (a replay's step; most batch steps)."""
+    def _settings(self, ids: Rows) -> Settings:
+        """The settings of the trials ``ids`` (one trial's as floats, kept)."""
+        if not isinstance(ids, np.ndarray):
+            if ids not in self._rows:
+                self._rows[ids] = self.settings.row(ids)
+            return self._rows[ids]
         n = len(self.configs)
-        return len(ids) == n and (n == 1 or bool(ids[0] == 0 and ids[-1] == n - 1
-                                                 and np.all(np.diff(ids) == 1)))
+        every = len(ids) == n and (n == 1 or bool(ids[0] == 0 and ids[-1] == n - 1
+                                                  and np.all(np.diff(ids) == 1)))
+        return self.settings if every else self.settings.take(ids)
 
     def reason(self, step: EngineStep, j: int) -> tuple[str, str]:
-        """(outcome, reason) of the trial at position ``j`` of a ``done`` step."""
-        kind = Verdict(int(step.code[j]))
-        leg, trial = int(step.legs[j]), int(step.ids[j])
+        """(outcome, reason) of the trial at position ``j`` of a ``done`` step (0 for a
+        step of one trial)."""
+        kind = Verdict(int(_at(step.code, j)))
+        leg, trial = int(_at(step.legs, j)), int(_at(step.ids, j))
         piece, v = self.piece_index(leg), step.values
+        r = float(_at(v.r, j))
         if kind is Verdict.ARRIVED:
             return COMPLETED, ARRIVED
         if kind is Verdict.FAILED:
-            return ABORTED, failure_reason(Status(int(v.status[j])), float(v.r[j]), piece)
+            return ABORTED, failure_reason(Status(int(_at(v.status, j))), r, piece)
         if kind is Verdict.STALLED:
-            return ABORTED, stall_reason(piece, float(step.stalled[j]))
+            return ABORTED, stall_reason(piece, float(_at(step.stalled, j)))
         if kind is Verdict.MISMATCH:
             return ABORTED, self._mismatch(trial)
         limits = self.configs[trial].limits
         if kind is Verdict.OVERSHOT:
-            left = self.tables.remaining(np.array([leg]), np.array([float(v.r[j])]))
-            return ABORTED, overshoot_reason(piece, -float(left[0]), limits.e_x_max)
-        one = v._replace(e_x=float(v.e_x[j]), e_y=float(v.e_y[j]), e_phi=float(v.e_phi[j]),
-                         d_q=float(v.d_q[j]), nu=float(v.nu[j]), omega=float(v.omega[j]))
+            left = float(self.tables.remaining(leg, r))
+            return ABORTED, overshoot_reason(piece, -left, limits.e_x_max)
+        e_x, e_y, e_phi, d_q, nu, omega = (float(_at(value, j)) for value in
+                                           (v.e_x, v.e_y, v.e_phi, v.d_q, v.nu, v.omega))
+        one = v._replace(e_x=e_x, e_y=e_y, e_phi=e_phi, d_q=d_q, nu=nu, omega=omega)
         return ABORTED, f"{limit_breach(one, self.configs[trial])} on piece {piece}"
 
     def _mismatch(self, trial: int) -> str:
@@ -563,14 +606,15 @@ class RecoveryEngine:
         w = self._wheels
         side = int(np.argmax(np.abs(w["residual"][trial])))
         lasted = float(self._cols["t_prev"][trial] - self._off[trial])
-        ends = sorted((float(w["fast"][trial, side]), float(w["slow"][trial, side])))
+        ends = sorted((float(self._drives[trial, 2 + side]),
+                       float(self._drives[trial, 4 + side])))
         return mismatch_reason(("right", "left")[side], float(w["measured"][trial, side]),
                                (ends[0], ends[1]), lasted)
 
     # -- parts of a step ------------------------------------------------------------------------
 
-    def _inputs(self, ids: IntArray, legs: IntArray, s: Settings, t: FloatArray,
-                q: Poses) -> tuple[FloatArray, FloatArray, BoolArray]:
+    def _inputs(self, ids: Rows, legs: Rows, s: Settings, t: Real,
+                q: Poses) -> tuple[Real, Real, Real]:
         """The measured speed (m/s; inf at the first step), K_mov (m/s: the ramps and the
         plan, whichever is lower), and which trials began to ramp down (their previous r
         came within ``ramp_distance`` of the point)."""
@@ -578,20 +622,19 @@ class RecoveryEngine:
         t_prev = c["t_prev"][ids]
         moving = self._flags["moved"][ids] & (t > t_prev)
         before = (c["px"][ids], c["py"][ids], c["pphi"][ids])
-        speed = np.where(moving, measured_speed(q, before, np.where(moving, t - t_prev, 1.0),
-                                                s.b_phi), np.inf)
+        speed = ew.select(moving, measured_speed(q, before, ew.select(moving, t - t_prev, 1.0),
+                                                 s.b_phi), math.inf)
         # of the previous step's r (or the leg's start), less the coast at k_mov_min: the
         # ramp ends where a stop command lands the chair on the fixed point
         remaining = c["remaining"][ids] - coast(s.k_mov_min, s.motor_lag, s.delay)
-        ramped = ~self._flags["ramping"][ids] & (remaining < s.ramp_distance)
-        self._flags["ramping"][ids[ramped]] = True
+        ramped = ew.negate(self._flags["ramping"][ids]) & (remaining < s.ramp_distance)
+        self._flags["ramping"][ids] = self._flags["ramping"][ids] | ramped
         ramps = k_mov_at(remaining, t - c["leg_start"][ids], s.k_mov, s)
         planned = self.tables.planned(self._plan[ids], legs, c["r"][ids])
-        k_mov: FloatArray = np.minimum(ramps, planned)
-        return speed, k_mov, ramped
+        return speed, ew.minimum(ramps, planned), ramped
 
-    def _follow(self, ids: IntArray, legs: IntArray, s: Settings, t: FloatArray, q: Poses,
-                ahead: Poses, k_mov: FloatArray) -> StepResult:
+    def _follow(self, ids: Rows, legs: Rows, s: Settings, t: Real, q: Poses,
+                ahead: Poses, k_mov: Real) -> StepResult:
         """The controller's step at the pose ``ahead`` (where the command will act), kept as
         the next step's previous state; ``q`` is the measured pose."""
         c = self._cols
@@ -603,9 +646,8 @@ class RecoveryEngine:
         self._flags["moved"][ids] = True
         return values
 
-    def _supervise(self, ids: IntArray, legs: IntArray, s: Settings, t: FloatArray,
-                   values: StepResult, speed: FloatArray,
-                   mismatched: BoolArray) -> tuple[IntArray, FloatArray]:
+    def _supervise(self, ids: Rows, legs: Rows, s: Settings, t: Real, values: StepResult,
+                   speed: Real, mismatched: Real) -> tuple[Real, Real]:
         """Each step's :class:`Verdict` and the seconds since its last progress."""
         v = values
         remaining = self.tables.remaining(legs, v.r)
@@ -616,99 +658,85 @@ class RecoveryEngine:
         # a jump goes on driving: it waits for the chair to be within jump_distance; the end
         # stops it: it comes when a zero command lets the chair coast to within rest_distance
         last = legs == self.legs - 1
-        within = np.where(last, s.rest_distance, s.jump_distance)
-        coasting = np.where(last, self._coast(ids, s), 0.0)
-        code: IntArray = verdict(v.status, breach, t - since, remaining, speed, s, s.e_x_max,
-                                 coasting, mismatched, within)
+        within = ew.select(last, s.rest_distance, s.jump_distance)
+        coasting = ew.select(last, self._coast(ids, s), 0.0)
+        code = verdict(v.status, breach, t - since, remaining, speed, s, s.e_x_max, coasting,
+                       mismatched, within)
         return code, t - since
 
     # -- the inner loop and the mismatch guard ---------------------------------------------------
 
-    def _watch(self, ids: IntArray, s: Settings, t: FloatArray, dt: FloatArray,
-               wheels: tuple[FloatArray, FloatArray] | None) -> BoolArray:
-        """Advance both wheel models over ``dt`` with the command last sent; whether each
-        trial's wheels have been off the model's prediction for ``mismatch_time``.
+    def _watch(self, ids: Rows, s: Settings, t: Real, dt: Real,
+               wheels: tuple[Real, Real] | None) -> Real:
+        """Advance the wheel drives' models over ``dt`` with the command last sent; whether
+        each trial's wheels have been off the model's prediction for ``mismatch_time``.
 
         The inner loop's model runs ``delay`` ahead (the command sent now acts then). The
         guard runs the same drive with the delay folded into the lag, ``MODEL_SPREAD``
-        times faster and slower than the table says: a measured speed between the two is
-        expected; how far it falls outside, through a low-pass filter (so encoder steps and
-        frame jitter do not count), is the mismatch — a blocked wheel, or a ``[chair]``
-        table far from the chair's.
+        times faster and slower than the table says (:data:`DRIVES`): a measured speed
+        between the two is expected; how far it falls outside, through a low-pass filter (so
+        encoder steps and frame jitter do not count), is the mismatch — a blocked wheel, or
+        a ``[chair]`` table far from the chair's.
         """
-        w, col = self._wheels, (slice(None), None)
-        sent, h = w["sent"][ids], dt[col]
-        lag, accel, late = s.motor_lag[col], s.max_wheel_accel[col], s.delay[col]
-        spread = MODEL_SPREAD
-        drives = _drive(np.hstack((w["model"][ids], w["fast"][ids], w["slow"][ids])),
-                        np.hstack((sent, sent, sent)), h,
-                        np.hstack([lag] * 2 + [(lag + late) / spread] * 2
-                                  + [(lag + late) * spread] * 2),
-                        np.hstack([accel] * 2 + [accel * spread] * 2 + [accel / spread] * 2))
-        w["model"][ids], w["fast"][ids], w["slow"][ids] = (drives[:, :2], drives[:, 2:4],
-                                                          drives[:, 4:])
-        low = np.minimum(drives[:, 2:4], drives[:, 4:])
-        high = np.maximum(drives[:, 2:4], drives[:, 4:])
+        w, h = self._wheels, _col(dt)
+        drives = _drive(self._drives[ids], w["sent"][ids][..., _SENT], h, s.drive_lag,
+                        s.drive_accel)
+        self._drives[ids] = drives
+        low = np.minimum(drives[..., 2:4], drives[..., 4:])
+        high = np.maximum(drives[..., 2:4], drives[..., 4:])
         if wheels is None:
-            return np.zeros(len(ids), dtype=bool)
-        theta = np.column_stack(wheels)
-        seen = self._flags["measured"][ids][col] & (h > 0.0)
+            return self._flags["measured"][ids] & False
+        theta = _pair(wheels)
+        seen = _col(self._flags["measured"][ids] & (dt > 0.0))
         middle = 0.5 * (low + high)
-        measured = np.where(seen, (theta - w["theta"][ids]) / np.where(seen, h, 1.0), middle)
-        outside = measured - np.clip(measured, low, high)  # 0 inside the band
+        measured = ew.select(seen, (theta - w["theta"][ids]) / ew.select(seen, h, 1.0), middle)
+        outside = measured - np.minimum(np.maximum(measured, low), high)  # 0 inside the band
         blend = h / (RESIDUAL_TIME + h)
         residual = w["residual"][ids] + blend * (outside - w["residual"][ids])
         w["theta"][ids], w["measured"][ids], w["residual"][ids] = theta, measured, residual
         self._flags["measured"][ids] = True
-        bound = s.mismatch_speed[col] + MISMATCH_SHARE * np.abs(middle)
-        off = np.any(np.abs(residual) > bound, axis=1)
-        since = np.where(off, np.where(np.isnan(self._off[ids]), t, self._off[ids]), np.nan)
+        beyond = np.abs(residual) > _col(s.mismatch_speed) + MISMATCH_SHARE * np.abs(middle)
+        off = beyond[..., 0] | beyond[..., 1]
+        off_since = self._off[ids]
+        since = ew.select(off, ew.select(np.isnan(off_since), t, off_since), math.nan)
         self._off[ids] = since
-        lasted: BoolArray = off & (t - since >= s.mismatch_time)
-        return lasted
+        return off & (t - since >= s.mismatch_time)
 
-    def _ahead(self, ids: IntArray, s: Settings, q: Poses) -> Poses:
+    def _ahead(self, ids: Rows, s: Settings, q: Poses) -> Poses:
         """The pose each chair will have when the command sent now acts, ``delay`` seconds
         ahead: the odometry pose moved on by the wheels' mean speed over that time (measured
         now and modelled then), exactly along the arc (:func:`arc_step`). The law is stepped
         there, so its command suits the pose it will act from (a Smith predictor); with no
         delay it is the pose itself."""
-        w = self._wheels
-        speeds = 0.5 * (w["measured"][ids] + w["model"][ids]) * s.delay[:, None]
-        ds, dphi = body_speeds(speeds[:, 0], speeds[:, 1], s.wheel_radius, s.half_track)
-        x, y, phi = arc_step(q[0], q[1], q[2], ds, dphi)
-        return x, y, phi
+        turned = 0.5 * (self._wheels["measured"][ids] + self._drives[ids, :2]) * _col(s.delay)
+        ds, dphi = body_speeds(turned[..., 0], turned[..., 1], s.wheel_radius, s.half_track)
+        return arc_step(q[0], q[1], q[2], ds, dphi)
 
-    def _coast(self, ids: IntArray, s: Settings) -> FloatArray:
+    def _coast(self, ids: Rows, s: Settings) -> Real:
         """How far each chair still moves after a zero command (motion distance, m): its
         modelled speed through the delay and the lag (:func:`~sirius_cli.dynamics.coast`)."""
-        model = self._wheels["model"][ids]
-        radius = s.wheel_radius
-        nu = radius * (model[:, 0] + model[:, 1]) / 2.0
-        omega = radius * (model[:, 0] - model[:, 1]) / (2.0 * s.half_track)
-        far: FloatArray = coast(np.hypot(nu, s.b_phi * omega), s.motor_lag, s.delay)
-        return far
+        model = self._drives[ids, :2]
+        nu, omega = body_speeds(model[..., 0], model[..., 1], s.wheel_radius, s.half_track)
+        return coast(ew.hypot(nu, s.b_phi * omega), s.motor_lag, s.delay)
 
-    def _lead(self, ids: IntArray, s: Settings, dt: FloatArray,
-              law: tuple[FloatArray, FloatArray], done: BoolArray) -> tuple[FloatArray, FloatArray]:
+    def _lead(self, ids: Rows, s: Settings, dt: Real, law: tuple[Real, Real],
+              done: Real) -> tuple[Real, Real]:
         """The command that makes the modelled wheels realise the law's speeds
         (:func:`~sirius_cli.dynamics.lead_command`), within the wheel speed limit; zero
         where the trial ended. Kept as the command sent."""
-        col = (slice(None), None)
-        h = np.clip(np.where(dt > 0.0, dt, PERIOD[0] * 2.0), *PERIOD)[col]
-        lag, accel = s.motor_lag[col], s.max_wheel_accel[col]
-        cap = accel * (lag + s.delay[col])
-        led = lead_command(self._wheels["model"][ids], np.column_stack(law), h, lag,
-                           s.response_time[col], cap)
-        right, left = limit_command(led[:, 0], led[:, 1], s.max_wheel_speed)
-        right, left = np.where(done, 0.0, right), np.where(done, 0.0, left)
-        self._wheels["sent"][ids] = np.column_stack((right, left))
+        h = _col(ew.clip(ew.select(dt > 0.0, dt, PERIOD[0] * 2.0), *PERIOD))
+        lag, accel = _col(s.motor_lag), _col(s.max_wheel_accel)
+        cap = accel * (lag + _col(s.delay))
+        led = lead_command(self._drives[ids, :2], _pair(law), h, lag, _col(s.response_time),
+                           cap)
+        right, left = limit_command(led[..., 0], led[..., 1], s.max_wheel_speed)
+        right, left = ew.select(done, 0.0, right), ew.select(done, 0.0, left)
+        self._wheels["sent"][ids] = _pair((right, left))
         return right, left
 
     # -- legs -----------------------------------------------------------------------------------
 
-    def _open(self, ids: IntArray, legs: IntArray, t: FloatArray, q: Poses,
-              s: Settings) -> None:
+    def _open(self, ids: Rows, legs: Rows, t: Real, q: Poses, s: Settings) -> None:
         """Start following ``legs`` from their ends (the shared fixed point)."""
         r = self.follower.open(self.stack, ids, legs, q, s)
         self._leg[ids] = legs
@@ -717,12 +745,12 @@ class RecoveryEngine:
         self._put(ids, r=r, r_dot=0.0, nu=0.0, omega=0.0, leg_start=t, since=0.0,
                   remaining=self.tables.remaining(legs, r))
 
-    def _put(self, ids: IntArray, **values: FloatArray | float) -> None:
+    def _put(self, ids: Rows, **values: Real) -> None:
         for name, value in values.items():
             self._cols[name][ids] = value
 
 
-def _drive(speed: FloatArray, command: FloatArray, dt: FloatArray, lag: FloatArray,
+def _drive(speed: FloatArray, command: FloatArray, dt: Real, lag: FloatArray,
            accel: FloatArray) -> FloatArray:
     """The modelled wheel speeds after ``dt`` s of ``command`` (:func:`motor_response`
     without brake); a wheel of no lag takes the command at once."""
@@ -732,15 +760,36 @@ def _drive(speed: FloatArray, command: FloatArray, dt: FloatArray, lag: FloatArr
     return out
 
 
-def _take(q: Poses, rows: BoolArray) -> Poses:
-    return q[0][rows], q[1][rows], q[2][rows]
+def _col(value: Real) -> Real:
+    """A per-trial value against per-wheel columns: an (N, 1) column of an array, a float
+    as it is."""
+    return value[:, None] if isinstance(value, np.ndarray) else value
 
 
-def _one(value: float) -> FloatArray:
-    return np.array([value], dtype=np.float64)
+def _pair(values: tuple[Real, Real]) -> FloatArray:
+    """A (right, left) pair as wheel columns: (N, 2) from arrays, (2,) from floats."""
+    if isinstance(values[0], np.ndarray):
+        return np.column_stack(values)
+    return np.array(values, dtype=np.float64)
 
 
-_TRIAL = np.zeros(1, dtype=np.intp)
+def _at(value: Real, j: int) -> Real:
+    """Element ``j`` of a step's value (an array), or the value itself (one trial's)."""
+    return value[j] if isinstance(value, np.ndarray) else value
+
+
+def _pick(value: Real, rows: Real) -> Real:
+    """The ``rows`` (a mask) of an array; a single trial's value as it is (its mask, a
+    bool, is true where this is asked)."""
+    return value[rows] if isinstance(rows, np.ndarray) else value
+
+
+def _pick_pose(q: Poses, rows: Real) -> Poses:
+    return _pick(q[0], rows), _pick(q[1], rows), _pick(q[2], rows)
+
+
+def _pick_settings(s: Settings, rows: Real) -> Settings:
+    return s.take(rows) if isinstance(rows, np.ndarray) else s
 
 
 # -- one replay ---------------------------------------------------------------------------------
@@ -789,11 +838,10 @@ class Recovery:
         if self.finished:
             return StepOutput(0.0, 0.0, None, done=True)
         engine = self._engine
-        angles = None if wheels is None else (_one(wheels[0]), _one(wheels[1]))
-        out = engine.step(_TRIAL, _one(t), (_one(q[0]), _one(q[1]), _one(q[2])), angles)
+        out = engine.step(0, t, q, wheels)
         events = self._progress_events(t, out)
         state = self._state(t, q, out)
-        if out.done[0]:
+        if out.done:
             self.finished = True
             state = dataclasses.replace(state, nu=0.0, omega=0.0, wheel_right=0.0,
                                         wheel_left=0.0, command_right=0.0, command_left=0.0)
@@ -804,35 +852,30 @@ class Recovery:
                 return StepOutput(0.0, 0.0, state, tuple(events), done=True)
             events.append(Event(t, "abort", reason))
             return StepOutput(0.0, 0.0, state, tuple(events), done=True, abort=reason)
-        if out.jumped[0]:
-            leg = int(out.legs[0])
+        if out.jumped:
+            leg = int(out.legs)
             detail = (f"piece {engine.piece_index(leg)} → piece {engine.piece_index(leg + 1)}"
                       f" at r = {engine.r(0):.3f}")
             events.append(Event(t, "jump", detail))
-        return StepOutput(float(out.command[0][0]), float(out.command[1][0]), state,
-                          tuple(events))
+        return StepOutput(float(out.command[0]), float(out.command[1]), state, tuple(events))
 
     def _progress_events(self, t: float, out: EngineStep) -> list[Event]:
         events: list[Event] = []
-        if out.started[0]:
+        if out.started:
             events.append(Event(t, "start", f"{self._engine.legs} piece(s), from the end pose"))
-        if out.ramped[0]:
-            last = int(out.legs[0]) == self._engine.legs - 1
+        if out.ramped:
+            last = int(out.legs) == self._engine.legs - 1
             kind = "the start of the recording" if last else "a fixed point"
             events.append(Event(t, "ramp", f"K_mov ramps down before {kind}"))
         return events
 
     def _state(self, t: float, q: Pose, out: EngineStep) -> ReplayState:
-        v = out.values
-        nu, omega = float(v.nu[0]), float(v.omega[0])
-        des = v.des
-        assert isinstance(des, PathArrays)
+        v, des = out.values, out.values.des
         return ReplayState(
-            t=t, piece=self._engine.piece_index(int(out.legs[0])), r=float(v.r[0]),
-            e_x=float(v.e_x[0]), e_y=float(v.e_y[0]), e_phi=float(v.e_phi[0]),
-            d_q=float(v.d_q[0]), nu=nu, omega=omega, k_mov=float(out.k_mov[0]),
-            x=q[0], y=q[1], phi=q[2], x_des=float(des.x[0]), y_des=float(des.y[0]),
-            phi_des=float(des.phi[0]), wheel_right=float(out.law_wheels[0][0]),
-            wheel_left=float(out.law_wheels[1][0]), command_right=float(out.command[0][0]),
-            command_left=float(out.command[1][0]),
+            t=t, piece=self._engine.piece_index(int(out.legs)), r=float(v.r),
+            e_x=float(v.e_x), e_y=float(v.e_y), e_phi=float(v.e_phi), d_q=float(v.d_q),
+            nu=float(v.nu), omega=float(v.omega), k_mov=float(out.k_mov), x=q[0], y=q[1],
+            phi=q[2], x_des=float(des.x), y_des=float(des.y), phi_des=float(des.phi),
+            wheel_right=float(out.law_wheels[0]), wheel_left=float(out.law_wheels[1]),
+            command_right=float(out.command[0]), command_left=float(out.command[1]),
         )

@@ -329,7 +329,9 @@ class Fleet:
         live.put(rows, truth_x=tx, truth_y=ty)
         ids = live.ids[rows]
         if self._vertices is not None:  # only positions that may raise a trial's maximum
-            bound = self._vertices.bound(step.legs, r, tx, ty)
+            legs = step.legs
+            assert isinstance(legs, np.ndarray)  # a step of many trials
+            bound = self._vertices.bound(legs, r, tx, ty)
             maybe = ~(bound <= self._worst[ids])
             ids, tx, ty = ids[maybe], tx[maybe], ty[maybe]
         self._buffer.append((ids, np.column_stack((tx, ty))))

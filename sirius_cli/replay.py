@@ -183,6 +183,8 @@ class _Loop:
         t = timestamp - self.t0
         c = self.recovery.config.geometry.counts_per_rad
         out = self.recovery.step(t, pose, (n_right / c, n_left / c))
+        if not out.done:  # the command first: logging must not delay the chair
+            self.link.command(out.wheel_right, out.wheel_left)
         self.record(t, pose, out)
         return out
 
@@ -308,7 +310,6 @@ def _serve(loop: _Loop) -> None:
             loop.outcome.reason = out.abort or ARRIVED
             _settle(loop)
             return
-        loop.link.command(out.wheel_right, out.wheel_left)
 
 
 def _settle(loop: _Loop) -> None:
