@@ -6,16 +6,22 @@ Measured: ``sirius replay``'s loop (:func:`sirius_cli.replay.run_link`, the loop
 :func:`~sirius_cli.replay.run_replay` runs over a :class:`~sirius_cli.replay.BusLink`)
 recovering a sample recording on the in-process simulated chair in **real time**
 (``SimChairBus(clock="real")``, a python-can bus whose frames come at their wall-clock times),
-with the run-log writer ``sirius replay`` uses (:class:`~sirius_cli.logs.RunLogWriter`, to a
-temporary file) and the set-up it makes (:func:`sirius_cli.trial.load_path`,
-:func:`~sirius_cli.trial.refuse_failing`, :func:`~sirius_cli.trial.plan_trial` with the path
+with the run log written as ``sirius replay`` writes it (a
+:class:`~sirius_cli.logs.RunLogWriter`
+to a temporary file, fed through :class:`~sirius_cli.sink.ThreadedSink`, inside
+:func:`~sirius_cli.realtime.no_gc_pauses`) and the set-up it makes
+(:func:`sirius_cli.trial.load_path`, :func:`~sirius_cli.trial.refuse_failing`,
+:func:`~sirius_cli.trial.plan_trial` with the path
 follower). As on a real bus, no true pose is logged. A :class:`TimedLink` wraps the
 ``BusLink`` and, per encoder frame that a command answers, takes
 
 * **handling**: from the return of ``bus.recv`` with the frame to the call of ``bus.send``
   with the answering command (encoded) — the process's own latency;
-* of the handling, the time spent in the run log's writes, and the thread's CPU time (the
-  work itself, without the preemptions of a loaded machine);
+* of the handling, the time spent in the run log's writes (none since the loop sends the
+  command before it logs the step), and the thread's CPU time (the work itself, without
+  the preemptions of a loaded machine);
+* **whole step**: from that frame's arrival to the loop's next ``bus.recv`` — the command,
+  then the logging of the step: how long the loop is away from the bus;
 * **end to end**: from the frame's timestamp (the simulated chair's send time, wall clock) to
   that same ``bus.send`` — also the loop's wake-up lateness and any queueing behind a slow
   step. Frames already queued when the loop first reads are counted apart: ``sirius
@@ -46,8 +52,10 @@ from sirius_cli import foxglove
 from sirius_cli.config import SiriusConfig, load_config
 from sirius_cli.control import PathFollower
 from sirius_cli.logs import RunLogWriter
+from sirius_cli.realtime import no_gc_pauses
 from sirius_cli.records import Event, ReplayState, TruthPose
-from sirius_cli.replay import BusLink, Reading, run_link
+from sirius_cli.replay import BusLink, Reading, ReplaySink, run_link
+from sirius_cli.sink import ThreadedSink
 from sirius_cli.trial import load_path, plan_trial, refuse_failing
 from sirius_drivers.codec import ChairCodec
 from sirius_drivers.simbus import SimChairBus, SimOptions
@@ -75,7 +83,9 @@ class TimedLink:
     logging: list[float] = field(default_factory=list)
     cpu: list[float] = field(default_factory=list)
     backlog: list[bool] = field(default_factory=list)
+    whole: list[float] = field(default_factory=list)
     logged: float = 0.0
+    _answered: float | None = None
     _started: float | None = None
     _arrived: float | None = None
     _stamp: float = 0.0
@@ -85,6 +95,9 @@ class TimedLink:
         """The inner link's reading; an encoder frame starts the clock."""
         if self._started is None:
             self._started = time.time()
+        if self._answered is not None:
+            self.whole.append(time.perf_counter() - self._answered)
+            self._answered = None
         reading = self.inner.receive(timeout)
         if reading is not None and reading.counts is not None:
             self._arrived, self._stamp, self.logged = time.perf_counter(), reading.t, 0.0
@@ -101,7 +114,7 @@ class TimedLink:
             self.cpu.append(time.thread_time() - self._cpu)
             assert self._started is not None
             self.backlog.append(self._stamp < self._started)
-            self._arrived = None
+            self._answered, self._arrived = self._arrived, None
         self.inner.bus.send(msg)
 
     def stop(self) -> bool:
@@ -114,7 +127,7 @@ class TimedSink:
     """The run log (a :class:`~sirius_cli.replay.ReplaySink`), each write's time added to
     ``link.logged``."""
 
-    inner: RunLogWriter
+    inner: ReplaySink
     link: TimedLink
 
     def add_state(self, state: ReplayState) -> None:
@@ -146,14 +159,18 @@ def replay_once(recording: Path, config: SiriusConfig, log_dir: Path) -> tuple[T
     plan = plan_trial(loaded.model, loaded.config, PathFollower(loaded.config.gains))
     bus = real_time_chair(plan.chair)
     link = TimedLink(BusLink(bus, ChairCodec(loaded.config.can)))
+    writer = RunLogWriter(log_dir / "run.mcap", {"source_recording": str(recording)})
+    writer.add_path(foxglove.path_poses(loaded.model), foxglove.stop_poses(loaded.model))
+    sink = ThreadedSink(writer)
     try:
-        with RunLogWriter(log_dir / "run.mcap", {"source_recording": str(recording)}) as log:
-            log.add_path(foxglove.path_poses(loaded.model), foxglove.stop_poses(loaded.model))
-            outcome = run_link(link, plan.recovery, plan.start, TimedSink(log, link),
+        with no_gc_pauses():
+            outcome = run_link(link, plan.recovery, plan.start, TimedSink(sink, link),
                                clock=lambda: bus.now)
-            log.set_outcome(outcome.outcome, outcome.reason)
     finally:
         bus.shutdown()
+    failure = sink.close(outcome.outcome, outcome.reason)
+    if failure is not None:
+        raise failure
     return link, f"{outcome.outcome} ({outcome.reason}), {outcome.steps} steps"
 
 
@@ -211,6 +228,8 @@ def main() -> None:
     print(row("recovery: handling", handling, base.handling))
     print(row("  of which the run log", logging, base.handling))
     print(row("  its CPU time", cpu, base.cpu))
+    whole = [s for link in links for s in link.whole]
+    print(row("recovery: whole step", whole, base.handling))
     print(row("recovery: end to end", live, base_live))
     print(row("baseline: handling", base.handling, base.handling))
     print(row("baseline: end to end", base_live, base_live))

@@ -485,6 +485,7 @@ class RecoveryEngine:
     _wheels: dict[str, FloatArray] = field(init=False)
     _drives: FloatArray = field(init=False)
     _rows: dict[int, Settings] = field(init=False, default_factory=dict)
+    _subset: tuple[IntArray, Settings] | None = field(init=False, default=None)
     _leg: IntArray = field(init=False)
     _plan: IntArray = field(init=False)
     _jumps: IntArray = field(init=False)
@@ -575,7 +576,12 @@ class RecoveryEngine:
         n = len(self.configs)
         every = len(ids) == n and (n == 1 or bool(ids[0] == 0 and ids[-1] == n - 1
                                                   and np.all(np.diff(ids) == 1)))
-        return self.settings if every else self.settings.take(ids)
+        if every:
+            return self.settings
+        last = self._subset
+        if last is None or not np.array_equal(last[0], ids):  # the same trials as last time
+            last = self._subset = (ids.copy(), self.settings.take(ids))
+        return last[1]
 
     def reason(self, step: EngineStep, j: int) -> tuple[str, str]:
         """(outcome, reason) of the trial at position ``j`` of a ``done`` step (0 for a

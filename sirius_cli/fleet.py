@@ -295,8 +295,8 @@ class Fleet:
         self._log(live, chairs, rows, tr, (x, y, phi), step)
         going = ~step.done
         right, left = step.command
-        refused = self._command(live, chairs, rows[going], s.take(going), right[going],
-                                left[going], t)
+        refused = self._command(live, chairs, rows[going], s.encoder_timeout[going],
+                                right[going], left[going], t)
         reasons = {int(rows[j]): self._engine.reason(step, int(j))
                    for j in np.flatnonzero(step.done)}
         if reasons:  # the loop sends zero and waits for the wheels to stand still
@@ -336,17 +336,17 @@ class Fleet:
             ids, tx, ty = ids[maybe], tx[maybe], ty[maybe]
         self._buffer.append((ids, np.column_stack((tx, ty))))
 
-    def _command(self, live: _Live, chairs: ChairFleet, rows: IntArray, s: Settings,
+    def _command(self, live: _Live, chairs: ChairFleet, rows: IntArray, timeout: FloatArray,
                  wr: FloatArray, wl: FloatArray, t: float) -> IntArray:
-        """Send each step's wheel-speed command (rad/s), quantised, and wait
-        ``encoder_timeout`` for the next frame; returns the rows whose command the frame
-        encoder would refuse."""
+        """Send each step's wheel-speed command (rad/s), quantised, and wait ``timeout``
+        (the trials' ``encoder_timeout``, s) for the next frame; returns the rows whose
+        command the frame encoder would refuse."""
         right, left, ok = self.codec.quantise_commands(wr, wl)
         slots = live.slot[rows]
         full_r, full_l = np.zeros(len(chairs.t)), np.zeros(len(chairs.t))
         full_r[slots], full_l[slots] = right, left
         chairs.command(full_r, full_l, self._mask(chairs, slots[ok]))
-        deadline = t + s.encoder_timeout
+        deadline = t + timeout
         live.put(rows, deadline=deadline, chain=receive_until(t, deadline))
         return rows[~ok]
 
