@@ -144,6 +144,9 @@ class Source:
     geometry: RobotGeometry
     refusal: str | None = None
     """Why ``sirius check`` refuses the recording (its trials are not run), else None."""
+    true_end: Pose | None = None
+    """Where the simulated chair that made it truly stood at its end, if known
+    (:func:`sirius_cli.trial.true_end`): the simulated chairs start there."""
 
     def model(self) -> PathModel:
         """Its path model (built the same way as :func:`load_path` builds it)."""
@@ -266,7 +269,8 @@ def run_trial(chunk: Chunk, spec: TrialSpec, model: PathModel, reference: PathRe
         config = trial_config(chunk.config, chunk.source.geometry, spec.point)
         chair = spec.point.chair_params(chunk.config.chair)
         plan = plan_trial(model, config, make_controller(spec.controller, config.gains),
-                          spec.point.initial_error, chair, spec.point.seed)
+                          spec.point.initial_error, chair, spec.point.seed,
+                          chunk.source.true_end)
         if chunk.log_dir is None:
             return _finish(spec, chunk.source, plan, TrialLog(), reference, codec)
         path = _log_path(chunk.log_dir, chunk.source, spec)
@@ -313,10 +317,13 @@ def _fleet_trial(chunk: Chunk, spec: TrialSpec, model: PathModel) -> FleetTrial 
         config = trial_config(chunk.config, chunk.source.geometry, spec.point)
         chair = spec.point.chair_params(chunk.config.chair)
         start = offset_pose(model.end_pose, spec.point.initial_error)
+        true_end = chunk.source.true_end
+        chair_start = start if true_end is None else offset_pose(true_end,
+                                                                 spec.point.initial_error)
     except Exception as exc:  # the per-trial loop words the error row
         logger.debug("trial %d runs in the per-trial loop: %s", spec.index, exc)
         return None
-    trial = FleetTrial(config, start, chair, spec.point.seed)
+    trial = FleetTrial(config, start, chair, spec.point.seed, chair_start)
     return trial if fleet_supports(trial) else None
 
 
@@ -374,7 +381,7 @@ def load_sources(
         except BadInputError as exc:
             refusal = str(exc)
         sources.append(Source(str(path), file_sha256(path), loaded.recording.samples,
-                              loaded.config.geometry, refusal))
+                              loaded.config.geometry, refusal, loaded.true_end))
     return sources
 
 

@@ -80,12 +80,14 @@ class Reference(Protocol):
 @dataclass(frozen=True)
 class FleetTrial:
     """One trial: its settings (gains, limits, recovery, the replaying chair's geometry),
-    its start pose (m, m, rad), the simulated chair and its seed."""
+    its start pose (the odometry's, m, m, rad), the simulated chair, its seed, and where the
+    chair truly starts (None: at ``start``; see :func:`sirius_cli.trial.plan_trial`)."""
 
     config: SiriusConfig
     start: Pose
     chair: ChairParams
     seed: int
+    chair_start: Pose | None = None
 
 
 @dataclass
@@ -221,7 +223,8 @@ class Fleet:
             return self.outcomes
         chairs = ChairFleet([self.trials[i].chair for i in rows],
                             [self.trials[i].config.geometry for i in rows],
-                            np.array([self.trials[i].start for i in rows]).reshape(-1, 3),
+                            np.array([self.trials[i].chair_start or self.trials[i].start
+                                      for i in rows]).reshape(-1, 3),
                             [self.trials[i].seed for i in rows])
         live = _live(self.trials, rows)
         live.set(slot=np.arange(len(rows), dtype=np.intp))

@@ -81,7 +81,7 @@ from sirius_cli.errors import BadInputError, BusError, FileFormatError, FrameErr
 from sirius_cli.logs import FLUSH_INTERVAL_S, RecordingWriter
 from sirius_cli.outputs import probe
 from sirius_cli.path import build_path
-from sirius_cli.records import EncoderSample, TruthPose
+from sirius_cli.records import SIM_END_POSE, EncoderSample, TruthPose
 from sirius_drivers.codec import ChairCodec, ChairStatus
 from sirius_drivers.driving import drive_frames
 from sirius_drivers.script import CommandSeries, DriveScript, script_commands
@@ -971,7 +971,10 @@ def record_sim(
         if on_frame is not None:
             frames = _tap(frames, on_frame)
         end = record_frames(frames, recorder, duration=duration, hooks=hooks)
-        return SimRecording(end, series, chair.truth())
+        truth = chair.truth()
+        # where the chair truly stands: a simulated replay starts it there (trial.true_end)
+        recorder.update_meta({SIM_END_POSE: [truth.x, truth.y, truth.phi]})
+        return SimRecording(end, series, truth)
     finally:
         if bus is None:
             chair.shutdown()

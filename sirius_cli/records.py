@@ -9,6 +9,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+SIM_END_POSE = "sim_end_pose"
+"""Metadata key (``sirius.recording``) of a recording of the simulated chair: the chair's true
+pose at its end, [x m, y m, φ rad], which the recording's odometry only estimates (wheel
+radii differ, wheels slip). A simulated replay starts the chair there."""
+
 
 @dataclass(frozen=True, slots=True)
 class EncoderSample:

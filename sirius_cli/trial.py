@@ -10,6 +10,8 @@ link to that chair that the per-trial loop of ``sirius batch`` drives (:class:`S
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -22,7 +24,7 @@ from sirius_cli.kinematics import offset_pose
 from sirius_cli.logs import Recording, RunLogWriter, read_recording, recording_geometry
 from sirius_cli.path import PathModel, build_path
 from sirius_cli.peers import Kanayama, KanayamaGains, PurePursuit, PursuitParams
-from sirius_cli.records import Event, ReplayState, TruthPose
+from sirius_cli.records import SIM_END_POSE, Event, ReplayState, TruthPose
 from sirius_cli.replay import Reading, ReplayOutcome, ReplaySink, run_link
 from sirius_cli.samples import SampleColumns
 from sirius_drivers.chair import ChairParams
@@ -75,6 +77,24 @@ class LoadedPath:
     config: SiriusConfig
     model: PathModel
 
+    @property
+    def true_end(self) -> Pose | None:
+        """Where a simulated chair truly stood at the recording's end (:func:`true_end`)."""
+        return true_end(self.recording.meta)
+
+
+def true_end(meta: Mapping[str, object]) -> Pose | None:
+    """The true end pose a recording of the simulated chair carries (``sim_end_pose``: x m,
+    y m, φ rad), or None — a real chair's recording, an older file, or a value that is not
+    three finite numbers (then the odometry's end pose stands for it)."""
+    value = meta.get(SIM_END_POSE)
+    if not isinstance(value, list | tuple) or len(value) != 3:
+        return None
+    if not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+               for v in value):
+        return None
+    return float(value[0]), float(value[1]), float(value[2])
+
 
 def load_path(path: Path, config: SiriusConfig) -> LoadedPath:
     """Read a recording and build its path model with the recording's own geometry."""
@@ -121,15 +141,19 @@ def plan_trial(
     initial_error: Pose = (0.0, 0.0, 0.0),
     chair: ChairParams | None = None,
     seed: int | None = None,
+    true_end: Pose | None = None,
 ) -> TrialPlan:
     """The recovery of ``model`` from its end pose ⊕ ``initial_error`` (e_x, e_y m; e_φ rad).
 
     ``config.geometry`` is the replaying chair's (odometry and the simulated chair); the path
-    model keeps the recording's.
+    model keeps the recording's. ``true_end``: where the simulated chair truly stands at the
+    end of the recording (:func:`true_end`), when known; it starts there ⊕ the error, while
+    the odometry starts from the recorded end pose, as on a real chair.
     """
     start = offset_pose(model.end_pose, initial_error)
+    chair_start = start if true_end is None else offset_pose(true_end, initial_error)
     params = chair or ChairParams.from_dynamics(config.chair)
-    options = SimOptions(clock="sim", seed=seed, pose=start, params=params,
+    options = SimOptions(clock="sim", seed=seed, pose=chair_start, params=params,
                          geometry=config.geometry, layout=config.can)
     return TrialPlan(Recovery(model, controller, config), start, options)
 

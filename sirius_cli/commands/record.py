@@ -278,7 +278,6 @@ def _sim_run(source: _Source, settings: SiriusConfig, out: Path, raw: bool,
         finally:
             bus.shutdown()
         holder.append(result)
-        recorder.update_meta({"sim_end_pose": [result.truth.x, result.truth.y, result.truth.phi]})
         return result.end
 
     return recorder, run

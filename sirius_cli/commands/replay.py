@@ -137,7 +137,7 @@ def replay(request: ReplayRequest) -> ReplayReport:
     request = replace(request, config=config)
     refuse_failing(model, config, str(request.recording), request.force)
     plan = plan_trial(model, config, PathFollower(config.gains), request.initial_error,
-                      request.chair, request.seed)
+                      request.chair, request.seed, loaded.true_end)
     codec = ChairCodec(config.can)
     writer = _run_log(request, model)  # before the bus: no frame waits while the path is written
     try:
