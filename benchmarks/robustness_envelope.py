@@ -6,7 +6,9 @@ wheel acceleration limit {1.5, 3, 15} rad/s², its right wheel 0.5 % larger and 
 first *records* every drive script (the four passing sample drives and the stress set in
 ``sample_logs/stress``) with ``sirius record``'s own recorder on the simulated chair, so the
 recording carries that chair's odometry, as a user's would; then ``sirius batch``'s engine
-replays each recording on the same chair, with the path follower and its ``[chair]`` model:
+replays each recording on the same chair — started where that chair truly stood at the end
+of the recording (its ``sim_end_pose``), its odometry from the recorded end pose, as on a
+real chair — with the path follower and its ``[chair]`` model:
 
 * ``matched``: the chair's own lag, delay and limits (what ``sirius identify`` estimates);
 * ``+50%`` / ``-50%``: every model parameter 1.5× / 0.5× the chair's.
@@ -50,7 +52,9 @@ DELAYS = (0.0, 0.03, 0.06)
 LAGS = (0.1, 0.2, 0.35)
 ACCELS = (1.5, 3.0, 15.0)
 FAULTS = {"drop_rate": 0.05,
-          "encoder_noise": 1.0}
+          "encoder_noise": 1.0,
+          "radius_scale_right": 1.005,
+          "radius_scale_left": 0.995}
 CASES = {"matched": 1.0, "+50%": 1.5, "-50%": 0.5}
 
 
