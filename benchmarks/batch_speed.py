@@ -15,7 +15,8 @@ Measured, side by side in one run:
   its encoders read, the odometry updated, one recovery step, the command applied (the loop
   anyone would write first with the same modules).
 
-Printed: both rates, their ratio, and whether the targets are met.
+Printed: both rates, their ratio, and whether the targets are met; then a batch of 64 trials
+with 1 and with 2 workers (best of three each), which must not be slower with 2.
 
 Run: ``.venv/bin/python benchmarks/batch_speed.py [--trials N] [--workers W]``
 """
@@ -39,6 +40,8 @@ ERRORS = ((0.0, 0.02, 0.0), (0.0, -0.02, 0.05))
 PERIOD = 0.01  # s, the chair's encoder period (100 Hz)
 TARGET_RATE = 1_000_000.0
 TARGET_RATIO = 30.0
+SMALL_TRIALS = 64
+"""Issue 14: a batch this small is never slower with 2 workers than with 1."""
 
 
 def engine(trials: int, workers: int) -> tuple[int, float, int]:
@@ -98,6 +101,11 @@ def main() -> None:
     met = rate >= TARGET_RATE and ratio >= TARGET_RATIO
     print(f"target >= {TARGET_RATE:,.0f} steps/s and >= {TARGET_RATIO:.0f}x: "
           f"{'met' if met else 'MISSED'}")
+    small = SMALL_TRIALS // len(ERRORS)
+    one = min(engine(small, 1)[1] for _ in range(3))
+    two = min(engine(small, 2)[1] for _ in range(3))
+    print(f"small batch ({SMALL_TRIALS} trials, best of 3): 1 worker {one:.2f} s, 2 workers "
+          f"{two:.2f} s, ratio 2/1 {two / one:.2f} (target: not above 1, within noise)")
 
 
 if __name__ == "__main__":

@@ -416,15 +416,28 @@ def make_chunks(sources: Sequence[Source], specs: Sequence[TrialSpec], config: S
 
 FLEET_CHUNK = 4096
 """Trials a fleet chunk may grow to: big enough to vectorise, small enough to report."""
+FLEET_SPLIT = 1024
+"""Trials a fleet chunk keeps at least when the fleet is split between workers. A lock-step
+tick costs a fixed part (about 1 ms) plus about 3 µs per trial, and a worker pool about 1–2 s
+to start: halving a fleet of n trials saves about 1.5 µs × n per tick, which repays the
+pool only from about a thousand trials (bathroom.mcap, 1,300 ticks). Smaller fleets stay
+whole, and a batch that is one chunk runs in this process (:func:`pool_size`)."""
 
 
 def chunk_size(trials: int, workers: int, engine: Engine) -> int:
     """Trials per chunk: four chunks per worker (progress, balance), but fleets of up to
-    :data:`FLEET_CHUNK` trials rather than one chunk per worker."""
+    :data:`FLEET_CHUNK` trials, split between workers only into chunks of at least
+    :data:`FLEET_SPLIT`."""
     size = math.ceil(trials / (4 * workers))
     if engine == "fleet":
-        size = max(size, min(FLEET_CHUNK, math.ceil(trials / workers)))
+        size = max(size, min(FLEET_CHUNK, max(math.ceil(trials / workers), FLEET_SPLIT)))
     return max(1, size)
+
+
+def pool_size(chunks: int, workers: int) -> int:
+    """Processes to run ``chunks`` chunks on with up to ``workers``: 1 (this process, no
+    pool) for a single chunk, since a pool only adds its start-up to it."""
+    return max(1, min(workers, chunks))
 
 
 Progress = Callable[[int, int], None]
@@ -534,6 +547,7 @@ def _prepare(
 def _run_processes(chunks: Sequence[Chunk], workers: int, report: Progress,
                    total: int) -> list[TrialResult]:
     results: list[TrialResult] = []
+    workers = pool_size(len(chunks), workers)
     if workers == 1:
         for chunk in chunks:
             results.extend(run_chunk(chunk))

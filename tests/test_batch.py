@@ -24,11 +24,13 @@ from sirius_cli.batch import (
     PathReference,
     TrialLog,
     TrialResult,
+    chunk_size,
     evaluate,
     load_path,
     make_controller,
     parse_controllers,
     plan_trial,
+    pool_size,
     run_log_metrics,
     simulate_trial,
     summarise,
@@ -314,3 +316,18 @@ def test_points_carry_into_rows(recording: Path) -> None:
     assert row.outcome == COMPLETED and dict(row.settings) == {"geometry.counts_per_rev": 4096}
     (fine,) = evaluate([recording], [replace(scenario, axes=())], controllers=("pf",))
     assert row.max_e_y != fine.max_e_y  # a coarser encoder changes the trial
+
+
+@pytest.mark.parametrize(("trials", "workers", "engine", "sizes"), [
+    (64, 2, "fleet", [64]),  # small work: one fleet, in this process
+    (1000, 2, "fleet", [1000]),
+    (2048, 2, "fleet", [1024, 1024]),
+    (10000, 2, "fleet", [4096, 4096, 1808]),
+    (64, 2, "loop", [8] * 8),  # per-trial loops balance over the workers
+])
+def test_fleets_are_split_between_workers_only_where_that_repays_the_pool(
+        trials: int, workers: int, engine: str, sizes: list[int]) -> None:
+    size = chunk_size(trials, workers, engine)  # type: ignore[arg-type]
+    chunks = [min(size, trials - k) for k in range(0, trials, size)]
+    assert chunks == sizes
+    assert pool_size(len(chunks), workers) == (1 if len(chunks) == 1 else workers)
