@@ -7,123 +7,169 @@ here dispatch on their first argument: a float (or numpy scalar) goes to :mod:`m
 array to the numpy ufunc. :func:`select` is the branch of such a formula: ``a if cond else
 b`` for a float, ``numpy.where`` for arrays; both branches are evaluated, so a formula must
 keep both finite (guard its denominators with :func:`select` too).
+
+**Types.** A formula is typed with the type variable :data:`R`: float in, float out; array
+in, array out; :data:`FloatOrArray` (either) in, the same out. mypy checks the body of such
+a formula once for each, so numpy's operator stubs check the array version and :mod:`math`'s
+the float one. The operands of one formula are all of one kind; plain float constants (a
+limit, 0.0) may join an array formula where a parameter says ``R | float``. Conditions are
+:data:`Truth` (a bool, or a bool array) and status codes :data:`Code` (an int, or an int
+array). All of this is annotation only: at run time these are the same calls as untyped.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, TypeAlias, overload
+from typing import TYPE_CHECKING, Any, TypeAlias, overload
 
 import numpy as np
 from numpy.typing import NDArray
+from typing_extensions import TypeIs, TypeVar  # R's default (PEP 696), TypeIs: Python 3.13
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.intp]
+FloatOrArray: TypeAlias = float | NDArray[np.floating]
+"""A float, or an array of floats (one per trial). Any width of float to the type checker
+(they are all float64 here): numpy's stubs type some float64 results, such as
+``2.0 * bool_array``, as floating of unknown width."""
 Real: TypeAlias = Any
-"""A float, or an array of floats (one per trial). ``Any`` to the type checker: the formulas
-take both, and numpy's operator stubs cannot express "float in, float out; array in, array
-out" for a whole expression."""
+"""The untyped "float or array" of the modules not yet typed (control, recovery, the engine);
+to become :data:`FloatOrArray` as they are (issue 14)."""
+Truth: TypeAlias = bool | BoolArray
+"""A condition: a bool, or a bool array (one per trial)."""
+Code: TypeAlias = int | IntArray
+"""A :class:`~enum.IntEnum` code (status, law, verdict): an int, or an int array."""
+R = TypeVar("R", float, FloatArray, FloatOrArray, default=FloatOrArray)
+"""The kind of a formula's operands and result: float, float array, or either
+(:data:`FloatOrArray`, also the default)."""
+R_co = TypeVar("R_co", float, FloatArray, FloatOrArray, covariant=True, default=FloatOrArray)
+""":data:`R` of a protocol's read-only attributes (gains, limits, geometry as floats or arrays)."""
 
 
-def is_array(value: object) -> bool:
+def is_array(value: object) -> TypeIs[NDArray[Any]]:
     """Whether ``value`` is a numpy array (not a float or numpy scalar)."""
     return isinstance(value, np.ndarray)
 
 
-def cos(x: Real) -> Real:
+def cos(x: R) -> R:
     """cos x."""
     return np.cos(x) if isinstance(x, np.ndarray) else math.cos(x)
 
 
-def sin(x: Real) -> Real:
+def sin(x: R) -> R:
     """sin x."""
     return np.sin(x) if isinstance(x, np.ndarray) else math.sin(x)
 
 
-def sqrt(x: Real) -> Real:
+def sqrt(x: R) -> R:
     """√x (x ≥ 0)."""
     return np.sqrt(x) if isinstance(x, np.ndarray) else math.sqrt(x)
 
 
-def exp(x: Real) -> Real:
+def exp(x: R) -> R:
     """eˣ (numpy's for floats too: :mod:`math`'s differs from it in the last bit)."""
     return np.exp(x) if isinstance(x, np.ndarray) else float(np.exp(x))
 
 
-def log(x: Real) -> Real:
+def log(x: R) -> R:
     """ln x (x > 0; numpy's for floats too, as :func:`exp`)."""
     return np.log(x) if isinstance(x, np.ndarray) else float(np.log(x))
 
 
-def fabs(x: Real) -> Real:
+def fabs(x: R) -> R:
     """|x|."""
     return np.abs(x) if isinstance(x, np.ndarray) else abs(x)
 
 
-def floor(x: Real) -> Real:
+if TYPE_CHECKING:
+    def absolute(x: R) -> R:
+        """|x|: the builtin :func:`abs` (both types have ``__abs__``), typed as a formula."""
+else:
+    absolute = abs  # the builtin itself: no call in between (the wheel model is per step)
+
+
+def floor(x: R) -> R:
     """⌊x⌋ as a float (or array of floats)."""
     return np.floor(x) if isinstance(x, np.ndarray) else float(math.floor(x))
 
 
-def hypot(x: Real, y: Real) -> Real:
+def hypot(x: R, y: R | float) -> R:
     """√(x² + y²) without overflow."""
     if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
         return np.hypot(x, y)
     return float(np.hypot(x, y))  # math.hypot differs from numpy's in the last bit
 
 
-def copysign(x: Real, y: Real) -> Real:
+def copysign(x: R, y: R | float) -> R:
     """|x| with the sign of y."""
     if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
         return np.copysign(x, y)
     return math.copysign(x, y)
 
 
-def minimum(x: Real, y: Real) -> Real:
+def minimum(x: R, y: R | float) -> R:
     """The smaller of x and y, elementwise; NaN if either is NaN (as numpy)."""
     if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
         return np.minimum(x, y)
     return x if (x <= y or math.isnan(x)) else y
 
 
-def maximum(x: Real, y: Real) -> Real:
+def maximum(x: R, y: R | float) -> R:
     """The larger of x and y, elementwise; NaN if either is NaN (as numpy)."""
     if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
         return np.maximum(x, y)
     return x if (x >= y or math.isnan(x)) else y
 
 
-def clip(x: Real, lo: Real, hi: Real) -> Real:
+def clip(x: R, lo: R | float, hi: R | float) -> R:
     """x limited to [lo, hi]; NaN stays NaN."""
     return minimum(maximum(x, lo), hi)
 
 
-def negate(cond: Any) -> Any:
+@overload
+def negate(cond: bool) -> bool: ...
+@overload
+def negate(cond: BoolArray) -> BoolArray: ...
+@overload
+def negate(cond: Truth) -> Truth: ...
+def negate(cond: Truth) -> Truth:
     """Logical not of a bool, or of a bool array."""
     return ~cond if isinstance(cond, np.ndarray) else not cond
 
 
-def isfinite(x: Real) -> Any:
+@overload
+def isfinite(x: float) -> bool: ...
+@overload
+def isfinite(x: FloatArray) -> BoolArray: ...
+@overload
+def isfinite(x: FloatOrArray) -> Truth: ...
+def isfinite(x: FloatOrArray) -> Truth:
     """Whether x is finite (a bool, or a bool array)."""
     return np.isfinite(x) if isinstance(x, np.ndarray) else math.isfinite(x)
 
 
 @overload
-def select(cond: bool, a: float, b: float) -> float: ...
+def select(cond: BoolArray, a: FloatOrArray, b: FloatOrArray) -> FloatArray: ...  # type: ignore[overload-overlap]
 @overload
-def select(cond: Any, a: Any, b: Any) -> Any: ...
-
-
-def select(cond: Any, a: Any, b: Any) -> Any:
+def select(cond: Truth, a: float, b: float) -> float: ...  # type: ignore[overload-overlap]
+@overload
+def select(cond: Truth, a: R | float, b: R | float) -> R: ...
+def select(cond: Truth, a: FloatOrArray, b: FloatOrArray) -> FloatOrArray:
     """``a`` where ``cond`` else ``b``: the branch of a formula, for floats and arrays alike.
 
     A single condition (a bool) picks ``a`` or ``b`` whole, as ``if`` does.
+
+    To the type checker, a condition known only as :data:`Truth` (bool or bool array) is of
+    the kind of the values it chooses between — as it is inside a formula, whose operands
+    are all of one kind (:data:`R`). That overlaps the first overload for two floats (hence
+    its ``type: ignore``): a bool *array* choosing between two floats gives an array.
     """
     if isinstance(cond, np.ndarray):
         return np.where(cond, a, b)
     return a if cond else b
 
 
-def any_true(cond: Any) -> bool:
+def any_true(cond: Truth) -> bool:
     """Whether ``cond`` holds anywhere (a bool, or any element of a bool array)."""
     return bool(cond.any()) if isinstance(cond, np.ndarray) else bool(cond)
