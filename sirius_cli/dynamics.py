@@ -14,13 +14,28 @@ asks for. Floats or numpy arrays (one value per trial) alike.
 
 from __future__ import annotations
 
+from typing import TypeAlias, overload
+
 from sirius_cli import elementwise as ew
-from sirius_cli.elementwise import Real
+from sirius_cli.elementwise import FloatArray, FloatOrArray, R
+
+Broadcast: TypeAlias = FloatArray | float
+"""An argument of a broadcasting formula, one of which at least is an array."""
 
 
-def motor_response(
-    speed: Real, target: Real, dt: Real, tau: Real, accel: Real, brake: Real
-) -> tuple[Real, Real]:
+@overload  # all floats take this one, though they would fit the next (hence the ignore)
+def motor_response(speed: float, target: float, dt: float, tau: float,  # type: ignore[overload-overlap]
+                   accel: float, brake: float) -> tuple[float, float]: ...
+@overload
+def motor_response(speed: Broadcast, target: Broadcast, dt: Broadcast, tau: Broadcast,
+                   accel: Broadcast, brake: Broadcast) -> tuple[FloatArray, FloatArray]: ...
+@overload
+def motor_response(speed: FloatOrArray, target: FloatOrArray, dt: FloatOrArray,
+                   tau: FloatOrArray, accel: FloatOrArray,
+                   brake: FloatOrArray) -> tuple[FloatOrArray, FloatOrArray]: ...
+def motor_response(speed: FloatOrArray, target: FloatOrArray, dt: FloatOrArray,
+                   tau: FloatOrArray, accel: FloatOrArray,
+                   brake: FloatOrArray) -> tuple[FloatOrArray, FloatOrArray]:
     """Exact wheel speed (rad/s) and angle travelled (rad) after ``dt`` seconds.
 
     The motor follows dθ̇/dt = sat_accel((target − θ̇)/τ): a constant-acceleration ramp while
@@ -52,16 +67,16 @@ def motor_response(
     chair (N, 1)): both branches of each choice are computed (no division can fail), and
     :func:`~sirius_cli.elementwise.select` keeps the right one.
     """
-    target = ew.select(abs(target) < brake, 0.0, target)
+    target = ew.select(ew.absolute(target) < brake, 0.0, target)
     error = target - speed
-    gain = ew.clip(abs(error) - accel * tau, 0.0, accel * dt)  # rad/s gained on the ramp
+    gain = ew.clip(ew.absolute(error) - accel * tau, 0.0, accel * dt)  # rad/s gained on the ramp
     ramp = gain / accel  # s at full acceleration (0: none)
     jump = ew.copysign(gain, error)
     angle = (speed + 0.5 * jump) * ramp
     # then the exponential phase, from speed + jump = target − (error − jump)
     speed, error, dt = speed + jump, error - jump, dt - ramp
     decay = ew.exp(-dt / tau)
-    braked = (target == 0.0) & (abs(speed) * decay <= brake)  # stops within dt
+    braked = (target == 0.0) & (ew.absolute(speed) * decay <= brake)  # stops within dt
     return (
         ew.select(braked, 0.0, target - error * decay),
         ew.select(braked, angle + tau * (speed - ew.clip(speed, -brake, brake)),
@@ -69,17 +84,17 @@ def motor_response(
     )
 
 
-def limit_command(right: Real, left: Real, max_speed: Real) -> tuple[Real, Real]:
+def limit_command(right: R, left: R, max_speed: R | float) -> tuple[R, R]:
     """Scale a wheel-speed pair (rad/s) so neither exceeds ``max_speed`` (> 0), keeping its ratio.
 
     Floats or broadcastable arrays; a pair within the limit is returned exactly.
     """
-    scale = max_speed / ew.maximum(ew.maximum(abs(right), abs(left)), max_speed)
+    scale = max_speed / ew.maximum(ew.maximum(ew.absolute(right), ew.absolute(left)), max_speed)
     return right * scale, left * scale
 
 
-def lead_command(model: Real, target: Real, h: Real, lag: Real, response: Real,
-                 cap: Real) -> Real:
+def lead_command(model: R, target: R, h: R | float, lag: R | float, response: R | float,
+                 cap: R | float) -> R:
     """The wheel-speed command (rad/s) that brings the modelled wheel to ``target``.
 
     The inner loop's lead: the command held for the next ``h`` seconds that moves a
@@ -114,7 +129,7 @@ def lead_command(model: Real, target: Real, h: Real, lag: Real, response: Real,
     return ew.select(leads, target + lead, target)
 
 
-def coast(speed: Real, lag: Real, delay: Real) -> Real:
+def coast(speed: R, lag: R | float, delay: R | float) -> R:
     """How far a wheel moving at ``speed`` still travels after a zero command, in the units
     of ``speed`` × s: during the delay, then the lag's exponential decay (speed·(d + τ))."""
     return ew.fabs(speed) * (delay + lag)

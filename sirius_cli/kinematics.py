@@ -10,31 +10,17 @@ R and half-track d (both m), wheel angular speeds θ̇_R, θ̇_L (rad/s) give (p
 from __future__ import annotations
 
 import math
-from typing import Any, TypeVar, overload
-
-import numpy as np
-from numpy.typing import NDArray
 
 from sirius_cli import elementwise as ew
+from sirius_cli.elementwise import R
 
 _SMALL_TURN = 1e-6  # rad: below this |Δφ| the arc formula switches to its series
 _TWO_PI = 2.0 * math.pi
 
-Wheels = TypeVar("Wheels", float, "NDArray[np.float64]")
-Real = ew.Real
-FloatArray = NDArray[np.float64]
-Length = float | NDArray[np.float64]
-"""A geometry length, m: one chair's (float) or one per trial (array)."""
 
 
-@overload
-def body_speeds(wheel_right: float, wheel_left: float, wheel_radius: float,
-                half_track: float) -> tuple[float, float]: ...
-@overload
-def body_speeds(wheel_right: FloatArray, wheel_left: FloatArray, wheel_radius: Length,
-                half_track: Length) -> tuple[FloatArray, FloatArray]: ...
-def body_speeds(wheel_right: Any, wheel_left: Any, wheel_radius: Any,
-                half_track: Any) -> tuple[Any, Any]:
+def body_speeds(wheel_right: R, wheel_left: R, wheel_radius: R | float,
+                half_track: R | float) -> tuple[R, R]:
     """(ν, ω) in m/s and rad/s from wheel angular speeds in rad/s (the paper's matrix D).
 
     The map is linear, so it turns wheel *angles* (rad) into the arc travelled by P_o (m)
@@ -46,18 +32,13 @@ def body_speeds(wheel_right: Any, wheel_left: Any, wheel_radius: Any,
     return nu, omega
 
 
-@overload
-def wheel_speeds(nu: float, omega: float, wheel_radius: float,
-                 half_track: float) -> tuple[float, float]: ...
-@overload
-def wheel_speeds(nu: FloatArray, omega: FloatArray, wheel_radius: Length,
-                 half_track: Length) -> tuple[FloatArray, FloatArray]: ...
-def wheel_speeds(nu: Any, omega: Any, wheel_radius: Any, half_track: Any) -> tuple[Any, Any]:
+def wheel_speeds(nu: R, omega: R, wheel_radius: R | float,
+                 half_track: R | float) -> tuple[R, R]:
     """Wheel angular speeds (θ̇_R, θ̇_L) in rad/s: θ̇ = (ν ± d ω) / R (floats or arrays)."""
     return (nu + half_track * omega) / wheel_radius, (nu - half_track * omega) / wheel_radius
 
 
-def arc_step(x: Real, y: Real, phi: Real, ds: Real, dphi: Real) -> tuple[Real, Real, Real]:
+def arc_step(x: R, y: R, phi: R, ds: R, dphi: R) -> tuple[R, R, R]:
     """Exact pose after travelling ``ds`` (m) while turning ``dphi`` (rad) at constant curvature.
 
     This is eq. (1) integrated in closed form for constant (ν, ω) over one step: the chord
@@ -80,7 +61,7 @@ def rk2_step(
     return x + dt * nu * math.cos(mid), y + dt * nu * math.sin(mid), phi + dt * omega
 
 
-def wrap_angle(angle: Real) -> Real:
+def wrap_angle(angle: R) -> R:
     """``angle`` wrapped to (−π, π], rad; floats or arrays.
 
     An angle already in (−π, π] is returned as it is (exactly); otherwise the floored
@@ -88,7 +69,8 @@ def wrap_angle(angle: Real) -> Real:
     """
     wrapped = angle % _TWO_PI
     inside = (angle > -math.pi) & (angle <= math.pi)
-    return ew.select(inside, angle, wrapped - _TWO_PI * (wrapped > math.pi))
+    outside: R = wrapped - _TWO_PI * (wrapped > math.pi)  # numpy: an array of unknown dtype
+    return ew.select(inside, angle, outside)
 
 
 def offset_pose(

@@ -10,29 +10,29 @@ the turn dφ = R/(2d)(Δθ_R − Δθ_L), integrated exactly by
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Protocol
 
 from sirius_cli.config import RobotGeometry
-from sirius_cli.elementwise import Real
+from sirius_cli.elementwise import R, R_co
 from sirius_cli.kinematics import arc_step, body_speeds
 
 Pose = tuple[float, float, float]
 
 
-class GeometryLike(Protocol):
+class GeometryLike(Protocol[R_co]):
     """Wheel radius (m), half-track (m), counts per wheel radian: floats or one per chair."""
 
     @property
-    def wheel_radius(self) -> Any: ...
+    def wheel_radius(self) -> R_co: ...
     @property
-    def half_track(self) -> Any: ...
+    def half_track(self) -> R_co: ...
     @property
-    def counts_per_rad(self) -> Any: ...
+    def counts_per_rad(self) -> R_co: ...
 
 
 def odometry_step(
-    pose: tuple[Real, Real, Real], d_right: Real, d_left: Real, geometry: GeometryLike
-) -> tuple[Real, Real, Real]:
+    pose: tuple[R, R, R], d_right: R, d_left: R, geometry: GeometryLike[R]
+) -> tuple[R, R, R]:
     """The pose after the wheels turned ``d_right``, ``d_left`` counts (m, m, rad).
 
     Floats (one chair) or arrays (one value per chair, geometry too).

@@ -45,7 +45,7 @@ from numpy.typing import NDArray
 
 from sirius_cli import elementwise as ew
 from sirius_cli.config import RobotGeometry
-from sirius_cli.elementwise import Real
+from sirius_cli.elementwise import R
 from sirius_cli.errors import BadInputError
 from sirius_cli.kinematics import arc_step, body_speeds
 from sirius_cli.records import EncoderSample
@@ -97,37 +97,37 @@ def _spline_table(r: FloatArray, values: FloatArray) -> FloatArray:
     return not_a_knot_coefficients(r, values)  # scipy's CubicSpline, without importing scipy
 
 
-def _cubic(a: Real, b: Real, c: Real, d: Real, u: Real) -> tuple[Real, Real, Real]:
+def _cubic(a: R, b: R, c: R, d: R, u: R) -> tuple[R, R, R]:
     """Value, first and second derivative of the cubic a u³ + b u² + c u + d at u."""
     value = ((a * u + b) * u + c) * u + d
-    return (value, *_cubic_rates(a, b, c, u))
+    first, second = _cubic_rates(a, b, c, u)
+    return value, first, second
 
 
-def _cubic_rates(a: Real, b: Real, c: Real, u: Real) -> tuple[Real, Real]:
+def _cubic_rates(a: R, b: R, c: R, u: R) -> tuple[R, R]:
     """First and second derivative of the cubic a u³ + b u² + c u + d at u."""
     return (3.0 * a * u + 2.0 * b) * u + c, 6.0 * a * u + 2.0 * b
 
 
-def _hermite_basis(u: Real) -> tuple[Real, Real, Real, Real]:
+def _hermite_basis(u: R) -> tuple[R, R, R, R]:
     """The cubic Hermite basis on [0, 1] at u: weights of p0, m0, p1, m1."""
     u2 = u * u
     u3 = u2 * u
     return 2 * u3 - 3 * u2 + 1, u3 - 2 * u2 + u, -2 * u3 + 3 * u2, u3 - u2
 
 
-def _hermite(p0: Real, p1: Real, m0: Real, m1: Real, u: Real) -> Real:
+def _hermite(p0: R, p1: R, m0: R, m1: R, u: R) -> R:
     """Cubic Hermite interpolation on [0, 1] with end values p and end slopes m (per unit u)."""
     return _hermite_at(_hermite_basis(u), p0, p1, m0, m1)
 
 
-def _hermite_at(basis: tuple[Real, Real, Real, Real], p0: Real, p1: Real, m0: Real,
-                m1: Real) -> Real:
+def _hermite_at(basis: tuple[R, R, R, R], p0: R, p1: R, m0: R, m1: R) -> R:
     """Cubic Hermite interpolation with a basis from :func:`_hermite_basis`."""
     h00, h10, h01, h11 = basis
     return h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1
 
 
-def _sub_interval(u: Real, width: Real) -> tuple[Real, Real]:
+def _sub_interval(u: R, width: R) -> tuple[R, R]:
     """The Hermite sub-interval k ∈ [0, SUB) of local coordinate u in an interval of
     ``width``, and the coordinate v ∈ [0, 1] within it (as floats)."""
     q = u / (width / SUB)
@@ -136,14 +136,14 @@ def _sub_interval(u: Real, width: Real) -> tuple[Real, Real]:
 
 
 def _evaluate(
-    s: tuple[Real, Real, Real, Real],
-    p: tuple[Real, Real, Real, Real],
-    xy: tuple[Real, ...],
-    phi0: Real,
-    u: Real,
-    width: Real,
-    v: Real,
-) -> tuple[Real, Real, Real, Real, Real, Real, Real]:
+    s: tuple[R, R, R, R],
+    p: tuple[R, R, R, R],
+    xy: tuple[R, ...],
+    phi0: R,
+    u: R,
+    width: R,
+    v: R,
+) -> tuple[R, R, R, R, R, R, R]:
     """(x, y, φ, ν, ω, ν', ω') at local coordinate u of an interval of ``width``.
 
     ``s``, ``p``: the interval's cubic coefficients of s(r) and p(r); ``xy``: the Hermite
