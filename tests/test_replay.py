@@ -148,12 +148,18 @@ def test_an_exception_aborts_and_still_ends_with_zero(three_pieces: PathModel) -
 
 
 def test_a_second_signal_cannot_skip_the_zero() -> None:
-    with signals_held():
-        os.kill(os.getpid(), signal.SIGINT)  # ignored while the zero goes out
-        time.sleep(0.05)
-    with pytest.raises(KeyboardInterrupt):  # and back to normal afterwards
-        os.kill(os.getpid(), signal.SIGINT)
-        time.sleep(1.0)
+    # Ctrl-C as a command sees it (importing sirius_cli.entry, as another test may have done
+    # in this process, installs its start-up handler instead)
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with signals_held():
+            os.kill(os.getpid(), signal.SIGINT)  # ignored while the zero goes out
+            time.sleep(0.05)
+        with pytest.raises(KeyboardInterrupt):  # and back to normal afterwards
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1.0)
+    finally:
+        signal.signal(signal.SIGINT, before)
 
 
 def test_a_lost_bus_aborts_and_still_commands_zero(three_pieces: PathModel) -> None:
