@@ -6,7 +6,10 @@ chairs whose two motors differ: lags up to 2× apart, wheel radii up to 1 % apar
 delays up to 60 ms. Each recording is read back and checked with the default settings; the
 deliberately bad scripts (``abrupt_turn``: a line into an in-place turn without a stop) must
 be refused on every chair. Prints one row per (chair, script), how many stretches were waived
-near fixed points, the largest reach, and the totals.
+near fixed points, the largest reach, the smallest error for which a waived braking stretch
+stops being unique (it must stay above the 2 ``jump_distance`` the recovery leaves a fixed
+point with), and the totals; then the same for a few chairs outside the grid (not counted
+in the verdict: two of them have lags 2.9× apart, beyond the issue's 2×).
 
 Run: ``.venv/bin/python benchmarks/uneven_sweep.py [--quick]``.
 """
@@ -14,6 +17,7 @@ Run: ``.venv/bin/python benchmarks/uneven_sweep.py [--quick]``.
 from __future__ import annotations
 
 import itertools
+import math
 import sys
 import tempfile
 from pathlib import Path
@@ -33,10 +37,22 @@ LAGS = ((0.2, 0.2), (0.15, 0.3), (0.3, 0.15), (0.2, 0.3))  # (right, left) motor
 RADII = (1.0, 0.996, 0.99)  # left wheel radius / nominal
 DELAYS = (0.0, 0.02, 0.06)  # s
 ACCELS = (15.0, 4.0)  # rad/s²
+OUTSIDE = (  # chairs the sweep was not tuned on
+    {"motor_tau": 0.12, "motor_tau_left": 0.35, "radius_scale_left": 0.993, "delay": 0.045,
+     "max_wheel_accel": 2.5},
+    {"motor_tau": 0.35, "motor_tau_left": 0.12, "radius_scale_left": 1.007, "delay": 0.045,
+     "max_wheel_accel": 2.5},
+    {"motor_tau": 0.17, "motor_tau_left": 0.34, "radius_scale_left": 0.993, "delay": 0.045,
+     "max_wheel_accel": 2.5},
+    {"motor_tau": 0.25, "motor_tau_left": 0.125, "radius_scale_left": 1.01, "delay": 0.05,
+     "max_wheel_accel": 6.0},
+)
 
 
-def record_and_check(script: Path, chair: dict[str, float], out: Path) -> tuple[bool, int, float]:
-    """(passes check, waivers, largest reach m) of one recording of ``script`` on ``chair``."""
+def record_and_check(script: Path, chair: dict[str, float], out: Path,
+                     ) -> tuple[bool, int, float, float]:
+    """(passes check, waivers, largest reach m, smallest unique_within m) of one recording
+    of ``script`` on ``chair``."""
     config = SiriusConfig()
     recorder = Recorder(out, config)
     try:
@@ -47,7 +63,9 @@ def record_and_check(script: Path, chair: dict[str, float], out: Path) -> tuple[
     geometry = recording_geometry(recording, config.geometry)
     report = check_path(build_path(recording.samples, geometry), CheckSettings.from_config(config))
     reach = max((w.reach for w in report.waivers), default=0.0)
-    return report.ok, len(report.waivers), reach
+    unique = min((w.unique_within for w in report.waivers if w.unique_within is not None),
+                 default=math.inf)
+    return report.ok, len(report.waivers), reach, unique
 
 
 def chairs(quick: bool) -> list[dict[str, float]]:
@@ -59,23 +77,37 @@ def chairs(quick: bool) -> list[dict[str, float]]:
             for (right, left), radius, delay, accel in grid]
 
 
-def main(quick: bool) -> int:
+def sweep(chair_list: list[dict[str, float]], folder: Path) -> tuple[int, int, int, int]:
+    """Record and check every script on every chair; print a row each and the totals.
+    Returns (good passing, good, bad refused, bad)."""
     scripts = sorted(HERE.glob("*.toml"))
     passed = refused = total_good = total_bad = 0
+    worst_reach, worst_unique = 0.0, math.inf
+    for chair, script in itertools.product(chair_list, scripts):
+        ok, waived, reach, unique = record_and_check(script, chair, folder / "r.mcap")
+        bad = script.stem in BAD
+        total_bad += bad
+        total_good += not bad
+        passed += ok and not bad
+        refused += bad and not ok
+        if ok and not bad:
+            worst_reach, worst_unique = max(worst_reach, reach), min(worst_unique, unique)
+        verdict = ("refused (as it must)" if not ok else "PASSED (wrongly)") if bad else (
+            "passes" if ok else "REFUSED")
+        print(f"{chair} {script.stem:12s} {verdict:20s} waived {waived:2d}, "
+              f"largest reach {1e3 * reach:4.1f} mm, unique within {1e3 * unique:5.1f} mm")
+    print(f"good paths passing: {passed}/{total_good}; bad paths refused: {refused}/{total_bad};"
+          f" passing paths: largest waived reach {1e3 * worst_reach:.1f} mm, smallest"
+          f" unique_within {1e3 * worst_unique:.1f} mm")
+    return passed, total_good, refused, total_bad
+
+
+def main(quick: bool) -> int:
     with tempfile.TemporaryDirectory() as tmp:
-        for chair, script in itertools.product(chairs(quick), scripts):
-            ok, waived, reach = record_and_check(script, chair, Path(tmp) / "r.mcap")
-            bad = script.stem in BAD
-            total_bad += bad
-            total_good += not bad
-            passed += ok and not bad
-            refused += bad and not ok
-            verdict = ("refused (as it must)" if not ok else "PASSED (wrongly)") if bad else (
-                "passes" if ok else "REFUSED")
-            print(f"{chair} {script.stem:12s} {verdict:20s} waived {waived:2d}, "
-                  f"largest reach {1e3 * reach:4.1f} mm")
-    print(f"good paths passing: {passed}/{total_good}; bad paths refused: {refused}/{total_bad}")
-    return 0 if passed == total_good and refused == total_bad else 1
+        passed, good, refused, bad = sweep(chairs(quick), Path(tmp))
+        print("-- chairs outside the grid (not counted) --")
+        sweep(list(OUTSIDE[:1] if quick else OUTSIDE), Path(tmp))
+    return 0 if passed == good and refused == bad else 1
 
 
 if __name__ == "__main__":

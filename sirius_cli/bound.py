@@ -95,9 +95,10 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sirius_cli.config import Gains, RecoveryTuning, SiriusConfig
+from sirius_cli.config import RecoveryTuning, SiriusConfig
 from sirius_cli.kinematics import body_speeds
 from sirius_cli.path import PathArrays, PathModel, Piece
+from sirius_cli.planner import braking_creep
 from sirius_cli.recovery import motion_distance
 
 FloatArray = NDArray[np.float64]
@@ -244,6 +245,29 @@ def uniqueness_margin(
         return np.where(d0 > 0.0, 1.0 - slack / d0, np.nan)
 
 
+def ball_axes(radius: float, k_phi: float) -> tuple[float, float, float]:
+    """(a_x, a_y, a_φ) of the ball d_q ≤ ``radius`` (m): e_x² + e_y² + K_φ²e_φ² ≤ ρ², eq. (6)."""
+    return radius, radius, radius / k_phi
+
+
+def unique_radius(
+    nu: ArrayLike, omega: ArrayLike, dnu: ArrayLike, domega: ArrayLike, k_phi: float
+) -> FloatArray:
+    """The largest d_q (m) for which the projection is unique: D > 0 for every error on the
+    projection plane with d_q below it (inf where no error lowers D).
+
+    The ball d_q ≤ ρ is the ellipsoid of :func:`projected_slack` with axes (ρ, ρ, ρ/K_φ), and
+    the slack is linear in the axes, so min D = D₀ − ρ·slack(1) and the radius is D₀/slack(1).
+    It is the tube of the paper's closing remark on §4 ("errors are maintained on a tube
+    around the path"), measured in the law's own Lyapunov distance V = ½d_q², which the law
+    does not let grow (Theorem 2): a chair that enters a stretch with d_q ≤ ρ keeps it.
+    """
+    d0 = path_denominator(nu, omega, k_phi)
+    slack = projected_slack(nu, omega, dnu, domega, k_phi, ball_axes(1.0, k_phi))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(slack > 0.0, d0 / slack, np.inf)
+
+
 def tan_profile(s: ArrayLike, epsilon: float, delta: float, k_phi: float) -> FloatArray:
     """The paper's least abrupt path on the simplified bound: K(s) = tan(0.9δs/ε)/(0.9K_φ)."""
     root = math.sqrt(SIMPLIFIED_FACTOR)
@@ -270,10 +294,14 @@ def simplified_crossing(k_slope: float, epsilon: float, delta: float, k_phi: flo
     return math.sqrt(ratio / SIMPLIFIED_FACTOR) / k_phi if ratio > 0.0 else 0.0
 
 
-def slow_stretch(k_nom: float, tuning: RecoveryTuning) -> tuple[float, float]:
+def slow_stretch(k_nom: float, tuning: RecoveryTuning, hold: float = 0.0,
+                 ) -> tuple[float, float]:
     """Motion distance next to a fixed point that the recovery covers below ``jump_speed``, m.
 
-    Returns (arriving, leaving). Arriving, K_mov follows the ramp down
+    Returns (arriving, leaving). ``hold``: the stretch after a fixed point over which the
+    K_mov plan holds the motion below ``jump_speed`` (the braking creep,
+    :func:`sirius_cli.planner.braking_creep`); leaving is at least that. Arriving, K_mov
+    follows the ramp down
     (:func:`sirius_cli.recovery.ramp_down`), K² = K_min² + (K_nom² − K_min²) m / ramp_distance,
     so K ≤ v_j for m ≤ ramp_distance (v_j² − K_min²)/(K_nom² − K_min²). Leaving (after the
     start or a jump), it rises as K = K_min + (K_nom − K_min) t / T
@@ -288,10 +316,24 @@ def slow_stretch(k_nom: float, tuning: RecoveryTuning) -> tuple[float, float]:
         leaving = tuning.ramp_up_time * (v_j**2 - k_min**2) / (2.0 * (k_nom - k_min))
     else:  # K_nom ≤ K_min: no ramp, the whole motion is K_nom
         arriving = leaving = 0.0
-    return max(arriving, tuning.jump_distance), max(leaving, tuning.jump_distance)
+    return max(arriving, tuning.jump_distance), max(leaving, hold, tuning.jump_distance)
 
 
-_ARRIVING, _LEAVING = slow_stretch(Gains().k_mov, RecoveryTuning())
+def leaving_tube(tuning: RecoveryTuning) -> float:
+    """The largest d_q (m) the recovery leaves a fixed point with: 2 ``jump_distance``.
+
+    At the replay's start the error is zero (the odometry starts at the recording's end
+    pose). At a jump the chair's error with respect to the next piece is its error with
+    respect to the fixed point (paper Fig. 5): at most the motion distance left along the
+    piece, ≤ ``jump_distance`` by the jump rule, plus its error off that piece, which the
+    jump needs within ``jump_distance`` too (``docs/fixed_points.md``).
+    """
+    return 2.0 * tuning.jump_distance
+
+
+_DEFAULTS = SiriusConfig()
+_ARRIVING, _LEAVING = slow_stretch(_DEFAULTS.gains.k_mov, _DEFAULTS.recovery,
+                                   braking_creep(_DEFAULTS))
 
 
 # -- settings and report ----------------------------------------------------------------------
@@ -324,7 +366,14 @@ class CheckSettings:
         piece's first sample (where the chair pulled away; the recovery arrives there) or of
         its last (where it braked; the recovery leaves from there) is waived, not refused
         (``docs/fixed_points.md``). From the recovery settings by :func:`slow_stretch`;
-        0 waives nothing.
+        0 waives nothing. On the braking side the waiver also needs the projection to be
+        unique for the errors the recovery leaves a fixed point with:
+    leaving_error, near_point
+        ρ, m: on the braking side a violation is waived only if the projection is unique for
+        every error with d_q ≤ ρ (:func:`unique_radius`) at every point of the stretch more
+        than ``near_point`` (m of motion distance; ``jump_distance``) from the fixed point —
+        closer, a non-unique projection moves the desired point no further than a jump does.
+        ρ from :func:`leaving_tube`.
     b_phi
         b_φ, m: the heading's weight in the motion distance √(ν² + b_φ²ω²) that measures L.
     """
@@ -341,12 +390,14 @@ class CheckSettings:
     neighbourhood_start: float = _ARRIVING
     neighbourhood_end: float = _LEAVING
     b_phi: float = 0.25
+    leaving_error: float = leaving_tube(_DEFAULTS.recovery)
+    near_point: float = _DEFAULTS.recovery.jump_distance
 
     @classmethod
     def from_config(cls, config: SiriusConfig) -> CheckSettings:
         """The settings of a configuration (limits, gains)."""
         limits, gains = config.limits, config.gains
-        arriving, leaving = slow_stretch(gains.k_mov, config.recovery)
+        arriving, leaving = slow_stretch(gains.k_mov, config.recovery, braking_creep(config))
         return cls(
             epsilon=limits.epsilon,
             delta=limits.delta,
@@ -356,6 +407,8 @@ class CheckSettings:
             neighbourhood_start=arriving,
             neighbourhood_end=leaving,
             b_phi=gains.b_phi,
+            leaving_error=leaving_tube(config.recovery),
+            near_point=config.recovery.jump_distance,
         )
 
     @property
@@ -433,7 +486,11 @@ class Waiver:
     recovery arrives there and jumps); ``"end"`` — its last, where the chair braked (the
     recovery leaves from there, at the replay's start or after a jump). ``fixed_point``: the
     recording's sample index of that point. ``reach``: motion distance from the fixed point
-    to the far end of the violated stretch, m (≤ ``neighbourhood``, L).
+    to the far end of the violated stretch, m (≤ ``neighbourhood``, L). On the braking side
+    ``unique_within``: the largest d_q (m) for which the projection is unique over the part
+    of the stretch beyond ``near_point`` (:func:`unique_radius`; ``None``: no error breaks
+    it there, or the stretch lies wholly within ``near_point``), above ``leaving_error``
+    (ρ, m); on the pull-away side both are ``None``.
     """
 
     violation: Violation
@@ -442,6 +499,8 @@ class Waiver:
     reach: float
     neighbourhood: float
     reason: str
+    unique_within: float | None = None
+    leaving_error: float | None = None
 
 
 @dataclass(frozen=True)
@@ -699,25 +758,59 @@ def fixed_point_reach(
     return float(far[0]), float(metres[-1] - far[1])
 
 
-def _waiver(piece: Piece, violation: Violation, reach: tuple[float, float],
+class _Near(NamedTuple):
+    """Where a violated stretch lies with respect to its piece's ends."""
+
+    reach: tuple[float, float]
+    """Motion distance (m) from each end to the stretch (:func:`fixed_point_reach`)."""
+    unique_within: float
+    """min :func:`unique_radius` (m) over the stretch's grid points more than ``near_point``
+    from the piece's end (inf if none)."""
+
+
+def _near(grid: _Grid, violation: Violation, table: tuple[FloatArray, FloatArray],
+          knots: FloatArray, settings: CheckSettings) -> _Near:
+    r, metres = table
+    reach = fixed_point_reach(metres, r, knots, violation.r_start, violation.r_end)
+    inside = (grid.r >= violation.r_start) & (grid.r <= violation.r_end)
+    inside &= metres[-1] - np.interp(grid.r, r, metres) > settings.near_point
+    u = grid.u
+    radius = unique_radius(u.nu[inside], u.omega[inside], u.dnu[inside], u.domega[inside],
+                           settings.k_phi)
+    return _Near(reach, float(np.min(radius, initial=np.inf)))
+
+
+def _waiver(piece: Piece, violation: Violation, near: _Near,
             settings: CheckSettings) -> Waiver | None:
-    """The waiver of ``violation`` if it lies within L of one of the piece's ends."""
+    """The waiver of ``violation`` if it lies within L of one of the piece's ends (and, on
+    the braking side, the projection is unique there for the errors the recovery leaves
+    the fixed point with)."""
     if violation.bound not in WAIVABLE:
         return None
+    reach = near.reach
     if reach[0] <= settings.neighbourhood_start:
-        side, point, size, what = SIDE_START, piece.first_sample, settings.neighbourhood_start, (
-            "pulled away from it; the recovery arrives there and jumps")
-    elif reach[1] <= settings.neighbourhood_end:
-        side, point, size, what = SIDE_END, piece.last_sample, settings.neighbourhood_end, (
-            "braked into it; the recovery leaves from there")
-    else:
+        return Waiver(
+            violation=violation, side=SIDE_START, fixed_point=piece.first_sample,
+            reach=reach[0], neighbourhood=settings.neighbourhood_start,
+            reason=(f"within {1e3 * reach[0]:.1f} mm of the fixed point at sample "
+                    f"{piece.first_sample} (the chair pulled away from it; the recovery "
+                    f"arrives there and jumps), inside the "
+                    f"{1e3 * settings.neighbourhood_start:.1f} mm the recovery covers there "
+                    "below jump_speed"),
+        )
+    tube = settings.leaving_error
+    if reach[1] > settings.neighbourhood_end or near.unique_within <= tube:
         return None
-    near = reach[0] if side == SIDE_START else reach[1]
+    unique = _finite(near.unique_within)
     return Waiver(
-        violation=violation, side=side, fixed_point=point, reach=near, neighbourhood=size,
-        reason=(f"within {1e3 * near:.1f} mm of the fixed point at sample {point} (the chair "
-                f"{what}), inside the {1e3 * size:.1f} mm the recovery covers there below "
-                "jump_speed"),
+        violation=violation, side=SIDE_END, fixed_point=piece.last_sample, reach=reach[1],
+        neighbourhood=settings.neighbourhood_end, unique_within=unique, leaving_error=tube,
+        reason=(f"within {1e3 * reach[1]:.1f} mm of the fixed point at sample "
+                f"{piece.last_sample} (the chair braked into it; the recovery leaves from "
+                f"there), inside the {1e3 * settings.neighbourhood_end:.1f} mm it crosses "
+                "below jump_speed, and the projection is unique there for "
+                + ("any error" if unique is None else f"d_q up to {1e3 * unique:.1f} mm")
+                + f" (the recovery leaves a fixed point with d_q ≤ {1e3 * tube:.1f} mm)"),
     )
 
 
@@ -728,12 +821,11 @@ def _waive(
     grid's margins (NaN) so the piece's minima describe what is required."""
     if max(settings.neighbourhood_start, settings.neighbourhood_end) <= 0.0 or not found:
         return grid, found, []
-    r, metres = motion_distance(piece, settings.b_phi, settings.per_sample)
+    table = motion_distance(piece, settings.b_phi, settings.per_sample)
     kept, waivers = [], []
     waived = np.zeros(len(grid.r), dtype=bool)
     for v in found:
-        reach = fixed_point_reach(metres, r, piece.knots, v.r_start, v.r_end)
-        waiver = _waiver(piece, v, reach, settings)
+        waiver = _waiver(piece, v, _near(grid, v, table, piece.knots, settings), settings)
         if waiver is None:
             kept.append(v)
             continue

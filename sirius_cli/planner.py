@@ -18,6 +18,12 @@ enough by one forward and one backward pass over a dense grid (as speed planners
 forward pass limits how fast the motion may grow from the leg's start, the backward pass
 how fast it must fall before the leg's end; both ends are at ``k_mov_min``. The plan only
 ever lowers K_mov; the ramps of :mod:`sirius_cli.recovery` still apply on top of it.
+
+Next to the fixed point a leg leaves, the plan also holds K_mov at or below ``jump_speed``
+over the chair's braking creep (:func:`braking_creep`): that stretch is the neighbourhood
+in which ``check`` accepts a braking curl for the small errors the recovery leaves a fixed
+point with (``docs/fixed_points.md``), so the recovery crosses it slowly by construction,
+not only while the ramp-up happens to be slow.
 """
 
 from __future__ import annotations
@@ -48,7 +54,10 @@ class PlanLimits:
     the plan may use (the rest is left to the feedback); ``wheel_radius``, ``half_track``
     (m) and ``b_phi`` (m) give the wheel rates; ``end_hold`` (m): the last stretch of a leg
     that is driven at ``k_mov_min`` — how far the chair coasts after a zero command at that
-    speed (:func:`~sirius_cli.dynamics.coast`), so that it comes to rest on the point.
+    speed (:func:`~sirius_cli.dynamics.coast`), so that it comes to rest on the point;
+    ``start_hold`` (m): the first stretch of a leg, where the motion is held at or below
+    ``hold_speed`` (m/s) — the braking creep at the fixed point it leaves
+    (:func:`braking_creep`).
     """
 
     k_mov: float
@@ -59,6 +68,8 @@ class PlanLimits:
     half_track: float
     b_phi: float
     end_hold: float = 0.0
+    start_hold: float = 0.0
+    hold_speed: float = math.inf
 
     @classmethod
     def of(cls, config: SiriusConfig) -> PlanLimits:
@@ -67,7 +78,23 @@ class PlanLimits:
         k_min = min(rec.k_mov_min, config.gains.k_mov)
         return cls(config.gains.k_mov, k_min, rec.speed_share * chair.max_wheel_speed,
                    rec.accel_share * chair.max_wheel_accel, geo.wheel_radius, geo.half_track,
-                   config.gains.b_phi, float(coast(k_min, chair.motor_lag, chair.delay)))
+                   config.gains.b_phi, float(coast(k_min, chair.motor_lag, chair.delay)),
+                   braking_creep(config), min(rec.jump_speed, config.gains.k_mov))
+
+
+def braking_creep(config: SiriusConfig) -> float:
+    """How far a chair creeping at ``jump_speed`` still moves after a zero command, m of
+    motion distance: v_j (τ_m + d) with the ``[chair]`` lag and delay
+    (:func:`~sirius_cli.dynamics.coast`; v_j capped at K_mov).
+
+    A stop ends in this creep: below ``jump_speed`` the user's command is already zero and
+    the chair's path is shaped by its motors alone — on a chair whose two motors differ,
+    a curl (``docs/fixed_points.md``). It is the length over which the plan holds the
+    motion below ``jump_speed`` when a leg leaves a fixed point, and the size of the
+    neighbourhood ``check`` waives there (:func:`sirius_cli.bound.slow_stretch`).
+    """
+    v_j = min(config.recovery.jump_speed, config.gains.k_mov)
+    return float(coast(v_j, config.chair.motor_lag, config.chair.delay))
 
 
 def wheel_rates(nu: FloatArray, omega: FloatArray, limits: PlanLimits,
@@ -95,7 +122,8 @@ def plan_speeds(s: FloatArray, rates: tuple[FloatArray, FloatArray],
     """K_mov on the grid of travel distances ``s`` (m, increasing), m/s.
 
     ``rates``: (c_R, c_L) on that grid (:func:`wheel_rates`). Both ends, and the last
-    ``limits.end_hold`` metres, are at ``limits.k_mov_min``; in between the motion is the
+    ``limits.end_hold`` metres, are at ``limits.k_mov_min``; the first ``limits.start_hold``
+    metres at most at ``limits.hold_speed``; in between the motion is the
     largest that keeps both wheels within
     ``wheel_speed`` and ``wheel_accel`` (module docstring), at most ``limits.k_mov``.
     """
@@ -104,6 +132,9 @@ def plan_speeds(s: FloatArray, rates: tuple[FloatArray, FloatArray],
     cap = _caps(c, dc, limits)
     ends = limits.k_mov_min ** 2
     cap[s >= s[-1] - limits.end_hold] = np.minimum(cap[s >= s[-1] - limits.end_hold], ends)
+    held = np.concatenate(([True], s[:-1] <= s[0] + limits.start_hold))  # and the point
+    # after it, so the motion interpolated between grid points is held up to start_hold too
+    cap[held] = np.minimum(cap[held], limits.hold_speed ** 2)
     x = cap.tolist()
     x[0] = min(x[0], ends)
     x[-1] = min(x[-1], ends)

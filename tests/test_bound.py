@@ -25,12 +25,14 @@ from sirius_cli.bound import (
     SIDE_START,
     CheckReport,
     CheckSettings,
+    ball_axes,
     bound13_margin,
     bound13_squared,
     check_path,
     curvature,
     curvature_slope,
     ellipse_axes,
+    leaving_tube,
     min_denominator,
     simplified_bound,
     simplified_crossing,
@@ -39,6 +41,7 @@ from sirius_cli.bound import (
     tan_profile,
     tan_profile_advance,
     tan_profile_asymptote,
+    unique_radius,
     uniqueness_margin,
 )
 from sirius_cli.config import (
@@ -51,6 +54,7 @@ from sirius_cli.config import (
 )
 from sirius_cli.decimate import decimate
 from sirius_cli.path import PathModel, build_path
+from sirius_cli.planner import braking_creep
 from sirius_cli.records import EncoderSample
 from sirius_cli.recovery import ramp_down, ramp_up
 from sirius_drivers import wrap_int32
@@ -314,6 +318,12 @@ def check(
     return model, check_path(model, SETTINGS)
 
 
+def check_with(segments: list[tuple[float, Shape]], **changes: float,
+               ) -> tuple[PathModel, CheckReport]:
+    model = build_path(drive(segments), GEOMETRY)
+    return model, check_path(model, dataclasses.replace(SETTINGS, **changes))
+
+
 def kinds(report: CheckReport) -> list[str]:
     return [p.kind for p in report.singular_points]
 
@@ -500,6 +510,17 @@ def waived_settings(**changes: float) -> CheckSettings:
     return dataclasses.replace(SETTINGS, **changes)
 
 
+def spin_into_stop(degrees: float) -> list[tuple[float, Shape]]:
+    """A line that runs into an in-place turn of ``degrees`` without a stop, then stops."""
+    return [(5.0, line(2.0)), (0.1 * degrees, spin(math.radians(degrees))), (1.0, pause()),
+            (5.0, line(2.0))]
+
+
+def pivot_angle(motion: float) -> float:
+    """The pivot about one wheel (rad) whose motion distance √(ν² + b_φ²ω²) is ``motion``, m."""
+    return motion / math.hypot(GEOMETRY.half_track, SETTINGS.b_phi)
+
+
 def test_slow_stretch_is_where_the_ramps_are_below_jump_speed() -> None:
     tuning, k_nom = RecoveryTuning(), Gains().k_mov
     arriving, leaving = slow_stretch(k_nom, tuning)
@@ -509,15 +530,53 @@ def test_slow_stretch_is_where_the_ramps_are_below_jump_speed() -> None:
     slow = k <= tuning.jump_speed
     covered = float(np.sum(0.5 * (k[1:] + k[:-1]) * np.diff(t) * slow[1:]))
     assert_allclose(leaving, covered, rtol=1e-3)
-    assert_allclose((arriving, leaving), (0.0143, 0.0107), atol=1e-4)  # the defaults
+    assert_allclose((arriving, leaving), (0.0143, 0.0107), atol=1e-4)  # the ramps alone
     assert SETTINGS.neighbourhood_start == arriving
-    assert SETTINGS.neighbourhood_end == leaving
+
+
+def test_leaving_neighbourhood_is_the_braking_creep_the_plan_holds() -> None:
+    """Leaving, the K_mov plan holds the motion below jump_speed over the chair's braking
+    creep v_j (τ_m + d): 0.1 m/s × 0.23 s = 23 mm with the defaults, longer than the ramp-up's
+    10.7 mm, so that is the neighbourhood; it follows the [chair] table."""
+    config = SiriusConfig()
+    assert_allclose(braking_creep(config), 0.1 * (0.2 + 0.03))
+    assert_allclose(SETTINGS.neighbourhood_end, braking_creep(config))
+    assert CheckSettings.from_config(config) == SETTINGS
+    slow = SiriusConfig().with_overrides({"chair.motor_lag": 0.35, "chair.delay": 0.045})
+    assert_allclose(CheckSettings.from_config(slow).neighbourhood_end, 0.1 * 0.395)
+    assert slow_stretch(0.4, RecoveryTuning(), 0.005)[1] == slow_stretch(0.4, RecoveryTuning())[1]
 
 
 def test_slow_stretch_is_at_least_jump_distance() -> None:
     tuning = RecoveryTuning(jump_distance=0.05)
     assert slow_stretch(0.4, tuning) == (0.05, 0.05)
     assert slow_stretch(0.05, RecoveryTuning(k_mov_min=0.05)) == (0.01, 0.01)
+
+
+def test_leaving_tube_is_twice_jump_distance() -> None:
+    assert leaving_tube(RecoveryTuning()) == 0.02
+    assert SETTINGS.leaving_error == 0.02
+    assert SETTINGS.near_point == RecoveryTuning().jump_distance
+    wide = SiriusConfig().with_overrides({"recovery.jump_distance": 0.02})
+    settings = CheckSettings.from_config(wide)
+    assert (settings.leaving_error, settings.near_point) == (0.04, 0.02)
+
+
+@settings(max_examples=200, deadline=None)
+@given(finite, finite, finite, finite, st.floats(1e-3, 0.5))
+def test_unique_radius_is_where_the_ball_margin_vanishes(
+    nu: float, omega: float, dnu: float, domega: float, scale: float
+) -> None:
+    """Inside the radius the margin over the ball d_q ≤ ρ is positive, outside negative."""
+    radius = float(unique_radius(nu, omega, dnu, domega, KPHI))
+    if not radius < 1e3 or nu**2 + omega**2 < 1e-6:  # no error within reach breaks it
+        return
+    inside = uniqueness_margin(nu, omega, dnu, domega, KPHI, ball_axes(radius * 0.99, KPHI))
+    outside = uniqueness_margin(nu, omega, dnu, domega, KPHI, ball_axes(radius * 1.01, KPHI))
+    assert float(inside) > 0.0 > float(outside)
+    # the ball's a_φ = ρ/K_φ: its errors are exactly those with d_q ≤ ρ (eq. 6)
+    a_x, a_y, a_phi = ball_axes(scale, KPHI)
+    assert_allclose((a_x, a_y, KPHI * a_phi), (scale, scale, scale))
 
 
 def test_braking_curl_is_waived_and_reported() -> None:
@@ -532,6 +591,9 @@ def test_braking_curl_is_waived_and_reported() -> None:
         assert waiver.reach <= waiver.neighbourhood == SETTINGS.neighbourhood_end
         assert waiver.violation.piece == 0
         assert f"sample {stop}" in waiver.reason
+        assert waiver.leaving_error == SETTINGS.leaving_error
+        assert waiver.unique_within is None or waiver.unique_within > waiver.leaving_error
+        assert "unique" in waiver.reason
     assert {w.violation.bound for w in report.waivers} >= {BOUND_UNIQUENESS}
     assert not [p for p in report.singular_points if p.kind == KIND_CURVATURE_JUMP]
     assert report.pieces[0].margin_uniqueness is not None
@@ -555,21 +617,41 @@ def test_starting_pull_is_waived_on_the_start_side() -> None:
     assert report.waivers
     assert {w.side for w in report.waivers} == {SIDE_START}
     assert {w.fixed_point for w in report.waivers} == {model.pieces[1].first_sample}
+    assert all(w.unique_within is None and w.leaving_error is None for w in report.waivers)
 
 
 def test_curl_longer_than_the_neighbourhood_is_refused() -> None:
-    """4° of pivot is 2.6 cm of motion distance: more than the recovery crosses slowly."""
-    _, report = check(braking_curl(-4 * CURL))
+    """A pivot of 1.5 L (35 mm) into a stop: longer than the creep the recovery crosses
+    slowly. Refused by its length, whatever the tube says."""
+    segments = braking_curl(-pivot_angle(1.5 * SETTINGS.neighbourhood_end))
+    _, report = check(segments)
     assert not report.ok
     assert any(v.bound == BOUND_UNIQUENESS and v.piece == 0 for v in report.violations)
     assert [p for p in report.singular_points if p.kind == KIND_CURVATURE_JUMP]
+    _, untubed = check_with(segments, leaving_error=0.0)
+    assert not untubed.ok  # the length alone refuses it
+
+
+def test_abrupt_curl_inside_the_neighbourhood_is_refused_by_the_tube() -> None:
+    """A line into a 2° in-place turn without a stop, 10 mm before the stop: within L, but
+    the projection there stays unique only for d_q up to 7 mm, less than the 20 mm the
+    recovery may leave a fixed point with. Waiving by length alone would let it pass."""
+    segments = spin_into_stop(2.0)
+    model, report = check(segments)
+    assert not report.ok
+    kept = [v for v in report.violations if v.bound == BOUND_UNIQUENESS and v.piece == 0]
+    assert kept
+    piece = model.pieces[0]
+    assert all(piece.knots[-1] - v.r_end < 1.0 for v in kept)  # at the stop, not mid-piece
+    _, untubed = check_with(segments, leaving_error=0.0)
+    assert untubed.ok, untubed.violations  # within L: the tube is what refuses it
+    _, near = check_with(segments, near_point=SETTINGS.neighbourhood_end)
+    assert near.ok  # and so is judging it beyond jump_distance from the fixed point
 
 
 def test_short_turn_into_a_stop_is_refused() -> None:
     """A line running into an in-place turn without a stop, 6° (26 mm) before a stop."""
-    segments = [(5.0, line(2.0)), (0.5, spin(math.radians(6.0))), (1.0, pause()),
-                (5.0, line(2.0))]
-    _, report = check(segments)
+    _, report = check(spin_into_stop(6.0))
     assert not report.ok
     assert any(v.bound == BOUND_UNIQUENESS and v.piece == 0 for v in report.violations)
 
@@ -600,6 +682,8 @@ def test_waivers_in_the_json_report() -> None:
     assert data["ok"] is True
     assert data["waivers"]
     first = data["waivers"][0]
-    assert set(first) == {"violation", "side", "fixed_point", "reach", "neighbourhood", "reason"}
+    assert set(first) == {"violation", "side", "fixed_point", "reach", "neighbourhood", "reason",
+                          "unique_within", "leaving_error"}
+    assert first["leaving_error"] == SETTINGS.leaving_error
     assert first["violation"]["bound"] in {"simplified", "eq13", "uniqueness"}
     assert data["settings"]["neighbourhood_end"] == SETTINGS.neighbourhood_end
