@@ -266,3 +266,26 @@ def test_a_truncated_recording_is_checked_and_plotted_with_a_note(
     code, out, err = sirius(["plot", str(rec), "-o", str(tmp_path / "cut.png")], capsys)
     assert code == 0, err
     assert "truncated" in out + err and (tmp_path / "cut.png").stat().st_size > 0
+
+
+def test_waivers_are_tabled_and_in_the_json(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An uneven chair's braking curl (issue 19): passed, with the waiver's reach, allowed
+    size and tube in the table and the JSON."""
+    from tests.test_bound import CURL, braking_curl, drive  # noqa: PLC0415
+
+    rec = write_recording(tmp_path / "curl.mcap", drive(braking_curl(-CURL)))
+    report = tmp_path / "report.json"
+    code, out, err = sirius(["check", str(rec), "--json", str(report)], capsys)
+    assert code == 0, err
+    assert "Waived near fixed points" in out and "braking" in out
+    assert "> 20.0" in out  # unique for d_q beyond the 20 mm the recovery leaves with
+    assert "waived near fixed points)" in out
+    data = json.loads(report.read_text())
+    (first, *_) = data["waivers"]
+    assert first["side"] == "end"
+    assert first["neighbourhood"] == pytest.approx(0.023)
+    assert first["leaving_error"] == pytest.approx(0.02)
+    assert first["unique_within"] is None or first["unique_within"] > 0.02
+    assert data["settings"]["leaving_error"] == pytest.approx(0.02)

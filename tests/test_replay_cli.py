@@ -12,16 +12,19 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from can.interfaces.udp_multicast import UdpMulticastBus
 from mcap.reader import make_reader
 
+from sirius_cli.bound import CheckSettings
 from sirius_cli.cli import run
 from sirius_cli.commands.replay import ReplayReport, ReplayRequest
 from sirius_cli.commands.replay import replay as replay_recording
 from sirius_cli.config import RobotGeometry, SiriusConfig
 from sirius_cli.logs import RunLog, read_recording, read_run_log, recording_geometry
 from sirius_cli.path import PathModel, build_path
+from sirius_cli.recovery import motion_distance
 from sirius_drivers.chair import ChairParams
 from sirius_drivers.codec import ChairCodec
 
@@ -334,35 +337,63 @@ def record_uneven(name: str, tmp_path: Path) -> Path:
     return path
 
 
-def replay_uneven(recording: Path, tmp_path: Path) -> tuple[ReplayReport, RunLog]:
-    """The forced replay on the same uneven chair (the core ``sirius replay`` calls)."""
+def replay_uneven(recording: Path, tmp_path: Path,
+                  chair: ChairParams = UNEVEN) -> tuple[ReplayReport, RunLog]:
+    """The replay on the same uneven chair (the core ``sirius replay`` calls; not forced:
+    the recording must pass ``check``)."""
     output = tmp_path / f"{recording.stem}.run.mcap"
     report = replay_recording(ReplayRequest(recording=recording, output=output,
-                                            config=SiriusConfig(), chair=UNEVEN, force=True))
+                                            config=SiriusConfig(), chair=chair))
     return report, read_run_log(output)
 
 
+def leaving_speeds(model: PathModel, log: RunLog, stretch: float) -> list[float]:
+    """K_mov (m/s) of the run's steps within ``stretch`` m of motion distance after the
+    fixed point their leg leaves (the leg's piece end, r_max)."""
+    tables = {p.index: motion_distance(p, SiriusConfig().gains.b_phi) for p in model.pieces}
+    out = []
+    for state in log.states:
+        r, metres = tables[state.piece]
+        if metres[-1] - float(np.interp(state.r, r, metres)) <= stretch:
+            out.append(state.k_mov)
+    return out
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize(("name", "pieces"), [("five_pieces", 5), ("bathroom", 3)])
-def test_uneven_chair_recording_is_recovered_across_its_stops(
-    name: str, pieces: int, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+@pytest.mark.parametrize(("name", "pieces"),
+                         [("five_pieces", 5), ("bathroom", 3), ("long_mixed", 10)])
+def test_uneven_chair_recording_passes_check_and_is_recovered(
+    name: str, pieces: int, tmp_path: Path
 ) -> None:
     """A sample drive recorded on the uneven chair: every stop labelled where the chair came
-    to rest (no line runs into a turn), and the replay on the same chair completes with a
-    clean jump at every fixed point, within issue 15's targets. ``check`` refuses these
-    recordings today — the braking curls of their (nearly) in-place turns reach 12–13 mm,
-    past the 10.7 mm the recovery leaves below jump_speed (docs/fixed_points.md) — so the
-    replay is forced; the engine as merged recovers them all the same."""
+    to rest (no line runs into a turn); ``check`` passes it — its braking curls reach past
+    the 10.7 mm the ramp-up alone crosses slowly, within the 23 mm braking creep where the
+    projection is unique for d_q up to well over the 20 mm the recovery leaves a fixed
+    point with (docs/fixed_points.md); and the replay on the same chair, not forced,
+    completes with a clean jump at every fixed point, crosses every leaving neighbourhood
+    below jump_speed, and stays within issue 15's targets."""
     recording = record_uneven(name, tmp_path)
     model = path_of(recording)
     assert len(model.pieces) == pieces
-    assert run(["check", str(recording)]) == 1
-    assert "uniqueness" in capsys.readouterr().out
+    report_json = tmp_path / "check.json"
+    assert run(["check", str(recording), "--json", str(report_json)]) == 0
+    checked = json.loads(report_json.read_text())
+    braking = [w for w in checked["waivers"] if w["side"] == "end"]
+    settings = CheckSettings()
+    assert braking
+    assert all(w["reach"] <= settings.neighbourhood_end for w in braking)
+    assert all(w["unique_within"] is None or w["unique_within"] > settings.leaving_error
+               for w in braking)
     report, log = replay_uneven(recording, tmp_path)
     assert report.outcome.outcome == "completed", report.outcome.reason
     jumps = [e for e in log.events if e.kind == "jump"]
     assert report.outcome.jumps == len(jumps) == len(model.pieces) - 1
-    assert max(abs(s.e_y) for s in log.states) < 0.015  # measured 0.49 and 0.51 cm
+    assert max(abs(s.e_y) for s in log.states) < 0.015  # measured 0.43–0.86 cm
+    # each leg leaves its fixed point with d_q ≤ 2 jump_distance (measured ≤ 1.3 cm), and the
+    # law does not let it grow while the chair creeps out of the neighbourhood
+    assert max(s.d_q for s in log.states) < settings.leaving_error
+    speeds = leaving_speeds(model, log, settings.neighbourhood_end)
+    assert speeds and max(speeds) <= SiriusConfig().recovery.jump_speed + 1e-9
     # by odometry: the replaying simulated chair starts at the recording's odometry end pose,
     # not where the uneven chair (left wheel 0.4 % small) truly ended, so its true pose is
     # off by the recording's own odometry drift

@@ -134,10 +134,19 @@ def _violations_table(report: CheckReport) -> Table:
     return table
 
 
+def _unique(within: float | None, tube: float | None) -> str:
+    """The braking side's tube: 'unique within ρ_u ≥ ρ' in mm ('–' on the pull-away side)."""
+    if tube is None:
+        return "–"
+    text = "any" if within is None else f"{1e3 * within:.1f}"
+    return f"{text} > {1e3 * tube:.1f}"
+
+
 def _waivers_table(report: CheckReport) -> Table:
-    table = Table(title="Waived near fixed points (the recovery crosses them below jump_speed)")
+    table = Table(title="Waived near fixed points (the recovery crosses them below jump_speed; "
+                        "braking: unique for every d_q it leaves the point with)")
     for name in ("bound", "piece", "samples", "t s", "fixed point", "side", "reach mm",
-                 "allowed mm", "margin"):
+                 "allowed mm", "unique for d_q mm", "margin"):
         table.add_column(name)
     for w in report.waivers:
         v = w.violation
@@ -145,7 +154,8 @@ def _waivers_table(report: CheckReport) -> Table:
             v.bound, str(v.piece), f"{v.index_start}–{v.index_end}",
             f"{v.t_start:.2f}–{v.t_end:.2f}", str(w.fixed_point),
             "pull-away" if w.side == SIDE_START else "braking", f"{1e3 * w.reach:.1f}",
-            f"{1e3 * w.neighbourhood:.1f}", _num(v.margin, 2),
+            f"{1e3 * w.neighbourhood:.1f}", _unique(w.unique_within, w.leaving_error),
+            _num(v.margin, 2),
         )
     return table
 
