@@ -5,11 +5,13 @@ Each sample drive script (``sample_logs/*.toml``) is recorded, exactly as ``siri
 chairs whose two motors differ: lags up to 2× apart, wheel radii up to 1 % apart, command
 delays up to 60 ms. Each recording is read back and checked with the default settings; the
 deliberately bad scripts (``abrupt_turn``: a line into an in-place turn without a stop) must
-be refused on every chair. Prints one row per (chair, script), how many stretches were waived
-near fixed points, the largest reach, the smallest error for which a waived braking stretch
-stops being unique (it must stay above the 2 ``jump_distance`` the recovery leaves a fixed
-point with), and the totals; then the same for a few chairs outside the grid (not counted
-in the verdict: two of them have lags 2.9× apart, beyond the issue's 2×).
+be refused on every chair, for a violation in the middle of the piece (beyond both of its
+neighbourhoods), so the refusal does not hang on where a neighbourhood ends. Prints one row
+per (chair, script), how many stretches were waived near fixed points, the largest reach,
+the smallest error for which a waived braking stretch stops being unique (it must stay
+above the 2 ``jump_distance`` the recovery leaves a fixed point with), and the totals; then
+the same for a few chairs outside the grid (not counted in the verdict: two of them have
+lags 2.9× apart, beyond the issue's 2×).
 
 Run: ``.venv/bin/python benchmarks/uneven_sweep.py [--quick]``.
 """
@@ -21,13 +23,21 @@ import math
 import sys
 import tempfile
 from pathlib import Path
+from typing import NamedTuple
 
-from sirius_cli.bound import CheckSettings, check_path
+from sirius_cli.bound import (
+    WAIVABLE,
+    CheckReport,
+    CheckSettings,
+    check_path,
+    fixed_point_reach,
+)
 from sirius_cli.commands.record import resolve_script
 from sirius_cli.config import SiriusConfig
 from sirius_cli.logs import read_recording, recording_geometry
-from sirius_cli.path import build_path
+from sirius_cli.path import PathModel, build_path
 from sirius_cli.recorder import Recorder, record_sim
+from sirius_cli.recovery import motion_distance
 
 HERE = Path(__file__).resolve().parent.parent / "sample_logs"
 BAD = {"abrupt_turn"}
@@ -49,10 +59,37 @@ OUTSIDE = (  # chairs the sweep was not tuned on
 )
 
 
-def record_and_check(script: Path, chair: dict[str, float], out: Path,
-                     ) -> tuple[bool, int, float, float]:
-    """(passes check, waivers, largest reach m, smallest unique_within m) of one recording
-    of ``script`` on ``chair``."""
+class Result(NamedTuple):
+    """What one recording's check says."""
+
+    ok: bool
+    waived: int
+    reach: float
+    """m: the largest reach of a waiver."""
+    unique: float
+    """m: the smallest ``unique_within`` of a braking waiver (inf: none)."""
+    mid_piece: bool
+    """A uniqueness violation is kept outside both neighbourhoods of its piece: the
+    refusal does not hang on where a neighbourhood ends."""
+
+
+def mid_piece(model: PathModel, report: CheckReport) -> bool:
+    """Whether a kept uniqueness-form violation lies beyond both of its piece's
+    neighbourhoods."""
+    settings = report.settings
+    for v in report.violations:
+        if v.bound not in WAIVABLE:
+            continue
+        piece = model.pieces[v.piece]
+        r, metres = motion_distance(piece, settings.b_phi, settings.per_sample)
+        start, end = fixed_point_reach(metres, r, piece.knots, v.r_start, v.r_end)
+        if start > settings.neighbourhood_start and end > settings.neighbourhood_end:
+            return True
+    return False
+
+
+def record_and_check(script: Path, chair: dict[str, float], out: Path) -> Result:
+    """The check of one recording of ``script`` on ``chair``."""
     config = SiriusConfig()
     recorder = Recorder(out, config)
     try:
@@ -61,11 +98,12 @@ def record_and_check(script: Path, chair: dict[str, float], out: Path,
         recorder.close("end of the script")
     recording = read_recording(out)
     geometry = recording_geometry(recording, config.geometry)
-    report = check_path(build_path(recording.samples, geometry), CheckSettings.from_config(config))
+    model = build_path(recording.samples, geometry)
+    report = check_path(model, CheckSettings.from_config(config))
     reach = max((w.reach for w in report.waivers), default=0.0)
     unique = min((w.unique_within for w in report.waivers if w.unique_within is not None),
                  default=math.inf)
-    return report.ok, len(report.waivers), reach, unique
+    return Result(report.ok, len(report.waivers), reach, unique, mid_piece(model, report))
 
 
 def chairs(quick: bool) -> list[dict[str, float]]:
@@ -84,18 +122,21 @@ def sweep(chair_list: list[dict[str, float]], folder: Path) -> tuple[int, int, i
     passed = refused = total_good = total_bad = 0
     worst_reach, worst_unique = 0.0, math.inf
     for chair, script in itertools.product(chair_list, scripts):
-        ok, waived, reach, unique = record_and_check(script, chair, folder / "r.mcap")
+        res = record_and_check(script, chair, folder / "r.mcap")
         bad = script.stem in BAD
         total_bad += bad
         total_good += not bad
-        passed += ok and not bad
-        refused += bad and not ok
-        if ok and not bad:
-            worst_reach, worst_unique = max(worst_reach, reach), min(worst_unique, unique)
-        verdict = ("refused (as it must)" if not ok else "PASSED (wrongly)") if bad else (
-            "passes" if ok else "REFUSED")
-        print(f"{chair} {script.stem:12s} {verdict:20s} waived {waived:2d}, "
-              f"largest reach {1e3 * reach:4.1f} mm, unique within {1e3 * unique:5.1f} mm")
+        passed += res.ok and not bad
+        refused += bad and not res.ok and res.mid_piece
+        if res.ok and not bad:
+            worst_reach, worst_unique = max(worst_reach, res.reach), min(worst_unique, res.unique)
+        if bad:
+            verdict = ("PASSED (wrongly)" if res.ok else "refused (as it must)" if res.mid_piece
+                       else "refused, near a stop")
+        else:
+            verdict = "passes" if res.ok else "REFUSED"
+        print(f"{chair} {script.stem:12s} {verdict:20s} waived {res.waived:2d}, largest reach "
+              f"{1e3 * res.reach:4.1f} mm, unique within {1e3 * res.unique:5.1f} mm")
     print(f"good paths passing: {passed}/{total_good}; bad paths refused: {refused}/{total_bad};"
           f" passing paths: largest waived reach {1e3 * worst_reach:.1f} mm, smallest"
           f" unique_within {1e3 * worst_unique:.1f} mm")
