@@ -5,8 +5,8 @@ Each sample drive script (``sample_logs/*.toml``) is recorded, exactly as ``siri
 chairs whose two motors differ: lags up to 2× apart, wheel radii up to 1 % apart, command
 delays up to 60 ms. Each recording is read back and checked with the default settings; the
 deliberately bad scripts (``abrupt_turn``: a line into an in-place turn without a stop) must
-be refused on every chair, for a violation in the middle of the piece (beyond both of its
-neighbourhoods), so the refusal does not hang on where a neighbourhood ends. Prints one row
+be refused on every chair, for a violation in the middle of the piece (wholly beyond both
+of its neighbourhoods), so the refusal does not hang on where a neighbourhood ends. Prints one row
 per (chair, script), how many stretches were waived near fixed points, the largest reach,
 the smallest error for which a waived braking stretch stops being unique (it must stay
 above the 2 ``jump_distance`` the recovery leaves a fixed point with), and the totals; then
@@ -25,12 +25,13 @@ import tempfile
 from pathlib import Path
 from typing import NamedTuple
 
+import numpy as np
+
 from sirius_cli.bound import (
     WAIVABLE,
     CheckReport,
     CheckSettings,
     check_path,
-    fixed_point_reach,
 )
 from sirius_cli.commands.record import resolve_script
 from sirius_cli.config import SiriusConfig
@@ -69,21 +70,23 @@ class Result(NamedTuple):
     unique: float
     """m: the smallest ``unique_within`` of a braking waiver (inf: none)."""
     mid_piece: bool
-    """A uniqueness violation is kept outside both neighbourhoods of its piece: the
-    refusal does not hang on where a neighbourhood ends."""
+    """A uniqueness violation is kept wholly outside both neighbourhoods of its piece: the
+    refusal does not hang on where a neighbourhood ends (:func:`mid_piece`)."""
 
 
 def mid_piece(model: PathModel, report: CheckReport) -> bool:
-    """Whether a kept uniqueness-form violation lies beyond both of its piece's
-    neighbourhoods."""
+    """Whether a kept uniqueness-form violation lies wholly beyond both of its piece's
+    neighbourhoods: even its nearest point is further from each fixed point than that
+    side's neighbourhood, so no size of the neighbourhood near it decides the refusal."""
     settings = report.settings
     for v in report.violations:
         if v.bound not in WAIVABLE:
             continue
         piece = model.pieces[v.piece]
         r, metres = motion_distance(piece, settings.b_phi, settings.per_sample)
-        start, end = fixed_point_reach(metres, r, piece.knots, v.r_start, v.r_end)
-        if start > settings.neighbourhood_start and end > settings.neighbourhood_end:
+        near_start, near_end = np.interp([v.r_start, v.r_end], r, metres)
+        if (near_start > settings.neighbourhood_start
+                and metres[-1] - near_end > settings.neighbourhood_end):
             return True
     return False
 
