@@ -394,9 +394,8 @@ def test_uneven_chair_recording_passes_check_and_is_recovered(
     assert max(s.d_q for s in log.states) < settings.leaving_error
     speeds = leaving_speeds(model, log, settings.neighbourhood_end)
     assert speeds and max(speeds) <= SiriusConfig().recovery.jump_speed + 1e-9
-    # by odometry: the replaying simulated chair starts at the recording's odometry end pose,
-    # not where the uneven chair (left wheel 0.4 % small) truly ended, so its true pose is
-    # off by the recording's own odometry drift
-    x, y, _ = report.outcome.pose
-    x0, y0, _ = model.start_pose
-    assert math.hypot(x - x0, y - y0) < 0.015
+    # the true pose at rest: the replaying chair starts where the recording's truly ended,
+    # and the recording truly started at the origin
+    assert report.outcome.rest_truth is not None
+    x, y, _ = report.outcome.rest_truth
+    assert math.hypot(x, y) < 0.015
