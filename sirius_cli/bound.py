@@ -366,8 +366,10 @@ class CheckSettings:
         piece's first sample (where the chair pulled away; the recovery arrives there) or of
         its last (where it braked; the recovery leaves from there) is waived, not refused
         (``docs/fixed_points.md``). From the recovery settings by :func:`slow_stretch`;
-        0 waives nothing. On the braking side the waiver also needs the projection to be
-        unique for the errors the recovery leaves a fixed point with:
+        0 waives nothing (the leaving one also follows the ``[chair]`` table: the braking
+        creep, :func:`sirius_cli.planner.braking_creep`). On the braking side the waiver
+        also needs the projection to be unique for the errors the recovery leaves a fixed
+        point with:
     leaving_error, near_point
         ρ, m: on the braking side a violation is waived only if the projection is unique for
         every error with d_q ≤ ρ (:func:`unique_radius`) at every point of the stretch more
