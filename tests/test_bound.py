@@ -632,6 +632,23 @@ def test_curl_longer_than_the_neighbourhood_is_refused() -> None:
     assert not untubed.ok  # the length alone refuses it
 
 
+def test_gentle_curl_longer_than_the_neighbourhood_is_refused_by_its_length() -> None:
+    """A 4 cm clothoid into a pivot (K from 0 to 1/d) just before a stop: the projection
+    there is unique for d_q up to 39 mm, well above the tube, but the violation reaches
+    38 mm from the stop, past L. The guard: a naively widened neighbourhood passes it."""
+    segments = [(5.0, line(2.0)), (0.3, clothoid(1.0 / (GEOMETRY.half_track * 0.04),
+                                                  1.0 / GEOMETRY.half_track)),
+                (1.0, pause()), (5.0, line(2.0))]
+    _, report = check(segments)
+    assert not report.ok
+    assert any(v.bound == BOUND_UNIQUENESS and v.piece == 0 for v in report.violations)
+    _, wider = check_with(segments, neighbourhood_end=3.0 * SETTINGS.neighbourhood_end)
+    assert wider.ok, wider.violations
+    assert all(w.reach > SETTINGS.neighbourhood_end for w in wider.waivers)
+    assert all(w.unique_within is None or w.unique_within > SETTINGS.leaving_error
+               for w in wider.waivers)
+
+
 def test_abrupt_curl_inside_the_neighbourhood_is_refused_by_the_tube() -> None:
     """A line into a 2° in-place turn without a stop, 10 mm before the stop: within L, but
     the projection there stays unique only for d_q up to 7 mm, less than the 20 mm the
