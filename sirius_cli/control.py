@@ -51,35 +51,57 @@ Commands are always on the circle (or zero when K_mov = 0): never outside the el
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Any, NamedTuple, Protocol
+from typing import Generic, NamedTuple, Protocol
 
 import numpy as np
 
 from sirius_cli import elementwise as ew
 from sirius_cli.config import Gains, RobotGeometry
-from sirius_cli.elementwise import Real
+from sirius_cli.elementwise import Code, R, R_co, Truth
 from sirius_cli.kinematics import wheel_speeds, wrap_angle
-from sirius_cli.path import PathArrays, PathPoint, Piece
+from sirius_cli.path import Piece
 
 Pose = tuple[float, float, float]
-Point = PathPoint | PathArrays
-"""The path at one r (floats) or at one r per trial (arrays)."""
 
 
-class GainsLike(Protocol):
+class Point(Protocol[R_co]):
+    """The path q_des(r), u_des(r) and its r-derivatives at one r (floats:
+    :class:`~sirius_cli.path.PathPoint`) or at one r per trial (arrays:
+    :class:`~sirius_cli.path.PathArrays`)."""
+
+    @property
+    def x(self) -> R_co: ...
+    @property
+    def y(self) -> R_co: ...
+    @property
+    def phi(self) -> R_co: ...
+    @property
+    def nu(self) -> R_co: ...
+    @property
+    def omega(self) -> R_co: ...
+    @property
+    def dnu(self) -> R_co: ...
+    @property
+    def domega(self) -> R_co: ...
+    def __iter__(self) -> Iterator[R_co]:
+        """The fields in the order above (x, y, φ, ν, ω, ν', ω')."""
+        ...
+
+
+class GainsLike(Protocol[R_co]):
     """K_φ, b_φ, τ_xy, τ_φ: floats (:class:`~sirius_cli.config.Gains`) or one per trial."""
 
     @property
-    def k_phi(self) -> Any: ...
+    def k_phi(self) -> R_co: ...
     @property
-    def b_phi(self) -> Any: ...
+    def b_phi(self) -> R_co: ...
     @property
-    def tau_xy(self) -> Any: ...
+    def tau_xy(self) -> R_co: ...
     @property
-    def tau_phi(self) -> Any: ...
+    def tau_phi(self) -> R_co: ...
 
 
 class Status(IntEnum):
@@ -153,26 +175,31 @@ class ControllerState(NamedTuple):
     nu: float = 0.0
     omega: float = 0.0
 
+    @classmethod
+    def after(cls, step: StepResult[float]) -> ControllerState:
+        """The state to pass to the step after ``step``."""
+        return cls(step.r, step.r_dot, step.nu, step.omega)
 
-class Projection(NamedTuple):
+
+class Projection(NamedTuple, Generic[R_co]):
     """The projection (7) of a pose on a piece: r, q_des(r), the errors, g, D and status.
 
     Floats (and a :class:`Status`) for one pose; from :func:`newton` over arrays, one array
-    element per trial (the status an int array) — hence the :data:`Real` fields.
+    element per trial (the status and the iteration count int arrays).
     """
 
-    r: Real
-    des: Point
-    e_x: Real
-    e_y: Real
-    e_phi: Real
-    g: Real
-    D: Real
-    status: Any
-    iterations: int
+    r: R_co
+    des: Point[R_co]
+    e_x: R_co
+    e_y: R_co
+    e_phi: R_co
+    g: R_co
+    D: R_co
+    status: Code
+    iterations: Code
 
 
-class StepResult(NamedTuple):
+class StepResult(NamedTuple, Generic[R_co]):
     """One controller step: where on the path, the errors, the command and its status.
 
     Errors in m, m, rad; ``d_q`` eq. (6) in m; ``nu, omega`` the command (m/s, rad/s);
@@ -181,32 +208,32 @@ class StepResult(NamedTuple):
     one element per trial from :func:`step_values` (status and law as int arrays).
     """
 
-    r: Real
-    r_dot: Real
-    e_x: Real
-    e_y: Real
-    e_phi: Real
-    d_q: Real
-    nu: Real
-    omega: Real
-    D: Real
-    status: Any
-    law: Any
-    des: Point
+    r: R_co
+    r_dot: R_co
+    e_x: R_co
+    e_y: R_co
+    e_phi: R_co
+    d_q: R_co
+    nu: R_co
+    omega: R_co
+    D: R_co
+    status: Code
+    law: Code
+    des: Point[R_co]
 
     @property
     def ok(self) -> bool:
         """Whether the step succeeded (its command is usable)."""
         return self.status is Status.OK
 
-    @property
-    def state(self) -> ControllerState:
-        """The state to pass to the next step."""
-        return ControllerState(self.r, self.r_dot, self.nu, self.omega)
 
-    def wheels(self, geometry: RobotGeometry) -> tuple[float, float]:
-        """The command as wheel angular speeds (θ̇_R, θ̇_L), rad/s: θ̇ = (ν ± d ω)/R."""
-        return wheel_speeds(self.nu, self.omega, geometry.wheel_radius, geometry.half_track)
+def step_wheels(step: StepResult[R], geometry: RobotGeometry) -> tuple[R, R]:
+    """A step's command as wheel angular speeds (θ̇_R, θ̇_L), rad/s: θ̇ = (ν ± d ω)/R.
+
+    A function, not a method: mypy cannot check a method of a NamedTuple generic in a
+    constrained type variable (:data:`~sirius_cli.elementwise.R`).
+    """
+    return wheel_speeds(step.nu, step.omega, geometry.wheel_radius, geometry.half_track)
 
 
 class Controller(Protocol):
@@ -220,7 +247,7 @@ class Controller(Protocol):
 
     def step(
         self, piece: Piece, q: Pose, prev: ControllerState, dt: float, sigma: int, k_mov: float
-    ) -> StepResult:
+    ) -> StepResult[float]:
         """One control step at pose ``q``, ``dt`` seconds after the step that gave ``prev``."""
         ...
 
@@ -228,45 +255,45 @@ class Controller(Protocol):
 # -- pure formulas, over floats (one replay) or arrays (one value per batch trial) ---------------
 
 
-def path_errors(x: Any, y: Any, phi: Any, des: Point) -> tuple[Any, Any, Any]:
+def path_errors(x: R, y: R, phi: R, des: Point[R]) -> tuple[R, R, R]:
     """e = R(φ_des)(q − q_des) (paper section 2), e_φ wrapped to (−π, π]; m, m, rad."""
     c, s = ew.cos(des.phi), ew.sin(des.phi)
     dx, dy = x - des.x, y - des.y
     return c * dx + s * dy, c * dy - s * dx, wrap_angle(phi - des.phi)
 
 
-def distance(e_x: Real, e_y: Real, e_phi: Real, k_phi: Real) -> Real:
+def distance(e_x: R, e_y: R, e_phi: R, k_phi: R | float) -> R:
     """d_q = sqrt(e_x² + e_y² + K_φ² e_φ²), eq. (6), m."""
     return ew.sqrt(e_x * e_x + e_y * e_y + k_phi * k_phi * e_phi * e_phi)
 
 
-def projection_residual(e_x: Any, e_phi: Any, nu_des: Any, omega_des: Any, k_phi: Any) -> Any:
+def projection_residual(e_x: R, e_phi: R, nu_des: R, omega_des: R, k_phi: R | float) -> R:
     """g = e_x ν_des + K_φ² e_φ ω_des: zero on the projection (7); g = −∂(½ d_q²)/∂r."""
     return e_x * nu_des + k_phi * k_phi * e_phi * omega_des
 
 
-def projection_slope(e_x: Any, e_y: Any, e_phi: Any, des: Point, k_phi: Any) -> Any:
+def projection_slope(e_x: R, e_y: R, e_phi: R, des: Point[R], k_phi: R | float) -> R:
     """D = −dg/dr, the denominator of (8): ν² − ω ν e_y + K_φ²ω² − K_φ² e_φ ω' − e_x ν'."""
     k2 = k_phi * k_phi
     nu, om = des.nu, des.omega
     return nu * nu - om * nu * e_y + k2 * om * om - k2 * e_phi * des.domega - e_x * des.dnu
 
 
-def r_rate(nu: Any, omega: Any, e_phi: Any, des: Point, D: Any, k_phi: Any) -> Any:
+def r_rate(nu: R, omega: R, e_phi: R, des: Point[R], D: R, k_phi: R | float) -> R:
     """ṙ = (ν ν_des cos e_φ + K_φ² ω ω_des) / D, eq. (8), in units of r per second."""
     return (nu * des.nu * ew.cos(e_phi) + k_phi * k_phi * omega * des.omega) / D
 
 
 def law_line(
-    e_x: Any, e_y: Any, e_phi: Any, k_phi: Any, tau_xy: Any, tau_phi: Any
-) -> tuple[Any, Any, Any]:
+    e_x: R, e_y: R, e_phi: R, k_phi: R | float, tau_xy: R | float, tau_phi: R | float
+) -> tuple[R, R, R]:
     """(a, b, c) of the control law (14a) a ν + b ω = c; a in m, b in m² , c in m²/s."""
     a = e_x * ew.cos(e_phi) + e_y * ew.sin(e_phi)
     b = k_phi * k_phi * e_phi
     return a, b, -(a * a / tau_xy + b * e_phi / tau_phi)
 
 
-def limit_line(e_y: Any, nu_des: Any, omega_des: Any, k_phi: Any) -> tuple[Any, Any]:
+def limit_line(e_y: R, nu_des: R, omega_des: R, k_phi: R | float) -> tuple[R, R]:
     """(a, b) of the limit law (14b) (ν_des e_y − K_φ² ω_des) ν + K_φ² ν_des ω = 0."""
     k2 = k_phi * k_phi
     return nu_des * e_y - k2 * omega_des, k2 * nu_des
@@ -285,7 +312,7 @@ def exigency(nu: float, omega: float, b_phi: float) -> float:
     return math.hypot(nu, b_phi * omega)
 
 
-def circle_cut(a: Any, b: Any, c: Any, radius: Any) -> tuple[Any, Any, Any, Any, Any]:
+def circle_cut(a: R, b: R, c: R, radius: R | float) -> tuple[R, R, R, R, Truth]:
     """Where a p_1 + b p_2 = c meets the circle |p| = radius: (p0_1, p0_2, t, ‖(a, b)‖, hit).
 
     p0 is the foot of the line and t the half chord, so the points are p0 ± t T with
@@ -308,12 +335,12 @@ def line_circle(
 
 
 def pick_on_circle(
-    normal: tuple[Any, Any, Any],
-    radius: Any,
-    progress: tuple[Any, Any],
-    previous: tuple[Any, Any],
+    normal: tuple[R, R, R],
+    radius: R | float,
+    progress: tuple[R, R],
+    previous: tuple[R, R],
     band: float,
-) -> tuple[Any, Any, Any]:
+) -> tuple[R, R, Truth]:
     """The command p = (ν, b_φ ω) on the circle for the line N·p = c (module docstring).
 
     Parameters
@@ -351,14 +378,14 @@ def pick_on_circle(
 # -- the projection ------------------------------------------------------------------------------
 
 
-def _uniqueness_floor(des: Point, k_phi: Any, settings: SolverSettings) -> Any:
+def _uniqueness_floor(des: Point[R], k_phi: R | float, settings: SolverSettings) -> R:
     scale = des.nu * des.nu + k_phi * k_phi * des.omega * des.omega
     return settings.d_min_rel * scale + settings.d_min_abs
 
 
 def project(
     piece: Piece, q: Pose, r_seed: float, k_phi: float, settings: SolverSettings
-) -> Projection:
+) -> Projection[float]:
     """Solve the projection (7) g(r) = 0 by Newton's method r ← r + g/D from ``r_seed``.
 
     Every iterate must have D above the uniqueness floor (else
@@ -367,59 +394,55 @@ def project(
     the direction of (14a) near e_x = e_φ = 0 depends on e_x to that precision.
     """
     proj = newton(piece.point, q, r_seed, k_phi, settings)
-    return proj._replace(status=Status(proj.status))
+    return proj._replace(status=Status(int(proj.status)))
 
 
 _RUNNING = -1
 
 
 def newton(
-    evaluate: Callable[[Any], Point], q: tuple[Any, Any, Any], r_seed: Any, k_phi: Any,
+    evaluate: Callable[[R], Point[R]], q: tuple[R, R, R], r_seed: R, k_phi: R | float,
     settings: SolverSettings,
-) -> Projection:
+) -> Projection[R]:
     """:func:`project` over floats or arrays (one projection per trial, in lock step).
 
     ``evaluate`` gives the path at r (:meth:`Piece.point` for a float, a stacked table for
     arrays of r). Returns a :class:`Projection` whose fields are floats or arrays, its
     status an int (or an int array) of :class:`Status`.
     """
-    r, converged = r_seed, ew.fabs(r_seed) < 0.0  # all False (NaN too), of the shape of r
-    status: Any = ew.select(converged, _RUNNING, _RUNNING)
-    kept: tuple[Any, ...] = ()
+    r = r_seed
+    converged: Truth = ew.fabs(r_seed) < 0.0  # all False (NaN too), of the shape of r
+    status: Code = ew.select_code(converged, _RUNNING, _RUNNING)
+    kept: tuple[R, Point[R], R, R, R, R, R, Code] | None = None
     for it in range(1, settings.max_iter + 2):
         des = evaluate(r)
         e_x, e_y, e_phi = path_errors(q[0], q[1], q[2], des)
         g = projection_residual(e_x, e_phi, des.nu, des.omega, k_phi)
         d = projection_slope(e_x, e_y, e_phi, des, k_phi)
-        running = status == _RUNNING
+        running: Truth = status == _RUNNING  # to numpy's stubs, array == int is untyped
         lost = running & (_uniqueness_floor(des, k_phi, settings) >= d)
         finished = lost | (running & converged)
-        fresh = (r, des, e_x, e_y, e_phi, g, d, it)
-        if not kept:
+        fresh: tuple[R, Point[R], R, R, R, R, R, Code] = (r, des, e_x, e_y, e_phi, g, d, it)
+        if kept is None:
             kept = fresh
         elif not ew.is_array(running):
             kept = fresh if running else kept
         elif running.all():
             kept = fresh
         else:
-            kept = tuple(_keep(running, new, old) for new, old in zip(fresh, kept, strict=True))
-        status = ew.select(lost, int(Status.UNIQUENESS_LOST),
-                           ew.select(finished, int(Status.OK), status))
-        going = status == _RUNNING
+            kept = ew.select_fields(running, fresh, kept)
+        status = ew.select_code(lost, int(Status.UNIQUENESS_LOST),
+                                ew.select_code(finished, int(Status.OK), status))
+        going: Truth = status == _RUNNING
         if not ew.any_true(going):
-            return Projection._make((*kept[:7], status, kept[7]))
-        step = g / ew.select(going, d, 1.0)
-        converged = ew.select(going, ew.fabs(step) <= settings.r_tol, converged)
+            return Projection(*kept[:7], status, kept[7])
+        step: R = g / ew.select(going, d, 1.0)
+        converged = ew.select_truth(going, ew.fabs(step) <= settings.r_tol, converged)
         r = ew.select(going, r + step, r)
-    return Projection._make((*kept[:7], ew.select(status == _RUNNING,
-                                                  int(Status.NO_CONVERGENCE), status), kept[7]))
-
-
-def _keep(take: Any, new: Any, old: Any) -> Any:
-    """``new`` where ``take``, else ``old``; path points field by field."""
-    if isinstance(new, tuple):
-        return type(new)(*(ew.select(take, n, o) for n, o in zip(new, old, strict=True)))
-    return ew.select(take, new, old)
+    assert kept is not None  # the loop ran (max_iter + 1 ≥ 1 times)
+    unsettled: Truth = status == _RUNNING
+    return Projection(*kept[:7], ew.select_code(unsettled, int(Status.NO_CONVERGENCE), status),
+                      kept[7])
 
 
 def initial_projection(
@@ -429,7 +452,7 @@ def initial_projection(
     settings: SolverSettings,
     r_range: tuple[float, float] | None = None,
     per_sample: int = 8,
-) -> Projection:
+) -> Projection[float]:
     """The global minimum of d_q over ``r_range`` (default the piece), refined by Newton.
 
     For the start of a replay and for jumps between pieces (the range may reach into the
@@ -445,18 +468,19 @@ def initial_projection(
     return project(piece, q, float(r[int(np.argmin(d2))]), k_phi, settings)
 
 
-def start_r(r: Real, status: Real, r_guess: Real) -> Real:
+def start_r(r: R, status: Code, r_guess: R) -> R:
     """Where a follower starts from a Newton projection seeded at ``r_guess``: its r, or
     ``r_guess`` itself where it failed (the first step's guards then decide)."""
-    return ew.select(status == int(Status.OK), r, r_guess)
+    ok: Truth = status == int(Status.OK)
+    return ew.select(ok, r, r_guess)
 
 
 # -- the law ---------------------------------------------------------------------------------------
 
 
 def law_normal(
-    e_x: Any, e_y: Any, e_phi: Any, des: Point, gains: GainsLike, settings: SolverSettings
-) -> tuple[Any, Any, Any, Any]:
+    e_x: R, e_y: R, e_phi: R, des: Point[R], gains: GainsLike[R], settings: SolverSettings
+) -> tuple[R, R, R, Code]:
     """The line N·(ν, b_φ ω) = c to intersect: (14a), or (14b) near e_x = e_φ = 0.
 
     Returns (N_1, N_2, c, law) with ``law`` a :class:`Law` value (int).
@@ -466,13 +490,14 @@ def law_normal(
     strong = a * a + nb * nb >= settings.n_min * settings.n_min
     la, lb = limit_line(e_y, des.nu, des.omega, gains.k_phi)
     return (ew.select(strong, a, la), ew.select(strong, nb, lb / gains.b_phi),
-            ew.select(strong, c, 0.0), ew.select(strong, int(Law.LINE_14A), int(Law.LIMIT_14B)))
+            ew.select(strong, c, 0.0),
+            ew.select_code(strong, int(Law.LINE_14A), int(Law.LIMIT_14B)))
 
 
 def command_values(
-    e_x: Any, e_y: Any, e_phi: Any, des: Point, gains: GainsLike, sigma: int, k_mov: Any,
-    prev: tuple[Any, Any], settings: SolverSettings,
-) -> tuple[Any, Any, Any, Any]:
+    e_x: R, e_y: R, e_phi: R, des: Point[R], gains: GainsLike[R], sigma: int, k_mov: R,
+    prev: tuple[R, R], settings: SolverSettings,
+) -> tuple[R, R, Code, Code]:
     """:func:`command` over floats or arrays: (ν, ω, law, status) with law, status as ints.
 
     ``prev`` is the previous command (ν, ω).
@@ -485,13 +510,13 @@ def command_values(
     nu, w, hit = pick_on_circle((n1, ew.select(fixed, 1.0, n2), c), k_mov, progress,
                                 (prev[0], b_phi * prev[1]), settings.choice_band)
     zero = hold | fixed
-    law = ew.select(zero, int(Law.HOLD), ew.select(hit, law, int(Law.DESCENT)))
-    status = ew.select(fixed, int(Status.FIXED_POINT), int(Status.OK))
+    law = ew.select_code(zero, int(Law.HOLD), ew.select_code(hit, law, int(Law.DESCENT)))
+    status = ew.select_code(fixed, int(Status.FIXED_POINT), int(Status.OK))
     return ew.select(zero, 0.0, nu), ew.select(zero, 0.0, w / b_phi), law, status
 
 
 def command(
-    proj: Projection,
+    proj: Projection[float],
     gains: Gains,
     sigma: int,
     k_mov: float,
@@ -501,13 +526,13 @@ def command(
     """(ν, ω) from the motion exigency (5) ∩ law (14a)/(14b) at a converged projection."""
     nu, omega, law, status = command_values(proj.e_x, proj.e_y, proj.e_phi, proj.des, gains,
                                             sigma, k_mov, (prev.nu, prev.omega), settings)
-    return nu, omega, Law(law), Status(status)
+    return nu, omega, Law(int(law)), Status(int(status))
 
 
 def step_values(
-    proj: Projection, gains: GainsLike, sigma: int, k_mov: Any, prev: tuple[Any, Any],
+    proj: Projection[R], gains: GainsLike[R], sigma: int, k_mov: R, prev: tuple[R, R],
     settings: SolverSettings,
-) -> StepResult:
+) -> StepResult[R]:
     """:func:`control_step` after the projection, over floats or arrays.
 
     ``proj``: from :func:`newton`. Returns a :class:`StepResult` of floats or arrays (status
@@ -516,10 +541,11 @@ def step_values(
     r, des, e_x, e_y, e_phi, _g, d, status, _it = proj
     nu, omega, law, law_status = command_values(e_x, e_y, e_phi, des, gains, sigma, k_mov,
                                                 prev, settings)
-    status = ew.select(status == int(Status.OK), law_status, status)
-    ok = status == int(Status.OK)
+    projected: Truth = status == int(Status.OK)
+    status = ew.select_code(projected, law_status, status)
+    ok: Truth = status == int(Status.OK)
     nu, omega = ew.select(ok, nu, 0.0), ew.select(ok, omega, 0.0)
-    law = ew.select(ok, law, int(Law.HOLD))
+    law = ew.select_code(ok, law, int(Law.HOLD))
     r_dot = ew.select(ok, r_rate(nu, omega, e_phi, des, ew.select(ok, d, 1.0), gains.k_phi), 0.0)
     d_q = distance(e_x, e_y, e_phi, gains.k_phi)
     return StepResult._make((r, r_dot, e_x, e_y, e_phi, d_q, nu, omega, d, status, law, des))
@@ -534,7 +560,7 @@ def control_step(
     sigma: int,
     k_mov: float,
     settings: SolverSettings | None = None,
-) -> StepResult:
+) -> StepResult[float]:
     """One step of the path follower: projection (7), law (14) ∩ exigency (5), ṙ (8).
 
     Parameters
@@ -565,7 +591,7 @@ def control_step(
     cfg = settings if settings is not None else SolverSettings()
     proj = newton(piece.point, q, prev.r + prev.r_dot * dt, gains.k_phi, cfg)
     result = step_values(proj, gains, sigma, k_mov, (prev.nu, prev.omega), cfg)
-    return result._replace(status=Status(result.status), law=Law(result.law))
+    return result._replace(status=Status(int(result.status)), law=Law(int(result.law)))
 
 
 @dataclass(frozen=True)
@@ -590,6 +616,6 @@ class PathFollower:
 
     def step(
         self, piece: Piece, q: Pose, prev: ControllerState, dt: float, sigma: int, k_mov: float
-    ) -> StepResult:
+    ) -> StepResult[float]:
         """:func:`control_step` with this follower's gains and settings."""
         return control_step(piece, q, prev, dt, self.gains, sigma, k_mov, self.settings)

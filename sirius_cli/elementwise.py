@@ -20,7 +20,7 @@ array). All of this is annotation only: at run time these are the same calls as 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, TypeAlias, overload
+from typing import TYPE_CHECKING, Any, TypeAlias, cast, overload
 
 import numpy as np
 from numpy.typing import NDArray
@@ -45,6 +45,9 @@ R = TypeVar("R", float, FloatArray, FloatOrArray, default=FloatOrArray)
 (:data:`FloatOrArray`, also the default)."""
 R_co = TypeVar("R_co", float, FloatArray, FloatOrArray, covariant=True, default=FloatOrArray)
 """:data:`R` of a protocol's read-only attributes (gains, limits, geometry as floats or arrays)."""
+Field: TypeAlias = FloatOrArray | Code | tuple[FloatOrArray, ...]
+"""A field of :func:`select_fields`' tuples: a value, a code, or a tuple of values."""
+Fields = TypeVar("Fields", bound=tuple[Any, ...])
 
 
 def is_array(value: object) -> TypeIs[NDArray[Any]]:
@@ -164,10 +167,49 @@ def select(cond: Truth, a: FloatOrArray, b: FloatOrArray) -> FloatOrArray:
     the kind of the values it chooses between — as it is inside a formula, whose operands
     are all of one kind (:data:`R`). That overlaps the first overload for two floats (hence
     its ``type: ignore``): a bool *array* choosing between two floats gives an array.
+    :func:`select_code` and :func:`select_truth` are this function for codes and conditions.
     """
     if isinstance(cond, np.ndarray):
         return np.where(cond, a, b)
     return a if cond else b
+
+
+if TYPE_CHECKING:
+    @overload
+    def select_code(cond: bool, a: int, b: int) -> int: ...
+    @overload
+    def select_code(cond: BoolArray, a: Code, b: Code) -> IntArray: ...
+    @overload
+    def select_code(cond: Truth, a: Code, b: Code) -> Code: ...
+    def select_code(cond: Truth, a: Code, b: Code) -> Code:
+        """:func:`select` between two codes (status, law, verdict)."""
+
+    @overload
+    def select_truth(cond: bool, a: bool, b: bool) -> bool: ...
+    @overload
+    def select_truth(cond: BoolArray, a: Truth, b: Truth) -> BoolArray: ...
+    @overload
+    def select_truth(cond: Truth, a: Truth, b: Truth) -> Truth: ...
+    def select_truth(cond: Truth, a: Truth, b: Truth) -> Truth:
+        """:func:`select` between two conditions."""
+else:  # the same function: only the types differ (an int is a float to the type checker)
+    select_code = select_truth = select
+
+
+def select_fields(cond: BoolArray, new: Fields, old: Fields) -> Fields:
+    """:func:`select` of two tuples of values field by field (a path point: its fields too).
+
+    The one cast of the formulas: a tuple rebuilt from a generator is ``tuple[Any, ...]`` to
+    the type checker, though it has the fields of ``new``.
+    """
+    return cast(Fields, tuple(_select_field(cond, n, o) for n, o in zip(new, old, strict=True)))
+
+
+def _select_field(cond: BoolArray, new: Field, old: Field) -> Field:
+    if isinstance(new, tuple):  # then so is old, the same field of the other tuple
+        pairs = zip(new, cast("tuple[FloatOrArray, ...]", old), strict=True)
+        return type(new)(*(np.where(cond, n, o) for n, o in pairs))
+    return np.where(cond, new, cast("FloatOrArray | Code", old))
 
 
 def any_true(cond: Truth) -> bool:

@@ -602,10 +602,7 @@ class RecoveryEngine:
         if kind is Verdict.OVERSHOT:
             left = float(self.tables.remaining(leg, r))
             return ABORTED, overshoot_reason(piece, -left, limits.e_x_max)
-        e_x, e_y, e_phi, d_q, nu, omega = (float(_at(value, j)) for value in
-                                           (v.e_x, v.e_y, v.e_phi, v.d_q, v.nu, v.omega))
-        one = v._replace(e_x=e_x, e_y=e_y, e_phi=e_phi, d_q=d_q, nu=nu, omega=omega)
-        return ABORTED, f"{limit_breach(one, self.configs[trial])} on piece {piece}"
+        return ABORTED, f"{limit_breach(_trial_step(v, j), self.configs[trial])} on piece {piece}"
 
     def _mismatch(self, trial: int) -> str:
         """The mismatch guard's reason for ``trial``: the wheel furthest off its model."""
@@ -782,6 +779,14 @@ def _pair(values: tuple[Real, Real]) -> FloatArray:
 def _at(value: Real, j: int) -> Real:
     """Element ``j`` of a step's value (an array), or the value itself (one trial's)."""
     return value[j] if isinstance(value, np.ndarray) else value
+
+
+def _trial_step(values: StepResult, j: int) -> StepResult[float]:
+    """The step of the trial at position ``j`` of a step's ``values``, as floats."""
+    des = PathPoint(*(float(_at(value, j)) for value in values.des))
+    r, r_dot, e_x, e_y, e_phi, d_q, nu, omega, d = (float(_at(value, j)) for value in values[:9])
+    return StepResult(r, r_dot, e_x, e_y, e_phi, d_q, nu, omega, d, int(_at(values.status, j)),
+                      int(_at(values.law, j)), des)
 
 
 def _pick(value: Real, rows: Real) -> Real:

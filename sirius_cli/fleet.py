@@ -37,6 +37,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from sirius_cli import elementwise as ew
 from sirius_cli.config import SiriusConfig
 from sirius_cli.control import SolverSettings
 from sirius_cli.engine import (
@@ -314,6 +315,7 @@ class Fleet:
         """What the run log would hold: the finite states' metrics, every true pose."""
         v = step.values
         r, e_x, e_y, e_phi, d_q, des = v.r, v.e_x, v.e_y, v.e_phi, v.d_q, v.des
+        assert ew.is_array(r) and ew.is_array(e_y) and ew.is_array(e_phi)  # many trials' step
         halted = [np.where(step.done, 0.0, value)  # as logged at the end
                   for value in (v.nu, v.omega, *step.law_wheels)]
         logged = (tr, r, e_x, e_y, e_phi, d_q, halted[0], halted[1], step.k_mov, *q, des.x,
@@ -440,7 +442,8 @@ class _Vertices:
         order = np.concatenate([np.arange(sizes[i]) + offsets[i] for i in legs])
         return cls(StackedGrids(tuple(grids[i] for i in legs)), reference.points[order])
 
-    def bound(self, leg: IntArray, r: FloatArray, x: FloatArray, y: FloatArray) -> FloatArray:
+    def bound(self, leg: IntArray, r: NDArray[np.floating], x: FloatArray,
+              y: FloatArray) -> FloatArray:
         """An upper bound of each position's reference distance, m (inf off the piece)."""
         end = self.grids.end[leg]
         inside = (r >= 0.0) & (r <= end)

@@ -135,7 +135,7 @@ class Kanayama:
 
     def step(
         self, piece: Piece, q: Pose, prev: ControllerState, dt: float, sigma: int, k_mov: float
-    ) -> StepResult:
+    ) -> StepResult[float]:
         """Advance the reference by dt and apply the tracking law at pose q."""
         gains = self.gains
         r = self._advance(piece, prev.r, dt, sigma, k_mov) if dt > 0.0 else prev.r
@@ -267,7 +267,7 @@ class PurePursuit:
 
     def step(
         self, piece: Piece, q: Pose, prev: ControllerState, dt: float, sigma: int, k_mov: float
-    ) -> StepResult:
+    ) -> StepResult[float]:
         """Nearest point, carrot, then rotate, pursue or finish."""
         params = self.params
         r_near = nearest_xy(piece, q[0], q[1], prev.r,

@@ -40,6 +40,7 @@ from sirius_cli.control import (
     StepResult,
     distance,
     project,
+    step_wheels,
 )
 from sirius_cli.dynamics import motor_response
 from sirius_cli.kinematics import body_speeds, rk2_step
@@ -124,7 +125,7 @@ def plant_step(
 _FIELDS = ("r", "r_dot", "e_x", "e_y", "e_phi", "d_q", "nu", "omega", "D")
 
 
-def _pack(times: list[float], poses: list[Pose], steps: list[StepResult],
+def _pack(times: list[float], poses: list[Pose], steps: list[StepResult[float]],
           wheels: list[tuple[float, float]], final: Status) -> SimResult:
     pose = np.array(poses, dtype=np.float64).reshape(-1, 3)
     cols = {name: np.array([getattr(s, name) for s in steps], dtype=np.float64)
@@ -181,27 +182,27 @@ def simulate(
     q, wheels = q0, (0.0, 0.0)
     times: list[float] = []
     poses: list[Pose] = []
-    steps: list[StepResult] = []
+    steps: list[StepResult[float]] = []
     commands: list[tuple[float, float]] = []
     final = Status.OK
     n = round(t_end / dt)
     for k in range(n + 1):
         res = controller.step(piece, q, state, dt if k else 0.0, sigma, k_mov)
-        cmd = res.wheels(geo)
+        cmd = step_wheels(res, geo)
         times.append(k * dt)
         poses.append(q)
         steps.append(res)
         commands.append(cmd)
         if not res.ok:
-            final = res.status
+            final = Status(int(res.status))
             break
-        state = res.state
+        state = ControllerState.after(res)
         if closed_loop_rk2:
             mid = _midpoint_command(controller, piece, (q, wheels), res, dt, sigma, k_mov, sim)
             if not mid.ok:
-                final = mid.status
+                final = Status(int(mid.status))
                 break
-            cmd = mid.wheels(geo)
+            cmd = step_wheels(mid, geo)
         q, wheels = plant_step(q, wheels, cmd, dt, sim)
     return _pack(times, poses, steps, commands, final)
 
@@ -210,16 +211,16 @@ def _midpoint_command(
     controller: Controller,
     piece: Piece,
     now: tuple[Pose, tuple[float, float]],
-    res: StepResult,
+    res: StepResult[float],
     dt: float,
     sigma: int,
     k_mov: float,
     plant: PlantSettings,
-) -> StepResult:
+) -> StepResult[float]:
     """The controller's step at the midpoint the plant reaches in dt/2 under ``res``."""
     q, wheels = now
-    half, _ = plant_step(q, wheels, res.wheels(plant.geometry), 0.5 * dt, plant)
-    return controller.step(piece, half, res.state, 0.5 * dt, sigma, k_mov)
+    half, _ = plant_step(q, wheels, step_wheels(res, plant.geometry), 0.5 * dt, plant)
+    return controller.step(piece, half, ControllerState.after(res), 0.5 * dt, sigma, k_mov)
 
 
 class PathErrors(NamedTuple):

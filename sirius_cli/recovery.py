@@ -31,44 +31,44 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 
 from sirius_cli import elementwise as ew
 from sirius_cli.config import SiriusConfig
 from sirius_cli.control import Status, StepResult
-from sirius_cli.elementwise import Real
+from sirius_cli.elementwise import Code, R, R_co, Truth
 from sirius_cli.path import FloatArray, Piece
 from sirius_cli.records import Event, ReplayState
 
 
-class TuningLike(Protocol):
+class TuningLike(Protocol[R_co]):
     """:class:`~sirius_cli.config.RecoveryTuning`'s thresholds: floats, or one per trial."""
 
     @property
-    def ramp_distance(self) -> Any: ...
+    def ramp_distance(self) -> R_co: ...
     @property
-    def k_mov_min(self) -> Any: ...
+    def k_mov_min(self) -> R_co: ...
     @property
-    def jump_distance(self) -> Any: ...
+    def jump_distance(self) -> R_co: ...
     @property
-    def jump_speed(self) -> Any: ...
+    def jump_speed(self) -> R_co: ...
     @property
-    def ramp_up_time(self) -> Any: ...
+    def ramp_up_time(self) -> R_co: ...
     @property
-    def stall_time(self) -> Any: ...
+    def stall_time(self) -> R_co: ...
 
 
-class LimitsLike(Protocol):
+class LimitsLike(Protocol[R_co]):
     """The error limits of :class:`~sirius_cli.config.Limits`: floats, or one per trial."""
 
     @property
-    def e_x_max(self) -> Any: ...
+    def e_x_max(self) -> R_co: ...
     @property
-    def e_y_max(self) -> Any: ...
+    def e_y_max(self) -> R_co: ...
     @property
-    def e_phi_max(self) -> Any: ...
+    def e_phi_max(self) -> R_co: ...
 
 
 SIGMA = -1
@@ -104,45 +104,46 @@ def motion_distance(
     return r, np.concatenate(([0.0], np.cumsum(steps)))
 
 
-def ramp_down(remaining: Real, k_nom: Real, tuning: TuningLike) -> Real:
+def ramp_down(remaining: R, k_nom: R | float, tuning: TuningLike[R]) -> R:
     """K_mov at ``remaining`` metres (motion distance) before a fixed point, m/s."""
     k_min = ew.minimum(tuning.k_mov_min, k_nom)
     share = ew.minimum(ew.maximum(remaining, 0.0) / tuning.ramp_distance, 1.0)
     return ew.sqrt(k_min * k_min + (k_nom * k_nom - k_min * k_min) * share)
 
 
-def ramp_up(elapsed: Real, k_nom: Real, tuning: TuningLike) -> Real:
+def ramp_up(elapsed: R, k_nom: R | float, tuning: TuningLike[R]) -> R:
     """K_mov ``elapsed`` seconds after a start or a jump, m/s (k_nom at once if no ramp)."""
     k_min = ew.minimum(tuning.k_mov_min, k_nom)
     ramp = tuning.ramp_up_time > 0.0
     share = ew.minimum(ew.maximum(elapsed, 0.0) / ew.select(ramp, tuning.ramp_up_time, 1.0), 1.0)
-    return ew.select(ramp, k_min + (k_nom - k_min) * share, k_nom)
+    ramped: R = k_min + (k_nom - k_min) * share  # (float | array) arithmetic: to numpy, any array
+    return ew.select(ramp, ramped, k_nom)
 
 
-def k_mov_at(remaining: Real, elapsed: Real, k_nom: Real, tuning: TuningLike) -> Real:
+def k_mov_at(remaining: R, elapsed: R, k_nom: R | float, tuning: TuningLike[R]) -> R:
     """The whole motion of a step: the ramp down before the point and the ramp up after
     the start or jump, whichever is lower, m/s."""
     return ew.minimum(ramp_down(remaining, k_nom, tuning), ramp_up(elapsed, k_nom, tuning))
 
 
-def remaining_in(r: Real, grid: tuple[Real, Real], metres: tuple[Real, Real], start_slope: Real,
-                 end: tuple[Real, Real]) -> Real:
+def remaining_in(r: R, grid: tuple[R, R], metres: tuple[R, R], start_slope: R,
+                 end: tuple[R, R]) -> R:
     """Motion distance from r to the piece's start (r = 0), m, from the table interval
     ``grid`` (r's, m's ``metres``) holding r: linear inside, the table's last m at and past
     the end (r, m of ``end``), and extrapolated with ``start_slope`` (m per unit r) before
     the start, so negative past it. Floats or arrays."""
-    along = metres[0] + (metres[1] - metres[0]) / (grid[1] - grid[0]) * (r - grid[0])
+    along: R = metres[0] + (metres[1] - metres[0]) / (grid[1] - grid[0]) * (r - grid[0])
     return ew.select(r <= 0.0, r * start_slope, ew.select(r >= end[0], end[1], along))
 
 
-def measured_speed(q: tuple[Real, Real, Real], before: tuple[Real, Real, Real], dt: Real,
-                   b_phi: Real) -> Real:
+def measured_speed(q: tuple[R, R, R], before: tuple[R, R, R], dt: R | float,
+                   b_phi: R | float) -> R:
     """√(ν² + b_φ²ω²) of the chair from two odometry poses ``dt`` seconds apart, m/s."""
     ds = ew.hypot(q[0] - before[0], q[1] - before[1])
     return ew.hypot(ds, b_phi * (q[2] - before[2])) / dt
 
 
-def progress_mark(best: Real, since: Real, t: Real, remaining: Real) -> tuple[Real, Real]:
+def progress_mark(best: R, since: R, t: R | float, remaining: R) -> tuple[R, R]:
     """The stall guard's record: (nearest remaining distance, time it was reached).
 
     Updated when the chair got ``PROGRESS`` metres nearer the piece's start (the first call
@@ -152,8 +153,8 @@ def progress_mark(best: Real, since: Real, t: Real, remaining: Real) -> tuple[Re
     return ew.select(better, remaining, best), ew.select(better, t, since)
 
 
-def breached(e_x: Real, e_y: Real, e_phi: Real, d_q: Real, nu: Real, omega: Real,
-             limits: LimitsLike, k_phi: Real) -> Real:
+def breached(e_x: R, e_y: R, e_phi: R, d_q: R, nu: R, omega: R,
+             limits: LimitsLike[R], k_phi: R | float) -> Truth:
     """Whether errors or command are unsafe (docs/design.md §8): non-finite, out of a limit, or
     d_q ≥ 2K_φ (the convergence ball of Theorem 2). A bool, or one per trial."""
     finite = (ew.isfinite(e_x) & ew.isfinite(e_y) & ew.isfinite(e_phi) & ew.isfinite(d_q)
@@ -182,9 +183,9 @@ class Verdict(IntEnum):
     """The wheels do not do what the chair model predicts for the commands: abort."""
 
 
-def verdict(status: Real, breach: Real, stalled_for: Real, remaining: Real, speed: Real,
-            tuning: TuningLike, overshoot: Real, coast: Real = 0.0,
-            mismatched: Real = False, within: Real | None = None) -> Real:
+def verdict(status: Code, breach: Truth, stalled_for: R, remaining: R, speed: R,
+            tuning: TuningLike[R], overshoot: R | float, coast: R | float = 0.0,
+            mismatched: Truth = False, within: R | float | None = None) -> Code:
     """The :class:`Verdict` (an int, or one per trial) of a step with controller ``status``.
 
     ``remaining``: motion distance to the piece's start (m, negative past it); ``speed``:
@@ -196,18 +197,19 @@ def verdict(status: Real, breach: Real, stalled_for: Real, remaining: Real, spee
     ``mismatched``: the wheels left the chair model's prediction (:data:`Verdict.MISMATCH`).
     """
     within = tuning.jump_distance if within is None else within
-    failed = (status != int(Status.OK)) & (status != int(Status.END))
+    failed: Truth = (status != int(Status.OK)) & (status != int(Status.END))
     near = (remaining - coast <= within) & (speed <= tuning.jump_speed)
-    arrived = (status == int(Status.END)) | near
-    return ew.select(failed, int(Verdict.FAILED), ew.select(
-        breach, int(Verdict.BREACH), ew.select(
-            mismatched, int(Verdict.MISMATCH), ew.select(
-                stalled_for > tuning.stall_time, int(Verdict.STALLED), ew.select(
+    ended: Truth = status == int(Status.END)
+    arrived = ended | near
+    return ew.select_code(failed, int(Verdict.FAILED), ew.select_code(
+        breach, int(Verdict.BREACH), ew.select_code(
+            mismatched, int(Verdict.MISMATCH), ew.select_code(
+                stalled_for > tuning.stall_time, int(Verdict.STALLED), ew.select_code(
                     remaining < -overshoot, int(Verdict.OVERSHOT),
-                    ew.select(arrived, int(Verdict.ARRIVED), int(Verdict.GO)))))))
+                    ew.select_code(arrived, int(Verdict.ARRIVED), int(Verdict.GO)))))))
 
 
-def limit_breach(step: StepResult, config: SiriusConfig) -> str | None:
+def limit_breach(step: StepResult[float], config: SiriusConfig) -> str | None:
     """Why the errors of ``step`` are unsafe (docs/design.md §8), or ``None``."""
     lim, k_phi = config.limits, config.gains.k_phi
     errors = (step.e_x, step.e_y, step.e_phi, step.d_q, step.nu, step.omega)
