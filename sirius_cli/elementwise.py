@@ -33,9 +33,9 @@ FloatOrArray: TypeAlias = float | NDArray[np.floating]
 """A float, or an array of floats (one per trial). Any width of float to the type checker
 (they are all float64 here): numpy's stubs type some float64 results, such as
 ``2.0 * bool_array``, as floating of unknown width."""
-Real: TypeAlias = Any
-"""The untyped "float or array" of the modules not yet typed (control, recovery, the engine);
-to become :data:`FloatOrArray` as they are (issue 14)."""
+Real: TypeAlias = FloatOrArray
+"""A float or an array of floats, where a value's kind is decided at run time rather than
+by a formula's operands: the engine's values, floats for one trial and arrays for many."""
 Truth: TypeAlias = bool | BoolArray
 """A condition: a bool, or a bool array (one per trial)."""
 Code: TypeAlias = int | IntArray
@@ -53,6 +53,23 @@ Fields = TypeVar("Fields", bound=tuple[Any, ...])
 def is_array(value: object) -> TypeIs[NDArray[Any]]:
     """Whether ``value`` is a numpy array (not a float or numpy scalar)."""
     return isinstance(value, np.ndarray)
+
+
+def as_array(value: FloatOrArray) -> FloatArray:
+    """``value``, known to be an array (many trials' values), checked: float64, as all here.
+
+    For values whose kind is decided at run time (:data:`Real`: the engine's, floats for one
+    trial and arrays for many), where a caller knows it has many.
+    """
+    assert isinstance(value, np.ndarray)
+    return cast(FloatArray, value)  # numpy's stubs widen some float64 results to floating
+
+
+def as_float(value: FloatOrArray) -> float:
+    """``value``, known to be one trial's (a float or numpy float), checked: :func:`as_array`'s
+    counterpart."""
+    assert not isinstance(value, np.ndarray)
+    return value
 
 
 def cos(x: R) -> R:

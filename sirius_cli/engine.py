@@ -24,7 +24,7 @@ import math
 import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import NamedTuple, Protocol
+from typing import NamedTuple, Protocol, TypeVar, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,6 +35,7 @@ from sirius_cli.control import (
     Controller,
     ControllerState,
     PathFollower,
+    Point,
     SolverSettings,
     Status,
     StepResult,
@@ -45,7 +46,7 @@ from sirius_cli.control import (
     step_values,
 )
 from sirius_cli.dynamics import coast, lead_command, limit_command, motor_response
-from sirius_cli.elementwise import Real
+from sirius_cli.elementwise import Code, Real, Truth
 from sirius_cli.kinematics import arc_step, body_speeds, wheel_speeds
 from sirius_cli.path import PathArrays, PathModel, PathPoint, Piece, PieceStack, StackedGrids
 from sirius_cli.planner import PlanLimits, plan_speeds, wheel_rates
@@ -76,6 +77,10 @@ Pose = tuple[float, float, float]
 Rows = int | IntArray
 """The trials a step is for: one trial's number — a replay, whose values are then floats, as
 fast as :mod:`math` — or an array of them (the batch), whose values are arrays."""
+Column = TypeVar("Column", Real, Truth)
+"""A per-trial value, or condition, set against per-wheel columns (:func:`_col`)."""
+Picked = TypeVar("Picked", Real, Rows)
+"""A per-trial value, or trial number, of which :func:`_pick` takes some trials."""
 
 COMPLETED = "completed"
 ABORTED = "aborted"
@@ -130,8 +135,8 @@ class Settings:
     delay: Real
     max_wheel_accel: Real
     max_wheel_speed: Real
-    drive_lag: Real
-    drive_accel: Real
+    drive_lag: FloatArray
+    drive_accel: FloatArray
 
     def __init__(self, columns: dict[str, Real]) -> None:
         self.columns = columns
@@ -153,12 +158,15 @@ class Settings:
 
     def take(self, rows: IntArray | BoolArray) -> Settings:
         """The settings of the trials at ``rows``."""
-        return Settings({k: v[rows] for k, v in self.columns.items()})
+        return Settings({k: ew.as_array(v)[rows] for k, v in self.columns.items()})
 
     def row(self, trial: int) -> Settings:
         """The settings of one trial, as floats (the drives' as arrays of six)."""
-        return Settings({k: v[trial] if v.ndim > 1 else float(v[trial])
-                         for k, v in self.columns.items()})
+        one: dict[str, Real] = {}
+        for k, v in self.columns.items():
+            values = ew.as_array(v)
+            one[k] = values[trial] if values.ndim > 1 else float(values[trial])
+        return Settings(one)
 
 
 def _drives(columns: dict[str, Real]) -> tuple[FloatArray, FloatArray]:
@@ -208,7 +216,7 @@ class PaperFollower:
 
     def open(self, stack: PieceStack, ids: Rows, legs: Rows, q: Poses, s: Settings) -> Real:
         """:meth:`PathFollower.start` from r_max: Newton's projection, or r_max if it fails."""
-        r_end = stack.r_max[legs]
+        r_end: Real = stack.r_max[legs]
         proj = newton(_path_of(stack, legs), q, r_end, s.k_phi, self.settings)
         return start_r(proj.r, proj.status, r_end)
 
@@ -220,12 +228,16 @@ class PaperFollower:
         return step_values(proj, s, SIGMA, k_mov, (prev.nu, prev.omega), self.settings)
 
 
-def _path_of(stack: PieceStack, legs: Rows) -> Callable[[Real], PathArrays | PathPoint]:
+def _path_of(stack: PieceStack, legs: Rows) -> Callable[[Real], Point]:
     """The path of each trial's leg as a function of r: one piece's scalar
-    :meth:`Piece.point` for one trial, the stacked tables for many."""
+    :meth:`Piece.point` for one trial, the stacked tables for many.
+
+    Typed as taking either kind of r: it is called with the kind of ``legs`` (a float r for
+    one leg, arrays for many), which the type checker cannot follow through the engine.
+    """
     if isinstance(legs, np.ndarray):
-        return stack.at(legs)
-    return stack.pieces[int(legs)].point
+        return cast("Callable[[Real], Point]", stack.at(legs))
+    return cast("Callable[[Real], Point]", stack.pieces[int(legs)].point)
 
 
 @dataclass
@@ -245,11 +257,13 @@ class PeerFollower:
     def open(self, stack: PieceStack, ids: Rows, legs: Rows, q: Poses, s: Settings) -> Real:
         """Each trial's :meth:`Controller.start` on its leg from r_max."""
         if not isinstance(ids, np.ndarray):
-            return self._start(stack.pieces[int(legs)], ids, (q[0], q[1], q[2]), s.k_mov_min)
+            return self._start(stack.pieces[int(legs)], ids, _one_pose(q),
+                               ew.as_float(s.k_mov_min))
         assert isinstance(legs, np.ndarray)
+        poses, k_mov_min = _arrays(q), ew.as_array(s.k_mov_min)
         out = np.empty(len(ids))
         for j, (i, leg) in enumerate(zip(ids.tolist(), legs.tolist(), strict=True)):
-            out[j] = self._start(stack.pieces[leg], i, _pose(q, j), float(s.k_mov_min[j]))
+            out[j] = self._start(stack.pieces[leg], i, _pose(poses, j), float(k_mov_min[j]))
         return out
 
     def _start(self, piece: Piece, trial: int, q: Pose, k_mov_min: float) -> float:
@@ -262,18 +276,20 @@ class PeerFollower:
         """Each trial's scalar step, judged by the projection (stacked into arrays for many
         trials)."""
         if not isinstance(ids, np.ndarray):
-            one = self._one(stack.pieces[int(legs)], ids, (q[0], q[1], q[2]),
-                            ControllerState(prev.r, prev.r_dot, prev.nu, prev.omega), dt,
-                            k_mov, s.k_phi)
+            state = ControllerState(*map(ew.as_float, prev))
+            one = self._one(stack.pieces[int(legs)], ids, _one_pose(q), state, ew.as_float(dt),
+                            ew.as_float(k_mov), ew.as_float(s.k_phi))
             return one._replace(status=int(one.status), law=int(one.law))
         assert isinstance(legs, np.ndarray)
-        steps = [self._one(stack.pieces[leg], i, _pose(q, j), _state(prev, j), float(dt[j]),
-                           float(k_mov[j]), float(s.k_phi[j]))
+        poses, states = _arrays(q), tuple(map(ew.as_array, prev))
+        dts, k_movs, k_phis = ew.as_array(dt), ew.as_array(k_mov), ew.as_array(s.k_phi)
+        steps = [self._one(stack.pieces[leg], i, _pose(poses, j), _state(states, j),
+                           float(dts[j]), float(k_movs[j]), float(k_phis[j]))
                  for j, (i, leg) in enumerate(zip(ids.tolist(), legs.tolist(), strict=True))]
         return _stacked(steps)
 
     def _one(self, piece: Piece, trial: int, q: Pose, prev: ControllerState, dt: float,
-             k_mov: float, k_phi: float) -> StepResult:
+             k_mov: float, k_phi: float) -> StepResult[float]:
         result = self.controller.step(piece, q, prev, dt, SIGMA, k_mov)
         if result.status not in (Status.OK, Status.END):
             return result
@@ -292,16 +308,26 @@ def follower_for(controller: Controller) -> Follower:
     return PeerFollower(controller)
 
 
-def _pose(q: Poses, j: int) -> Pose:
+def _one_pose(q: Poses) -> Pose:
+    """One trial's pose, as it is."""
+    return ew.as_float(q[0]), ew.as_float(q[1]), ew.as_float(q[2])
+
+
+def _arrays(q: Poses) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Many trials' poses, as arrays."""
+    return ew.as_array(q[0]), ew.as_array(q[1]), ew.as_array(q[2])
+
+
+def _pose(q: tuple[FloatArray, FloatArray, FloatArray], j: int) -> Pose:
     return float(q[0][j]), float(q[1][j]), float(q[2][j])
 
 
-def _state(prev: Previous, j: int) -> ControllerState:
-    return ControllerState(float(prev.r[j]), float(prev.r_dot[j]), float(prev.nu[j]),
-                           float(prev.omega[j]))
+def _state(prev: Sequence[FloatArray], j: int) -> ControllerState:
+    return ControllerState(float(prev[0][j]), float(prev[1][j]), float(prev[2][j]),
+                           float(prev[3][j]))
 
 
-def _stacked(steps: Sequence[StepResult]) -> StepResult:
+def _stacked(steps: Sequence[StepResult[float]]) -> StepResult[FloatArray]:
     """Scalar steps as one :class:`StepResult` of arrays (status and law as ints)."""
     des = PathArrays._make(np.array([tuple(s.des) for s in steps], dtype=np.float64).T)
     columns = [np.array([float(v) for v in values]) for values in zip(*(s[:9] for s in steps),
@@ -348,7 +374,7 @@ class MotionTables:
         """The stacked index of the grid interval holding r on each leg (one leg: an int)."""
         grids = self.grids
         if isinstance(leg, np.ndarray):
-            found: IntArray = grids.first[leg] + grids.interval(leg, r)
+            found: IntArray = grids.first[leg] + grids.interval(leg, ew.as_array(r))
             return found
         grid = grids.grids[leg]
         local = int(np.searchsorted(grid, r, side="right")) - 1  # bisect, as interval settles
@@ -367,7 +393,9 @@ class MotionTables:
         inside = ew.clip(r, 0.0, self.grids.end[leg])
         k = self._interval(leg, inside)
         g = self.grids.values
-        share = (inside - g[k]) / (g[k + 1] - g[k])
+        share: Real = (inside - g[k]) / (g[k + 1] - g[k])
+        low: Real
+        high: Real
         low, high = self.plans[plan, k], self.plans[plan, k + 1]
         return low + (high - low) * share
 
@@ -421,13 +449,13 @@ class EngineStep:
     k_mov: Real
     law_wheels: tuple[Real, Real]
     command: tuple[Real, Real]
-    code: Real
-    done: Real
+    code: Code
+    done: Truth
     legs: Rows
     stalled: Real
-    started: Real
-    ramped: Real
-    jumped: Real
+    started: Truth
+    ramped: Truth
+    jumped: Truth
 
 
 # -- the engine ---------------------------------------------------------------------------------
@@ -617,7 +645,7 @@ class RecoveryEngine:
     # -- parts of a step ------------------------------------------------------------------------
 
     def _inputs(self, ids: Rows, legs: Rows, s: Settings, t: Real,
-                q: Poses) -> tuple[Real, Real, Real]:
+                q: Poses) -> tuple[Real, Real, Truth]:
         """The measured speed (m/s; inf at the first step), K_mov (m/s: the ramps and the
         plan, whichever is lower), and which trials began to ramp down (their previous r
         came within ``ramp_distance`` of the point)."""
@@ -650,7 +678,7 @@ class RecoveryEngine:
         return values
 
     def _supervise(self, ids: Rows, legs: Rows, s: Settings, t: Real, values: StepResult,
-                   speed: Real, mismatched: Real) -> tuple[Real, Real]:
+                   speed: Real, mismatched: Truth) -> tuple[Code, Real]:
         """Each step's :class:`Verdict` and the seconds since its last progress."""
         v = values
         remaining = self.tables.remaining(legs, v.r)
@@ -670,7 +698,7 @@ class RecoveryEngine:
     # -- the inner loop and the mismatch guard ---------------------------------------------------
 
     def _watch(self, ids: Rows, s: Settings, t: Real, dt: Real,
-               wheels: tuple[Real, Real] | None) -> Real:
+               wheels: tuple[Real, Real] | None) -> Truth:
         """Advance the wheel drives' models over ``dt`` with the command last sent; whether
         each trial's wheels have been off the model's prediction for ``mismatch_time``.
 
@@ -723,15 +751,16 @@ class RecoveryEngine:
         return coast(ew.hypot(nu, s.b_phi * omega), s.motor_lag, s.delay)
 
     def _lead(self, ids: Rows, s: Settings, dt: Real, law: tuple[Real, Real],
-              done: Real) -> tuple[Real, Real]:
+              done: Truth) -> tuple[Real, Real]:
         """The command that makes the modelled wheels realise the law's speeds
         (:func:`~sirius_cli.dynamics.lead_command`), within the wheel speed limit; zero
         where the trial ended. Kept as the command sent."""
         h = _col(ew.clip(ew.select(dt > 0.0, dt, PERIOD[0] * 2.0), *PERIOD))
         lag, accel = _col(s.motor_lag), _col(s.max_wheel_accel)
         cap = accel * (lag + _col(s.delay))
-        led = lead_command(self._drives[ids, :2], _pair(law), h, lag, _col(s.response_time),
-                           cap)
+        model: Real = self._drives[ids, :2]  # wheel columns, (N, 2) or (2,) for one trial
+        led = lead_command(model, _pair(law), h, lag, _col(s.response_time), cap)
+        assert isinstance(led, np.ndarray)  # wheel columns, as the model
         right, left = limit_command(led[..., 0], led[..., 1], s.max_wheel_speed)
         right, left = ew.select(done, 0.0, right), ew.select(done, 0.0, left)
         self._wheels["sent"][ids] = _pair((right, left))
@@ -763,7 +792,7 @@ def _drive(speed: FloatArray, command: FloatArray, dt: Real, lag: FloatArray,
     return out
 
 
-def _col(value: Real) -> Real:
+def _col(value: Column) -> Column:
     """A per-trial value against per-wheel columns: an (N, 1) column of an array, a float
     as it is."""
     return value[:, None] if isinstance(value, np.ndarray) else value
@@ -776,9 +805,12 @@ def _pair(values: tuple[Real, Real]) -> FloatArray:
     return np.array(values, dtype=np.float64)
 
 
-def _at(value: Real, j: int) -> Real:
+def _at(value: Real | Code, j: int) -> float:
     """Element ``j`` of a step's value (an array), or the value itself (one trial's)."""
-    return value[j] if isinstance(value, np.ndarray) else value
+    if isinstance(value, np.ndarray):
+        element: float = value[j]
+        return element
+    return value
 
 
 def _trial_step(values: StepResult, j: int) -> StepResult[float]:
@@ -789,17 +821,17 @@ def _trial_step(values: StepResult, j: int) -> StepResult[float]:
                       int(_at(values.law, j)), des)
 
 
-def _pick(value: Real, rows: Real) -> Real:
+def _pick(value: Picked, rows: Truth) -> Picked:
     """The ``rows`` (a mask) of an array; a single trial's value as it is (its mask, a
     bool, is true where this is asked)."""
-    return value[rows] if isinstance(rows, np.ndarray) else value
+    return value[rows] if isinstance(value, np.ndarray) else value
 
 
-def _pick_pose(q: Poses, rows: Real) -> Poses:
+def _pick_pose(q: Poses, rows: Truth) -> Poses:
     return _pick(q[0], rows), _pick(q[1], rows), _pick(q[2], rows)
 
 
-def _pick_settings(s: Settings, rows: Real) -> Settings:
+def _pick_settings(s: Settings, rows: Truth) -> Settings:
     return s.take(rows) if isinstance(rows, np.ndarray) else s
 
 

@@ -126,24 +126,28 @@ _STATE = ("ids", "started", "t0", "deadline", "chain", "n_right", "n_left", "x",
           "last_x", "last_y", "truth_x", "truth_y")
 
 
+Column = NDArray[Any]
+"""A column of :class:`_Live`: one value per trial, of the column's dtype (float, int, bool)."""
+
+
 @dataclass
 class _Live:
     """Every running trial's state, one array element per trial (compacted as they end)."""
 
-    columns: dict[str, Any]
+    columns: dict[str, Column]
     settings: Settings
 
-    def __getattr__(self, name: str) -> Any:
-        columns = self.__dict__.get("columns")
+    def __getattr__(self, name: str) -> Column:
+        columns: dict[str, Column] | None = self.__dict__.get("columns")
         if columns is not None and name in columns:
             return columns[name]
         raise AttributeError(name)
 
-    def set(self, **values: Any) -> None:
+    def set(self, **values: Column) -> None:
         """Replace whole columns."""
         self.columns.update(values)
 
-    def put(self, rows: IntArray, **values: Any) -> None:
+    def put(self, rows: IntArray, **values: Column | float) -> None:
         """Write ``values`` into the rows ``rows`` of their columns."""
         for name, value in values.items():
             self.columns[name][rows] = value
@@ -162,7 +166,7 @@ def _live(trials: Sequence[FleetTrial], rows: IntArray) -> _Live:
     zeros, falses = np.zeros(n), np.zeros(n, dtype=bool)
     timeout = np.array([trials[i].config.recovery.encoder_timeout for i in rows])
     starts = np.array([trials[i].start for i in rows], dtype=np.float64).reshape(n, 3)
-    columns: dict[str, Any] = {name: zeros.copy() for name in _STATE}
+    columns: dict[str, Column] = {name: zeros.copy() for name in _STATE}
     columns.update(
         ids=rows.astype(np.intp), started=falses.copy(), has_state=falses.copy(),
         states=np.zeros(n, np.intp), deadline=timeout.copy(), chain=receive_until(0.0, timeout),
@@ -271,7 +275,7 @@ class Fleet:
 
     @staticmethod
     def _timeout_reasons(live: _Live) -> Callable[[int], tuple[str, str]]:
-        timeout = live.settings.encoder_timeout
+        timeout = ew.as_array(live.settings.encoder_timeout)
         return lambda row: (ABORTED, timeout_reason(float(timeout[row])))
 
     def _status(self, live: _Live, t: float) -> None:
@@ -290,7 +294,7 @@ class Fleet:
         prev_r = np.where(first, n_r, live.n_right[rows])
         prev_l = np.where(first, n_l, live.n_left[rows])
         pose = (live.x[rows], live.y[rows], live.phi[rows])
-        x, y, phi = odometry_step(pose, n_r - prev_r, n_l - prev_l, s)
+        x, y, phi = map(ew.as_array, odometry_step(pose, n_r - prev_r, n_l - prev_l, s))
         t0 = np.where(first, t, live.t0[rows])
         tr = t - t0
         live.put(rows, n_right=n_r, n_left=n_l, x=x, y=y, phi=phi, t0=t0, started=True)
@@ -298,8 +302,8 @@ class Fleet:
         step = self._engine.step(live.ids[rows], tr, (x, y, phi), wheels)
         self._log(live, chairs, rows, tr, (x, y, phi), step)
         going = ~step.done
-        right, left = step.command
-        refused = self._command(live, chairs, rows[going], s.encoder_timeout[going],
+        right, left = map(ew.as_array, step.command)
+        refused = self._command(live, chairs, rows[going], ew.as_array(s.encoder_timeout)[going],
                                 right[going], left[going], t)
         reasons = {int(rows[j]): self._engine.reason(step, int(j))
                    for j in np.flatnonzero(step.done)}
@@ -315,7 +319,7 @@ class Fleet:
         """What the run log would hold: the finite states' metrics, every true pose."""
         v = step.values
         r, e_x, e_y, e_phi, d_q, des = v.r, v.e_x, v.e_y, v.e_phi, v.d_q, v.des
-        assert ew.is_array(r) and ew.is_array(e_y) and ew.is_array(e_phi)  # many trials' step
+        r, e_y, e_phi = ew.as_array(r), ew.as_array(e_y), ew.as_array(e_phi)
         halted = [np.where(step.done, 0.0, value)  # as logged at the end
                   for value in (v.nu, v.omega, *step.law_wheels)]
         logged = (tr, r, e_x, e_y, e_phi, d_q, halted[0], halted[1], step.k_mov, *q, des.x,
@@ -442,8 +446,7 @@ class _Vertices:
         order = np.concatenate([np.arange(sizes[i]) + offsets[i] for i in legs])
         return cls(StackedGrids(tuple(grids[i] for i in legs)), reference.points[order])
 
-    def bound(self, leg: IntArray, r: NDArray[np.floating], x: FloatArray,
-              y: FloatArray) -> FloatArray:
+    def bound(self, leg: IntArray, r: FloatArray, x: FloatArray, y: FloatArray) -> FloatArray:
         """An upper bound of each position's reference distance, m (inf off the piece)."""
         end = self.grids.end[leg]
         inside = (r >= 0.0) & (r <= end)

@@ -48,7 +48,7 @@ from numpy.typing import ArrayLike, NDArray
 from sirius_cli import elementwise as ew
 from sirius_cli.config import ChairDynamics, Range, RobotGeometry, Section, num_field
 from sirius_cli.dynamics import limit_command, motor_response
-from sirius_cli.elementwise import BoolArray, FloatArray, Real
+from sirius_cli.elementwise import BoolArray, FloatArray, R, Real
 from sirius_cli.errors import BadInputError
 from sirius_cli.kinematics import arc_step, body_speeds
 from sirius_cli.records import TruthPose
@@ -187,7 +187,8 @@ class ChairSnapshot:
 # ----------------------------------------------------------------------- formulas (float or array)
 
 
-def slip_update(slip: Real, kick: Real, dt: Real, sigma: Real, tau: Real) -> Real:
+def slip_update(slip: R, kick: R | float, dt: R | float, sigma: R | float,
+                tau: R | float) -> R:
     """Exact Ornstein–Uhlenbeck update of the relative slip ε over ``dt`` seconds.
 
     Parameters
