@@ -15,6 +15,11 @@ the float one. The operands of one formula are all of one kind; plain float cons
 limit, 0.0) may join an array formula where a parameter says ``R | float``. Conditions are
 :data:`Truth` (a bool, or a bool array) and status codes :data:`Code` (an int, or an int
 array). All of this is annotation only: at run time these are the same calls as untyped.
+
+Where the kind is decided at run time rather than by a formula's operands — the engine's
+values, floats for a replay's one trial and arrays for a batch's many — a value is
+:data:`Real`, and :func:`as_array` and :func:`as_float` narrow it, checking, where a caller
+knows which it has.
 """
 
 from __future__ import annotations
@@ -44,10 +49,14 @@ R = TypeVar("R", float, FloatArray, FloatOrArray, default=FloatOrArray)
 """The kind of a formula's operands and result: float, float array, or either
 (:data:`FloatOrArray`, also the default)."""
 R_co = TypeVar("R_co", float, FloatArray, FloatOrArray, covariant=True, default=FloatOrArray)
-""":data:`R` of a protocol's read-only attributes (gains, limits, geometry as floats or arrays)."""
+""":data:`R` of read-only attributes: a protocol's (gains, limits, geometry, a path point) and a
+named tuple's (a projection, a controller step) — so that a step of floats is also a step of
+floats or arrays, as the engine, which decides the kind at run time, holds it."""
 Field: TypeAlias = FloatOrArray | Code | tuple[FloatOrArray, ...]
 """A field of :func:`select_fields`' tuples: a value, a code, or a tuple of values."""
 Fields = TypeVar("Fields", bound=tuple[Any, ...])
+"""The tuple type of :func:`select_fields`' arguments and result (fields of any type: values,
+codes, path points)."""
 
 
 def is_array(value: object) -> TypeIs[NDArray[Any]]:

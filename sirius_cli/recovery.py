@@ -116,7 +116,7 @@ def ramp_up(elapsed: R, k_nom: R | float, tuning: TuningLike[R]) -> R:
     k_min = ew.minimum(tuning.k_mov_min, k_nom)
     ramp = tuning.ramp_up_time > 0.0
     share = ew.minimum(ew.maximum(elapsed, 0.0) / ew.select(ramp, tuning.ramp_up_time, 1.0), 1.0)
-    ramped: R = k_min + (k_nom - k_min) * share  # (float | array) arithmetic: to numpy, any array
+    ramped: R = k_min + (k_nom - k_min) * share  # numpy's stubs: float | array mixes widen
     return ew.select(ramp, ramped, k_nom)
 
 
