@@ -40,7 +40,7 @@ import math
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -208,15 +208,22 @@ def slip_update(slip: R, kick: R | float, dt: R | float, sigma: R | float,
     return slip * keep + sigma * ew.sqrt(1.0 - keep * keep) * kick
 
 
-def encoder_count(offset: Any, theta: Real, counts_per_rad: Real) -> Any:
+@overload
+def encoder_count(offset: int, theta: float, counts_per_rad: float) -> int: ...
+@overload
+def encoder_count(offset: IntArray, theta: FloatArray, counts_per_rad: Real) -> IntArray: ...
+def encoder_count(offset: int | IntArray, theta: Real, counts_per_rad: Real) -> int | IntArray:
     """Unwrapped encoder count offset + ⌊θ c⌋ of a wheel at angle θ (rad), c in counts/rad.
 
     An int for a float θ (``offset`` an int); an int64 array for an array θ.
     """
     scaled = theta * counts_per_rad
+    count: int | IntArray  # numpy's stubs leave an int array + an int array untyped
     if isinstance(scaled, np.ndarray):  # an integer elementwise.floor
-        return offset + np.floor(scaled).astype(np.int64)
-    return offset + math.floor(scaled)
+        count = offset + np.floor(scaled).astype(np.int64)
+    else:
+        count = offset + math.floor(scaled)
+    return count
 
 
 class Chair:
