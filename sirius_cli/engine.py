@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sirius_cli import elementwise as ew
+from sirius_cli.bound import CheckSettings
 from sirius_cli.config import RecoveryTuning, SiriusConfig
 from sirius_cli.control import (
     Controller,
@@ -58,6 +59,7 @@ from sirius_cli.recovery import (
     breached,
     failure_reason,
     k_mov_at,
+    leaving_reason,
     limit_breach,
     measured_speed,
     mismatch_reason,
@@ -137,6 +139,10 @@ class Settings:
     max_wheel_speed: Real
     drive_lag: FloatArray
     drive_accel: FloatArray
+    leaving_error: Real
+    """m: the d_q a leg entered by a jump must stay within (``sirius check``'s leaving tube)."""
+    leaving_stretch: Real
+    """m of motion distance: how far into such a leg (the neighbourhood ``check`` waives)."""
 
     def __init__(self, columns: dict[str, Real]) -> None:
         self.columns = columns
@@ -154,6 +160,9 @@ class Settings:
                 columns[name] = np.array([getattr(getattr(c, section), name) for c in configs],
                                          dtype=np.float64)
         columns["drive_lag"], columns["drive_accel"] = _drives(columns)
+        checks = [CheckSettings.from_config(c) for c in configs]
+        columns["leaving_error"] = np.array([c.leaving_error for c in checks])
+        columns["leaving_stretch"] = np.array([c.neighbourhood_end for c in checks])
         return cls(columns)
 
     def take(self, rows: IntArray | BoolArray) -> Settings:
@@ -462,7 +471,7 @@ class EngineStep:
 
 
 _COLUMNS = ("r", "r_dot", "nu", "omega", "leg_start", "t_prev", "px", "py", "pphi", "since",
-            "remaining")
+            "remaining", "leg_metres", "theta_t")
 _WHEELS = ("residual", "measured", "sent", "theta")
 """Per-wheel columns (N, 2): the filtered residual of the measured speed outside the
 mismatch guard's band; the measured speed; the last command sent (rad/s); and the last
@@ -482,6 +491,9 @@ RESIDUAL_TIME = 0.1
 """s: time constant of the low-pass filter on the mismatch guard's residual."""
 MISMATCH_SHARE = 0.2
 """The guard's bound grows by this share of the expected wheel speed."""
+SPEED_WINDOW = 0.005
+"""s: the shortest time over which a wheel speed is measured from the encoder angles (half
+the 10 ms frame period; the estimate is held over shorter gaps)."""
 PERIOD = (0.005, 0.05)
 """s: the range of control periods the inner loop's lead assumes (the last step's)."""
 
@@ -626,6 +638,9 @@ class RecoveryEngine:
             return ABORTED, stall_reason(piece, float(_at(step.stalled, j)))
         if kind is Verdict.MISMATCH:
             return ABORTED, self._mismatch(trial)
+        if kind is Verdict.LEAVING:
+            tube = float(ew.as_array(self.settings.leaving_error)[trial])
+            return ABORTED, leaving_reason(piece, float(_at(v.d_q, j)), tube)
         limits = self.configs[trial].limits
         if kind is Verdict.OVERSHOT:
             left = float(self.tables.remaining(leg, r))
@@ -686,13 +701,17 @@ class RecoveryEngine:
         self._best[ids] = best
         self._put(ids, since=since, remaining=remaining)
         breach = breached(v.e_x, v.e_y, v.e_phi, v.d_q, v.nu, v.omega, s, s.k_phi)
+        # after a jump, within the neighbourhood check waived, the error must stay in the
+        # tube for which check found the projection unique (docs/fixed_points.md)
+        along = self._cols["leg_metres"][ids] - remaining
+        leaving = (legs > 0) & (along <= s.leaving_stretch) & (v.d_q > s.leaving_error)
         # a jump goes on driving: it waits for the chair to be within jump_distance; the end
         # stops it: it comes when a zero command lets the chair coast to within rest_distance
         last = legs == self.legs - 1
         within = ew.select(last, s.rest_distance, s.jump_distance)
         coasting = ew.select(last, self._coast(ids, s), 0.0)
         code = verdict(v.status, breach, t - since, remaining, speed, s, s.e_x_max, coasting,
-                       mismatched, within)
+                       mismatched, within, leaving)
         return code, t - since
 
     # -- the inner loop and the mismatch guard ---------------------------------------------------
@@ -718,13 +737,23 @@ class RecoveryEngine:
         if wheels is None:
             return self._flags["measured"][ids] & False
         theta = _pair(wheels)
-        seen = _col(self._flags["measured"][ids] & (dt > 0.0))
+        # the wheel speed over at least SPEED_WINDOW since the last estimate: frames that come
+        # in a burst (an adapter's batch, a catch-up after a stall) are microseconds apart,
+        # and a count over such a gap is no speed
+        before = self._flags["measured"][ids]
+        window = t - self._cols["theta_t"][ids]
+        seen = before & (window >= SPEED_WINDOW)
         middle = 0.5 * (low + high)
-        measured = ew.select(seen, (theta - w["theta"][ids]) / ew.select(seen, h, 1.0), middle)
+        held = np.where(_col(before), w["measured"][ids], middle)  # wheel columns: arrays
+        measured = np.where(_col(seen), (theta - w["theta"][ids])
+                            / _col(ew.select(seen, window, 1.0)), held)
         outside = measured - np.minimum(np.maximum(measured, low), high)  # 0 inside the band
         blend = h / (RESIDUAL_TIME + h)
         residual = w["residual"][ids] + blend * (outside - w["residual"][ids])
-        w["theta"][ids], w["measured"][ids], w["residual"][ids] = theta, measured, residual
+        fresh = seen | ew.negate(before)  # a new reference for the next estimate
+        w["theta"][ids] = np.where(_col(fresh), theta, w["theta"][ids])
+        self._cols["theta_t"][ids] = ew.select(fresh, t, self._cols["theta_t"][ids])
+        w["measured"][ids], w["residual"][ids] = measured, residual
         self._flags["measured"][ids] = True
         beyond = np.abs(residual) > _col(s.mismatch_speed) + MISMATCH_SHARE * np.abs(middle)
         off = beyond[..., 0] | beyond[..., 1]
@@ -774,8 +803,9 @@ class RecoveryEngine:
         self._leg[ids] = legs
         self._best[ids] = np.inf
         self._flags["ramping"][ids] = False
+        remaining = self.tables.remaining(legs, r)
         self._put(ids, r=r, r_dot=0.0, nu=0.0, omega=0.0, leg_start=t, since=0.0,
-                  remaining=self.tables.remaining(legs, r))
+                  remaining=remaining, leg_metres=remaining)
 
     def _put(self, ids: Rows, **values: Real) -> None:
         for name, value in values.items():

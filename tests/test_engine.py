@@ -8,7 +8,7 @@ recovery with the chair model (the ``[chair]`` table) against the kinematic one.
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,10 +23,12 @@ from sirius_cli.batch import (
 )
 from sirius_cli.config import ChairDynamics, RecoveryTuning, SiriusConfig
 from sirius_cli.control import PathFollower
-from sirius_cli.engine import COMPLETED, PaperFollower, RecoveryEngine
+from sirius_cli.engine import COMPLETED, PaperFollower, Recovery, RecoveryEngine
+from sirius_cli.kinematics import arc_step, offset_pose
 from sirius_cli.recorder import Recorder, record_sim
-from sirius_cli.replay import ReplayOutcome
+from sirius_cli.replay import Reading, ReplayOutcome, run_link
 from sirius_cli.scenarios import Scenario
+from sirius_cli.trial import SimLink
 from sirius_drivers.chair import ChairParams
 from sirius_drivers.script import load_script
 
@@ -145,7 +147,7 @@ def test_a_wrong_chair_table_aborts_on_the_model_mismatch(turns: Path) -> None:
 
 
 def test_a_kinematic_table_for_a_lagging_chair_is_a_mismatch(turns: Path) -> None:
-    outcome, _ = recover(turns, KINEMATIC)
+    outcome, _ = recover(turns, KINEMATIC, tuning=replace(RecoveryTuning(), jump_distance=0.05))
     assert outcome.outcome == "aborted" and "chair model" in outcome.reason
 
 
@@ -175,3 +177,94 @@ def test_the_plan_never_asks_the_wheels_for_more_than_their_share(turns: Path) -
     k = engine.tables.plans[0]
     assert k.max() <= config.gains.k_mov + 1e-12
     assert k.min() >= config.recovery.k_mov_min - 1e-12
+
+
+def kicked(path: Path, offset: float) -> tuple[str, list[float]]:
+    """Recover ``path`` on a chair that obeys at once (the law's ν, ω integrated exactly),
+    pushed ``offset`` m sideways at each jump: the reason it ended and d_q (m) at each step
+    on a leg entered by a jump."""
+    config = replace(SiriusConfig(), chair=KINEMATIC, recovery=UNGUARDED)
+    loaded = load_path(path, config)
+    recovery = Recovery(loaded.model, PathFollower(loaded.config.gains), loaded.config)
+    q, after, dt = loaded.model.end_pose, [], 0.01
+    for k in range(20_000):
+        out = recovery.step(k * dt, q)
+        if out.done:
+            return out.abort or "completed", after
+        assert out.state is not None
+        if recovery.jumps:
+            after.append(out.state.d_q)
+        q = arc_step(*q, out.state.nu * dt, out.state.omega * dt)
+        if any(e.kind == "jump" for e in out.events):
+            q = offset_pose(q, (0.0, offset, 0.0))
+    raise AssertionError("the recovery did not end")
+
+
+@pytest.mark.parametrize("offset", [0.01, 0.03])
+def test_a_jump_must_land_within_the_leaving_tube(turns: Path, offset: float) -> None:
+    """``sirius check`` waives uniqueness near a fixed point only for d_q within the leaving
+    tube (2 jump_distance, docs/fixed_points.md): a chair pushed 3 cm off the path as it
+    jumps lands outside it and the recovery aborts, naming it; pushed 1 cm, it goes on."""
+    reason, after = kicked(turns, offset)
+    if offset < 0.02:
+        assert reason == "completed"
+        assert after and max(after) < 0.02
+    else:
+        assert reason.startswith("d_q = 3.1 cm on piece 1 after the jump"), reason
+        assert "beyond the 2.0 cm within which sirius check found its start unique" in reason
+        assert len(after) == 1
+
+
+@dataclass
+class Bursty:
+    """A link whose every ``every``-th encoder frame comes late, together with the next:
+    stamped a microsecond before it (an adapter's batch, a loop catching up after a stall)."""
+
+    inner: SimLink
+    every: int = 15
+    count: int = 0
+    queue: list[Reading] = field(default_factory=list)
+
+    def receive(self, timeout: float) -> Reading | None:
+        if self.queue:
+            return self.queue.pop(0)
+        reading = self.inner.receive(timeout)
+        if reading is None or reading.counts is None:
+            return reading
+        self.count += 1
+        if self.count % self.every:
+            return reading
+        following = self.inner.receive(timeout)
+        while following is not None and following.counts is None:
+            following = self.inner.receive(timeout)
+        if following is None:
+            return reading
+        self.queue.append(following)
+        return reading._replace(t=following.t - 1e-6)
+
+    def command(self, wheel_right: float, wheel_left: float) -> None:
+        self.inner.command(wheel_right, wheel_left)
+
+    def stop(self) -> bool:
+        return self.inner.stop()
+
+
+def test_frames_that_come_in_bursts_do_not_upset_the_recovery(turns: Path) -> None:
+    """Two encoder frames a microsecond apart carry the counts of a whole period: a wheel
+    speed estimated over that gap was hundreds of rad/s, the pose predicted ahead hundreds of
+    metres off, and the replay aborted (seen on a loaded bus). The speed is measured over at
+    least SPEED_WINDOW, so such bursts change nothing that matters."""
+    config = replace(SiriusConfig(), chair=LAGGING)
+    loaded = load_path(turns, config)
+    outcomes = []
+    for every in (10**9, 15):  # never, then every 15th frame
+        plan = plan_trial(loaded.model, loaded.config, PathFollower(loaded.config.gains),
+                          chair=ChairParams.from_dynamics(LAGGING), seed=2)
+        inner = SimLink.open(plan.chair)
+        log = TrialLog()
+        outcome = run_link(Bursty(inner, every), plan.recovery, plan.start, log,
+                           truth=inner.truth, clock=lambda link=inner: link.node.chair.t)
+        outcomes.append((outcome, max_e_y(log)))
+    (smooth, smooth_e_y), (bursty, bursty_e_y) = outcomes
+    assert smooth.outcome == bursty.outcome == COMPLETED, bursty.reason
+    assert bursty_e_y < smooth_e_y + 0.005
