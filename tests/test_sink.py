@@ -1,9 +1,16 @@
-"""The run log written off the control path: same file, overflow and write errors abort."""
+"""The run log written off the control path, by a writer process: the same file; overflow,
+write errors and a lost writer abort; signals do not reach the writer; a vanished replay
+process still leaves a finished log."""
 
 from __future__ import annotations
 
 import math
-import threading
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -11,15 +18,16 @@ from conftest import segment_samples
 
 from sirius_cli.config import RobotGeometry, SiriusConfig
 from sirius_cli.control import PathFollower
-from sirius_cli.errors import BadInputError
+from sirius_cli.errors import BadInputError, ReplayAbort
 from sirius_cli.logs import RecordingWriter, RunLogWriter, read_run_log
-from sirius_cli.realtime import fifo_scheduling, no_gc_pauses
+from sirius_cli.realtime import no_gc_pauses
 from sirius_cli.records import ReplayState
-from sirius_cli.replay import ABORTED, COMPLETED
-from sirius_cli.sink import ThreadedSink, overflow_reason
+from sirius_cli.replay import ABORTED, COMPLETED, INTERRUPTED, ReplayOutcome
+from sirius_cli.sink import LOST_REASON, ProcessSink, lost_writer_reason, overflow_reason
 from sirius_cli.trial import load_path, plan_trial, simulate_trial
 
 LEGS = [("line", 0.6, 40), ("spin", math.pi / 4, 20), ("line", 0.3, 20)]
+STATE = ReplayState(0.0, 0, *[0.0] * 16)
 
 
 @pytest.fixture(scope="module")
@@ -31,20 +39,22 @@ def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def _run(recording: Path, sink: object) -> object:
+def _run(recording: Path, sink: object) -> ReplayOutcome:
     loaded = load_path(recording, SiriusConfig())
     plan = plan_trial(loaded.model, loaded.config, PathFollower(loaded.config.gains))
     return simulate_trial(plan, sink)  # type: ignore[arg-type]
 
 
-class SlowWriter(RunLogWriter):
-    """A run log whose disk stalls until ``release`` is set."""
-
-    release: threading.Event
-
-    def add_state(self, state: ReplayState) -> None:
-        self.release.wait(30)
-        super().add_state(state)
+def _until_abort(put: Callable[[], None], seconds: float = 20.0) -> str:
+    """Keep handing records over until the sink aborts (the writer is asynchronous)."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        try:
+            put()
+        except ReplayAbort as exc:
+            return str(exc)
+        time.sleep(0.002)
+    raise AssertionError("the sink never aborted")
 
 
 class FailingWriter(RunLogWriter):
@@ -59,68 +69,135 @@ class FailingWriter(RunLogWriter):
         super().add_state(state)
 
 
-def test_the_threaded_sink_writes_what_the_direct_one_does(recording: Path, tmp_path: Path
-                                                           ) -> None:
+def test_the_process_sink_writes_what_the_direct_one_does(recording: Path, tmp_path: Path
+                                                          ) -> None:
     direct = RunLogWriter(tmp_path / "direct.mcap", {})
     first = _run(recording, direct)
-    direct.set_outcome(first.outcome, first.reason)  # type: ignore[attr-defined]
+    direct.set_outcome(first.outcome, first.reason)
     direct.close()
-    sink = ThreadedSink(RunLogWriter(tmp_path / "threaded.mcap", {}))
+    sink = ProcessSink(RunLogWriter(tmp_path / "process.mcap", {}), realtime=False)
     with no_gc_pauses():
         second = _run(recording, sink)
-    assert sink.close(second.outcome, second.reason) is None  # type: ignore[attr-defined]
-    a, b = read_run_log(tmp_path / "direct.mcap"), read_run_log(tmp_path / "threaded.mcap")
-    assert second.outcome == COMPLETED  # type: ignore[attr-defined]
+    assert sink.close(second.outcome, second.reason) is None
+    a, b = read_run_log(tmp_path / "direct.mcap"), read_run_log(tmp_path / "process.mcap")
+    assert second.outcome == COMPLETED
     assert a.states == b.states and a.events == b.events and a.truth == b.truth
     assert b.meta["outcome"] == COMPLETED
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["direct.mcap", "process.mcap"]
 
 
 def test_a_full_queue_aborts_the_replay_and_the_log_still_ends_with_the_abort(
         recording: Path, tmp_path: Path) -> None:
-    writer = SlowWriter(tmp_path / "run.mcap", {})
-    writer.release = threading.Event()
-    sink = ThreadedSink(writer, capacity=20)
-    outcome = _run(recording, sink)
-    writer.release.set()
-    assert outcome.outcome == ABORTED  # type: ignore[attr-defined]
-    assert outcome.reason == overflow_reason(writer.path, 20)  # type: ignore[attr-defined]
-    assert outcome.zero_sent  # type: ignore[attr-defined]
-    assert sink.close(outcome.outcome, outcome.reason) is None  # type: ignore[attr-defined]
+    writer = RunLogWriter(tmp_path / "run.mcap", {})
+    sink = ProcessSink(writer, capacity=20)
+    os.kill(sink.pid, signal.SIGSTOP)  # the disk stalls: nothing is written meanwhile
+    try:
+        outcome = _run(recording, sink)
+    finally:
+        os.kill(sink.pid, signal.SIGCONT)
+    assert outcome.outcome == ABORTED
+    assert outcome.reason == overflow_reason(writer.path, 20)
+    assert outcome.zero_sent and sink.high_water == 20
+    assert sink.close(outcome.outcome, outcome.reason) is None
     log = read_run_log(writer.path)
     assert log.meta["outcome"] == ABORTED and log.events[-1].kind == "abort"
-    assert log.events[-1].detail == outcome.reason  # type: ignore[attr-defined]
-    assert len(log.states) == outcome.steps  # type: ignore[attr-defined]  # nothing dropped
+    assert log.events[-1].detail == outcome.reason
+    assert len(log.states) == outcome.steps  # nothing dropped
 
 
-def test_a_write_error_aborts_and_leaves_the_old_file(recording: Path, tmp_path: Path) -> None:
+def test_in_simulated_time_a_stalled_writer_makes_the_loop_wait_not_abort(tmp_path: Path
+                                                                          ) -> None:
+    sink = ProcessSink(RunLogWriter(tmp_path / "run.mcap", {}), capacity=20, realtime=False)
+    os.kill(sink.pid, signal.SIGSTOP)
+    try:
+        for _ in range(100):
+            sink.add_state(STATE)
+    finally:
+        os.kill(sink.pid, signal.SIGCONT)
+    assert sink.close(COMPLETED, "done") is None
+    assert len(read_run_log(tmp_path / "run.mcap").states) == 100
+
+
+def test_a_write_error_aborts_and_leaves_the_old_file(tmp_path: Path) -> None:
     target = tmp_path / "run.mcap"
     target.write_bytes(b"the previous run log")
-    sink = ThreadedSink(FailingWriter(target, {}))
-    outcome = _run(recording, sink)
-    assert outcome.outcome == ABORTED and outcome.zero_sent  # type: ignore[attr-defined]
-    assert outcome.reason == f"{target}: cannot write: No space left on device"  # type: ignore
-    failure = sink.close(outcome.outcome, outcome.reason)  # type: ignore[attr-defined]
+    sink = ProcessSink(FailingWriter(target, {}))
+    reason = _until_abort(lambda: sink.add_state(STATE))
+    assert reason == f"{target}: cannot write: No space left on device"
+    sink.add_state(STATE)  # after the abort: quiet, so the loop reaches its zero command
+    failure = sink.close(ABORTED, reason)
     assert failure is not None and "No space left" in str(failure)
     assert target.read_bytes() == b"the previous run log"
     assert sorted(tmp_path.iterdir()) == [target]  # no temporary file left
 
 
-def test_no_gc_pauses_restores_the_collector() -> None:
-    import gc  # noqa: PLC0415
+def test_a_write_error_in_a_replay_gives_the_log_up(recording: Path, tmp_path: Path) -> None:
+    target = tmp_path / "run.mcap"
+    sink = ProcessSink(FailingWriter(target, {}))
+    outcome = _run(recording, sink)
+    assert outcome.zero_sent
+    failure = sink.close(outcome.outcome, outcome.reason)
+    assert failure is not None and "No space left" in str(failure)
+    assert list(tmp_path.iterdir()) == []
 
-    with no_gc_pauses():
-        assert not gc.isenabled()
-    assert gc.isenabled()
+
+def test_a_killed_writer_aborts_and_is_reported(tmp_path: Path) -> None:
+    target = tmp_path / "run.mcap"
+    sink = ProcessSink(RunLogWriter(target, {}))
+    sink.add_state(STATE)
+    os.kill(sink.pid, signal.SIGKILL)
+    reason = _until_abort(lambda: sink.add_state(STATE))
+    assert reason.startswith(f"{target}: cannot write: the run-log writer process")
+    failure = sink.close(ABORTED, reason)
+    assert failure is not None
+    assert str(failure) == lost_writer_reason(target, "was killed by signal 9") or \
+        str(failure).startswith(f"{target}: cannot write: the run-log writer process failed")
+    assert list(tmp_path.iterdir()) == []
 
 
-def test_fifo_scheduling_asked_for_nothing_changes_nothing() -> None:
-    import os  # noqa: PLC0415
+def test_ctrl_c_and_sigterm_do_not_reach_the_writer(tmp_path: Path) -> None:
+    """A Ctrl-C goes to the whole process group: the writer must outlive it, so the
+    replay process can still finish the log (its footer and outcome)."""
+    sink = ProcessSink(RunLogWriter(tmp_path / "run.mcap", {}))
+    sink.add_state(STATE)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGINT):
+        os.kill(sink.pid, sig)
+    time.sleep(0.2)
+    sink.add_state(STATE)
+    assert sink.close(INTERRUPTED, "interrupted by a signal") is None
+    log = read_run_log(tmp_path / "run.mcap")
+    assert len(log.states) == 2 and log.meta["outcome"] == INTERRUPTED
 
-    before = os.sched_getscheduler(0)
-    with fifo_scheduling(None) as note:
-        assert note == "" and os.sched_getscheduler(0) == before
-    with fifo_scheduling(10) as note:
-        assert "SCHED_FIFO" in note
-        if "under SCHED_FIFO" in note:
-            assert os.sched_getscheduler(0) == os.SCHED_FIFO
-    assert os.sched_getscheduler(0) == before
+
+def test_discard_leaves_no_file_and_ends_the_writer(tmp_path: Path) -> None:
+    sink = ProcessSink(RunLogWriter(tmp_path / "run.mcap", {}))
+    sink.add_state(STATE)
+    sink.discard()
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(ChildProcessError):
+        os.waitpid(sink.pid, os.WNOHANG)  # reaped: gone
+
+
+_VANISH = """
+import os, sys
+from sirius_cli.logs import RunLogWriter
+from sirius_cli.records import ReplayState
+from sirius_cli.sink import ProcessSink
+sink = ProcessSink(RunLogWriter(sys.argv[1], {}))
+for i in range(250):
+    sink.add_state(ReplayState(i * 0.01, 0, *[0.0] * 16))
+os.kill(os.getpid(), 9)
+"""
+
+
+def test_a_replay_process_killed_outright_still_leaves_a_finished_log(tmp_path: Path) -> None:
+    target = tmp_path / "run.mcap"
+    done = subprocess.run([sys.executable, "-c", _VANISH, str(target)], check=False,
+                          capture_output=True, timeout=60)
+    assert done.returncode == -signal.SIGKILL
+    deadline = time.monotonic() + 20  # the orphaned writer finishes on its own
+    while not target.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    log = read_run_log(target)
+    assert len(log.states) == 250
+    assert log.meta["outcome"] == INTERRUPTED and log.meta["reason"] == LOST_REASON

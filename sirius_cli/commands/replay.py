@@ -13,9 +13,10 @@ the check, a bus that cannot be opened, an output that is an input, a run log th
 be written — the replay then aborts, and the old file stays); 130 interrupted by Ctrl-C or
 SIGTERM. In every case the last frame sent is a zero wheel-speed command.
 
-The run log is written off the control path (:mod:`sirius_cli.sink`), atomically, and
-finished with signals held; the loop runs without garbage-collector pauses and, with
-``--rt-priority N`` on a bus, under ``SCHED_FIFO`` where permitted (:mod:`sirius_cli.realtime`).
+The run log is written off the control path, by a writer process (:mod:`sirius_cli.sink`),
+atomically, and finished with signals held; the loop runs without garbage-collector pauses
+and, with ``--rt-priority N`` on a bus, under ``SCHED_FIFO`` with its memory locked where
+permitted (:mod:`sirius_cli.realtime`).
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ from sirius_cli.path import PathModel
 from sirius_cli.realtime import FIFO_PRIORITIES, fifo_scheduling, no_gc_pauses
 from sirius_cli.records import TruthPose
 from sirius_cli.replay import ReplayOutcome, ReplaySink, run_replay
-from sirius_cli.sink import ThreadedSink
+from sirius_cli.sink import ProcessSink
 from sirius_cli.streams import output_path
 from sirius_cli.trial import TrialPlan, load_path, plan_trial, refuse_failing
 from sirius_drivers.chair import ChairParams
@@ -98,11 +99,16 @@ class ReplayReport:
     """Why the run log could not be written (it was then given up), or None."""
 
 
+def _interface(request: ReplayRequest) -> str | None:
+    """The python-can interface: the in-process simulated chair when no bus is named."""
+    if request.interface is None and request.channel is None and not python_can_configured():
+        return INTERFACE_NAME
+    return request.interface
+
+
 def _open(request: ReplayRequest, plan: TrialPlan) -> tuple[can.BusABC, bool]:
     """The bus to replay on, and whether it is the in-process simulated chair."""
-    interface = request.interface
-    if interface is None and request.channel is None and not python_can_configured():
-        interface = INTERFACE_NAME
+    interface = _interface(request)
     extra: dict[str, Any] = {}
     if interface == INTERFACE_NAME:
         chair = plan.chair  # the chair a batch trial builds too (sirius_cli.trial.plan_trial)
@@ -139,26 +145,29 @@ def replay(request: ReplayRequest) -> ReplayReport:
     plan = plan_trial(model, config, PathFollower(config.gains), request.initial_error,
                       request.chair, request.seed, loaded.true_end)
     codec = ChairCodec(config.can)
-    writer = _run_log(request, model)  # before the bus: no frame waits while the path is written
+    # Before the bus: no frame waits while the path is written, and the writer process is
+    # forked before the bus exists (it holds no copy of it).
+    sink = ProcessSink(_run_log(request, model),
+                       realtime=_interface(request) != INTERFACE_NAME or request.realtime)
     try:
         bus, simulated = _open(request, plan)
     except BaseException:
-        writer.discard()
+        sink.discard()
         raise
     if not simulated and any(request.initial_error):
         bus.shutdown()  # odometry would start off a pose the real chair is not at
-        writer.discard()
+        sink.discard()
         raise BadInputError("--initial-error places the simulated chair off the path; on a "
                             "real bus the chair is where it is: leave it out")
     if not simulated and recording.recovered and not request.accept_truncated:
         bus.shutdown()  # the chair drove on after the last sample: it is not at the end pose
-        writer.discard()
+        sink.discard()
         raise BadInputError(
             f"{request.recording}: truncated ({recording.recovery_note}); the chair moved on "
             "after its last sample, so it is not where the path ends: replay it on a real bus "
             "only with --accept-truncated")
     try:
-        outcome, note, failure = _logged_run(request, bus, codec, plan, writer)
+        outcome, note, failure = _logged_run(request, bus, codec, plan, sink)
     finally:
         bus.shutdown()
     x, y, _ = outcome.rest_truth or outcome.pose  # the true pose where the chair is simulated
@@ -180,10 +189,10 @@ def _run_log(request: ReplayRequest, model: PathModel) -> RunLogWriter:
 
 
 def _logged_run(request: ReplayRequest, bus: can.BusABC, codec: ChairCodec, plan: TrialPlan,
-                writer: RunLogWriter) -> tuple[ReplayOutcome, str, BadInputError | None]:
+                sink: ProcessSink) -> tuple[ReplayOutcome, str, BadInputError | None]:
     """The replay with its run log written off the control path (:mod:`sirius_cli.sink`),
-    without garbage-collector pauses and, on a bus when asked, under ``SCHED_FIFO``."""
-    sink = ThreadedSink(writer)  # the thread first: it stays under the normal scheduler
+    without garbage-collector pauses and, on a bus when asked, under ``SCHED_FIFO`` with
+    its memory locked."""
     outcome: ReplayOutcome | None = None
     priority = None if isinstance(bus, SimChairBus) else request.rt_priority
     try:
