@@ -51,7 +51,7 @@ import pickle
 import signal
 import struct
 from contextlib import suppress
-from typing import BinaryIO, Final, NoReturn
+from typing import BinaryIO, Final, NoReturn, cast
 
 from sirius_cli.engine import INTERRUPTED
 from sirius_cli.errors import BadInputError, ReplayAbort
@@ -121,28 +121,33 @@ class ProcessSink:
         self._sent = 0
         self._overflowed = self._told = self._closed = False
         self._result: BadInputError | None = None
-        self._shared = mmap.mmap(-1, mmap.PAGESIZE)
+        self._shared = mmap.mmap(-1, mmap.PAGESIZE)  # shared with the child (MAP_SHARED)
         writer.flush()  # nothing left buffered in this process's copy of the file
         read, self._fd = os.pipe()
         with suppress(OSError):
             fcntl.fcntl(self._fd, fcntl.F_SETPIPE_SZ, PIPE_BYTES)
+        self.pid = self._fork(read)
+        """The writer process's id."""
+        os.set_blocking(self._fd, not realtime)
+
+    def _fork(self, read: int) -> int:
+        """Start the writer process on the pipe's ``read`` end; its id."""
         held = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)  # the child ignores them first
         try:
-            self.pid = os.fork()
+            pid = os.fork()
         except OSError as exc:
             signal.pthread_sigmask(signal.SIG_SETMASK, held)
             os.close(read)
             os.close(self._fd)
-            writer.discard()
-            raise BadInputError(f"{writer.path}: cannot start the run-log writer: "
+            self.writer.discard()
+            raise BadInputError(f"{self.writer.path}: cannot start the run-log writer: "
                                 f"{exc.strerror or exc}") from None
-        """The writer process's id."""
-        if self.pid == 0:  # the writer process: never returns
+        if pid == 0:  # the writer process: never returns
             os.close(self._fd)
-            _writer_process(read, writer, self._shared, held)
+            _writer_process(read, self.writer, self._shared, held)
         signal.pthread_sigmask(signal.SIG_SETMASK, held)
         os.close(read)
-        os.set_blocking(self._fd, not realtime)
+        return pid
 
     # -- the loop's side ---------------------------------------------------------------------
 
@@ -239,10 +244,8 @@ class ProcessSink:
         os.set_blocking(self._fd, True)
         for kind, record in items:
             self._pending += _frame(kind, record)
-        try:
+        with suppress(ReplayAbort):  # the writer is gone: its status tells close() so
             self._push()
-        except ReplayAbort:
-            pass  # the writer is gone: its status tells close() so
         os.close(self._fd)
         _, code = os.waitpid(self.pid, 0)
         if os.waitstatus_to_exitcode(code) < 0 and self._progress()[1] == _WRITING:
@@ -261,7 +264,7 @@ def _store(shared: mmap.mmap, status: int, text: str = "") -> None:
 
 
 def _writer_process(fd: int, writer: RunLogWriter, shared: mmap.mmap,
-                    mask: set[signal.Signals]) -> NoReturn:
+                    mask: set[int | signal.Signals]) -> NoReturn:
     """The child: write what comes through ``fd`` into ``writer``; exit without returning.
 
     It starts with SIGINT and SIGTERM blocked, ignores them, then restores ``mask``.
@@ -275,7 +278,7 @@ def _writer_process(fd: int, writer: RunLogWriter, shared: mmap.mmap,
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
         with os.fdopen(fd, "rb") as stream:
             code = _write_all(stream, writer, shared)
-    except BaseException as exc:  # noqa: BLE001  (the child must never return into the loop)
+    except BaseException as exc:  # the child must never return into the loop
         _store(shared, _FAILED, f"{writer.path}: cannot write: {type(exc).__name__}: {exc}")
         with suppress(BaseException):
             writer.discard()
@@ -292,7 +295,7 @@ def _read_item(stream: BinaryIO) -> _Item | None:
     body = stream.read(size)
     if len(body) < size:
         return None
-    kind, record = pickle.loads(body)  # noqa: S301  (our own pipe, written by our parent)
+    kind, record = pickle.loads(body)  # our own pipe, written by our parent
     return int(kind), record
 
 
@@ -330,14 +333,14 @@ def _apply(writer: RunLogWriter, kind: int, record: object) -> BadInputError | N
         elif kind == _TRUTH:
             writer.add_truth(record)  # type: ignore[arg-type]
         else:
-            outcome, reason = record  # type: ignore[misc]
+            outcome, reason = cast(tuple[str, str], record)
             writer.set_outcome(outcome, reason)
             writer.close()
     except BadInputError as exc:
         return exc
     except OSError as exc:
         return write_error(writer.path, exc)
-    except Exception as exc:  # noqa: BLE001  (a record the writer refuses: the log is not whole)
+    except Exception as exc:  # a record the writer refuses: the log is not whole
         return BadInputError(f"{writer.path}: cannot write: {type(exc).__name__}: {exc}")
     return None
 

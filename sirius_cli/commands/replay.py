@@ -37,7 +37,7 @@ from sirius_cli.config import Gains, SiriusConfig, config_file, load_config
 from sirius_cli.control import PathFollower
 from sirius_cli.engine import ABORTED, COMPLETED, Recovery
 from sirius_cli.errors import EXIT_INTERRUPTED, BadInputError, ViolationError
-from sirius_cli.logs import RunLogWriter, file_sha256
+from sirius_cli.logs import Recording, RunLogWriter, file_sha256
 from sirius_cli.outputs import refuse_inputs
 from sirius_cli.path import PathModel
 from sirius_cli.realtime import FIFO_PRIORITIES, fifo_scheduling, no_gc_pauses
@@ -145,31 +145,14 @@ def replay(request: ReplayRequest) -> ReplayReport:
     plan = plan_trial(model, config, PathFollower(config.gains), request.initial_error,
                       request.chair, request.seed, loaded.true_end)
     codec = ChairCodec(config.can)
+    on_sim = _interface(request) == INTERFACE_NAME  # the in-process chair
     # Before the bus: no frame waits while the path is written, and the writer process is
     # forked before the bus exists (it holds no copy of it).
-    sink = ProcessSink(_run_log(request, model),
-                       realtime=_interface(request) != INTERFACE_NAME or request.realtime)
-    try:
-        bus, simulated = _open(request, plan)
-    except BaseException:
-        sink.discard()
-        raise
-    if not simulated and any(request.initial_error):
-        bus.shutdown()  # odometry would start off a pose the real chair is not at
-        sink.discard()
-        raise BadInputError("--initial-error places the simulated chair off the path; on a "
-                            "real bus the chair is where it is: leave it out")
-    if not simulated and recording.recovered and not request.accept_truncated:
-        bus.shutdown()  # the chair drove on after the last sample: it is not at the end pose
-        sink.discard()
-        raise BadInputError(
-            f"{request.recording}: truncated ({recording.recovery_note}); the chair moved on "
-            "after its last sample, so it is not where the path ends: replay it on a real bus "
-            "only with --accept-truncated")
-    try:
-        outcome, note, failure = _logged_run(request, bus, codec, plan, sink)
-    finally:
-        bus.shutdown()
+    sink = ProcessSink(_run_log(request, model), realtime=not on_sim or request.realtime)
+    outcome, note, simulated = _logged_run(request, recording, plan, codec, sink,
+                                           None if on_sim else request.rt_priority)
+    with signals_held():  # a second Ctrl-C never leaves the run log without its footer
+        failure = sink.close(outcome.outcome, outcome.reason)
     x, y, _ = outcome.rest_truth or outcome.pose  # the true pose where the chair is simulated
     x0, y0, _ = model.start_pose
     return ReplayReport(outcome, request.output, len(model.pieces), math.hypot(x - x0, y - y0),
@@ -188,23 +171,43 @@ def _run_log(request: ReplayRequest, model: PathModel) -> RunLogWriter:
     return writer
 
 
-def _logged_run(request: ReplayRequest, bus: can.BusABC, codec: ChairCodec, plan: TrialPlan,
-                sink: ProcessSink) -> tuple[ReplayOutcome, str, BadInputError | None]:
-    """The replay with its run log written off the control path (:mod:`sirius_cli.sink`),
-    without garbage-collector pauses and, on a bus when asked, under ``SCHED_FIFO`` with
-    its memory locked."""
+def _logged_run(request: ReplayRequest, recording: Recording, plan: TrialPlan,
+                codec: ChairCodec, sink: ProcessSink, priority: int | None
+                ) -> tuple[ReplayOutcome, str, bool]:
+    """Open the bus and replay, without garbage-collector pauses and, when asked, under
+    ``SCHED_FIFO`` with memory locked — both set up before the bus is opened, so that no
+    frame waits for them; the outcome, the scheduling note, and whether the chair is the
+    in-process one. The sink is discarded unless an outcome came."""
     outcome: ReplayOutcome | None = None
-    priority = None if isinstance(bus, SimChairBus) else request.rt_priority
     try:
-        with sigterm_interrupts(), fifo_scheduling(priority) as note, no_gc_pauses():
-            outcome = _run(bus, codec, plan.recovery, plan.start, sink)
+        with fifo_scheduling(priority) as note, no_gc_pauses():
+            bus, simulated = _open(request, plan)
+            try:
+                _refuse_on_a_bus(request, recording, simulated)
+                with sigterm_interrupts():
+                    outcome = _run(bus, codec, plan.recovery, plan.start, sink)
+            finally:
+                bus.shutdown()
     finally:
-        with signals_held():  # a second Ctrl-C never leaves the run log without its footer
+        with signals_held():
             if outcome is None:
                 sink.discard()
-    with signals_held():
-        failure = sink.close(outcome.outcome, outcome.reason)
-    return outcome, note, failure
+    return outcome, note, simulated
+
+
+def _refuse_on_a_bus(request: ReplayRequest, recording: Recording, simulated: bool) -> None:
+    """What may be replayed on the simulated chair only."""
+    if simulated:
+        return
+    if any(request.initial_error):  # odometry would start off a pose the real chair is not at
+        raise BadInputError("--initial-error places the simulated chair off the path; on a "
+                            "real bus the chair is where it is: leave it out")
+    if recording.recovered and not request.accept_truncated:
+        # the chair drove on after the last sample: it is not at the end pose
+        raise BadInputError(
+            f"{request.recording}: truncated ({recording.recovery_note}); the chair moved on "
+            "after its last sample, so it is not where the path ends: replay it on a real bus "
+            "only with --accept-truncated")
 
 
 def _run(
