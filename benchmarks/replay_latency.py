@@ -8,7 +8,7 @@ recovering a sample recording on the in-process simulated chair in **real time**
 (``SimChairBus(clock="real")``, a python-can bus whose frames come at their wall-clock times),
 with the run log written as ``sirius replay`` writes it (a
 :class:`~sirius_cli.logs.RunLogWriter`
-to a temporary file, fed through :class:`~sirius_cli.sink.ThreadedSink`, inside
+to a temporary file, fed through :class:`~sirius_cli.sink.ProcessSink`, inside
 :func:`~sirius_cli.realtime.no_gc_pauses`) and the set-up it makes
 (:func:`sirius_cli.trial.load_path`, :func:`~sirius_cli.trial.refuse_failing`,
 :func:`~sirius_cli.trial.plan_trial` with the path
@@ -55,7 +55,7 @@ from sirius_cli.logs import RunLogWriter
 from sirius_cli.realtime import no_gc_pauses
 from sirius_cli.records import Event, ReplayState, TruthPose
 from sirius_cli.replay import BusLink, Reading, ReplaySink, run_link
-from sirius_cli.sink import ThreadedSink
+from sirius_cli.sink import ProcessSink
 from sirius_cli.trial import load_path, plan_trial, refuse_failing
 from sirius_drivers.codec import ChairCodec
 from sirius_drivers.simbus import SimChairBus, SimOptions
@@ -161,7 +161,7 @@ def replay_once(recording: Path, config: SiriusConfig, log_dir: Path) -> tuple[T
     link = TimedLink(BusLink(bus, ChairCodec(loaded.config.can)))
     writer = RunLogWriter(log_dir / "run.mcap", {"source_recording": str(recording)})
     writer.add_path(foxglove.path_poses(loaded.model), foxglove.stop_poses(loaded.model))
-    sink = ThreadedSink(writer)
+    sink = ProcessSink(writer, realtime=True)
     try:
         with no_gc_pauses():
             outcome = run_link(link, plan.recovery, plan.start, TimedSink(sink, link),
