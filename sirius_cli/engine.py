@@ -30,7 +30,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sirius_cli import elementwise as ew
-from sirius_cli.bound import CheckSettings
 from sirius_cli.config import RecoveryTuning, SiriusConfig
 from sirius_cli.control import (
     Controller,
@@ -59,7 +58,6 @@ from sirius_cli.recovery import (
     breached,
     failure_reason,
     k_mov_at,
-    leaving_reason,
     limit_breach,
     measured_speed,
     mismatch_reason,
@@ -139,10 +137,6 @@ class Settings:
     max_wheel_speed: Real
     drive_lag: FloatArray
     drive_accel: FloatArray
-    leaving_error: Real
-    """m: the d_q a leg entered by a jump must stay within (``sirius check``'s leaving tube)."""
-    leaving_stretch: Real
-    """m of motion distance: how far into such a leg (the neighbourhood ``check`` waives)."""
 
     def __init__(self, columns: dict[str, Real]) -> None:
         self.columns = columns
@@ -160,9 +154,6 @@ class Settings:
                 columns[name] = np.array([getattr(getattr(c, section), name) for c in configs],
                                          dtype=np.float64)
         columns["drive_lag"], columns["drive_accel"] = _drives(columns)
-        checks = [CheckSettings.from_config(c) for c in configs]
-        columns["leaving_error"] = np.array([c.leaving_error for c in checks])
-        columns["leaving_stretch"] = np.array([c.neighbourhood_end for c in checks])
         return cls(columns)
 
     def take(self, rows: IntArray | BoolArray) -> Settings:
@@ -471,7 +462,7 @@ class EngineStep:
 
 
 _COLUMNS = ("r", "r_dot", "nu", "omega", "leg_start", "t_prev", "px", "py", "pphi", "since",
-            "remaining", "leg_metres", "theta_t")
+            "remaining", "theta_t")
 _WHEELS = ("residual", "measured", "sent", "theta")
 """Per-wheel columns (N, 2): the filtered residual of the measured speed outside the
 mismatch guard's band; the measured speed; the last command sent (rad/s); and the last
@@ -638,9 +629,6 @@ class RecoveryEngine:
             return ABORTED, stall_reason(piece, float(_at(step.stalled, j)))
         if kind is Verdict.MISMATCH:
             return ABORTED, self._mismatch(trial)
-        if kind is Verdict.LEAVING:
-            tube = float(ew.as_array(self.settings.leaving_error)[trial])
-            return ABORTED, leaving_reason(piece, float(_at(v.d_q, j)), tube)
         limits = self.configs[trial].limits
         if kind is Verdict.OVERSHOT:
             left = float(self.tables.remaining(leg, r))
@@ -701,17 +689,13 @@ class RecoveryEngine:
         self._best[ids] = best
         self._put(ids, since=since, remaining=remaining)
         breach = breached(v.e_x, v.e_y, v.e_phi, v.d_q, v.nu, v.omega, s, s.k_phi)
-        # after a jump, within the neighbourhood check waived, the error must stay in the
-        # tube for which check found the projection unique (docs/fixed_points.md)
-        along = self._cols["leg_metres"][ids] - remaining
-        leaving = (legs > 0) & (along <= s.leaving_stretch) & (v.d_q > s.leaving_error)
         # a jump goes on driving: it waits for the chair to be within jump_distance; the end
         # stops it: it comes when a zero command lets the chair coast to within rest_distance
         last = legs == self.legs - 1
         within = ew.select(last, s.rest_distance, s.jump_distance)
         coasting = ew.select(last, self._coast(ids, s), 0.0)
         code = verdict(v.status, breach, t - since, remaining, speed, s, s.e_x_max, coasting,
-                       mismatched, within, leaving)
+                       mismatched, within)
         return code, t - since
 
     # -- the inner loop and the mismatch guard ---------------------------------------------------
@@ -803,9 +787,8 @@ class RecoveryEngine:
         self._leg[ids] = legs
         self._best[ids] = np.inf
         self._flags["ramping"][ids] = False
-        remaining = self.tables.remaining(legs, r)
         self._put(ids, r=r, r_dot=0.0, nu=0.0, omega=0.0, leg_start=t, since=0.0,
-                  remaining=remaining, leg_metres=remaining)
+                  remaining=self.tables.remaining(legs, r))
 
     def _put(self, ids: Rows, **values: Real) -> None:
         for name, value in values.items():

@@ -23,8 +23,7 @@ from sirius_cli.batch import (
 )
 from sirius_cli.config import ChairDynamics, RecoveryTuning, SiriusConfig
 from sirius_cli.control import PathFollower
-from sirius_cli.engine import COMPLETED, PaperFollower, Recovery, RecoveryEngine
-from sirius_cli.kinematics import arc_step, offset_pose
+from sirius_cli.engine import COMPLETED, PaperFollower, RecoveryEngine
 from sirius_cli.recorder import Recorder, record_sim
 from sirius_cli.replay import Reading, ReplayOutcome, run_link
 from sirius_cli.scenarios import Scenario
@@ -147,7 +146,7 @@ def test_a_wrong_chair_table_aborts_on_the_model_mismatch(turns: Path) -> None:
 
 
 def test_a_kinematic_table_for_a_lagging_chair_is_a_mismatch(turns: Path) -> None:
-    outcome, _ = recover(turns, KINEMATIC, tuning=replace(RecoveryTuning(), jump_distance=0.05))
+    outcome, _ = recover(turns, KINEMATIC)
     assert outcome.outcome == "aborted" and "chair model" in outcome.reason
 
 
@@ -177,42 +176,6 @@ def test_the_plan_never_asks_the_wheels_for_more_than_their_share(turns: Path) -
     k = engine.tables.plans[0]
     assert k.max() <= config.gains.k_mov + 1e-12
     assert k.min() >= config.recovery.k_mov_min - 1e-12
-
-
-def kicked(path: Path, offset: float) -> tuple[str, list[float]]:
-    """Recover ``path`` on a chair that obeys at once (the law's ν, ω integrated exactly),
-    pushed ``offset`` m sideways at each jump: the reason it ended and d_q (m) at each step
-    on a leg entered by a jump."""
-    config = replace(SiriusConfig(), chair=KINEMATIC, recovery=UNGUARDED)
-    loaded = load_path(path, config)
-    recovery = Recovery(loaded.model, PathFollower(loaded.config.gains), loaded.config)
-    q, after, dt = loaded.model.end_pose, [], 0.01
-    for k in range(20_000):
-        out = recovery.step(k * dt, q)
-        if out.done:
-            return out.abort or "completed", after
-        assert out.state is not None
-        if recovery.jumps:
-            after.append(out.state.d_q)
-        q = arc_step(*q, out.state.nu * dt, out.state.omega * dt)
-        if any(e.kind == "jump" for e in out.events):
-            q = offset_pose(q, (0.0, offset, 0.0))
-    raise AssertionError("the recovery did not end")
-
-
-@pytest.mark.parametrize("offset", [0.01, 0.03])
-def test_a_jump_must_land_within_the_leaving_tube(turns: Path, offset: float) -> None:
-    """``sirius check`` waives uniqueness near a fixed point only for d_q within the leaving
-    tube (2 jump_distance, docs/fixed_points.md): a chair pushed 3 cm off the path as it
-    jumps lands outside it and the recovery aborts, naming it; pushed 1 cm, it goes on."""
-    reason, after = kicked(turns, offset)
-    if offset < 0.02:
-        assert reason == "completed"
-        assert after and max(after) < 0.02
-    else:
-        assert reason.startswith("d_q = 3.1 cm on piece 1 after the jump"), reason
-        assert "beyond the 2.0 cm within which sirius check found its start unique" in reason
-        assert len(after) == 1
 
 
 @dataclass
