@@ -150,6 +150,7 @@ def test_a_kinematic_table_for_a_lagging_chair_is_a_mismatch(turns: Path) -> Non
     assert outcome.outcome == "aborted" and "chair model" in outcome.reason
 
 
+@pytest.mark.slow
 def test_a_model_half_or_one_and_a_half_the_chair_still_recovers(turns: Path) -> None:
     for scale in (0.5, 1.5):
         model = ChairDynamics(motor_lag=LAGGING.motor_lag * scale, delay=LAGGING.delay * scale,
@@ -159,6 +160,7 @@ def test_a_model_half_or_one_and_a_half_the_chair_still_recovers(turns: Path) ->
         assert max_e_y(log) < 0.03 and rest_distance(log) < 0.03
 
 
+@pytest.mark.slow
 def test_batch_reports_the_same_rest_as_the_replay_loop(turns: Path) -> None:
     scenario = Scenario("lag", axes=(("chair.motor_tau", (0.25,)), ("chair.delay", (0.03,)),
                                      ("chair.max_wheel_accel", (2.5,))), seeds=(2,))
@@ -212,6 +214,7 @@ class Bursty:
         return self.inner.stop()
 
 
+@pytest.mark.slow
 def test_frames_that_come_in_bursts_do_not_upset_the_recovery(turns: Path) -> None:
     """Two encoder frames a microsecond apart carry the counts of a whole period: a wheel
     speed estimated over that gap was hundreds of rad/s, the pose predicted ahead hundreds of

@@ -136,6 +136,7 @@ def test_peers_and_delayed_frames_are_left_to_the_loop(recording: Path) -> None:
                      evaluate([recording], [scenario], controllers=both, engine="loop"))
 
 
+@pytest.mark.slow
 def test_each_row_says_which_engine_ran_it_and_a_failed_fleet_is_logged(
     recording: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture,
 ) -> None:

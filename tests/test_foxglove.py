@@ -57,6 +57,7 @@ def test_the_shipped_schemas_are_the_published_ones() -> None:
         assert published[name] == schema, name
 
 
+@pytest.mark.slow
 def test_every_message_is_valid_and_timed_by_its_timestamp(run_log: Path) -> None:
     messages = _foxglove_messages(run_log)
     assert set(messages) == {"/foxglove/path", "/foxglove/path/stops", "/foxglove/odom",

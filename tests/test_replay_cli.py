@@ -80,6 +80,7 @@ def test_five_piece_drive_is_recovered(recordings: dict[str, Path], tmp_path: Pa
     assert math.hypot(truth.x, truth.y) < 0.05
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["straight", "bathroom"])
 def test_straight_and_in_place_turn_drives(recordings: dict[str, Path], tmp_path: Path,
                                            name: str) -> None:
@@ -89,6 +90,7 @@ def test_straight_and_in_place_turn_drives(recordings: dict[str, Path], tmp_path
     assert distance_to_start(log) < 0.05
 
 
+@pytest.mark.slow
 def test_initial_error_converges(recordings: dict[str, Path], tmp_path: Path) -> None:
     code, log = replay(recordings["bathroom"], tmp_path, "--initial-error", "0,0.05,0.1")
     assert code == 0 and log is not None
@@ -98,6 +100,7 @@ def test_initial_error_converges(recordings: dict[str, Path], tmp_path: Path) ->
     assert distance_to_start(log) < 0.05
 
 
+@pytest.mark.slow
 def test_run_log_contract_with_the_official_reader(recordings: dict[str, Path],
                                                    tmp_path: Path) -> None:
     code, _ = replay(recordings["straight"], tmp_path)
@@ -293,6 +296,7 @@ def _truncated(recording: Path, tmp_path: Path) -> Path:
     return cut
 
 
+@pytest.mark.slow
 def test_a_truncated_recording_is_refused_on_a_real_bus_unless_accepted(
         recordings: dict[str, Path], tmp_path: Path,
         capsys: pytest.CaptureFixture[str]) -> None:
@@ -308,6 +312,7 @@ def test_a_truncated_recording_is_refused_on_a_real_bus_unless_accepted(
     assert "encoder" in log.meta["reason"]
 
 
+@pytest.mark.slow
 def test_a_truncated_recording_replays_on_the_simulated_chair_with_a_note(
         recordings: dict[str, Path], tmp_path: Path,
         capsys: pytest.CaptureFixture[str]) -> None:
