@@ -97,9 +97,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from sirius_cli.config import RecoveryTuning, SiriusConfig
 from sirius_cli.kinematics import body_speeds
-from sirius_cli.path import PathArrays, PathModel, Piece
+from sirius_cli.path import InputArrays, PathModel, Piece, median
 from sirius_cli.planner import braking_creep
-from sirius_cli.recovery import motion_distance
 
 FloatArray = NDArray[np.float64]
 Pose = tuple[float, float, float]
@@ -545,7 +544,7 @@ class _Grid(NamedTuple):
     """One piece evaluated on its dense grid."""
 
     r: FloatArray
-    u: PathArrays
+    u: InputArrays
     k: FloatArray
     dk: FloatArray
     k_form: NDArray[np.bool_]
@@ -556,7 +555,7 @@ class _Grid(NamedTuple):
 
 def _evaluate(piece: Piece, settings: CheckSettings) -> _Grid:
     eps, delta, k_phi = settings.epsilon, settings.delta, settings.k_phi
-    r, u = piece.dense(settings.per_sample)
+    r, u = piece.dense_inputs(settings.per_sample)
     k = curvature(u.nu, u.omega)
     dk = curvature_slope(u.nu, u.omega, u.dnu, u.domega)
     k_form = np.abs(u.nu) * settings.k_form_limit >= k_phi * np.abs(u.omega)
@@ -684,7 +683,7 @@ def _fixed_points(piece: Piece, grid: _Grid, settings: CheckSettings) -> list[fl
     """r of the interior points where u_des vanishes (refined grid minima of |u|)."""
     k_phi = settings.k_phi
     speed2 = grid.u.nu**2 + k_phi**2 * grid.u.omega**2
-    scale2 = float(np.median(speed2))
+    scale2 = median(speed2)
     inner = np.arange(1, len(speed2) - 1)
     is_min = (speed2[inner] <= speed2[inner - 1]) & (speed2[inner] <= speed2[inner + 1])
     low = speed2[inner] < _CANDIDATE_SPEED**2 * scale2
@@ -823,6 +822,9 @@ def _waive(
     grid's margins (NaN) so the piece's minima describe what is required."""
     if max(settings.neighbourhood_start, settings.neighbourhood_end) <= 0.0 or not found:
         return grid, found, []
+    from sirius_cli.recovery import motion_distance  # noqa: PLC0415  (with the controller:
+    # imported only for a path that has violations to judge)
+
     table = motion_distance(piece, settings.b_phi, settings.per_sample)
     kept, waivers = [], []
     waived = np.zeros(len(grid.r), dtype=bool)

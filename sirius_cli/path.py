@@ -34,6 +34,7 @@ constant-curvature continuation: u_des held at its end value, u_des' = 0.
 
 from __future__ import annotations
 
+import math
 from bisect import bisect_right
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -61,7 +62,10 @@ Samples = SampleColumns | Sequence[EncoderSample]
 SUB = 4
 """Sub-intervals per sample interval for the X, Y quadrature and Hermite interpolation."""
 
-_GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(3)
+_GAUSS_X = np.array([-0.7745966692414834, 0.0, 0.7745966692414834])
+_GAUSS_W = np.array([0.5555555555555557, 0.8888888888888888, 0.5555555555555557])
+"""3-point Gauss–Legendre nodes and weights on [−1, 1]: ``numpy.polynomial.legendre.leggauss(3)``
+to the last bit (tests compare), without importing ``numpy.polynomial``."""
 
 
 class PathPoint(NamedTuple):
@@ -86,6 +90,15 @@ class PathArrays(NamedTuple):
     x: FloatArray
     y: FloatArray
     phi: FloatArray
+    nu: FloatArray
+    omega: FloatArray
+    dnu: FloatArray
+    domega: FloatArray
+
+
+class InputArrays(NamedTuple):
+    """u_des and its derivative for many r at once: the input fields of :class:`PathArrays`."""
+
     nu: FloatArray
     omega: FloatArray
     dnu: FloatArray
@@ -165,6 +178,40 @@ def _columns(
     """The four columns of a table (cubic coefficients, or X, Y, X', Y') at ``rows``."""
     picked = table[rows]
     return picked[..., 0], picked[..., 1], picked[..., 2], picked[..., 3]
+
+
+def _unit(phi: FloatArray) -> NDArray[np.complex128]:
+    """cos φ + i sin φ, both in one pass (the values of ``np.cos`` and ``np.sin``, bit for
+    bit: the complex exponential of an imaginary number is its sine and cosine; a quarter
+    less CPU than the two calls)."""
+    unit: NDArray[np.complex128] = np.exp(1j * phi)
+    return unit
+
+
+def median(values: FloatArray) -> float:
+    """``np.median`` of a 1-D array of finite numbers, the same value (the mean of the two
+    middle ones for an even count), without the import of ``numpy.ma`` that ``np.median``
+    makes on first use (10 ms of every ``sirius check``)."""
+    n = len(values)
+    if n == 0:
+        return math.nan
+    half = n // 2
+    if n % 2:
+        return float(np.partition(values, half)[half])
+    part = np.partition(values, (half - 1, half))
+    return float((part[half - 1] + part[half]) / 2.0)
+
+
+def _by_row(values: FloatArray | NDArray[np.intp], ndim: int) -> Any:
+    """One value per row, shaped to broadcast over a grid of ``ndim`` axes (n, 1, …)."""
+    return values.reshape((len(values),) + (1,) * (ndim - 1))
+
+
+def _row_columns(table: FloatArray, ndim: int) -> tuple[FloatArray, FloatArray, FloatArray,
+                                                        FloatArray]:
+    """The four columns of a per-interval table, each shaped by :func:`_by_row`."""
+    a, b, c, d = (_by_row(table[:, col], ndim) for col in range(4))
+    return a, b, c, d
 
 
 def _prolong_arrays(values: tuple[FloatArray, ...], beyond: FloatArray) -> PathArrays:
@@ -249,27 +296,63 @@ class Piece:
         p, _, _ = _cubic(*_columns(self._p, i), u)
         return self._phi0 + p, nu
 
+    def _in_rows(self, grid: FloatArray) -> bool:
+        """Whether row i of ``grid`` (one row per sample interval, increasing along each
+        row) lies in interval i — knot i ≤ r < knot i + 1, the last interval holding its end
+        — so the interval of every r is its row, as :meth:`_interval` would find it."""
+        flat = grid.reshape(len(grid), -1)
+        knots = self.knots
+        return bool(np.all(flat[:, 0] >= knots[:-1]) and np.all(flat[:-1, -1] < knots[1:-1])
+                    and flat[-1, -1] <= knots[-1])
+
+    def _body_rows(self, grid: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """:meth:`_body` of a grid of r laid out one row per sample interval (the same
+        values, without searching for the intervals); ``grid`` must pass :meth:`_in_rows`."""
+        u = grid - _by_row(self.knots[:-1], grid.ndim)
+        nu, _ = _cubic_rates(*_row_columns(self._s, grid.ndim)[:3], u)
+        a, b, c, d = _row_columns(self._p, grid.ndim)
+        return self._phi0 + (((a * u + b) * u + c) * u + d), nu
+
+    def _grid(self, steps: int) -> FloatArray:
+        """``steps`` equal sub-steps of every sample interval, one row per interval:
+        shape (n − 1, steps), the interval's first knot in column 0."""
+        h = np.diff(self.knots) / steps
+        grid: FloatArray = self.knots[:-1, None] + h[:, None] * np.arange(steps)[None, :]
+        return grid
+
     def _subdivide(self, steps: int) -> tuple[FloatArray, FloatArray]:
         """``steps`` equal sub-steps of every sample interval: the (steps(n−1)+1) nodes, and
         the spacing of each sub-step."""
         h = np.diff(self.knots) / steps
-        nodes = (self.knots[:-1, None] + h[:, None] * np.arange(steps)[None, :]).ravel()
+        nodes = self._grid(steps).ravel()
         return np.append(nodes, self.knots[-1]), np.repeat(h, steps)
 
     def _integrate_xy(self) -> FloatArray:
         """Table of (X, Y, X', Y') at every sub-node, X' = ν cos φ; shape (SUB(n−1)+1, 4)."""
-        nodes, h = self._subdivide(SUB)
-        mids = nodes[:-1, None] + 0.5 * h[:, None] * (1.0 + _GAUSS_X[None, :])
-        phi, nu = self._body(mids)
-        dx = (nu * np.cos(phi)) @ _GAUSS_W * (0.5 * h)
-        dy = (nu * np.sin(phi)) @ _GAUSS_W * (0.5 * h)
+        grid = self._grid(SUB)
+        h = np.diff(self.knots) / SUB
+        mids = grid[:, :, None] + (0.5 * h)[:, None, None] * (1.0 + _GAUSS_X)
+        if self._in_rows(mids):  # always, but for knots at the rounding scale
+            phi, nu = (v.reshape(-1, 3) for v in self._body_rows(mids))
+        else:
+            phi, nu = self._body(mids.reshape(-1, 3))
+        weight = 0.5 * np.repeat(h, SUB)
+        heading = _unit(phi)
+        dx = (nu * heading.real) @ _GAUSS_W * weight
+        dy = (nu * heading.imag) @ _GAUSS_W * weight
         x0, y0, _ = self.start_pose
-        table = np.empty((len(nodes), 4))
+        table = np.empty((grid.size + 1, 4))
         table[:, 0] = x0 + np.concatenate(([0.0], np.cumsum(dx)))
         table[:, 1] = y0 + np.concatenate(([0.0], np.cumsum(dy)))
-        phi_n, nu_n = self._body(nodes)
-        table[:, 2] = nu_n * np.cos(phi_n)
-        table[:, 3] = nu_n * np.sin(phi_n)
+        if self._in_rows(grid):
+            phi_g, nu_g = self._body_rows(grid)
+            phi_e, nu_e = self._body(self.knots[-1:])
+            phi_n, nu_n = np.append(phi_g, phi_e), np.append(nu_g, nu_e)
+        else:
+            phi_n, nu_n = self._body(np.append(grid, self.knots[-1]))
+        heading = _unit(phi_n)
+        table[:, 2] = nu_n * heading.real
+        table[:, 3] = nu_n * heading.imag
         return table
 
     # -- public API ---------------------------------------------------------------------------
@@ -299,7 +382,7 @@ class Piece:
         """Distance travelled by P_o along the piece, m: ∫ |ν_des| dr."""
         h = np.diff(self.knots)
         mids = self.knots[:-1, None] + 0.5 * h[:, None] * (1.0 + _GAUSS_X[None, :])
-        _, nu = self._body(mids)
+        _, nu = self._body_rows(mids) if self._in_rows(mids) else self._body(mids)
         return float(np.sum(np.abs(nu) @ _GAUSS_W * (0.5 * h)))
 
     @property
@@ -349,9 +432,43 @@ class Piece:
         return _prolong_arrays(values, r - inside)
 
     def dense(self, per_sample: int = 8) -> tuple[FloatArray, PathArrays]:
-        """``per_sample`` equal steps in every sample interval (every knot is on the grid)."""
-        r, _ = self._subdivide(max(int(per_sample), 1))
-        return r, self.points(r)
+        """``per_sample`` equal steps in every sample interval (every knot is on the grid).
+
+        The values of :meth:`points` on that grid; each interval's coefficients are taken
+        by its row of the grid instead of searched for and gathered point by point.
+        """
+        grid = self._grid(max(int(per_sample), 1))
+        r = np.append(grid, self.knots[-1])
+        if not self._in_rows(grid):
+            return r, self.points(r)
+        u = grid - _by_row(self.knots[:-1], 2)
+        width = _by_row(np.diff(self.knots), 2)
+        k, v = _sub_interval(u, width)
+        j = _by_row(np.arange(0, SUB * len(grid), SUB), 2) + k.astype(np.intp)
+        xy_t = np.ascontiguousarray(self._xy.T)
+        ends = np.take(xy_t, j, axis=1), np.take(xy_t, j + 1, axis=1)
+        xy = (*ends[0], *ends[1])
+        values = _evaluate(_row_columns(self._s, 2), _row_columns(self._p, 2), xy, self._phi0,
+                           u, width, v)
+        last = self.points(self.knots[-1:])
+        return r, PathArrays(*(np.append(g, e) for g, e in zip(values, last, strict=True)))
+
+    def dense_inputs(self, per_sample: int = 8) -> tuple[FloatArray, InputArrays]:
+        """:meth:`dense`'s grid and the inputs on it (the same values), without the poses:
+        what the curvature bounds need (:mod:`sirius_cli.bound`), at a third of the work."""
+        grid = self._grid(max(int(per_sample), 1))
+        r = np.append(grid, self.knots[-1])
+        if not self._in_rows(grid):
+            p = self.points(r)
+            return r, InputArrays(p.nu, p.omega, p.dnu, p.domega)
+        u = grid - _by_row(self.knots[:-1], 2)
+        nu, dnu = _cubic_rates(*_row_columns(self._s, 2)[:3], u)
+        omega, domega = _cubic_rates(*_row_columns(self._p, 2)[:3], u)
+        i, u_end = self._interval(self.knots[-1:])
+        nu_end, dnu_end = _cubic_rates(*_columns(self._s, i)[:3], u_end)
+        omega_end, domega_end = _cubic_rates(*_columns(self._p, i)[:3], u_end)
+        return r, InputArrays(np.append(nu, nu_end), np.append(omega, omega_end),
+                              np.append(dnu, dnu_end), np.append(domega, domega_end))
 
     def times(self, r: FloatArray | Sequence[float]) -> FloatArray:
         """Recording time at parameter r, s (linear between samples)."""
@@ -374,7 +491,7 @@ def chord_knots(theta_right: FloatArray, theta_left: FloatArray) -> FloatArray:
     Intervals of zero length cannot occur inside a piece (they split pieces).
     """
     chords = np.hypot(np.diff(theta_right), np.diff(theta_left))
-    scale = float(np.median(chords))
+    scale = median(chords)
     return np.concatenate(([0.0], np.cumsum(chords / scale)))
 
 
@@ -596,7 +713,7 @@ def trim_short_ends(theta: FloatArray, first: int, last: int) -> list[int]:
     if len(rows) < 4:
         return rows
     chords = np.hypot(*np.diff(theta[first : last + 1], axis=0).T)
-    limit = SHORT_END * float(np.median(chords))
+    limit = SHORT_END * median(chords)
     if chords[-1] < limit:
         del rows[-2]
     if chords[0] < limit and len(rows) >= 4:
