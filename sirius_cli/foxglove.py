@@ -25,6 +25,7 @@ from functools import cache
 from importlib import resources
 from typing import TYPE_CHECKING, Any, Final
 
+import msgspec
 import numpy as np
 
 if TYPE_CHECKING:
@@ -79,9 +80,44 @@ def pose_in_frame(ns: int, xyphi: Pose, frame: str = ODOM) -> Message:
     return {"timestamp": timestamp(ns), "frame_id": frame, "pose": pose(*xyphi)}
 
 
+class _Vector3(msgspec.Struct, gc=False):
+    """``foxglove.Vector3`` (a position), encoded as :func:`pose` writes it."""
+
+    x: float
+    y: float
+    z: float
+
+
+class _Quaternion(msgspec.Struct, gc=False):
+    """``foxglove.Quaternion``, encoded as :func:`pose` writes it."""
+
+    x: float
+    y: float
+    z: float
+    w: float
+
+
+class _Pose(msgspec.Struct, gc=False):
+    """``foxglove.Pose``: the JSON of :func:`pose`, field for field and byte for byte. A path
+    has tens of thousands of poses; these objects cost a third of the dicts (no cyclic GC)."""
+
+    position: _Vector3
+    orientation: _Quaternion
+
+
 def poses_in_frame(ns: int, poses: Iterable[Pose], frame: str = ODOM) -> Message:
-    """``foxglove.PosesInFrame``: a path or a set of marked poses."""
-    return {"timestamp": timestamp(ns), "frame_id": frame, "poses": [pose(*p) for p in poses]}
+    """``foxglove.PosesInFrame``: a path or a set of marked poses.
+
+    Each pose encodes (``msgspec.json``) exactly as :func:`pose`'s dict; the quaternions of
+    all of them come from one complex exponential, cos(φ/2) + i sin(φ/2), the values
+    ``math.cos`` and ``math.sin`` give (tests compare).
+    """
+    x, y, phi = np.array(list(poses), dtype=np.float64).reshape(-1, 3).T
+    turn = np.exp(0.5j * phi)
+    return {"timestamp": timestamp(ns), "frame_id": frame, "poses": [
+        _Pose(_Vector3(px, py, 0.0), _Quaternion(0.0, 0.0, qz, qw))
+        for px, py, qz, qw in zip(x.tolist(), y.tolist(), turn.imag.tolist(),
+                                  turn.real.tolist(), strict=True)]}
 
 
 def frame_transform(ns: int, xyphi: Pose, child: str = BASE_LINK,

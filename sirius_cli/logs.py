@@ -761,8 +761,10 @@ class RecordingWriter(_LogWriter):
     _metadata_name = RECORDING_METADATA
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
         self._kept: tuple[list[float], list[int], list[int], list[bool]] = ([], [], [], [])
+        self._columns: SampleColumns | None = None
+        self._samples_written = 0  # of the samples kept, those written as messages
+        super().__init__(*args, **kwargs)  # (flushes: the fields above must exist)
 
     def add(self, sample: EncoderSample) -> None:
         """Append one kept encoder sample (``t`` in s since the start)."""
@@ -774,16 +776,59 @@ class RecordingWriter(_LogWriter):
         if not (_INT64_MIN <= right <= _INT64_MAX and _INT64_MIN <= left <= _INT64_MAX):
             raise BadInputError(f"{self.path}: cannot write a {ENCODERS.topic} message: an "
                                 f"encoder count ({right}, {left}) does not fit in 64 bits")
-        self._add(ENCODERS, {"t": t, "n_right": right, "n_left": left, "stop": stop}, t)
+        if self._closed:
+            raise ValueError(f"{self.path}: the writer is closed")
         kept = self._kept
         kept[0].append(t)
         kept[1].append(right)
         kept[2].append(left)
         kept[3].append(stop)
+        if time.monotonic() >= self._due:  # the messages are written in batches, at least
+            self.flush()  # once a second (a killed recorder loses at most that)
+
+    def _write_samples(self) -> None:
+        """The ``/sirius/encoders`` messages of the samples added since the last call: one
+        JSON encoding each, appended to the chunk in one batch (:func:`mcapfile.add_messages`);
+        the same bytes as one ``add_message`` a sample."""
+        t, right, left, stop = self._kept
+        first, end = self._samples_written, len(t)
+        if first == end:
+            return
+        self._samples_written = end
+        cid = self._ids.get(ENCODERS.topic) or self._register(ENCODERS)
+        last, ns_of, encode = self._last_ns[cid], self._ns, _ENCODER.encode
+        stamps, datas = [], []
+        for k in range(first, end):
+            last = min(max(ns_of(t[k]), last), _NS_MAX)
+            stamps.append(last)
+            datas.append(encode({"t": t[k], "n_right": right[k], "n_left": left[k],
+                                 "stop": stop[k]}))
+        self._last_ns[cid] = last
+        try:
+            mcapfile.add_messages(self._mcap, cid, stamps, datas)
+        except OSError as exc:
+            raise self._write_error(exc) from None
+
+    def _write(self, cid: int, data: bytes, ns: int) -> None:
+        self._write_samples()  # the file keeps the order the messages were added in
+        super()._write(cid, data, ns)
+
+    def flush(self) -> None:
+        """Write the samples added so far, the open chunk, and flush the file."""
+        self._write_samples()
+        super().flush()
+
+    def columns(self) -> SampleColumns:
+        """The samples added so far, as columns (what the samples block will hold)."""
+        count = len(self._kept[0])
+        if self._columns is None or len(self._columns) != count:
+            self._columns = SampleColumns.of(*self._kept)
+        return self._columns
 
     def _finish_data(self) -> None:
         """The kept samples once more, as the ``sirius.samples`` block (README, File formats)."""
-        columns = SampleColumns.of(*self._kept)
+        self._write_samples()
+        columns = self.columns()
         self._mcap.add_attachment(self._start_ns, self._start_ns, BLOCK_NAME,
                                   BLOCK_MEDIA_TYPE, encode_block(columns))
 

@@ -23,7 +23,7 @@ import mmap
 import struct
 import zlib
 from collections.abc import Callable, Container, Iterator
-from typing import Final, NamedTuple, TypeVar
+from typing import Any, Final, NamedTuple, TypeVar
 
 _T = TypeVar("_T")
 Buffer = bytes | mmap.mmap
@@ -320,3 +320,91 @@ def _string(body: bytes, pos: int) -> tuple[str, int]:
     if pos + length > len(body):
         raise ValueError("string overruns the record")
     return bytes(body[pos : pos + length]).decode(), pos + length
+
+
+# -- writing many messages at once --------------------------------------------------------------
+
+_MESSAGE_RECORD: Final = struct.Struct("<BQHIQQ")  # opcode, length, then the message head
+
+
+class _WriterParts(NamedTuple):
+    """What :func:`add_messages` touches inside an ``mcap.writer.Writer`` (mcap 1.x)."""
+
+    builder: Any  # mcap._chunk_builder.ChunkBuilder
+    statistics: Any  # mcap.records.Statistics
+    chunk_size: int
+    finalize: Callable[[], None]
+
+
+def _writer_parts(writer: Any) -> _WriterParts | None:
+    """The chunking internals of an mcap 1.x ``Writer``, or None if they are not those."""
+    try:
+        builder = writer._Writer__chunk_builder  # noqa: SLF001
+        parts = _WriterParts(builder, writer._Writer__statistics,  # noqa: SLF001
+                             int(writer._Writer__chunk_size),  # noqa: SLF001
+                             writer._Writer__finalize_chunk)  # noqa: SLF001
+        builder.record_writer.write, builder.message_indices.get  # noqa: B018
+        builder.num_messages, builder.message_start_time, builder.message_end_time  # noqa: B018
+        parts.statistics.channel_message_counts, parts.statistics.message_count  # noqa: B018
+    except AttributeError:
+        return None
+    return parts
+
+
+def add_messages(writer: Any, channel_id: int, log_times: list[int], datas: list[bytes]) -> None:
+    """``writer.add_message(channel_id, t, data, t)`` for each (t, data), the same bytes.
+
+    The mcap library's ``add_message`` costs about 4 µs a message in Python; a recording of
+    an hour has 100,000 of them. This appends the message records of a whole batch to the
+    open chunk in one write and updates the chunk's message index, the chunk's and the
+    file's times and counts as ``add_message`` does, finishing a chunk where it would (once
+    the chunk passes the writer's chunk size). A writer whose internals are not mcap 1.x's
+    gets the messages one by one (the tests check the fast path is the one taken).
+    """
+    parts = _writer_parts(writer)
+    if parts is None:
+        for t, data in zip(log_times, datas, strict=True):
+            writer.add_message(channel_id, t, data, t)
+        return
+    k, n = 0, len(datas)
+    while k < n:
+        k = _add_to_chunk(parts, channel_id, log_times, datas, k)
+        if parts.builder.count > parts.chunk_size:
+            parts.finalize()
+
+
+def _add_to_chunk(parts: _WriterParts, channel_id: int, log_times: list[int],
+                  datas: list[bytes], first: int) -> int:
+    """Append messages from ``first`` on to the open chunk until it passes the chunk size;
+    the index after the last one appended."""
+    from mcap.records import MessageIndex  # noqa: PLC0415  (writers only)
+
+    builder, stats = parts.builder, parts.statistics
+    index = builder.message_indices.get(channel_id)
+    if not index:
+        index = builder.message_indices[channel_id] = MessageIndex(channel_id=channel_id,
+                                                                   records=[])
+    offset, limit, pack = builder.count, parts.chunk_size, _MESSAGE_RECORD.pack
+    records, chunks = index.records, []
+    k, n = first, len(datas)
+    while k < n:
+        t, data = log_times[k], datas[k]
+        records.append((t, offset))
+        chunks += (pack(OP_MESSAGE, _MESSAGE_HEAD + len(data), channel_id, 0, t, t), data)
+        offset += 9 + _MESSAGE_HEAD + len(data)
+        k += 1
+        if offset > limit:
+            break
+    builder.record_writer.write(b"".join(chunks))
+    times = log_times[first:k]
+    low, high = min(times), max(times)
+    builder.message_start_time = low if builder.num_messages == 0 else min(
+        builder.message_start_time, low)
+    builder.message_end_time = max(builder.message_end_time, high)
+    builder.num_messages += k - first
+    stats.message_start_time = low if stats.message_count == 0 else min(
+        stats.message_start_time, low)
+    stats.message_end_time = max(stats.message_end_time, high)
+    stats.channel_message_counts[channel_id] += k - first
+    stats.message_count += k - first
+    return k

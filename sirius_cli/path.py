@@ -175,9 +175,11 @@ def _evaluate(
 def _columns(
     table: FloatArray, rows: NDArray[np.intp]
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """The four columns of a table (cubic coefficients, or X, Y, X', Y') at ``rows``."""
-    picked = table[rows]
-    return picked[..., 0], picked[..., 1], picked[..., 2], picked[..., 3]
+    """The four columns of a table (cubic coefficients, or X, Y, X', Y') at ``rows``, each
+    gathered into an array of its own (contiguous: the arithmetic on them runs faster than
+    on the strided columns of ``table[rows]``)."""
+    picked = np.take(table.T, rows, axis=1)
+    return picked[0], picked[1], picked[2], picked[3]
 
 
 def _unit(phi: FloatArray) -> NDArray[np.complex128]:

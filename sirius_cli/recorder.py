@@ -283,7 +283,6 @@ class Recorder:
         self._period = 0.0
         self.lost_frames = self.overruns = 0
         self._prev: EncoderSample | None = None
-        self._kept: list[EncoderSample] = []  # for the Foxglove path at close
         self._distance_counts = 0
         self._closed = False
         self._late_meta: dict[str, Any] = {}
@@ -428,7 +427,6 @@ class Recorder:
             self._distance_counts += abs(sample.n_right - prev.n_right
                                          + sample.n_left - prev.n_left)
         self._prev = sample
-        self._kept.append(sample)
         self._last_ts = sample.t + self._t0
         writer = self._writer
         assert writer is not None
@@ -531,7 +529,7 @@ class Recorder:
         if last is not None:
             self._keep(last)
         writer.update_meta({**self._late_meta, "stats": self.stats.to_dict(), "end": end})
-        _add_foxglove_path(writer, self._kept, self.config)
+        _add_foxglove_path(writer, self.config)
         writer.close()
 
     def _abandon(self) -> None:
@@ -572,12 +570,12 @@ class Recorder:
             self.discard()
 
 
-def _add_foxglove_path(writer: RecordingWriter, samples: list[EncoderSample],
-                       config: SiriusConfig) -> None:
+def _add_foxglove_path(writer: RecordingWriter, config: SiriusConfig) -> None:
     """The recorded path and its stops in Foxglove's schemas, as run logs carry them; none
-    for a recording with no path (fewer than two samples, wheels that never moved)."""
+    for a recording with no path (fewer than two samples, wheels that never moved). The
+    path model is built once, from the columns the writer keeps for its samples block."""
     try:
-        model = build_path(samples, config.geometry, source=str(writer.path))
+        model = build_path(writer.columns(), config.geometry, source=str(writer.path))
     except BadInputError:
         return
     writer.add_path(foxglove.path_poses(model), foxglove.stop_poses(model))
