@@ -19,6 +19,8 @@ Two ways a walk ends early, told apart because they mean different things to a u
 
 from __future__ import annotations
 
+import functools
+import itertools
 import mmap
 import struct
 import zlib
@@ -351,6 +353,25 @@ def _writer_parts(writer: Any) -> _WriterParts | None:
     return parts
 
 
+@functools.cache
+def _packed_index() -> type[Any]:
+    """mcap's ``MessageIndex`` whose ``write`` packs its entries in one call instead of two
+    ``write8`` a message (the same bytes: little-endian uint64 log time, offset)."""
+    from mcap.opcode import Opcode  # noqa: PLC0415  (writers only)
+    from mcap.records import MessageIndex  # noqa: PLC0415
+
+    class PackedMessageIndex(MessageIndex):  # type: ignore[misc]
+        def write(self, stream: Any) -> None:
+            stream.start_record(Opcode.MESSAGE_INDEX)
+            stream.write2(self.channel_id)
+            stream.write4(len(self.records) * 16)
+            stream.write(struct.pack(f"<{2 * len(self.records)}Q",
+                                     *itertools.chain.from_iterable(self.records)))
+            stream.finish_record()
+
+    return PackedMessageIndex
+
+
 def add_messages(writer: Any, channel_id: int, log_times: list[int], datas: list[bytes]) -> None:
     """``writer.add_message(channel_id, t, data, t)`` for each (t, data), the same bytes.
 
@@ -377,13 +398,11 @@ def _add_to_chunk(parts: _WriterParts, channel_id: int, log_times: list[int],
                   datas: list[bytes], first: int) -> int:
     """Append messages from ``first`` on to the open chunk until it passes the chunk size;
     the index after the last one appended."""
-    from mcap.records import MessageIndex  # noqa: PLC0415  (writers only)
-
     builder, stats = parts.builder, parts.statistics
     index = builder.message_indices.get(channel_id)
     if not index:
-        index = builder.message_indices[channel_id] = MessageIndex(channel_id=channel_id,
-                                                                   records=[])
+        index = builder.message_indices[channel_id] = _packed_index()(channel_id=channel_id,
+                                                                      records=[])
     offset, limit, pack = builder.count, parts.chunk_size, _MESSAGE_RECORD.pack
     records, chunks = index.records, []
     k, n = first, len(datas)

@@ -695,6 +695,7 @@ def record_frames(
     *,
     duration: float | None = None,
     hooks: LoopHooks = _NO_HOOKS,
+    batch: int = _STREAM_BATCH,
 ) -> str:
     """Feed a finite stream of frames (a log, a simulated drive) to ``recorder``.
 
@@ -707,7 +708,10 @@ def record_frames(
     duration
         Stop after the frames of this many seconds of stream time (from the first frame).
     hooks
-        Stop request and status callbacks, looked at every 32 frames.
+        Stop request and status callbacks, looked at every ``batch`` frames.
+    batch
+        Frames between two looks: 32 for a stream that may be slow (a real-time chair),
+        more for a file, read as fast as it can be.
 
     Returns
     -------
@@ -719,11 +723,10 @@ def record_frames(
     house = _Housekeeper(recorder, hooks)
     feed = recorder.feed
     while True:
-        count = 0
-        for msg in itertools.islice(stream, _STREAM_BATCH):
+        frames_now = list(itertools.islice(stream, batch))
+        for msg in frames_now:
             feed(msg)
-            count += 1
-        if count < _STREAM_BATCH:
+        if len(frames_now) < batch:
             house(live=False)
             return END_DURATION if within is not None and within.cut else END_STREAM
         if house(live=False):
@@ -914,7 +917,7 @@ def record_log(
     path = Path(path)
     with reader if reader is not None else open_log(path) as frames:
         return record_frames(_log_frames(frames, path), recorder, duration=duration,
-                             hooks=hooks)
+                             hooks=hooks, batch=_BATCH)
 
 
 # --------------------------------------------------------------------------- simulated chair
