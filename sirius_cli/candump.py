@@ -22,11 +22,22 @@ from can.io.canutils import CAN_ERR_FLAG
 _RX_TX: Final = (" r", " t", " R", " T")
 
 
+Fields = tuple[float, int, bool, int | str, bytearray, bool]
+"""A classic data frame as :meth:`CandumpReader.fields` gives it: timestamp (s), arbitration
+id, extended id, channel, payload, received (the arguments of its ``can.Message``)."""
+
+
 class CandumpReader(can.CanutilsLogReader):
     """The frames of a candump ``.log`` file, as :class:`can.CanutilsLogReader` gives them."""
 
     def __iter__(self) -> Generator[can.Message, None, None]:
-        message = can.Message
+        for frame in self.fields():
+            yield message_of(frame) if type(frame) is tuple else frame
+
+    def fields(self) -> Generator[Fields | can.Message, None, None]:
+        """Each frame of the file: a classic data frame as its :data:`Fields` (a consumer
+        that needs only those skips building the ``can.Message``: a third of the time of
+        ``record --from-log``), any other line as python-can's own ``can.Message``."""
         for line in self.file:
             temp = line.strip()
             if not temp:
@@ -57,12 +68,18 @@ class CandumpReader(can.CanutilsLogReader):
             if ident & CAN_ERR_FLAG:
                 yield _python_can(line)
                 continue
-            # Positional, in can.Message's parameter order (keywords cost twice the time):
-            # timestamp, arbitration_id, is_extended_id, is_remote_frame, is_error_frame,
-            # channel, dlc, data, is_fd, is_rx, bitrate_switch, error_state_indicator.
-            yield message(timestamp, ident & 0x1FFFFFFF, len(can_id) > 3, False, False,
-                          int(channel) if channel.isdigit() else channel, len(payload),
-                          payload, False, is_rx, False, False)
+            yield (timestamp, ident & 0x1FFFFFFF, len(can_id) > 3,
+                   int(channel) if channel.isdigit() else channel, payload, is_rx)
+
+
+def message_of(frame: Fields) -> can.Message:
+    """The ``can.Message`` of a frame's :data:`Fields` (what iterating the reader gives)."""
+    stamp, ident, extended, channel, payload, is_rx = frame
+    # Positional, in can.Message's parameter order (keywords cost twice the time): timestamp,
+    # arbitration_id, is_extended_id, is_remote_frame, is_error_frame, channel, dlc, data,
+    # is_fd, is_rx, bitrate_switch, error_state_indicator.
+    return can.Message(stamp, ident, extended, False, False, channel, len(payload), payload,
+                       False, is_rx, False, False)
 
 
 def _python_can(line: str) -> can.Message:

@@ -68,13 +68,13 @@ from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Final, Self
+from typing import Any, Final, Self, TypeVar
 
 import can
 from can.io.blf import BLFParseError
 
 from sirius_cli import foxglove
-from sirius_cli.candump import CandumpReader
+from sirius_cli.candump import CandumpReader, Fields, message_of
 from sirius_cli.config import SiriusConfig
 from sirius_cli.decimate import Decimator
 from sirius_cli.errors import BadInputError, BusError, FileFormatError, FrameError, SiriusError
@@ -87,6 +87,7 @@ from sirius_drivers.driving import drive_frames
 from sirius_drivers.script import CommandSeries, DriveScript, script_commands
 from sirius_drivers.simbus import SimChairBus
 
+_F = TypeVar("_F")
 NO_ENCODER_WARNING_S: Final = 2.0
 """Seconds without an encoder frame on a live bus before :func:`record_bus` warns."""
 _EPOCH_MIN: Final = 1e8  # s: a timestamp after 1973 is taken as Unix time
@@ -272,6 +273,7 @@ class Recorder:
                             self.codec.encode_status(ChairStatus(0, False, 0)).is_extended_id)
         self._enc_len = self.codec.encoder_length
         fast = self.codec.counts_struct()
+        self._fast = fast
         self._unpack = fast.unpack_from if fast is not None else _no_fast_path
         self._interval, self._clock = flush_interval, clock
         self._due = clock() + flush_interval
@@ -323,7 +325,24 @@ class Recorder:
             if counts is None:
                 return
             right, left = counts
-        ts = msg.timestamp
+        self._counts(msg.timestamp, right, left)
+
+    def feed_fields(self, frame: Fields | can.Message) -> None:
+        """:meth:`feed` of a frame as :meth:`CandumpReader.fields` gives it: an encoder
+        frame's counts go to the decimator without a ``can.Message`` being built."""
+        if type(frame) is not tuple:
+            self.feed(frame)
+            return
+        stamp, ident, extended, _, payload, _ = frame
+        if (self._extra or ident != self._enc_id or extended != self._enc_ext
+                or len(payload) < self._enc_len or self._fast is None):
+            self.feed(message_of(frame))  # the first frame, another id, a short or odd one
+            return
+        right, left = self._fast.unpack_from(payload)
+        self._counts(stamp, right, left)
+
+    def _counts(self, ts: float, right: int, left: int) -> None:
+        """An encoder frame's counts at its time ``ts``: order and gap checks, decimation."""
         if ts < self._last_enc_ts:
             self.out_of_order += 1
             return
@@ -690,12 +709,13 @@ def _quiet_message(rec: Recorder, quiet: float) -> str:
 
 
 def record_frames(
-    frames: Iterable[can.Message],
+    frames: Iterable[can.Message] | Iterable[Fields | can.Message],
     recorder: Recorder,
     *,
     duration: float | None = None,
     hooks: LoopHooks = _NO_HOOKS,
     batch: int = _STREAM_BATCH,
+    feed: Callable[[Any], None] | None = None,
 ) -> str:
     """Feed a finite stream of frames (a log, a simulated drive) to ``recorder``.
 
@@ -712,6 +732,9 @@ def record_frames(
     batch
         Frames between two looks: 32 for a stream that may be slow (a real-time chair),
         more for a file, read as fast as it can be.
+    feed
+        What takes each frame: ``recorder.feed`` (default), or ``recorder.feed_fields``
+        for the frames of :meth:`CandumpReader.fields`.
 
     Returns
     -------
@@ -721,7 +744,7 @@ def record_frames(
     within = _Within(iter(frames), duration) if duration is not None else None
     stream = iter(within) if within is not None else iter(frames)
     house = _Housekeeper(recorder, hooks)
-    feed = recorder.feed
+    feed = feed or recorder.feed
     while True:
         frames_now = list(itertools.islice(stream, batch))
         for msg in frames_now:
@@ -736,20 +759,25 @@ def record_frames(
 class _Within:
     """Frames until ``duration`` seconds after the first; remembers whether it cut."""
 
-    def __init__(self, stream: Iterator[can.Message], duration: float) -> None:
+    def __init__(self, stream: Iterator[Any], duration: float) -> None:
         self.stream, self.duration, self.cut = stream, duration, False
 
-    def __iter__(self) -> Iterator[can.Message]:
+    def __iter__(self) -> Iterator[Any]:
         first = next(self.stream, None)
         if first is None:
             return
         yield first
-        end = first.timestamp + self.duration
+        end = _stamp(first) + self.duration
         for msg in self.stream:
-            if msg.timestamp > end:
+            if _stamp(msg) > end:
                 self.cut = True
                 return
             yield msg
+
+
+def _stamp(frame: Fields | can.Message) -> float:
+    """A frame's timestamp, s: a ``can.Message``'s, or the first of its :data:`Fields`."""
+    return frame[0] if type(frame) is tuple else frame.timestamp
 
 
 def record_bus(
@@ -840,7 +868,7 @@ def _capture_problem(exc: BaseException) -> str:
     return text if isinstance(exc, BLFParseError | ValueError) else f"{type(exc).__name__}: {text}"
 
 
-def _log_frames(reader: Iterable[can.Message], path: Path) -> Iterator[can.Message]:
+def _log_frames(reader: Iterable[_F], path: Path) -> Iterator[_F]:
     """The reader's frames; any reader failure becomes a FileFormatError naming the file."""
     count = 0
     try:  # around the loop, not each frame: the consumer's errors never come in here
@@ -916,6 +944,10 @@ def record_log(
     """
     path = Path(path)
     with reader if reader is not None else open_log(path) as frames:
+        if isinstance(frames, CandumpReader) and not recorder.raw:  # no can.Message a frame
+            return record_frames(_log_frames(frames.fields(), path), recorder,
+                                 duration=duration, hooks=hooks, batch=_BATCH,
+                                 feed=recorder.feed_fields)
         return record_frames(_log_frames(frames, path), recorder, duration=duration,
                              hooks=hooks, batch=_BATCH)
 
