@@ -140,8 +140,8 @@ def path_poses(model: PathModel, step: float = PATH_STEP_M) -> list[Pose]:
     out: list[Pose] = []
     for piece in model.pieces:
         r = np.linspace(0.0, piece.r_max, _FINE * max(piece.n_samples, 2))
-        fine = piece.points(r)
-        moves = np.maximum(np.hypot(np.diff(fine.x), np.diff(fine.y)), np.abs(np.diff(fine.phi)))
+        x, y, phi = piece.poses(r)
+        moves = np.maximum(np.hypot(np.diff(x), np.diff(y)), np.abs(np.diff(phi)))
         arc = np.concatenate(([0.0], np.cumsum(moves)))  # m along the path, rad turning on it
         # about ``step`` apart, but never more poses per piece than its fine grid has
         # (a path of a wild capture can be kilometres long: its poses must not be millions)
@@ -149,8 +149,8 @@ def path_poses(model: PathModel, step: float = PATH_STEP_M) -> list[Pose]:
         at = np.interp(np.linspace(0.0, arc[-1], count), arc, r) if arc[-1] > 0.0 else (
             np.array([0.0, piece.r_max]))
         at[0], at[-1] = 0.0, piece.r_max
-        poses = piece.points(at)
-        out += zip(poses.x.tolist(), poses.y.tolist(), poses.phi.tolist(), strict=True)
+        x, y, phi = piece.poses(at)
+        out += zip(x.tolist(), y.tolist(), phi.tolist(), strict=True)
     return out
 
 

@@ -106,7 +106,8 @@ class InputArrays(NamedTuple):
 
 
 def _spline_table(r: FloatArray, values: FloatArray) -> FloatArray:
-    """Per-interval cubic coefficients (highest power first), shape (n − 1, 4)."""
+    """Per-interval cubic coefficients (highest power first), shape (n − 1, 4); values of
+    shape (n, m): m such tables, (m, n − 1, 4)."""
     return not_a_knot_coefficients(r, values)  # scipy's CubicSpline, without importing scipy
 
 
@@ -279,8 +280,9 @@ class Piece:
         object.__setattr__(self, "knots", r)
         object.__setattr__(self, "_knot_list", r.tolist())
         arc, turn = body_speeds(self.theta_right, self.theta_left, radius, half)
-        object.__setattr__(self, "_s", _spline_table(r, arc - arc[0]))
-        object.__setattr__(self, "_p", _spline_table(r, turn - turn[0]))
+        tables = _spline_table(r, np.column_stack((arc - arc[0], turn - turn[0])))
+        object.__setattr__(self, "_s", tables[0])
+        object.__setattr__(self, "_p", tables[1])
         object.__setattr__(self, "_phi0", float(self.start_pose[2]))
         object.__setattr__(self, "_xy", self._integrate_xy())
 
@@ -432,6 +434,26 @@ class Piece:
         values = _evaluate(_columns(self._s, i), _columns(self._p, i),
                            xy, np.full_like(u, self._phi0), u, width, v)
         return _prolong_arrays(values, r - inside)
+
+    def poses(self, r: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(X, Y, φ) of :meth:`points` for r in [0, r_max] (the same values), without the
+        inputs: what drawing the path needs (:func:`sirius_cli.foxglove.path_poses`)."""
+        r = np.asarray(r, dtype=np.float64)
+        if r.size and not (r.min() >= 0.0 and r.max() <= self.r_max):
+            fallback = self.points(r)
+            return fallback.x, fallback.y, fallback.phi
+        i, u = self._interval(r)
+        width = self.knots[i + 1] - self.knots[i]
+        k, v = _sub_interval(u, width)
+        j = i * SUB + k.astype(np.intp)
+        x0, y0, dx0, dy0 = _columns(self._xy, j)
+        x1, y1, dx1, dy1 = _columns(self._xy, j + 1)
+        a, b, c, d = _columns(self._p, i)
+        h = width / SUB
+        basis = _hermite_basis(v)
+        return (_hermite_at(basis, x0, x1, h * dx0, h * dx1),
+                _hermite_at(basis, y0, y1, h * dy0, h * dy1),
+                self._phi0 + (((a * u + b) * u + c) * u + d))
 
     def dense(self, per_sample: int = 8) -> tuple[FloatArray, PathArrays]:
         """``per_sample`` equal steps in every sample interval (every knot is on the grid).
@@ -786,7 +808,8 @@ def build_path(
         if pieces:
             pose = pieces[-1].end_pose
         rows = trim_short_ends(theta, first, last)
-        pieces.append(Piece(index, first, times[rows], theta[rows, 0], theta[rows, 1], geometry,
+        at = np.array(rows, dtype=np.intp)  # one conversion of the list for the three takes
+        pieces.append(Piece(index, first, times[at], theta[at, 0], theta[at, 1], geometry,
                             pose, tuple(rows)))
     return PathModel(tuple(pieces), geometry, columns, start_pose)
 

@@ -31,11 +31,12 @@ def not_a_knot_coefficients(x: FloatArray, y: FloatArray) -> FloatArray:
     x
         Strictly increasing knots, at least two.
     y
-        Values at the knots.
+        Values at the knots: shape (n,), or (n, m) for m splines on the same knots (one
+        solve for all of them; each the same, to the bit, as its own).
 
     Returns
     -------
-    ndarray, shape (n − 1, 4)
+    ndarray, shape (n − 1, 4), or (m, n − 1, 4)
         Highest power first, as ``CubicSpline(x, y).c.T``. Two knots give the line through
         them, three the parabola (as scipy does).
 
@@ -47,35 +48,44 @@ def not_a_knot_coefficients(x: FloatArray, y: FloatArray) -> FloatArray:
     x = np.asarray(x, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
     n = len(x)
-    if n < 2 or y.shape != x.shape:
+    if n < 2 or y.ndim not in (1, 2) or len(y) != n:
         raise ValueError("a spline needs two or more knots and one value at each")
     h = np.diff(x)
     if not np.all(h > 0.0):
         raise ValueError("spline knots must be strictly increasing")
-    m = np.diff(y) / h
+    if y.ndim == 2:
+        table = _coefficients(x, h[:, None], y)
+        return np.ascontiguousarray(np.moveaxis(table, 2, 0))
+    return _coefficients(x, h, y)
+
+
+def _coefficients(x: FloatArray, h: FloatArray, y: FloatArray) -> FloatArray:
+    """The coefficient table, h shaped to broadcast against y's rows."""
+    m = np.diff(y, axis=0) / h
     s = _slopes(x, h, m)
     t = (s[:-1] + s[1:] - 2.0 * m) / h
-    return np.column_stack((t / h, (m - s[:-1]) / h - t, s[:-1], y[:-1]))
+    return np.stack((t / h, (m - s[:-1]) / h - t, s[:-1], y[:-1]), axis=1)
 
 
 def _slopes(x: FloatArray, h: FloatArray, m: FloatArray) -> FloatArray:
-    """y'(x_i) of the not-a-knot spline."""
+    """y'(x_i) of the not-a-knot spline (h: the intervals, shaped to broadcast over m)."""
     n = len(x)
     if n == 2:
-        return np.array([m[0], m[0]])
+        return np.stack((m[0], m[0]))
     if n == 3:  # not-a-knot at both ends: the parabola through the three points
         return _parabola_slopes(h, m)
+    hv = h.reshape(-1)
     lower = np.empty(n)  # coefficient of s_{i−1} in row i
     diag = np.empty(n)
     upper = np.empty(n)  # coefficient of s_{i+1} in row i
-    rhs = np.empty(n)
-    lower[1:-1], diag[1:-1], upper[1:-1] = h[1:], 2.0 * (h[:-1] + h[1:]), h[:-1]
+    rhs = np.empty((n, *m.shape[1:]))
+    lower[1:-1], diag[1:-1], upper[1:-1] = hv[1:], 2.0 * (hv[:-1] + hv[1:]), hv[:-1]
     rhs[1:-1] = 3.0 * (h[1:] * m[:-1] + h[:-1] * m[1:])
     d0, d1 = x[2] - x[0], x[-1] - x[-3]
-    lower[0], diag[0], upper[0] = 0.0, h[1], d0
-    rhs[0] = ((h[0] + 2.0 * d0) * h[1] * m[0] + h[0] ** 2 * m[1]) / d0
-    lower[-1], diag[-1], upper[-1] = d1, h[-2], 0.0
-    rhs[-1] = (h[-1] ** 2 * m[-2] + (2.0 * d1 + h[-1]) * h[-2] * m[-1]) / d1
+    lower[0], diag[0], upper[0] = 0.0, hv[1], d0
+    rhs[0] = ((hv[0] + 2.0 * d0) * hv[1] * m[0] + hv[0] ** 2 * m[1]) / d0
+    lower[-1], diag[-1], upper[-1] = d1, hv[-2], 0.0
+    rhs[-1] = (hv[-1] ** 2 * m[-2] + (2.0 * d1 + hv[-1]) * hv[-2] * m[-1]) / d1
     # The end rows are not diagonally dominant (|upper[0]| > |diag[0]|): fold each into its
     # neighbour, which leaves rows 1 … n−2 dominant, solve those, and recover the ends.
     f0 = lower[1] / diag[0]
@@ -87,13 +97,16 @@ def _slopes(x: FloatArray, h: FloatArray, m: FloatArray) -> FloatArray:
     inner = solve_tridiagonal(lower[1:-1], diag[1:-1], upper[1:-1], rhs[1:-1])
     first = (rhs[0] - upper[0] * inner[0]) / diag[0]
     last = (rhs[-1] - lower[-1] * inner[-1]) / diag[-1]
-    return np.concatenate(([first], inner, [last]))
+    return np.concatenate((first[None], inner, last[None]))
 
 
 def _parabola_slopes(h: FloatArray, m: FloatArray) -> FloatArray:
-    """Slopes at three knots of the parabola through them."""
-    a = np.array([[1.0, 1.0, 0.0], [h[1], 2.0 * (h[0] + h[1]), h[0]], [0.0, 1.0, 1.0]])
-    b = np.array([2.0 * m[0], 3.0 * (h[0] * m[1] + h[1] * m[0]), 2.0 * m[1]])
+    """Slopes at three knots of the parabola through them (each column of m on its own)."""
+    hv = h.reshape(-1)
+    a = np.array([[1.0, 1.0, 0.0], [hv[1], 2.0 * (hv[0] + hv[1]), hv[0]], [0.0, 1.0, 1.0]])
+    if m.ndim == 2:
+        return np.stack([_parabola_slopes(hv, m[:, col]) for col in range(m.shape[1])], axis=1)
+    b = np.array([2.0 * m[0], 3.0 * (hv[0] * m[1] + hv[1] * m[0]), 2.0 * m[1]])
     slopes: FloatArray = np.linalg.solve(a, b)
     return slopes
 
@@ -103,29 +116,33 @@ def solve_tridiagonal(lower: FloatArray, diag: FloatArray, upper: FloatArray,
     """Solve ``lower_i z_{i−1} + diag_i z_i + upper_i z_{i+1} = rhs_i`` by cyclic reduction.
 
     Stable for diagonally dominant systems; ``lower[0]`` and ``upper[-1]`` are ignored.
-    O(n) work in O(log n) vectorised steps: each step eliminates the even-indexed unknowns
-    from the odd-indexed rows, the half-size system is solved the same way, and the even
-    unknowns follow from their own rows.
+    ``rhs`` of shape (n,), or (n, m) for m right-hand sides at once. O(n) work in O(log n)
+    vectorised steps: each step eliminates the even-indexed unknowns from the odd-indexed
+    rows, the half-size system is solved the same way, and the even unknowns follow from
+    their own rows.
     """
     n = len(diag)
+    col = (slice(None),) + (None,) * (rhs.ndim - 1)  # a coefficient against rhs's rows
     if n == 1:
-        return rhs / diag
+        solved: FloatArray = rhs / diag[col]
+        return solved
     a = np.concatenate(([0.0], lower[1:]))
     c = np.concatenate((upper[:-1], [0.0]))
     b, d = diag, rhs
     if n % 2 == 0:  # an identity row makes n odd, so every odd row has two even neighbours
-        a, b, c, d = (np.append(v, fill) for v, fill in ((a, 0.0), (b, 1.0), (c, 0.0),
-                                                          (d, 0.0)))
+        a, b, c = (np.append(v, fill) for v, fill in ((a, 0.0), (b, 1.0), (c, 0.0)))
+        d = np.concatenate((d, np.zeros((1, *d.shape[1:]))))
     alpha = -a[1::2] / b[0:-1:2]
     gamma = -c[1::2] / b[2::2]
     odd = solve_tridiagonal(
         alpha * a[0:-1:2],
         b[1::2] + alpha * c[0:-1:2] + gamma * a[2::2],
         gamma * c[2::2],
-        d[1::2] + alpha * d[0:-1:2] + gamma * d[2::2],
+        d[1::2] + alpha[col] * d[0:-1:2] + gamma[col] * d[2::2],
     )
-    around = np.concatenate(([0.0], odd, [0.0]))
-    even = (d[0::2] - a[0::2] * around[:-1] - c[0::2] * around[1:]) / b[0::2]
-    z = np.empty(len(b))
+    zero = np.zeros((1, *d.shape[1:]))
+    around = np.concatenate((zero, odd, zero))
+    even = (d[0::2] - a[0::2][col] * around[:-1] - c[0::2][col] * around[1:]) / b[0::2][col]
+    z = np.empty((len(b), *d.shape[1:]))
     z[0::2], z[1::2] = even, odd
     return z[:n]
