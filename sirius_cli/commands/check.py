@@ -25,6 +25,7 @@ from typing import Annotated, Any
 import typer
 from rich.console import Console
 from rich.table import Table
+from rich.text import Text
 
 from sirius_cli.bound import SIDE_START, CheckReport, CheckSettings, PieceStats, check_path
 from sirius_cli.config import RobotGeometry, config_file, load_config
@@ -82,6 +83,12 @@ def _margin(value: float | None) -> str:
     return f"[red]{text}[/red]" if value is not None and value < 0 else text
 
 
+def _cells(*texts: str) -> list[Text]:
+    """Table cells as rich ``Text``: what rich makes of each string (its markup, if any),
+    without its per-cell markup pass over plain strings (a third of the tables' time)."""
+    return [Text.from_markup(t) if "[" in t or ":" in t else Text(t) for t in texts]
+
+
 def _piece_row(p: PieceStats) -> list[str]:
     omega = _num(p.max_abs_omega, 2)
     if p.max_abs_omega > p.omega_limit:
@@ -101,7 +108,7 @@ def _pieces_table(report: CheckReport) -> Table:
                  "simplified", "eq. 13", "uniqueness", "max|ω| rad/s"):
         table.add_column(name, justify="right")
     for p in report.pieces:
-        table.add_row(*_piece_row(p))
+        table.add_row(*_cells(*_piece_row(p)))
     return table
 
 
@@ -115,8 +122,8 @@ def _singular_table(report: CheckReport) -> Table:
     for name in ("kind", "sample", "t s", "pose (x m, y m, φ)", "piece", "labelled"):
         table.add_column(name)
     for p in report.singular_points:
-        table.add_row(p.kind, str(p.index), f"{p.t:.2f}", _pose(p.pose), str(p.piece),
-                      "yes" if p.labelled else "no")
+        table.add_row(*_cells(p.kind, str(p.index), f"{p.t:.2f}", _pose(p.pose), str(p.piece),
+                              "yes" if p.labelled else "no"))
     return table
 
 
@@ -126,11 +133,11 @@ def _violations_table(report: CheckReport) -> Table:
                  "worst pose"):
         table.add_column(name)
     for v in report.violations:
-        table.add_row(
+        table.add_row(*_cells(
             v.bound, str(v.piece), f"{v.index_start}–{v.index_end}",
             f"{v.t_start:.2f}–{v.t_end:.2f}", _num(v.k), _num(v.dk), _num(v.limit),
             _margin(v.margin), _pose(v.pose),
-        )
+        ))
     return table
 
 
@@ -150,13 +157,13 @@ def _waivers_table(report: CheckReport) -> Table:
         table.add_column(name)
     for w in report.waivers:
         v = w.violation
-        table.add_row(
+        table.add_row(*_cells(
             v.bound, str(v.piece), f"{v.index_start}–{v.index_end}",
             f"{v.t_start:.2f}–{v.t_end:.2f}", str(w.fixed_point),
             "pull-away" if w.side == SIDE_START else "braking", f"{1e3 * w.reach:.1f}",
             f"{1e3 * w.neighbourhood:.1f}", _unique(w.unique_within, w.leaving_error),
             _num(v.margin, 2),
-        )
+        ))
     return table
 
 
