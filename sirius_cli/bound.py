@@ -661,6 +661,9 @@ def _violations(
 
 
 def _bound_violations(piece: Piece, grid: _Grid, settings: CheckSettings) -> list[Violation]:
+    if not (np.any(grid.simplified < 0.0) or np.any(grid.eq13 < 0.0)
+            or np.any(grid.general < 0.0)):
+        return []  # the common case: no stretch to describe, no limits to compute
     eps, delta, k_phi = settings.epsilon, settings.delta, settings.k_phi
     k = np.where(grid.k_form, grid.k, 0.0)
     f13 = np.sqrt(np.maximum(bound13_squared(k, eps, delta, k_phi), 0.0))

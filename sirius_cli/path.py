@@ -205,16 +205,17 @@ def median(values: FloatArray) -> float:
     return float((part[half - 1] + part[half]) / 2.0)
 
 
-def _by_row(values: FloatArray | NDArray[np.intp], ndim: int) -> Any:
-    """One value per row, shaped to broadcast over a grid of ``ndim`` axes (n, 1, …)."""
-    return values.reshape((len(values),) + (1,) * (ndim - 1))
+def _by_interval(grid: FloatArray) -> FloatArray:
+    """A grid laid out interval last (…, n − 1) as rows in interval order, each row the
+    interval's points in order: shape (points, …) → (n − 1, points), C-contiguous."""
+    flat = grid.reshape(-1, grid.shape[-1])
+    return np.ascontiguousarray(flat.T)
 
 
-def _row_columns(table: FloatArray, ndim: int) -> tuple[FloatArray, FloatArray, FloatArray,
-                                                        FloatArray]:
-    """The four columns of a per-interval table, each shaped by :func:`_by_row`."""
-    a, b, c, d = (_by_row(table[:, col], ndim) for col in range(4))
-    return a, b, c, d
+def _end_to_end(grid: FloatArray, last: float) -> FloatArray:
+    """The points of an interval-last grid in r order, interval by interval, and then
+    the value at the last knot: the 1-D arrays of :meth:`Piece.dense`."""
+    return np.append(_by_interval(grid), last)
 
 
 def _prolong_arrays(values: tuple[FloatArray, ...], beyond: FloatArray) -> PathArrays:
@@ -262,9 +263,12 @@ class Piece:
     start_pose: Pose
     sample_indices: tuple[int, ...] = ()
     knots: FloatArray = field(init=False, repr=False)
+    _widths: FloatArray = field(init=False, repr=False)
     _knot_list: list[float] = field(init=False, repr=False)
     _s: FloatArray = field(init=False, repr=False)
     _p: FloatArray = field(init=False, repr=False)
+    _s_cols: FloatArray = field(init=False, repr=False)
+    _p_cols: FloatArray = field(init=False, repr=False)
     _phi0: float = field(init=False, repr=False)
     _xy: FloatArray = field(init=False, repr=False)
 
@@ -278,11 +282,14 @@ class Piece:
         radius, half = self.geometry.wheel_radius, self.geometry.half_track
         r = chord_knots(self.theta_right, self.theta_left)
         object.__setattr__(self, "knots", r)
+        object.__setattr__(self, "_widths", np.diff(r))  # each sample interval's width in r
         object.__setattr__(self, "_knot_list", r.tolist())
         arc, turn = body_speeds(self.theta_right, self.theta_left, radius, half)
         tables = _spline_table(r, np.column_stack((arc - arc[0], turn - turn[0])))
         object.__setattr__(self, "_s", tables[0])
         object.__setattr__(self, "_p", tables[1])
+        object.__setattr__(self, "_s_cols", np.ascontiguousarray(tables[0].T))  # (4, n − 1)
+        object.__setattr__(self, "_p_cols", np.ascontiguousarray(tables[1].T))
         object.__setattr__(self, "_phi0", float(self.start_pose[2]))
         object.__setattr__(self, "_xy", self._integrate_xy())
 
@@ -300,60 +307,71 @@ class Piece:
         p, _, _ = _cubic(*_columns(self._p, i), u)
         return self._phi0 + p, nu
 
-    def _in_rows(self, grid: FloatArray) -> bool:
-        """Whether row i of ``grid`` (one row per sample interval, increasing along each
-        row) lies in interval i — knot i ≤ r < knot i + 1, the last interval holding its end
-        — so the interval of every r is its row, as :meth:`_interval` would find it."""
-        flat = grid.reshape(len(grid), -1)
+    def _in_columns(self, grid: FloatArray) -> bool:
+        """Whether column i of ``grid`` — shape (…, n − 1), the interval last, increasing
+        through the leading axes in order — lies in interval i (knot i ≤ r < knot i + 1,
+        the last interval holding its end): the interval of every r is its column, as
+        :meth:`_interval` would find it."""
+        flat = grid.reshape(-1, grid.shape[-1])
         knots = self.knots
-        return bool(np.all(flat[:, 0] >= knots[:-1]) and np.all(flat[:-1, -1] < knots[1:-1])
+        return bool(np.all(flat[0] >= knots[:-1]) and np.all(flat[-1, :-1] < knots[1:-1])
                     and flat[-1, -1] <= knots[-1])
 
-    def _body_rows(self, grid: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """:meth:`_body` of a grid of r laid out one row per sample interval (the same
-        values, without searching for the intervals); ``grid`` must pass :meth:`_in_rows`."""
-        u = grid - _by_row(self.knots[:-1], grid.ndim)
-        nu, _ = _cubic_rates(*_row_columns(self._s, grid.ndim)[:3], u)
-        a, b, c, d = _row_columns(self._p, grid.ndim)
-        return self._phi0 + (((a * u + b) * u + c) * u + d), nu
+    def _body_columns(self, grid: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """:meth:`_body` of a grid laid out one column per sample interval (the same values,
+        without searching for the intervals); ``grid`` must pass :meth:`_in_columns`.
+
+        Interval-last, each interval's coefficient broadcasts along the rows of the grid,
+        whose long contiguous rows numpy runs through fast (one interval per row, with a
+        few points each, costs three times as much)."""
+        u = grid - self.knots[:-1]
+        s, p = self._s_cols, self._p_cols
+        nu, _ = _cubic_rates(s[0], s[1], s[2], u)
+        phi = p[0] * u  # φ_0 + ((a u + b) u + c) u + d, in place (the same operations)
+        phi += p[1]
+        phi *= u
+        phi += p[2]
+        phi *= u
+        phi += p[3]
+        phi += self._phi0
+        return phi, nu
 
     def _grid(self, steps: int) -> FloatArray:
-        """``steps`` equal sub-steps of every sample interval, one row per interval:
-        shape (n − 1, steps), the interval's first knot in column 0."""
-        h = np.diff(self.knots) / steps
-        grid: FloatArray = self.knots[:-1, None] + h[:, None] * np.arange(steps)[None, :]
+        """``steps`` equal sub-steps of every sample interval, interval last: shape
+        (steps, n − 1), the intervals' first knots in row 0."""
+        h = self._widths / steps
+        grid: FloatArray = self.knots[:-1] + h * np.arange(steps)[:, None]
         return grid
 
     def _subdivide(self, steps: int) -> tuple[FloatArray, FloatArray]:
         """``steps`` equal sub-steps of every sample interval: the (steps(n−1)+1) nodes, and
         the spacing of each sub-step."""
-        h = np.diff(self.knots) / steps
-        nodes = self._grid(steps).ravel()
-        return np.append(nodes, self.knots[-1]), np.repeat(h, steps)
+        h = self._widths / steps
+        return _end_to_end(self._grid(steps), self.knots[-1]), np.repeat(h, steps)
 
     def _integrate_xy(self) -> FloatArray:
         """Table of (X, Y, X', Y') at every sub-node, X' = ν cos φ; shape (SUB(n−1)+1, 4)."""
         grid = self._grid(SUB)
-        h = np.diff(self.knots) / SUB
-        mids = grid[:, :, None] + (0.5 * h)[:, None, None] * (1.0 + _GAUSS_X)
-        if self._in_rows(mids):  # always, but for knots at the rounding scale
-            phi, nu = (v.reshape(-1, 3) for v in self._body_rows(mids))
+        h = self._widths / SUB
+        mids = grid[:, None, :] + (0.5 * h) * (1.0 + _GAUSS_X)[:, None]  # (SUB, 3, n − 1)
+        if self._in_columns(mids):  # always, but for knots at the rounding scale
+            phi, nu = self._body_columns(mids)
         else:
-            phi, nu = self._body(mids.reshape(-1, 3))
-        weight = 0.5 * np.repeat(h, SUB)
+            phi, nu = self._body(mids)
         heading = _unit(phi)
-        dx = (nu * heading.real) @ _GAUSS_W * weight
-        dy = (nu * heading.imag) @ _GAUSS_W * weight
+        weight = 0.5 * np.repeat(h, SUB)
+        dx = _by_interval(nu * heading.real).reshape(-1, 3) @ _GAUSS_W * weight
+        dy = _by_interval(nu * heading.imag).reshape(-1, 3) @ _GAUSS_W * weight
         x0, y0, _ = self.start_pose
         table = np.empty((grid.size + 1, 4))
         table[:, 0] = x0 + np.concatenate(([0.0], np.cumsum(dx)))
         table[:, 1] = y0 + np.concatenate(([0.0], np.cumsum(dy)))
-        if self._in_rows(grid):
-            phi_g, nu_g = self._body_rows(grid)
-            phi_e, nu_e = self._body(self.knots[-1:])
-            phi_n, nu_n = np.append(phi_g, phi_e), np.append(nu_g, nu_e)
+        phi_e, nu_e = self._body(self.knots[-1:])
+        if self._in_columns(grid):
+            phi_g, nu_g = self._body_columns(grid)
+            phi_n, nu_n = _end_to_end(phi_g, phi_e[0]), _end_to_end(nu_g, nu_e[0])
         else:
-            phi_n, nu_n = self._body(np.append(grid, self.knots[-1]))
+            phi_n, nu_n = self._body(_end_to_end(grid, self.knots[-1]))
         heading = _unit(phi_n)
         table[:, 2] = nu_n * heading.real
         table[:, 3] = nu_n * heading.imag
@@ -384,10 +402,10 @@ class Piece:
     @cached_property
     def length(self) -> float:
         """Distance travelled by P_o along the piece, m: ∫ |ν_des| dr."""
-        h = np.diff(self.knots)
-        mids = self.knots[:-1, None] + 0.5 * h[:, None] * (1.0 + _GAUSS_X[None, :])
-        _, nu = self._body_rows(mids) if self._in_rows(mids) else self._body(mids)
-        return float(np.sum(np.abs(nu) @ _GAUSS_W * (0.5 * h)))
+        h = self._widths
+        mids = self.knots[:-1] + 0.5 * h * (1.0 + _GAUSS_X)[:, None]  # (3, n − 1)
+        _, nu = self._body_columns(mids) if self._in_columns(mids) else self._body(mids)
+        return float(np.sum(np.abs(_by_interval(nu)) @ _GAUSS_W * (0.5 * h)))
 
     @property
     def end_pose(self) -> Pose:
@@ -459,40 +477,40 @@ class Piece:
         """``per_sample`` equal steps in every sample interval (every knot is on the grid).
 
         The values of :meth:`points` on that grid; each interval's coefficients are taken
-        by its row of the grid instead of searched for and gathered point by point.
+        by its column of the grid instead of searched for and gathered point by point.
         """
         grid = self._grid(max(int(per_sample), 1))
-        r = np.append(grid, self.knots[-1])
-        if not self._in_rows(grid):
+        r = _end_to_end(grid, self.knots[-1])
+        if not self._in_columns(grid):
             return r, self.points(r)
-        u = grid - _by_row(self.knots[:-1], 2)
-        width = _by_row(np.diff(self.knots), 2)
-        k, v = _sub_interval(u, width)
-        j = _by_row(np.arange(0, SUB * len(grid), SUB), 2) + k.astype(np.intp)
+        u = grid - self.knots[:-1]
+        k, v = _sub_interval(u, self._widths)
+        j = np.arange(0, SUB * grid.shape[1], SUB) + k.astype(np.intp)
         xy_t = np.ascontiguousarray(self._xy.T)
         ends = np.take(xy_t, j, axis=1), np.take(xy_t, j + 1, axis=1)
-        xy = (*ends[0], *ends[1])
-        values = _evaluate(_row_columns(self._s, 2), _row_columns(self._p, 2), xy, self._phi0,
-                           u, width, v)
+        values = _evaluate(tuple(self._s_cols), tuple(self._p_cols), (*ends[0], *ends[1]),
+                           self._phi0, u, self._widths, v)
         last = self.points(self.knots[-1:])
-        return r, PathArrays(*(np.append(g, e) for g, e in zip(values, last, strict=True)))
+        return r, PathArrays(*(_end_to_end(g, float(e[0]))
+                               for g, e in zip(values, last, strict=True)))
 
     def dense_inputs(self, per_sample: int = 8) -> tuple[FloatArray, InputArrays]:
         """:meth:`dense`'s grid and the inputs on it (the same values), without the poses:
         what the curvature bounds need (:mod:`sirius_cli.bound`), at a third of the work."""
         grid = self._grid(max(int(per_sample), 1))
-        r = np.append(grid, self.knots[-1])
-        if not self._in_rows(grid):
+        r = _end_to_end(grid, self.knots[-1])
+        if not self._in_columns(grid):
             p = self.points(r)
             return r, InputArrays(p.nu, p.omega, p.dnu, p.domega)
-        u = grid - _by_row(self.knots[:-1], 2)
-        nu, dnu = _cubic_rates(*_row_columns(self._s, 2)[:3], u)
-        omega, domega = _cubic_rates(*_row_columns(self._p, 2)[:3], u)
+        u = grid - self.knots[:-1]
+        s, p_ = self._s_cols, self._p_cols
+        nu, dnu = _cubic_rates(s[0], s[1], s[2], u)
+        omega, domega = _cubic_rates(p_[0], p_[1], p_[2], u)
         i, u_end = self._interval(self.knots[-1:])
         nu_end, dnu_end = _cubic_rates(*_columns(self._s, i)[:3], u_end)
         omega_end, domega_end = _cubic_rates(*_columns(self._p, i)[:3], u_end)
-        return r, InputArrays(np.append(nu, nu_end), np.append(omega, omega_end),
-                              np.append(dnu, dnu_end), np.append(domega, domega_end))
+        return r, InputArrays(*(_end_to_end(g, float(e[0])) for g, e in (
+            (nu, nu_end), (omega, omega_end), (dnu, dnu_end), (domega, domega_end))))
 
     def times(self, r: FloatArray | Sequence[float]) -> FloatArray:
         """Recording time at parameter r, s (linear between samples)."""
