@@ -32,7 +32,7 @@ class CandumpReader(can.CanutilsLogReader):
 
     def __iter__(self) -> Generator[can.Message, None, None]:
         for frame in self.fields():
-            yield message_of(frame) if type(frame) is tuple else frame
+            yield message_of(frame) if isinstance(frame, tuple) else frame
 
     def fields(self) -> Generator[Fields | can.Message, None, None]:
         """Each frame of the file: a classic data frame as its :data:`Fields` (a consumer

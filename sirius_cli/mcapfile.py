@@ -341,10 +341,10 @@ class _WriterParts(NamedTuple):
 def _writer_parts(writer: Any) -> _WriterParts | None:
     """The chunking internals of an mcap 1.x ``Writer``, or None if they are not those."""
     try:
-        builder = writer._Writer__chunk_builder  # noqa: SLF001
-        parts = _WriterParts(builder, writer._Writer__statistics,  # noqa: SLF001
-                             int(writer._Writer__chunk_size),  # noqa: SLF001
-                             writer._Writer__finalize_chunk)  # noqa: SLF001
+        builder = writer._Writer__chunk_builder
+        parts = _WriterParts(builder, writer._Writer__statistics,
+                             int(writer._Writer__chunk_size),
+                             writer._Writer__finalize_chunk)
         builder.record_writer.write, builder.message_indices.get  # noqa: B018
         builder.num_messages, builder.message_start_time, builder.message_end_time  # noqa: B018
         parts.statistics.channel_message_counts, parts.statistics.message_count  # noqa: B018
@@ -360,7 +360,7 @@ def _packed_index() -> type[Any]:
     from mcap.opcode import Opcode  # noqa: PLC0415  (writers only)
     from mcap.records import MessageIndex  # noqa: PLC0415
 
-    class PackedMessageIndex(MessageIndex):  # type: ignore[misc]
+    class PackedMessageIndex(MessageIndex):
         def write(self, stream: Any) -> None:
             stream.start_record(Opcode.MESSAGE_INDEX)
             stream.write2(self.channel_id)
@@ -404,7 +404,8 @@ def _add_to_chunk(parts: _WriterParts, channel_id: int, log_times: list[int],
         index = builder.message_indices[channel_id] = _packed_index()(channel_id=channel_id,
                                                                       records=[])
     offset, limit, pack = builder.count, parts.chunk_size, _MESSAGE_RECORD.pack
-    records, chunks = index.records, []
+    records: list[tuple[int, int]] = index.records
+    chunks: list[bytes] = []
     k, n = first, len(datas)
     while k < n:
         t, data = log_times[k], datas[k]

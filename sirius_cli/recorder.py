@@ -330,7 +330,7 @@ class Recorder:
     def feed_fields(self, frame: Fields | can.Message) -> None:
         """:meth:`feed` of a frame as :meth:`CandumpReader.fields` gives it: an encoder
         frame's counts go to the decimator without a ``can.Message`` being built."""
-        if type(frame) is not tuple:
+        if not isinstance(frame, tuple):
             self.feed(frame)
             return
         stamp, ident, extended, _, payload, _ = frame
@@ -777,7 +777,7 @@ class _Within:
 
 def _stamp(frame: Fields | can.Message) -> float:
     """A frame's timestamp, s: a ``can.Message``'s, or the first of its :data:`Fields`."""
-    return frame[0] if type(frame) is tuple else frame.timestamp
+    return frame[0] if isinstance(frame, tuple) else frame.timestamp
 
 
 def record_bus(
