@@ -9,7 +9,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from sirius_cli.candump import CandumpReader
+from sirius_cli.candump import CandumpReader, message_of
 
 ATTRS = ("timestamp", "arbitration_id", "is_extended_id", "is_remote_frame", "is_error_frame",
          "is_fd", "is_rx", "bitrate_switch", "error_state_indicator", "dlc", "data", "channel")
@@ -96,3 +96,20 @@ def test_lines_python_can_refuses_are_refused_alike(tmp_path: Path, line: str) -
             list(frames)
         errors.append((type(info.value), str(info.value)))
     assert errors[0] == errors[1]
+
+
+def test_fields_are_the_frames_without_their_messages(tmp_path: Path) -> None:
+    """A classic data frame comes as its fields, whose message is python-can's frame; every
+    other line as python-can's own message (what record --from-log feeds the recorder)."""
+    path = tmp_path / "cap.log"
+    path.write_text("\n".join(ODD_LINES) + "\n")
+    with CandumpReader(path) as reader:
+        fields = list(reader.fields())
+    slow, _ = both(path)
+    assert len(fields) == len(slow)
+    for frame, want in zip(fields, slow, strict=True):
+        if isinstance(frame, tuple):
+            assert not (want.is_remote_frame or want.is_error_frame or want.is_fd)
+            frame = message_of(frame)
+        assert same(frame, want)
+    assert sum(isinstance(f, tuple) for f in fields) == 4  # the four plain data frames above

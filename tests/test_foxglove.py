@@ -128,3 +128,17 @@ def test_the_shipped_layout_names_what_a_run_log_has(run_log: Path) -> None:
     assert panels["RosOut!events"]["topicToRender"] in topics
     panel_ids = json.dumps(layout["layout"])
     assert all(pid in panel_ids for pid in panels)
+
+
+def test_a_long_path_encodes_as_its_poses_one_by_one() -> None:
+    """poses_in_frame's structs and one-pass quaternions give the JSON of pose()'s dicts."""
+    import msgspec
+    import numpy as np
+
+    rng = np.random.default_rng(11)
+    for n in (0, 1, 3, 20_000):
+        poses = [tuple(p) for p in (rng.uniform(-400.0, 400.0, (n, 3))).tolist()]
+        fast = foxglove.poses_in_frame(123_456_789_012, poses)
+        slow = {"timestamp": foxglove.timestamp(123_456_789_012), "frame_id": foxglove.ODOM,
+                "poses": [foxglove.pose(*p) for p in poses]}
+        assert msgspec.json.encode(fast) == msgspec.json.encode(slow)

@@ -845,3 +845,50 @@ def test_a_count_beyond_64_bits_is_refused_by_writer_and_reader(tmp_path: Path):
     forged = hand_written(tmp_path / "h.mcap", [f'{{"t":0.0,"n_right":{2**64},"n_left":2,'
                                                 '"stop":false}'])
     assert problem(forged) == "/sirius/encoders: an encoder count does not fit in 64 bits"
+
+
+# ------------------------------------------------- samples written in batches (issue 18)
+
+
+def test_batched_samples_keep_the_order_they_were_added_in(tmp_path: Path):
+    """Encoder messages wait for a batch; a raw frame (any other message) writes them first,
+    so the file holds the messages in the order they were added."""
+    path = tmp_path / "order.mcap"
+    with RecordingWriter(path, META, start_time_ns=START_NS) as writer:
+        for k, sample in enumerate(ramp(50)):
+            writer.add(sample)
+            if k % 7 == 3:
+                writer.add_raw(can.Message(timestamp=k * 1e-3, arbitration_id=0x101))
+    with path.open("rb") as stream:
+        topics = [channel.topic for _, channel, _ in
+                  make_reader(stream).iter_messages(log_time_order=False)]
+    want = []
+    for k in range(50):
+        want.append("/sirius/encoders")
+        if k % 7 == 3:
+            want.append("/can/raw")
+    assert topics == want
+
+
+def test_a_flush_writes_the_waiting_samples(tmp_path: Path):
+    """What a killed recorder leaves after a flush holds every sample added before it."""
+    path = tmp_path / "live.mcap"
+    writer = RecordingWriter(path, META, start_time_ns=START_NS, live=True)
+    for sample in ramp(300):
+        writer.add(sample)
+    writer.flush()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(path.read_bytes())  # the file as it is on disk now: no summary, no block
+    writer.close()
+    recording = read_recording(cut)
+    assert recording.recovered and recording.samples.records() == tuple(ramp(300))
+
+
+def test_a_sample_is_refused_when_added_not_when_its_batch_is_written(tmp_path: Path):
+    with RecordingWriter(tmp_path / "bad.mcap", META) as writer:
+        writer.add(EncoderSample(0.0, 1, 2))
+        with pytest.raises(BadInputError, match="field 't'"):
+            writer.add(EncoderSample(math.nan, 1, 2))
+        with pytest.raises(BadInputError, match="does not fit in 64 bits"):
+            writer.add(EncoderSample(1.0, 2**63, 2))
+    assert read_recording(tmp_path / "bad.mcap").samples.records() == (EncoderSample(0.0, 1, 2),)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,7 +14,8 @@ from numpy.testing import assert_allclose
 
 from sirius_cli.config import RobotGeometry
 from sirius_cli.errors import BadInputError
-from sirius_cli.path import build_path, piece_bounds
+from sirius_cli import path as path_module
+from sirius_cli.path import Piece, build_path, piece_bounds
 from sirius_cli.records import EncoderSample
 
 GEOMETRY = RobotGeometry()
@@ -252,3 +254,86 @@ def test_a_creeping_stop_is_merged_into_the_interval_before() -> None:
     assert first.r_at_sample(11) == pytest.approx(0.5 * (first.knots[-2] + first.knots[-1]),
                                                   rel=0.5)
     assert_allclose(first.end_pose, path.pieces[1].pose(0.0), atol=1e-12)
+
+
+# -- the check's fast evaluations give the general path's values, to the bit (issue 18) -------
+
+
+def _sample_log_pieces() -> list[Piece]:
+    from sirius_cli.config import SiriusConfig
+    from sirius_cli.logs import read_recording, recording_geometry
+
+    pieces: list[Piece] = []
+    for name in ("bathroom", "abrupt_turn", "five_pieces"):
+        recording = read_recording(Path(__file__).parent.parent / "sample_logs" / f"{name}.mcap")
+        geometry = recording_geometry(recording, SiriusConfig().geometry)
+        pieces += build_path(recording.samples, geometry).pieces
+    return pieces
+
+
+SAMPLE_PIECES = _sample_log_pieces()
+
+
+def _equal(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.shape == b.shape and bool(np.array_equal(a, b))
+
+
+@pytest.mark.parametrize("per_sample", [1, 3, 8, 32])
+def test_dense_grids_are_the_general_evaluation_bit_for_bit(per_sample: int) -> None:
+    for piece in SAMPLE_PIECES:
+        r, dense = piece.dense(per_sample)
+        r_in, inputs = piece.dense_inputs(per_sample)
+        general = piece.points(r)
+        assert _equal(r, r_in) and len(r) == per_sample * (piece.n_samples - 1) + 1
+        assert all(_equal(getattr(dense, f), getattr(general, f)) for f in general._fields)
+        assert all(_equal(getattr(inputs, f), getattr(general, f)) for f in inputs._fields)
+
+
+def test_poses_are_those_of_points_and_fall_back_outside_the_piece() -> None:
+    rng = np.random.default_rng(7)
+    for piece in SAMPLE_PIECES:
+        for r in (rng.uniform(0.0, piece.r_max, 500), np.array([0.0, piece.r_max]),
+                  np.array([-0.5, 0.3, piece.r_max + 1.0])):
+            x, y, phi = piece.poses(r)
+            general = piece.points(r)
+            assert _equal(x, general.x) and _equal(y, general.y) and _equal(phi, general.phi)
+
+
+def test_the_tables_do_not_depend_on_the_row_shortcut(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With the shortcut refused (as for knots at the rounding scale), every value searches
+    its interval: the piece's tables and grids are the same."""
+    fast = SAMPLE_PIECES[:6]
+    monkeypatch.setattr(Piece, "_in_columns", lambda self, grid: False)
+    for piece in fast:
+        slow = Piece(piece.index, piece.first_sample, piece.t, piece.theta_right,
+                     piece.theta_left, piece.geometry, piece.start_pose, piece.sample_indices)
+        assert _equal(slow._xy, piece._xy) and slow.length == piece.length
+        assert all(_equal(a, b) for a, b in zip(slow.dense(8)[1], piece.dense(8)[1],
+                                                 strict=True))
+        assert all(_equal(a, b) for a, b in zip(slow.dense_inputs(8)[1],
+                                                 piece.dense_inputs(8)[1], strict=True))
+
+
+def test_the_row_shortcut_is_refused_for_a_grid_outside_its_intervals() -> None:
+    piece = SAMPLE_PIECES[0]
+    grid = piece._grid(4)
+    assert piece._in_columns(grid)
+    assert not piece._in_columns(grid + piece._widths)  # each column one interval on
+    assert not piece._in_columns(grid - 1e-9)  # row 0 a hair before its knots
+
+
+def test_gauss_nodes_are_numpys_to_the_bit() -> None:
+    x, w = np.polynomial.legendre.leggauss(3)
+    assert _equal(path_module._GAUSS_X, x) and _equal(path_module._GAUSS_W, w)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-1e6, 1e6), min_size=1, max_size=40))
+def test_median_is_numpys(values: list[float]) -> None:
+    assert path_module.median(np.array(values)) == float(np.median(values))
+
+
+def test_one_exponential_gives_numpys_cosine_and_sine() -> None:
+    phi = np.random.default_rng(3).uniform(-500.0, 500.0, 200_000)
+    unit = path_module._unit(phi)
+    assert _equal(unit.real, np.cos(phi)) and _equal(unit.imag, np.sin(phi))

@@ -581,3 +581,29 @@ def test_status_frames_give_their_state_and_bad_ones_count_every_time(tmp_path: 
     recorder.close()
     assert seen == [1, 2, 1, 3, 3, 1]
     assert (recorder.status_frames, recorder.malformed, recorder.last_status) == (6, 2, 1)
+
+
+# ------------------------------------------- a candump capture without can.Message (issue 18)
+
+
+@FAST
+@given(st.lists(st.tuples(KINDS, st.integers(0, 400)), min_size=1, max_size=120),
+       st.booleans(), st.sampled_from([None, 0.3]))
+def test_candump_fields_record_as_the_frames_do(
+        tmp_path: Path, drawn: list[tuple[str, int]], raw: bool, duration: float | None) -> None:
+    """record --from-log of a candump capture (its frames' fields, no can.Message each) makes
+    the recording python-can's frames of the same capture make, fed one by one."""
+    frames, _ = mixed_stream([k for k, _ in drawn], [s for _, s in drawn])
+    capture = tmp_path / "cap.log"
+    write_capture(capture, frames)
+    fast = Recorder(tmp_path / "fast.mcap", raw=raw)
+    end_fast = record_log(capture, fast, duration=duration)
+    fast.close(end_fast)
+    slow = Recorder(tmp_path / "slow.mcap", raw=raw)
+    with can.CanutilsLogReader(capture) as reader:
+        end_slow = record_frames(reader, slow, duration=duration)
+    slow.close(end_slow)
+    assert end_fast == end_slow
+    assert fast.stats == slow.stats
+    assert (read_recording(tmp_path / "fast.mcap").samples.records()
+            == read_recording(tmp_path / "slow.mcap").samples.records())

@@ -57,3 +57,25 @@ def test_cyclic_reduction_solves_dominant_systems(n: int, seed: int) -> None:
 def test_refuses_what_is_not_a_spline(x: list[float], y: list[float]) -> None:
     with pytest.raises(ValueError, match="knots"):
         not_a_knot_coefficients(np.array(x), np.array(y))
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 5, 6, 7, 17, 100, 1001])
+def test_several_splines_at_once_are_each_its_own_to_the_bit(n: int) -> None:
+    rng = np.random.default_rng(n)
+    x = np.cumsum(rng.uniform(0.1, 2.0, n))
+    y = rng.normal(size=(n, 3))
+    tables = not_a_knot_coefficients(x, y)
+    assert tables.shape == (3, n - 1, 4)
+    for k in range(3):
+        assert np.array_equal(tables[k], not_a_knot_coefficients(x, y[:, k]))
+
+
+def test_cyclic_reduction_of_several_right_hand_sides_is_each_its_own() -> None:
+    rng = np.random.default_rng(5)
+    n = 37
+    lower, upper = rng.uniform(-1, 1, n), rng.uniform(-1, 1, n)
+    diag = 3.0 + rng.uniform(0, 1, n)
+    rhs = rng.normal(size=(n, 2))
+    both = solve_tridiagonal(lower, diag, upper, rhs)
+    for k in range(2):
+        assert np.array_equal(both[:, k], solve_tridiagonal(lower, diag, upper, rhs[:, k]))
