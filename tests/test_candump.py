@@ -110,6 +110,5 @@ def test_fields_are_the_frames_without_their_messages(tmp_path: Path) -> None:
     for frame, want in zip(fields, slow, strict=True):
         if isinstance(frame, tuple):
             assert not (want.is_remote_frame or want.is_error_frame or want.is_fd)
-            frame = message_of(frame)
-        assert same(frame, want)
+        assert same(message_of(frame) if isinstance(frame, tuple) else frame, want)
     assert sum(isinstance(f, tuple) for f in fields) == 4  # the four plain data frames above

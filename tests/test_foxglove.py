@@ -11,6 +11,8 @@ from pathlib import Path
 from typing import Any
 
 import jsonschema
+import msgspec
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 
@@ -132,9 +134,6 @@ def test_the_shipped_layout_names_what_a_run_log_has(run_log: Path) -> None:
 
 def test_a_long_path_encodes_as_its_poses_one_by_one() -> None:
     """poses_in_frame's structs and one-pass quaternions give the JSON of pose()'s dicts."""
-    import msgspec
-    import numpy as np
-
     rng = np.random.default_rng(11)
     for n in (0, 1, 3, 20_000):
         poses = [tuple(p) for p in (rng.uniform(-400.0, 400.0, (n, 3))).tolist()]

@@ -47,7 +47,9 @@ def test_batches_write_the_bytes_of_one_message_at_a_time(chunk_size: int, seed:
     assert batched == _write(False, chunk_size, seed)
     with io.BytesIO(batched) as stream:  # and the file is one the mcap library reads back
         reader = make_reader(stream)
-        assert sum(1 for _ in reader.iter_messages()) == reader.get_summary().statistics.message_count
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        assert sum(1 for _ in reader.iter_messages()) == summary.statistics.message_count
 
 
 def test_the_installed_mcap_takes_the_fast_path() -> None:

@@ -12,9 +12,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
-from sirius_cli.config import RobotGeometry
-from sirius_cli.errors import BadInputError
 from sirius_cli import path as path_module
+from sirius_cli.config import RobotGeometry, SiriusConfig
+from sirius_cli.errors import BadInputError
+from sirius_cli.logs import read_recording, recording_geometry
 from sirius_cli.path import Piece, build_path, piece_bounds
 from sirius_cli.records import EncoderSample
 
@@ -260,9 +261,6 @@ def test_a_creeping_stop_is_merged_into_the_interval_before() -> None:
 
 
 def _sample_log_pieces() -> list[Piece]:
-    from sirius_cli.config import SiriusConfig
-    from sirius_cli.logs import read_recording, recording_geometry
-
     pieces: list[Piece] = []
     for name in ("bathroom", "abrupt_turn", "five_pieces"):
         recording = read_recording(Path(__file__).parent.parent / "sample_logs" / f"{name}.mcap")
