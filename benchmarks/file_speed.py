@@ -9,7 +9,11 @@ Measured, each the best of ``ROUNDS`` interleaved rounds (this 2-core machine is
 
 * ``sirius check`` of the recording: CPU (user + system) of the whole process, imports
   included, target ≤ 0.5 s; beside it, in the same run, the interpreter with numpy alone
-  (the floor any numpy command pays) and the same check of the old file. The two reports
+  (the floor any numpy command pays), the interpreter with the command line's third-party
+  stack (numpy, typer, rich, and the pydantic that typer imports to coerce every option),
+  the same check of the old file, and the same check with sirius's bytecode cached, as an
+  installed package has it (this environment sets ``PYTHONDONTWRITEBYTECODE``, and an
+  editable install has no bytecode: every run compiles sirius's modules). The reports
   must be identical (the path of the file aside).
 * reading it (``read_recording``, in process): target ≤ 0.05 s; baselines the mcap
   library's own linear read of the same file (``make_reader(...).iter_messages()``, no
@@ -25,6 +29,7 @@ Run: ``.venv/bin/python benchmarks/file_speed.py``
 
 from __future__ import annotations
 
+import os
 import resource
 import subprocess
 import sys
@@ -44,10 +49,14 @@ ROUNDS = 5
 SIRIUS = [sys.executable, "-m", "sirius_cli"]
 
 
-def child_cpu(args: list[str]) -> tuple[float, str]:
+STACK = "import numpy, typer, rich.console, rich.table, typer._adapters"
+"""What every ``sirius`` command with options imports before sirius does anything."""
+
+
+def child_cpu(args: list[str], env: dict[str, str] | None = None) -> tuple[float, str]:
     """CPU seconds (user + system) of one child process, and its standard output."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    done = subprocess.run(args, capture_output=True, text=True, check=False)
+    done = subprocess.run(args, capture_output=True, text=True, check=False, env=env)
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if done.returncode not in (0, 1):
         raise SystemExit(f"{' '.join(args)} failed: {done.stderr}")
@@ -83,6 +92,15 @@ def without_block(src: Path, dst: Path) -> Path:
     return dst
 
 
+def bytecode_env(prefix: Path) -> dict[str, str]:
+    """The environment with bytecode written and read under ``prefix`` (the first check
+    run writes it; the worktree stays clean)."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["PYTHONPYCACHEPREFIX"] = str(prefix)
+    subprocess.run([*SIRIUS, "check", "--help"], env=env, capture_output=True, check=True)
+    return env
+
+
 def mcap_linear_read(path: Path) -> int:
     """The mcap library's own linear read of every message (no decoding)."""
     with path.open("rb") as stream:
@@ -105,15 +123,19 @@ def main() -> None:
         from sirius_cli.batch import load_path  # noqa: PLC0415
 
         config = SiriusConfig()
+        cached = bytecode_env(folder / "pycache")
         rounds = []
         reports: set[str] = set()
         for _ in range(ROUNDS):
             r: dict[str, float] = {}
             r["numpy"], _ = child_cpu([sys.executable, "-c", "import numpy"])
+            r["stack"], _ = child_cpu([sys.executable, "-c", STACK])
             r["check"], out = child_cpu([*SIRIUS, "check", str(recording)])
             reports.add(out.replace(str(recording), "FILE"))
             r["check_old"], out = child_cpu([*SIRIUS, "check", str(old)])
             reports.add(out.replace(str(old), "FILE"))
+            r["check_cached"], out = child_cpu([*SIRIUS, "check", str(recording)], cached)
+            reports.add(out.replace(str(recording), "FILE"))
             r["read"] = cpu_of(lambda: read_recording(recording))
             r["read_old"] = cpu_of(lambda: read_recording(old))
             r["mcap_read"] = cpu_of(lambda: mcap_linear_read(recording))
@@ -127,9 +149,11 @@ def main() -> None:
         conv = best(rounds, "logconvert")
         print(f"sirius check (CPU, whole process): {check:7.3f} s   target ≤ 0.5 s: "
               f"{'met' if check <= 0.5 else 'MISSED'}")
-        print(f"  baseline: python -c 'import numpy' {best(rounds, 'numpy'):7.3f} s; "
-              f"check of the old file {best(rounds, 'check_old'):.3f} s")
-        print(f"  reports identical for both files: {len(reports) == 1}")
+        print(f"  baseline: python -c 'import numpy' {best(rounds, 'numpy'):7.3f} s; the CLI's "
+              f"third-party stack {best(rounds, 'stack'):.3f} s; check of the old file "
+              f"{best(rounds, 'check_old'):.3f} s; with sirius's bytecode cached "
+              f"{best(rounds, 'check_cached'):.3f} s")
+        print(f"  reports identical (both files, bytecode or not): {len(reports) == 1}")
         print(f"read_recording (CPU):              {read:7.3f} s   target ≤ 0.05 s: "
               f"{'met' if read <= 0.05 else 'MISSED'}")
         print(f"  baseline: mcap's linear read {best(rounds, 'mcap_read'):.3f} s "
