@@ -64,7 +64,7 @@ import sqlite3
 import struct
 import time
 import zlib
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from types import TracebackType
@@ -327,19 +327,37 @@ class Recorder:
             right, left = counts
         self._counts(msg.timestamp, right, left)
 
-    def feed_fields(self, frame: Fields | can.Message) -> None:
-        """:meth:`feed` of a frame as :meth:`CandumpReader.fields` gives it: an encoder
-        frame's counts go to the decimator without a ``can.Message`` being built."""
-        if not isinstance(frame, tuple):
-            self.feed(frame)
-            return
-        stamp, ident, extended, _, payload, _ = frame
-        if (self._extra or ident != self._enc_id or extended != self._enc_ext
-                or len(payload) < self._enc_len or self._fast is None):
-            self.feed(message_of(frame))  # the first frame, another id, a short or odd one
-            return
-        right, left = self._fast.unpack_from(payload)
-        self._counts(stamp, right, left)
+    def feed_fields(self, frames: Sequence[Fields | can.Message]) -> None:
+        """:meth:`feed` of each of some frames as :meth:`CandumpReader.fields` gives them.
+
+        An encoder frame's counts go to the decimator, and a status frame whose payload was
+        decoded before is counted, without a ``can.Message`` being built (a third of the
+        time of ``record --from-log``); the first frame, other ids, short, odd or new ones go
+        through :meth:`feed` as their message. The same counters and recording as feeding
+        the messages (tests compare).
+        """
+        todo = iter(frames)
+        while self._extra:  # the first frame opens the writer (with --raw: every frame)
+            frame = next(todo, None)
+            if frame is None:
+                return
+            self.feed(message_of(frame) if isinstance(frame, tuple) else frame)
+        encoder, status = (self._enc_id, self._enc_ext), self._status_key
+        size, fast, counts = self._enc_len, self._fast, self._counts
+        known, count_status = self._status_states, self._count_status
+        for frame in todo:
+            if not isinstance(frame, tuple):
+                self.feed(frame)
+                continue
+            stamp, ident, extended, _, payload, _ = frame
+            key = (ident, extended)
+            if key == encoder and len(payload) >= size and fast is not None:
+                right, left = fast.unpack_from(payload)
+                counts(stamp, right, left)
+            elif key == status and (state := known.get((len(payload), bytes(payload)))) is not None:
+                count_status(state)
+            else:
+                self.feed(message_of(frame))
 
     def _counts(self, ts: float, right: int, left: int) -> None:
         """An encoder frame's counts at its time ``ts``: order and gap checks, decimation."""
@@ -410,6 +428,9 @@ class Recorder:
                 return
             if len(self._status_states) < _STATUS_MEMO:
                 self._status_states[key] = state
+        self._count_status(state)
+
+    def _count_status(self, state: int) -> None:
         self.last_status = state
         self.status_frames += 1
 
@@ -715,7 +736,7 @@ def record_frames(
     duration: float | None = None,
     hooks: LoopHooks = _NO_HOOKS,
     batch: int = _STREAM_BATCH,
-    feed: Callable[[Any], None] | None = None,
+    feed_many: Callable[[list[Any]], None] | None = None,
 ) -> str:
     """Feed a finite stream of frames (a log, a simulated drive) to ``recorder``.
 
@@ -732,9 +753,9 @@ def record_frames(
     batch
         Frames between two looks: 32 for a stream that may be slow (a real-time chair),
         more for a file, read as fast as it can be.
-    feed
-        What takes each frame: ``recorder.feed`` (default), or ``recorder.feed_fields``
-        for the frames of :meth:`CandumpReader.fields`.
+    feed_many
+        What takes each batch of frames: ``recorder.feed`` of each (default), or
+        ``recorder.feed_fields`` for the frames of :meth:`CandumpReader.fields`.
 
     Returns
     -------
@@ -744,11 +765,14 @@ def record_frames(
     within = _Within(iter(frames), duration) if duration is not None else None
     stream = iter(within) if within is not None else iter(frames)
     house = _Housekeeper(recorder, hooks)
-    feed = feed or recorder.feed
+    feed = recorder.feed
     while True:
         frames_now = list(itertools.islice(stream, batch))
-        for msg in frames_now:
-            feed(msg)
+        if feed_many is not None:
+            feed_many(frames_now)
+        else:
+            for msg in frames_now:
+                feed(msg)
         if len(frames_now) < batch:
             house(live=False)
             return END_DURATION if within is not None and within.cut else END_STREAM
@@ -947,7 +971,7 @@ def record_log(
         if isinstance(frames, CandumpReader) and not recorder.raw:  # no can.Message a frame
             return record_frames(_log_frames(frames.fields(), path), recorder,
                                  duration=duration, hooks=hooks, batch=_BATCH,
-                                 feed=recorder.feed_fields)
+                                 feed_many=recorder.feed_fields)
         return record_frames(_log_frames(frames, path), recorder, duration=duration,
                              hooks=hooks, batch=_BATCH)
 
