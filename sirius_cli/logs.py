@@ -751,6 +751,17 @@ def _clock_meta(start_ns: int) -> dict[str, Any]:
     }
 
 
+class _Sample(msgspec.Struct, gc=False):
+    """A ``/sirius/encoders`` message as the writer encodes it: the JSON of the dict
+    ``{"t", "n_right", "n_left", "stop"}``, byte for byte (fields in that order), made
+    faster than the dict (no cyclic GC)."""
+
+    t: float
+    n_right: int
+    n_left: int
+    stop: bool
+
+
 class RecordingWriter(_LogWriter):
     """Writes a recording: ``/sirius/encoders`` samples and optionally ``/can/raw`` frames.
 
@@ -796,18 +807,34 @@ class RecordingWriter(_LogWriter):
             return
         self._samples_written = end
         cid = self._ids.get(ENCODERS.topic) or self._register(ENCODERS)
-        last, ns_of, encode = self._last_ns[cid], self._ns, _ENCODER.encode
-        stamps, datas = [], []
-        for k in range(first, end):
-            last = min(max(ns_of(t[k]), last), _NS_MAX)
-            stamps.append(last)
-            datas.append(encode({"t": t[k], "n_right": right[k], "n_left": left[k],
-                                 "stop": stop[k]}))
-        self._last_ns[cid] = last
+        stamps = self._stamps(cid, t[first:end])
+        encode = _ENCODER.encode
+        datas = [encode(_Sample(*values)) for values in zip(
+            t[first:end], right[first:end], left[first:end], stop[first:end], strict=True)]
         try:
             mcapfile.add_messages(self._mcap, cid, stamps, datas)
         except OSError as exc:
             raise self._write_error(exc) from None
+
+    def _stamps(self, cid: int, times: list[float]) -> list[int]:
+        """Log times (ns) of messages at ``times`` (s since the start) on channel ``cid``, as
+        :meth:`_write` gives them one by one: :meth:`_ns` of each, never before the one
+        before. Vectorised where the times fit in int64 nanoseconds (always, but for a
+        recording of centuries), else one by one."""
+        last = self._last_ns[cid]
+        with np.errstate(over="ignore"):  # a huge t: inf, and the loop below clamps it
+            scaled = np.asarray(times, dtype=np.float64) * 1e9
+        if np.all(np.abs(scaled) < 2.0**62) and self._start_ns + 2**62 < 2**63 and last < 2**62:
+            stamps: list[int] = np.maximum.accumulate(np.concatenate((
+                [last], self._start_ns + scaled.astype(np.int64)))).tolist()[1:]
+        else:
+            stamps = []
+            for t in times:
+                last = min(max(self._ns(t), last), _NS_MAX)
+                stamps.append(last)
+        if stamps:
+            self._last_ns[cid] = stamps[-1]
+        return stamps
 
     def _write(self, cid: int, data: bytes, ns: int) -> None:
         self._write_samples()  # the file keeps the order the messages were added in

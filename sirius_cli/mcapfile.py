@@ -19,6 +19,7 @@ Two ways a walk ends early, told apart because they mean different things to a u
 
 from __future__ import annotations
 
+import bisect
 import functools
 import itertools
 import mmap
@@ -396,35 +397,34 @@ def add_messages(writer: Any, channel_id: int, log_times: list[int], datas: list
 
 def _add_to_chunk(parts: _WriterParts, channel_id: int, log_times: list[int],
                   datas: list[bytes], first: int) -> int:
-    """Append messages from ``first`` on to the open chunk until it passes the chunk size;
-    the index after the last one appended."""
+    """Append messages from ``first`` on to the open chunk, up to the one that takes it past
+    the chunk size (as ``add_message`` would, which then finishes the chunk); the index
+    after the last one appended."""
     builder, stats = parts.builder, parts.statistics
     index = builder.message_indices.get(channel_id)
     if not index:
         index = builder.message_indices[channel_id] = _packed_index()(channel_id=channel_id,
                                                                       records=[])
-    offset, limit, pack = builder.count, parts.chunk_size, _MESSAGE_RECORD.pack
-    records: list[tuple[int, int]] = index.records
-    chunks: list[bytes] = []
-    k, n = first, len(datas)
-    while k < n:
-        t, data = log_times[k], datas[k]
-        records.append((t, offset))
-        chunks += (pack(OP_MESSAGE, _MESSAGE_HEAD + len(data), channel_id, 0, t, t), data)
-        offset += 9 + _MESSAGE_HEAD + len(data)
-        k += 1
-        if offset > limit:
-            break
+    sizes = [9 + _MESSAGE_HEAD + len(data) for data in datas[first:]]
+    ends = list(itertools.accumulate(sizes, initial=builder.count))  # each record's start
+    past = bisect.bisect_right(ends, parts.chunk_size, 1)  # the first record ending past it
+    end = first + min(past, len(sizes))
+    times = log_times[first:end]
+    index.records.extend(zip(times, ends, strict=False))
+    pack = _MESSAGE_RECORD.pack
+    chunks: list[bytes] = [b""] * (2 * len(times))
+    chunks[0::2] = [pack(OP_MESSAGE, size - 9, channel_id, 0, t, t)
+                    for size, t in zip(sizes, times, strict=False)]
+    chunks[1::2] = datas[first:end]
     builder.record_writer.write(b"".join(chunks))
-    times = log_times[first:k]
     low, high = min(times), max(times)
     builder.message_start_time = low if builder.num_messages == 0 else min(
         builder.message_start_time, low)
     builder.message_end_time = max(builder.message_end_time, high)
-    builder.num_messages += k - first
+    builder.num_messages += end - first
     stats.message_start_time = low if stats.message_count == 0 else min(
         stats.message_start_time, low)
     stats.message_end_time = max(stats.message_end_time, high)
-    stats.channel_message_counts[channel_id] += k - first
-    stats.message_count += k - first
-    return k
+    stats.channel_message_counts[channel_id] += end - first
+    stats.message_count += end - first
+    return end
