@@ -892,3 +892,19 @@ def test_a_sample_is_refused_when_added_not_when_its_batch_is_written(tmp_path: 
         with pytest.raises(BadInputError, match="does not fit in 64 bits"):
             writer.add(EncoderSample(1.0, 2**63, 2))
     assert read_recording(tmp_path / "bad.mcap").samples.records() == (EncoderSample(0.0, 1, 2),)
+
+
+@pytest.mark.parametrize("times", [
+    [0.0, 1e-3, 0.5e-3, 2.0, 2.0, 1.0, 3600.0],  # back in time: held at the one before
+    [-5.0, 0.0, 1e-9, 7.5e-10],  # before the start: clamped to it
+    [1.0, 1e12, 2.0],  # centuries: the one-by-one path
+])
+def test_batch_log_times_are_those_of_one_message_at_a_time(tmp_path: Path,
+                                                            times: list[float]):
+    with RecordingWriter(tmp_path / "t.mcap", META, start_time_ns=START_NS) as writer:
+        cid = writer._register(ENCODERS)
+        last, want = writer._last_ns[cid], []
+        for t in times:
+            last = min(max(writer._ns(t), last), 2**64 - 1)
+            want.append(last)
+        assert writer._stamps(cid, times) == want
