@@ -27,11 +27,13 @@ from typing import TYPE_CHECKING, Any, Final
 
 import msgspec
 import numpy as np
+from numpy.typing import NDArray
 
 if TYPE_CHECKING:
     from sirius_cli.path import PathModel
 
 Pose = tuple[float, float, float]
+FloatArray = NDArray[np.float64]
 Message = dict[str, Any]
 
 ODOM: Final = "odom"
@@ -105,14 +107,15 @@ class _Pose(msgspec.Struct, gc=False):
     orientation: _Quaternion
 
 
-def poses_in_frame(ns: int, poses: Iterable[Pose], frame: str = ODOM) -> Message:
+def poses_in_frame(ns: int, poses: Iterable[Pose] | FloatArray, frame: str = ODOM) -> Message:
     """``foxglove.PosesInFrame``: a path or a set of marked poses.
 
     Each pose encodes (``msgspec.json``) exactly as :func:`pose`'s dict; the quaternions of
     all of them come from one complex exponential, cos(φ/2) + i sin(φ/2), the values
     ``math.cos`` and ``math.sin`` give (tests compare).
     """
-    x, y, phi = np.array(list(poses), dtype=np.float64).reshape(-1, 3).T
+    listed = poses if isinstance(poses, np.ndarray) else list(poses)
+    x, y, phi = np.asarray(listed, dtype=np.float64).reshape(-1, 3).T
     turn = np.exp(0.5j * phi)
     return {"timestamp": timestamp(ns), "frame_id": frame, "poses": [
         _Pose(_Vector3(px, py, 0.0), _Quaternion(0.0, 0.0, qz, qw))
@@ -137,7 +140,14 @@ def log(ns: int, kind: str, detail: str, name: str = "sirius.replay") -> Message
 
 def path_poses(model: PathModel, step: float = PATH_STEP_M) -> list[Pose]:
     """The path's poses in driving order, about ``step`` apart along each piece."""
-    out: list[Pose] = []
+    x, y, phi = path_pose_array(model, step).T
+    return list(zip(x.tolist(), y.tolist(), phi.tolist(), strict=True))
+
+
+def path_pose_array(model: PathModel, step: float = PATH_STEP_M) -> FloatArray:
+    """:func:`path_poses` as an array of rows (X m, Y m, φ rad), for
+    :func:`poses_in_frame` (no tuple a pose)."""
+    rows: list[FloatArray] = []
     for piece in model.pieces:
         r = np.linspace(0.0, piece.r_max, _FINE * max(piece.n_samples, 2))
         x, y, phi = piece.poses(r)
@@ -149,9 +159,8 @@ def path_poses(model: PathModel, step: float = PATH_STEP_M) -> list[Pose]:
         at = np.interp(np.linspace(0.0, arc[-1], count), arc, r) if arc[-1] > 0.0 else (
             np.array([0.0, piece.r_max]))
         at[0], at[-1] = 0.0, piece.r_max
-        x, y, phi = piece.poses(at)
-        out += zip(x.tolist(), y.tolist(), phi.tolist(), strict=True)
-    return out
+        rows.append(np.column_stack(piece.poses(at)))
+    return np.concatenate(rows) if rows else np.empty((0, 3))
 
 
 def stop_poses(model: PathModel) -> list[Pose]:

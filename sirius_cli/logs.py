@@ -87,6 +87,7 @@ import msgspec
 import numpy as np
 import zstandard
 from mcap.exceptions import McapError
+from numpy.typing import NDArray
 
 from sirius_cli import __version__, foxglove, mcapfile
 from sirius_cli.config import RobotGeometry
@@ -730,7 +731,8 @@ class _LogWriter:
         self._write(cid, _ENCODER.encode(message),
                     stamp["sec"] * 1_000_000_000 + stamp["nsec"])
 
-    def add_path(self, poses: Iterable[Pose], stops: Iterable[Pose]) -> None:
+    def add_path(self, poses: Iterable[Pose] | NDArray[np.float64],
+                 stops: Iterable[Pose]) -> None:
         """The recorded path, for Foxglove: its poses and its stops (t = 0)."""
         ns = self._ns(0.0)
         self.add_foxglove("/foxglove/path", foxglove.POSES_IN_FRAME,

@@ -618,7 +618,7 @@ def _add_foxglove_path(writer: RecordingWriter, config: SiriusConfig) -> None:
         model = build_path(writer.columns(), config.geometry, source=str(writer.path))
     except BadInputError:
         return
-    writer.add_path(foxglove.path_poses(model), foxglove.stop_poses(model))
+    writer.add_path(foxglove.path_pose_array(model), foxglove.stop_poses(model))
 
 
 # --------------------------------------------------------------------------- the loops
