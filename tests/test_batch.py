@@ -165,6 +165,7 @@ def test_a_failing_trial_is_a_row_not_the_end_of_the_batch(recording: Path) -> N
     assert math.isnan(row.max_e_y)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("chair", "error", "expect"),
     [(FAULTS, (0.01, 0.03, 0.05), COMPLETED),

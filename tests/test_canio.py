@@ -132,6 +132,7 @@ def test_can_logger_writes_and_can_player_replays_mcap(tmp_path: Path) -> None:
         (pytest.approx(m.timestamp, abs=1e-6), m.arbitration_id) for m in frames]
 
 
+@pytest.mark.slow
 def test_logconvert_turns_mcap_into_asc_and_back(tmp_path: Path) -> None:
     source = tmp_path / "source.mcap"
     with McapCanWriter(source) as writer:

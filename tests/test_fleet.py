@@ -225,6 +225,7 @@ def test_nothing_falls_back_to_the_loop_that_the_fleet_models(
     assert len(rows) == 2 * GUARDS.size and calls == ["kanayama"] * GUARDS.size
 
 
+@pytest.mark.slow
 def test_a_fleet_that_fails_leaves_its_trials_to_the_loop(
     recording: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -76,6 +76,7 @@ def test_a_command_runs_after_being_listed(capsys: pytest.CaptureFixture[str]) -
     assert "--from-log" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_completion_completes_commands_and_a_lazy_commands_options() -> None:
     names = _sirius([], env={"_SIRIUS_COMPLETE": "complete_bash", "COMP_WORDS": "sirius re",
                              "COMP_CWORD": "1"})

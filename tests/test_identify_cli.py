@@ -65,6 +65,7 @@ def test_from_a_raw_recording_and_a_run_log(
     assert lag == pytest.approx(0.2, rel=0.05) and abs(delay - 30.0) < 5.0  # the default chair
 
 
+@pytest.mark.slow
 def test_from_any_capture_and_refusing_a_poor_fit(
     drive: dict[str, Path], capsys: pytest.CaptureFixture[str]
 ) -> None:

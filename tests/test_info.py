@@ -99,6 +99,7 @@ def test_a_foreign_mcap_lists_its_channels(tmp_path: Path) -> None:
     assert info.duration == pytest.approx(2.0)
 
 
+@pytest.mark.slow
 def test_stdin_and_a_missing_file() -> None:
     done = subprocess.run([sys.executable, "-m", "sirius_cli", "info", "-"],
                           input=CORRIDOR.read_bytes(), capture_output=True, check=False)

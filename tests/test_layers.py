@@ -11,6 +11,8 @@ import ast
 import functools
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = {"sirius_cli": ROOT / "sirius_cli",
             "sirius_drivers": ROOT / "drivers" / "sirius_drivers"}
@@ -118,6 +120,7 @@ def cycles(edges: dict[str, set[str]]) -> list[list[str]]:
     return sorted(found)
 
 
+@pytest.mark.slow
 def test_the_graph_sees_lazy_imports() -> None:
     # cli imports the command modules inside a function; they must still be edges
     assert "sirius_cli.commands.replay" in graph()["sirius_cli.cli"]

@@ -586,6 +586,7 @@ def test_status_frames_give_their_state_and_bad_ones_count_every_time(tmp_path: 
 # ------------------------------------------- a candump capture without can.Message (issue 18)
 
 
+@pytest.mark.slow
 @FAST
 @given(st.lists(st.tuples(KINDS, st.integers(0, 400)), min_size=1, max_size=120),
        st.booleans(), st.sampled_from([None, 0.3]))

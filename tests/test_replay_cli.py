@@ -126,6 +126,7 @@ def test_run_log_contract_with_the_official_reader(recordings: dict[str, Path],
         assert key in meta
 
 
+@pytest.mark.slow
 def test_a_path_that_fails_check_is_refused_unless_forced(tmp_path: Path,
                                                           capsys: pytest.CaptureFixture[str],
                                                           ) -> None:

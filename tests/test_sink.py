@@ -69,6 +69,7 @@ class FailingWriter(RunLogWriter):
         super().add_state(state)
 
 
+@pytest.mark.slow
 def test_the_process_sink_writes_what_the_direct_one_does(recording: Path, tmp_path: Path
                                                           ) -> None:
     direct = RunLogWriter(tmp_path / "direct.mcap", {})
