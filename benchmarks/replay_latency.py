@@ -155,8 +155,9 @@ def real_time_chair(options: SimOptions) -> SimChairBus:
 def replay_once(recording: Path, config: SiriusConfig, log_dir: Path) -> tuple[TimedLink, str]:
     """One real-time replay of ``recording`` with its run log; the timings and the outcome."""
     loaded = load_path(recording, config)
-    refuse_failing(loaded.model, loaded.config, str(recording), force=False)
-    plan = plan_trial(loaded.model, loaded.config, PathFollower(loaded.config.gains))
+    report = refuse_failing(loaded.model, loaded.config, str(recording), force=False)
+    plan = plan_trial(loaded.model, loaded.config, PathFollower(loaded.config.gains),
+                      tubes=report.tubes)
     bus = real_time_chair(plan.chair)
     link = TimedLink(BusLink(bus, ChairCodec(loaded.config.can)))
     writer = RunLogWriter(log_dir / "run.mcap", {"source_recording": str(recording)})

@@ -65,6 +65,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from sirius_cli.bound import Tube
 from sirius_cli.config import RobotGeometry, SiriusConfig
 from sirius_cli.engine import COMPLETED
 from sirius_cli.errors import BadInputError
@@ -147,6 +148,9 @@ class Source:
     true_end: Pose | None = None
     """Where the simulated chair that made it truly stood at its end, if known
     (:func:`sirius_cli.trial.true_end`): the simulated chairs start there."""
+    tubes: tuple[Tube, ...] = ()
+    """Its leaving tubes (:attr:`sirius_cli.bound.CheckReport.tubes`, with the batch's
+    settings, as its refusal): the supervisor holds every trial to them."""
 
     def model(self) -> PathModel:
         """Its path model (built the same way as :func:`load_path` builds it)."""
@@ -270,7 +274,7 @@ def run_trial(chunk: Chunk, spec: TrialSpec, model: PathModel, reference: PathRe
         chair = spec.point.chair_params(chunk.config.chair)
         plan = plan_trial(model, config, make_controller(spec.controller, config.gains),
                           spec.point.initial_error, chair, spec.point.seed,
-                          chunk.source.true_end)
+                          chunk.source.true_end, chunk.source.tubes)
         if chunk.log_dir is None:
             return _finish(spec, chunk.source, plan, TrialLog(), reference, codec)
         path = _log_path(chunk.log_dir, chunk.source, spec)
@@ -338,7 +342,8 @@ def _run_fleets(chunk: Chunk, model: PathModel, reference: PathReference,
     results: dict[int, TrialResult] = {}
     for group in groups.values():
         try:
-            outcomes = Fleet(model, [trial for _, trial in group], codec, reference).run()
+            outcomes = Fleet(model, [trial for _, trial in group], codec, reference,
+                             tubes=chunk.source.tubes).run()
         except Exception as exc:  # the per-trial loop runs these trials, and words any error row
             logger.warning("lock-step engine failed on %d trial(s) of %s (%s: %s); running them"
                            " in the per-trial loop, which is much slower", len(group),
@@ -375,13 +380,14 @@ def load_sources(
     for item in recordings:
         path = Path(item)
         loaded = load_path(path, config)
-        refusal = None
+        refusal: str | None = None
+        tubes: tuple[Tube, ...] = ()
         try:
-            refuse_failing(loaded.model, loaded.config, str(path), force)
+            tubes = refuse_failing(loaded.model, loaded.config, str(path), force).tubes
         except BadInputError as exc:
             refusal = str(exc)
         sources.append(Source(str(path), file_sha256(path), loaded.recording.samples,
-                              loaded.config.geometry, refusal, loaded.true_end))
+                              loaded.config.geometry, refusal, loaded.true_end, tubes))
     return sources
 
 

@@ -505,6 +505,18 @@ class Waiver:
 
 
 @dataclass(frozen=True)
+class Tube:
+    """Where ``check`` certified the start of a recovery leg only for small errors: over the
+    first ``length`` m of motion distance of the leg leaving the end of piece ``piece``, the
+    projection is unique for d_q ≤ ``radius`` m (the least ``unique_within`` of the waivers
+    there). The supervisor holds the recovery to it (``sirius_cli.engine``)."""
+
+    piece: int
+    length: float
+    radius: float
+
+
+@dataclass(frozen=True)
 class CheckReport:
     """The outcome of a check: the path may be recovered when :attr:`ok`."""
 
@@ -514,6 +526,17 @@ class CheckReport:
     warnings: tuple[str, ...]
     settings: CheckSettings = field(default_factory=CheckSettings)
     waivers: tuple[Waiver, ...] = ()
+
+    @property
+    def tubes(self) -> tuple[Tube, ...]:
+        """The leaving tubes of the braking-side waivers, one per piece that has any."""
+        radius: dict[int, float] = {}
+        for waiver in self.waivers:
+            if waiver.side == SIDE_END and waiver.unique_within is not None:
+                piece = waiver.violation.piece
+                radius[piece] = min(radius.get(piece, waiver.unique_within),
+                                    waiver.unique_within)
+        return tuple(Tube(p, self.settings.neighbourhood_end, r) for p, r in sorted(radius.items()))
 
     @property
     def ok(self) -> bool:

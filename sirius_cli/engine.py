@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sirius_cli import elementwise as ew
+from sirius_cli.bound import Tube
 from sirius_cli.config import RecoveryTuning, SiriusConfig
 from sirius_cli.control import (
     Controller,
@@ -58,6 +59,7 @@ from sirius_cli.recovery import (
     breached,
     failure_reason,
     k_mov_at,
+    leaving_reason,
     limit_breach,
     measured_speed,
     mismatch_reason,
@@ -462,7 +464,7 @@ class EngineStep:
 
 
 _COLUMNS = ("r", "r_dot", "nu", "omega", "leg_start", "t_prev", "px", "py", "pphi", "since",
-            "remaining", "theta_t")
+            "remaining", "theta_t", "leg_metres")
 _WHEELS = ("residual", "measured", "sent", "theta")
 """Per-wheel columns (N, 2): the filtered residual of the measured speed outside the
 mismatch guard's band; the measured speed; the last command sent (rad/s); and the last
@@ -504,11 +506,16 @@ class RecoveryEngine:
         on it).
     follower
         The controller of every trial.
+    tubes
+        Where ``sirius check`` certified a leg's start only for small errors
+        (:attr:`sirius_cli.bound.CheckReport.tubes`): over its first ``length`` m the
+        recovery aborts when d_q exceeds ``radius``.
     """
 
     model: PathModel
     configs: Sequence[SiriusConfig]
     follower: Follower
+    tubes: Sequence[Tube] = ()
     stack: PieceStack = field(init=False)
     tables: MotionTables = field(init=False)
     settings: Settings = field(init=False)
@@ -516,6 +523,7 @@ class RecoveryEngine:
     _wheels: dict[str, FloatArray] = field(init=False)
     _drives: FloatArray = field(init=False)
     _rows: dict[int, Settings] = field(init=False, default_factory=dict)
+    _tube: tuple[FloatArray, FloatArray] = field(init=False)
     _subset: tuple[IntArray, Settings] | None = field(init=False, default=None)
     _leg: IntArray = field(init=False)
     _plan: IntArray = field(init=False)
@@ -542,6 +550,11 @@ class RecoveryEngine:
         self._off = np.full(n, np.nan)
         self._leg = np.zeros(n, dtype=np.intp)
         self._jumps = np.zeros(n, dtype=np.intp)
+        tube = {t.piece: t for t in self.tubes}
+        self._tube = (np.array([tube[p.index].length if p.index in tube else 0.0
+                                for p in self.stack.pieces]),
+                      np.array([tube[p.index].radius if p.index in tube else np.inf
+                                for p in self.stack.pieces]))
         self._flags = {name: np.zeros(n, dtype=bool)
                        for name in ("started", "moved", "ramping", "measured")}
 
@@ -629,6 +642,8 @@ class RecoveryEngine:
             return ABORTED, stall_reason(piece, float(_at(step.stalled, j)))
         if kind is Verdict.MISMATCH:
             return ABORTED, self._mismatch(trial)
+        if kind is Verdict.LEAVING:
+            return ABORTED, leaving_reason(piece, float(_at(v.d_q, j)), float(self._tube[1][leg]))
         limits = self.configs[trial].limits
         if kind is Verdict.OVERSHOT:
             left = float(self.tables.remaining(leg, r))
@@ -689,13 +704,17 @@ class RecoveryEngine:
         self._best[ids] = best
         self._put(ids, since=since, remaining=remaining)
         breach = breached(v.e_x, v.e_y, v.e_phi, v.d_q, v.nu, v.omega, s, s.k_phi)
+        # where check certified the leg's start only for small errors, hold it to them
+        length, radius = self._tube
+        along = self._cols["leg_metres"][ids] - remaining
+        leaving = (along <= length[legs]) & (v.d_q > radius[legs])
         # a jump goes on driving: it waits for the chair to be within jump_distance; the end
         # stops it: it comes when a zero command lets the chair coast to within rest_distance
         last = legs == self.legs - 1
         within = ew.select(last, s.rest_distance, s.jump_distance)
         coasting = ew.select(last, self._coast(ids, s), 0.0)
         code = verdict(v.status, breach, t - since, remaining, speed, s, s.e_x_max, coasting,
-                       mismatched, within)
+                       mismatched, within, leaving)
         return code, t - since
 
     # -- the inner loop and the mismatch guard ---------------------------------------------------
@@ -787,8 +806,9 @@ class RecoveryEngine:
         self._leg[ids] = legs
         self._best[ids] = np.inf
         self._flags["ramping"][ids] = False
+        remaining = self.tables.remaining(legs, r)
         self._put(ids, r=r, r_dot=0.0, nu=0.0, omega=0.0, leg_start=t, since=0.0,
-                  remaining=self.tables.remaining(legs, r))
+                  remaining=remaining, leg_metres=remaining)
 
     def _put(self, ids: Rows, **values: Real) -> None:
         for name, value in values.items():
@@ -864,16 +884,20 @@ class Recovery:
     config
         Gains (``k_mov`` nominal, K_φ, b_φ), limits, geometry and the ramp and jump
         thresholds (``config.recovery``).
+    tubes
+        :attr:`RecoveryEngine.tubes`.
     """
 
     path: PathModel
     controller: Controller
     config: SiriusConfig
+    tubes: tuple[Tube, ...] = ()
     finished: bool = field(init=False, default=False)
     _engine: RecoveryEngine = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        self._engine = RecoveryEngine(self.path, (self.config,), follower_for(self.controller))
+        self._engine = RecoveryEngine(self.path, (self.config,), follower_for(self.controller),
+                                      self.tubes)
 
     @property
     def tuning(self) -> RecoveryTuning:

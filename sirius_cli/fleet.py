@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sirius_cli import elementwise as ew
+from sirius_cli.bound import Tube
 from sirius_cli.config import SiriusConfig
 from sirius_cli.control import SolverSettings
 from sirius_cli.engine import (
@@ -198,6 +199,8 @@ class Fleet:
         piece in driving order) and the distance of true positions from it, m.
     settings
         The projection's solver settings.
+    tubes
+        The recording's leaving tubes (:attr:`sirius_cli.bound.CheckReport.tubes`).
     """
 
     model: PathModel
@@ -205,6 +208,7 @@ class Fleet:
     codec: ChairCodec
     reference: Reference
     settings: SolverSettings = field(default_factory=SolverSettings)
+    tubes: Sequence[Tube] = ()
     per_sample: int = 4
     outcomes: list[FleetOutcome] = field(init=False)
     _engine: RecoveryEngine = field(init=False)
@@ -215,7 +219,7 @@ class Fleet:
 
     def __post_init__(self) -> None:
         self._engine = RecoveryEngine(self.model, [t.config for t in self.trials],
-                                      PaperFollower(self.settings))
+                                      PaperFollower(self.settings), self.tubes)
         self.codec.quantise_commands(np.zeros(1), np.zeros(1))  # ValueError: not linear
         self.outcomes = [FleetOutcome(supported=supported(t)) for t in self.trials]
         self._vertices = _Vertices.of(self.model, self.reference, self.per_sample)

@@ -11,11 +11,11 @@ link to that chair that the per-trial loop of ``sirius batch`` drives (:class:`S
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from sirius_cli.bound import CheckSettings, check_path
+from sirius_cli.bound import CheckReport, CheckSettings, Tube, check_path
 from sirius_cli.config import Gains, RobotGeometry, SiriusConfig
 from sirius_cli.control import Controller, PathFollower
 from sirius_cli.engine import Recovery
@@ -109,11 +109,12 @@ def path_model(samples: SampleColumns, geometry: RobotGeometry, source: str) -> 
     return build_path(samples, geometry, source=source)
 
 
-def refuse_failing(model: PathModel, config: SiriusConfig, source: str, force: bool) -> None:
-    """BadInputError when the path fails ``sirius check`` (unless ``force``)."""
+def refuse_failing(model: PathModel, config: SiriusConfig, source: str,
+                   force: bool) -> CheckReport:
+    """The path's ``sirius check`` report; BadInputError when it fails (unless ``force``)."""
     report = check_path(model, CheckSettings.from_config(config))
     if report.ok or force:
-        return
+        return report
     listed = "; ".join(v.describe() for v in report.violations[:3])
     more = f" (+{len(report.violations) - 3} more)" if len(report.violations) > 3 else ""
     raise BadInputError(
@@ -142,20 +143,23 @@ def plan_trial(
     chair: ChairParams | None = None,
     seed: int | None = None,
     true_end: Pose | None = None,
+    tubes: Sequence[Tube] = (),
 ) -> TrialPlan:
     """The recovery of ``model`` from its end pose ⊕ ``initial_error`` (e_x, e_y m; e_φ rad).
 
     ``config.geometry`` is the replaying chair's (odometry and the simulated chair); the path
     model keeps the recording's. ``true_end``: where the simulated chair truly stands at the
     end of the recording (:func:`true_end`), when known; it starts there ⊕ the error, while
-    the odometry starts from the recorded end pose, as on a real chair.
+    the odometry starts from the recorded end pose, as on a real chair. ``tubes``: where
+    ``sirius check`` certified a leg's start only for small errors (:attr:`CheckReport.tubes`),
+    which the supervisor then holds the recovery to.
     """
     start = offset_pose(model.end_pose, initial_error)
     chair_start = start if true_end is None else offset_pose(true_end, initial_error)
     params = chair or ChairParams.from_dynamics(config.chair)
     options = SimOptions(clock="sim", seed=seed, pose=chair_start, params=params,
                          geometry=config.geometry, layout=config.can)
-    return TrialPlan(Recovery(model, controller, config), start, options)
+    return TrialPlan(Recovery(model, controller, config, tuple(tubes)), start, options)
 
 
 @dataclass

@@ -19,11 +19,14 @@ from sirius_cli.batch import (
     evaluate,
     load_path,
     plan_trial,
+    refuse_failing,
     simulate_trial,
 )
+from sirius_cli.bound import Tube
 from sirius_cli.config import ChairDynamics, RecoveryTuning, SiriusConfig
 from sirius_cli.control import PathFollower
-from sirius_cli.engine import COMPLETED, PaperFollower, RecoveryEngine
+from sirius_cli.engine import COMPLETED, PaperFollower, Recovery, RecoveryEngine
+from sirius_cli.kinematics import arc_step, offset_pose
 from sirius_cli.recorder import Recorder, record_sim
 from sirius_cli.replay import Reading, ReplayOutcome, run_link
 from sirius_cli.scenarios import Scenario
@@ -234,3 +237,54 @@ def test_frames_that_come_in_bursts_do_not_upset_the_recovery(turns: Path) -> No
     (smooth, smooth_e_y), (bursty, bursty_e_y) = outcomes
     assert smooth.outcome == bursty.outcome == COMPLETED, bursty.reason
     assert bursty_e_y < smooth_e_y + 0.005
+
+
+UNEVEN = {"motor_tau": 0.15, "motor_tau_left": 0.3, "delay": 0.02, "max_wheel_accel": 4.0,
+          "radius_scale_left": 0.996}
+"""Issue 19's chair: the faster motor stops first, and the chair curls into each stop."""
+
+
+@pytest.fixture(scope="module")
+def curled(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, tuple[Tube, ...]]:
+    """five_pieces recorded on the uneven chair, and the leaving tubes ``check`` gives it."""
+    path = tmp_path_factory.mktemp("curled") / "five_pieces.mcap"
+    here = Path(__file__).resolve().parents[1] / "sample_logs" / "five_pieces.toml"
+    config = replace(SiriusConfig(), chair=LAGGING)
+    with Recorder(path, config) as recorder:
+        record_sim(load_script(here), recorder, seed=1, **UNEVEN)
+    loaded = load_path(path, config)
+    return path, refuse_failing(loaded.model, loaded.config, str(path), force=False).tubes
+
+
+def kicked(path: Path, tubes: tuple[Tube, ...], offset: float) -> str:
+    """Recover ``path`` on a chair that obeys at once (the law's ν, ω integrated exactly),
+    pushed ``offset`` m sideways at each jump; the reason it ended."""
+    config = replace(SiriusConfig(), chair=KINEMATIC, recovery=UNGUARDED)
+    loaded = load_path(path, config)
+    recovery = Recovery(loaded.model, PathFollower(loaded.config.gains), loaded.config, tubes)
+    q, dt = loaded.model.end_pose, 0.01
+    for k in range(30_000):
+        out = recovery.step(k * dt, q)
+        if out.done:
+            return out.abort or "completed"
+        assert out.state is not None
+        q = arc_step(*q, out.state.nu * dt, out.state.omega * dt)
+        if any(e.kind == "jump" for e in out.events):
+            q = offset_pose(q, (0.0, offset, 0.0))
+    raise AssertionError("the recovery did not end")
+
+
+def test_a_chair_off_a_waived_start_by_more_than_its_tube_aborts(
+        curled: tuple[Path, tuple[Tube, ...]]) -> None:
+    """Where ``check`` waived the uniqueness bound next to a fixed point, it certified the
+    leg's start only for d_q within the tube's radius (docs/fixed_points.md): a chair pushed
+    further than that off the path at a jump aborts there, naming the tube; one pushed less
+    goes on. Without tubes (a path where nothing was waived) the same push is not judged."""
+    path, tubes = curled
+    assert tubes, "the uneven chair's braking curls are waived"
+    smallest = min(t.radius for t in tubes)
+    far = kicked(path, tubes, smallest + 0.01)
+    assert "leaving the fixed point onto piece" in far, far
+    assert "within which sirius check found that start unique" in far
+    assert kicked(path, tubes, 0.005) == "completed"
+    assert "leaving the fixed point" not in kicked(path, (), smallest + 0.01)

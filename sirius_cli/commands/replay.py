@@ -141,9 +141,9 @@ def replay(request: ReplayRequest) -> ReplayReport:
     loaded = load_path(request.recording, request.config)
     recording, config, model = loaded.recording, loaded.config, loaded.model
     request = replace(request, config=config)
-    refuse_failing(model, config, str(request.recording), request.force)
+    report = refuse_failing(model, config, str(request.recording), request.force)
     plan = plan_trial(model, config, PathFollower(config.gains), request.initial_error,
-                      request.chair, request.seed, loaded.true_end)
+                      request.chair, request.seed, loaded.true_end, report.tubes)
     codec = ChairCodec(config.can)
     on_sim = _interface(request) == INTERFACE_NAME  # the in-process chair
     # Before the bus: no frame waits while the path is written, and the writer process is
