@@ -71,7 +71,6 @@ from sirius_cli.engine import COMPLETED
 from sirius_cli.errors import BadInputError
 from sirius_cli.fleet import Fleet, FleetOutcome, FleetTrial
 from sirius_cli.fleet import supported as fleet_supports
-from sirius_cli.kinematics import offset_pose
 from sirius_cli.logs import (
     RunLogWriter,
     file_sha256,
@@ -102,6 +101,7 @@ from sirius_cli.trial import (
     plan_trial,
     refuse_failing,
     simulate_trial,
+    start_poses,
 )
 from sirius_drivers.codec import ChairCodec
 
@@ -320,10 +320,8 @@ def _fleet_trial(chunk: Chunk, spec: TrialSpec, model: PathModel) -> FleetTrial 
     try:
         config = trial_config(chunk.config, chunk.source.geometry, spec.point)
         chair = spec.point.chair_params(chunk.config.chair)
-        start = offset_pose(model.end_pose, spec.point.initial_error)
-        true_end = chunk.source.true_end
-        chair_start = start if true_end is None else offset_pose(true_end,
-                                                                 spec.point.initial_error)
+        start, chair_start = start_poses(model, spec.point.initial_error,
+                                         chunk.source.true_end)
     except Exception as exc:  # the per-trial loop words the error row
         logger.debug("trial %d runs in the per-trial loop: %s", spec.index, exc)
         return None

@@ -378,9 +378,7 @@ class MotionTables:
         if isinstance(leg, np.ndarray):
             found: IntArray = grids.first[leg] + grids.interval(leg, ew.as_array(r))
             return found
-        grid = grids.grids[leg]
-        local = int(np.searchsorted(grid, r, side="right")) - 1  # bisect, as interval settles
-        return int(grids.first[leg]) + min(max(local, 0), len(grid) - 2)
+        return int(grids.first[leg]) + grids.interval_of(leg, ew.as_float(r))
 
     def remaining(self, leg: Rows, r: Real) -> Real:
         """:func:`~sirius_cli.recovery.remaining_in` of each trial on its leg, m."""

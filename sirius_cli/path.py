@@ -591,6 +591,12 @@ class StackedGrids:
         found_interval: NDArray[np.intp] = local.astype(np.intp)
         return found_interval
 
+    def interval_of(self, which: int, x: float) -> int:
+        """:meth:`interval` of one x in grid ``which`` (an int): bisect on that grid."""
+        grid = self.grids[which]
+        local = int(np.searchsorted(grid, x, side="right")) - 1
+        return min(max(local, 0), len(grid) - 2)
+
 
 @dataclass(frozen=True, eq=False)
 class PieceStack:

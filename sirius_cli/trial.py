@@ -135,6 +135,15 @@ class TrialPlan:
     chair: SimOptions
 
 
+def start_poses(model: PathModel, initial_error: Pose = (0.0, 0.0, 0.0),
+                true_end: Pose | None = None) -> tuple[Pose, Pose]:
+    """(odometry start, simulated chair's true start) of a trial (:func:`plan_trial`): the
+    recorded end pose ⊕ ``initial_error``, and where the chair truly ended ⊕ the same error
+    (the recorded end when ``true_end`` is not known)."""
+    start = offset_pose(model.end_pose, initial_error)
+    return start, start if true_end is None else offset_pose(true_end, initial_error)
+
+
 def plan_trial(
     model: PathModel,
     config: SiriusConfig,
@@ -154,8 +163,7 @@ def plan_trial(
     ``sirius check`` certified a leg's start only for small errors (:attr:`CheckReport.tubes`),
     which the supervisor then holds the recovery to.
     """
-    start = offset_pose(model.end_pose, initial_error)
-    chair_start = start if true_end is None else offset_pose(true_end, initial_error)
+    start, chair_start = start_poses(model, initial_error, true_end)
     params = chair or ChairParams.from_dynamics(config.chair)
     options = SimOptions(clock="sim", seed=seed, pose=chair_start, params=params,
                          geometry=config.geometry, layout=config.can)

@@ -335,3 +335,16 @@ def test_one_exponential_gives_numpys_cosine_and_sine() -> None:
     phi = np.random.default_rng(3).uniform(-500.0, 500.0, 200_000)
     unit = path_module._unit(phi)
     assert _equal(unit.real, np.cos(phi)) and _equal(unit.imag, np.sin(phi))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.lists(st.integers(-5000, 5000), min_size=2, max_size=12, unique=True),
+                min_size=1, max_size=4),
+       st.lists(st.floats(-60.0, 60.0), min_size=1, max_size=8))
+def test_one_x_finds_the_interval_many_do(grids: list[list[int]], xs: list[float]) -> None:
+    """``StackedGrids.interval_of`` (one trial, a replay) is ``interval`` (the batch), on
+    grids spaced as path grids are (far above the rounding of their stacked keys)."""
+    stacked = path_module.StackedGrids(tuple(np.array(sorted(g)) / 100.0 for g in grids))
+    for which in range(len(grids)):
+        many = stacked.interval(np.full(len(xs), which, dtype=np.intp), np.array(xs))
+        assert [stacked.interval_of(which, x) for x in xs] == many.tolist()
