@@ -702,10 +702,11 @@ class RecoveryEngine:
         self._best[ids] = best
         self._put(ids, since=since, remaining=remaining)
         breach = breached(v.e_x, v.e_y, v.e_phi, v.d_q, v.nu, v.omega, s, s.k_phi)
-        # where check certified the leg's start only for small errors, hold it to them
-        length, radius = self._tube
-        along = self._cols["leg_metres"][ids] - remaining
-        leaving = (along <= length[legs]) & (v.d_q > radius[legs])
+        leaving: Truth = False
+        if self.tubes:  # where check certified a leg's start only for small errors
+            length, radius = self._tube
+            along = self._cols["leg_metres"][ids] - remaining
+            leaving = (along <= length[legs]) & (v.d_q > radius[legs])
         # a jump goes on driving: it waits for the chair to be within jump_distance; the end
         # stops it: it comes when a zero command lets the chair coast to within rest_distance
         last = legs == self.legs - 1
