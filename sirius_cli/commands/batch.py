@@ -46,6 +46,7 @@ from sirius_cli.batch import (
     write_csv,
     write_json,
 )
+from sirius_cli.commands.rendering import report_console
 from sirius_cli.config import config_file, load_config
 from sirius_cli.errors import BadInputError
 from sirius_cli.outputs import probe, refuse_inputs
@@ -193,9 +194,7 @@ def command(
                            "dask" if executor == "dask" else "process", scheduler, seed,
                            keep_logs, config=settings, force=force, progress=progress,
                            engine="loop" if engine == "loop" else "fleet")
-    console = Console()
-    if not console.is_terminal:
-        console = Console(width=120)  # a log file or pipe: room for three controllers
+    console = report_console(120)  # on a pipe: room for three controllers
     render(console, results, time.perf_counter() - started)
     if output is not None:
         typer.echo(f"results: {_write(results, output)}")

@@ -28,6 +28,7 @@ from rich.table import Table
 from rich.text import Text
 
 from sirius_cli.bound import SIDE_START, CheckReport, CheckSettings, PieceStats, check_path
+from sirius_cli.commands.rendering import report_console
 from sirius_cli.config import RobotGeometry, config_file, load_config
 from sirius_cli.errors import ViolationError
 from sirius_cli.logs import Recording, read_recording, recording_geometry
@@ -226,9 +227,7 @@ def command(
     geometry = recording_geometry(recording, settings.geometry)
     report = check_recording(recording, geometry, CheckSettings.from_config(settings))
     to_stdout = is_std(json_path)
-    console = Console(stderr=to_stdout)
-    if not console.is_terminal:  # a pipe or a file: do not squeeze the tables into 80 columns
-        console = Console(width=160, stderr=to_stdout)
+    console = report_console(160, stderr=to_stdout)
     render(console, recording, report)
     if json_path is not None:
         with output_path(json_path, ".json") as target:

@@ -1,4 +1,5 @@
-"""Rendering shared by the commands that run for a while: a live status line."""
+"""Rendering shared by the commands: the console a report is printed on, and a live status
+line for the commands that run for a while."""
 
 from __future__ import annotations
 
@@ -7,6 +8,20 @@ from collections.abc import Callable, Iterator
 
 from rich.console import Console
 from rich.live import Live
+
+
+def report_console(width: int, *, stderr: bool = False) -> Console:
+    """The console a report's tables are printed on: the terminal's width on a terminal,
+    ``width`` columns on a pipe or a file (where rich would squeeze the tables into 80).
+
+    Without rich's highlighter: the report marks up what it colours itself, and the
+    highlighter's regular expressions over every cell were 40 % of printing ``sirius check``'s
+    tables of an hour's recording (issue 18); the text is the same.
+    """
+    console = Console(stderr=stderr, highlight=False)
+    if console.is_terminal:
+        return console
+    return Console(width=width, stderr=stderr, highlight=False)
 
 
 @contextlib.contextmanager
