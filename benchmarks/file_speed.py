@@ -10,7 +10,8 @@ Measured, each the best of ``ROUNDS`` interleaved rounds (this 2-core machine is
 * ``sirius check`` of the recording: CPU (user + system) of the whole process, imports
   included, target ≤ 0.5 s; beside it, in the same run, the interpreter with numpy alone
   (the floor any numpy command pays), the interpreter with the command line's third-party
-  stack (numpy, typer, rich, and the pydantic that typer imports to coerce every option),
+  stack (numpy, typer and rich; typer is held below 0.29, which imports pydantic for every
+  option),
   the same check of the old file, and the same check with sirius's bytecode cached, as an
   installed package has it (this environment sets ``PYTHONDONTWRITEBYTECODE``, and an
   editable install has no bytecode: every run compiles sirius's modules). The reports
@@ -49,7 +50,7 @@ ROUNDS = 5
 SIRIUS = [sys.executable, "-m", "sirius_cli"]
 
 
-STACK = "import numpy, typer, rich.console, rich.table, typer._adapters"
+STACK = "import numpy, typer, rich.console, rich.table, typer.core"
 """What every ``sirius`` command with options imports before sirius does anything."""
 
 

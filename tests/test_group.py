@@ -87,8 +87,22 @@ def test_completion_completes_commands_and_a_lazy_commands_options() -> None:
 
 
 def test_install_completion_writes_the_shell_script(tmp_path: Path) -> None:
-    done = _sirius(["--install-completion", "bash"], env={"HOME": str(tmp_path)})
+    # the shell is the one sirius runs under (typer detects it from the parent process)
+    command = f"{sys.executable} -m sirius_cli --install-completion"
+    done = subprocess.run(["bash", "-c", command], capture_output=True, text=True, check=False,
+                          env={**os.environ, "HOME": str(tmp_path)})
     assert done.returncode == 0, done.stderr
     scripts = list(tmp_path.rglob("sirius*"))
     assert scripts and "_SIRIUS_COMPLETE" in scripts[0].read_text()
     assert str(scripts[0].relative_to(tmp_path)) in (tmp_path / ".bashrc").read_text()
+
+
+def test_a_command_imports_no_pydantic(tmp_path: Path) -> None:
+    # typer 0.29 and later import pydantic to coerce options: 0.09 s of every command's start
+    probe = ("import sys; sys.argv = ['sirius', 'check', '--eps', '0.1', 'missing.mcap']\n"
+             "from sirius_cli.cli import run\n"
+             "code = run()\n"
+             "print(code, 'pydantic' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          check=False, cwd=tmp_path)
+    assert done.stdout.split() == ["2", "False"], done.stderr
