@@ -183,12 +183,11 @@ def _columns(
     return picked[0], picked[1], picked[2], picked[3]
 
 
-def _unit(phi: FloatArray) -> NDArray[np.complex128]:
-    """cos φ + i sin φ, both in one pass (the values of ``np.cos`` and ``np.sin``, bit for
-    bit: the complex exponential of an imaginary number is its sine and cosine; a quarter
-    less CPU than the two calls)."""
-    unit: NDArray[np.complex128] = np.exp(1j * phi)
-    return unit
+def _velocity(nu: FloatArray, phi: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(X', Y') = ν (cos φ, sin φ) (eq. 1 along the path): the cosine and the sine, each a
+    real ufunc over a contiguous array (the complex exponential gives the same bits, but
+    casts φ to complex through a buffer and leaves strided halves: 40 % slower here)."""
+    return nu * np.cos(phi), nu * np.sin(phi)
 
 
 def median(values: FloatArray) -> float:
@@ -358,10 +357,10 @@ class Piece:
             phi, nu = self._body_columns(mids)
         else:
             phi, nu = self._body(mids)
-        heading = _unit(phi)
+        vx, vy = _velocity(nu, phi)
         weight = 0.5 * np.repeat(h, SUB)
-        dx = _by_interval(nu * heading.real).reshape(-1, 3) @ _GAUSS_W * weight
-        dy = _by_interval(nu * heading.imag).reshape(-1, 3) @ _GAUSS_W * weight
+        dx = _by_interval(vx).reshape(-1, 3) @ _GAUSS_W * weight
+        dy = _by_interval(vy).reshape(-1, 3) @ _GAUSS_W * weight
         x0, y0, _ = self.start_pose
         table = np.empty((grid.size + 1, 4))
         table[:, 0] = x0 + np.concatenate(([0.0], np.cumsum(dx)))
@@ -372,9 +371,7 @@ class Piece:
             phi_n, nu_n = _end_to_end(phi_g, phi_e[0]), _end_to_end(nu_g, nu_e[0])
         else:
             phi_n, nu_n = self._body(_end_to_end(grid, self.knots[-1]))
-        heading = _unit(phi_n)
-        table[:, 2] = nu_n * heading.real
-        table[:, 3] = nu_n * heading.imag
+        table[:, 2], table[:, 3] = _velocity(nu_n, phi_n)
         return table
 
     # -- public API ---------------------------------------------------------------------------

@@ -331,10 +331,13 @@ def test_median_is_numpys(values: list[float]) -> None:
     assert path_module.median(np.array(values)) == float(np.median(values))
 
 
-def test_one_exponential_gives_numpys_cosine_and_sine() -> None:
-    phi = np.random.default_rng(3).uniform(-500.0, 500.0, 200_000)
-    unit = path_module._unit(phi)
-    assert _equal(unit.real, np.cos(phi)) and _equal(unit.imag, np.sin(phi))
+def test_the_velocity_is_the_complex_exponentials_to_the_bit() -> None:
+    # path tables built from ν e^{iφ} (as before issue 18's speed-up) are the same bits
+    rng = np.random.default_rng(3)
+    phi, nu = rng.uniform(-500.0, 500.0, 200_000), rng.uniform(-1.0, 1.0, 200_000)
+    unit = np.exp(1j * phi)
+    vx, vy = path_module._velocity(nu, phi)
+    assert _equal(vx, nu * unit.real) and _equal(vy, nu * unit.imag)
 
 
 @settings(max_examples=60, deadline=None)
