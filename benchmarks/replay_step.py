@@ -13,6 +13,12 @@ code (docs/design.md §11). Measured here:
 The two must agree (largest difference printed; the formulas are the same, so it is 0 or a
 rounding of the last bit). Printed: p50, p99 and max per step and the ratios.
 
+Then the same float steps of one log (``bathroom``) paced as on the bus: a sleep of
+``PACE`` between steps, as the replay loop waits for the next encoder frame. On this VM the
+same step costs three to four times as much after the sleep as in the hot loop (the caches
+are cold when the frame comes): the part of ``replay_latency.py``'s figure that is not the
+step's own work, printed beside the hot-loop figure of the same steps.
+
 Run: ``.venv/bin/python benchmarks/replay_step.py``
 """
 
@@ -23,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sirius_cli.config import load_config
+from sirius_cli.config import SiriusConfig, load_config
 from sirius_cli.control import PathFollower
 from sirius_cli.engine import EngineStep, PaperFollower, RecoveryEngine
 from sirius_cli.recovery import StepOutput
@@ -34,6 +40,8 @@ from sirius_drivers.simbus import SimChairBus
 
 LOGS = ("bathroom", "five_pieces", "long_mixed", "corridor")
 HERE = Path(__file__).resolve().parent.parent / "sample_logs"
+PACE = 0.009
+"""s: the sleep before each paced step (the 10 ms period less about a step)."""
 Inputs = tuple[float, tuple[float, float, float], tuple[float, float] | None]
 
 
@@ -64,13 +72,16 @@ def one(value: float) -> np.ndarray:
     return np.array([value])
 
 
-def run(loaded: LoadedPath, calls: list[Inputs], arrays: bool,
+def run(loaded: LoadedPath, calls: list[Inputs], arrays: bool, pace: float = 0.0,
         ) -> tuple[list[float], list[EngineStep]]:
-    """Per-step CPU seconds and the steps, stepping a fresh engine with ``calls``."""
+    """Per-step CPU seconds and the steps, stepping a fresh engine with ``calls`` (after a
+    sleep of ``pace`` seconds before each step, if given)."""
     engine = RecoveryEngine(loaded.model, (loaded.config,), PaperFollower())
     ids = np.zeros(1, dtype=np.intp)
     seconds, steps = [], []
     for t, q, wheels in calls:
+        if pace:
+            time.sleep(pace)
         if arrays:
             w = None if wheels is None else (one(wheels[0]), one(wheels[1]))
             start = time.thread_time()
@@ -122,6 +133,22 @@ def main() -> None:
     print("  ratio floats / arrays      " + "  ".join(f"{a / b:6.2f}x" for a, b in zip(fl, ar,
                                                                                     strict=True)))
     print(f"  largest difference of commands, e_y and r: {worst:.3g}")
+    paced_steps(config)
+
+
+def paced_steps(config: SiriusConfig) -> None:
+    """The float steps of one log, hot and paced as on the bus (see the module docstring)."""
+    loaded = load_path(HERE / f"{LOGS[0]}.mcap", config)
+    calls = capture(loaded)
+    run(loaded, calls[:50], False)
+    hot, _ = run(loaded, calls, False)
+    paced, _ = run(loaded, calls, False, pace=PACE)
+    q = (50.0, 99.0, 100.0)
+    print(f"{LOGS[0]}, {len(hot)} float steps, hot and after a {PACE * 1e3:.0f} ms sleep each:")
+    for name, values in (("hot loop", hot), ("paced (as on the bus)", paced)):
+        print(f"  {name:<27}" + "  ".join(f"{v:7.3f}" for v in np.percentile(values, q) * 1e3))
+    ratio = np.percentile(paced, q) / np.percentile(hot, q)
+    print("  ratio paced / hot          " + "  ".join(f"{v:6.2f}x" for v in ratio))
 
 
 if __name__ == "__main__":
