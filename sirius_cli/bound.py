@@ -97,6 +97,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from sirius_cli.config import RecoveryTuning, SiriusConfig
 from sirius_cli.kinematics import body_speeds
+from sirius_cli.odometry import windowed_speeds
 from sirius_cli.path import InputArrays, PathModel, Piece, median
 from sirius_cli.planner import braking_creep
 
@@ -886,11 +887,11 @@ def check_piece(piece: Piece, settings: CheckSettings) -> PieceCheck:
 
 
 def _wheel_speed_violations(piece: Piece, settings: CheckSettings) -> list[Violation]:
-    """Sample intervals in which a wheel turned faster than ``max_wheel_speed``."""
-    dt = np.diff(piece.t)
-    turned = np.maximum(np.abs(np.diff(piece.theta_right)), np.abs(np.diff(piece.theta_left)))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        speed = np.where(dt > 0.0, turned / dt, np.where(turned > 0.0, np.inf, 0.0))
+    """Sample intervals in which a wheel turned faster than ``max_wheel_speed``, each speed
+    measured over at least :data:`~sirius_cli.odometry.SPEED_WINDOW` (samples that came in
+    one burst of frames are no faster for it)."""
+    speed = np.fmax(windowed_speeds(piece.t, piece.theta_right),
+                    windowed_speeds(piece.t, piece.theta_left))
     out = []
     for k in np.flatnonzero(speed > settings.max_wheel_speed).tolist():
         r0, r1 = float(piece.knots[k]), float(piece.knots[k + 1])

@@ -49,6 +49,7 @@ from sirius_cli.control import (
 from sirius_cli.dynamics import coast, lead_command, limit_command, motor_response
 from sirius_cli.elementwise import Code, Real, Truth
 from sirius_cli.kinematics import arc_step, body_speeds, wheel_speeds
+from sirius_cli.odometry import SPEED_WINDOW
 from sirius_cli.path import PathArrays, PathModel, PathPoint, Piece, PieceStack, StackedGrids
 from sirius_cli.planner import PlanLimits, plan_speeds, wheel_rates
 from sirius_cli.records import Event, ReplayState
@@ -482,9 +483,6 @@ RESIDUAL_TIME = 0.1
 """s: time constant of the low-pass filter on the mismatch guard's residual."""
 MISMATCH_SHARE = 0.2
 """The guard's bound grows by this share of the expected wheel speed."""
-SPEED_WINDOW = 0.005
-"""s: the shortest time over which a wheel speed is measured from the encoder angles (half
-the 10 ms frame period; the estimate is held over shorter gaps)."""
 PERIOD = (0.005, 0.05)
 """s: the range of control periods the inner loop's lead assumes (the last step's)."""
 

@@ -12,11 +12,37 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol
 
+import numpy as np
+
 from sirius_cli.config import RobotGeometry
-from sirius_cli.elementwise import R, R_co
+from sirius_cli.elementwise import FloatArray, R, R_co
 from sirius_cli.kinematics import arc_step, body_speeds
 
 Pose = tuple[float, float, float]
+
+SPEED_WINDOW = 0.005
+"""s: the shortest time over which a wheel speed is measured from the encoder angles (half
+the 10 ms frame period). Frames that come in a burst — an adapter's batch, a catch-up after
+a stall — are microseconds apart, and a count over such a gap is no speed."""
+
+
+def windowed_speeds(t: FloatArray, theta: FloatArray, window: float = SPEED_WINDOW
+                    ) -> FloatArray:
+    """The wheel speed |Δθ| / Δt of each sample interval k → k + 1, rad/s, measured from
+    the latest sample at least ``window`` seconds before sample k + 1 (sample k itself
+    when the frames are regular; from the first sample, if none is that old).
+
+    ``t``: the sample times, s, non-decreasing as the recorder keeps them; ``theta``: the
+    wheel's angles there, rad. NaN where no time has passed at all (a piece whose first
+    samples came in one burst: no speed can be told).
+    """
+    end = t[1:]
+    start = np.searchsorted(t, end - window, side="right") - 1
+    start = np.clip(start, 0, np.arange(len(end)))
+    dt = end - t[start]
+    speed = np.full(len(end), np.nan)
+    np.divide(np.abs(theta[1:] - theta[start]), dt, out=speed, where=dt > 0.0)
+    return speed
 
 
 class GeometryLike(Protocol[R_co]):

@@ -490,6 +490,22 @@ def test_an_impossible_wheel_speed_is_a_violation() -> None:
     assert not [v for v in fine.violations if v.bound == BOUND_WHEEL_SPEED]
 
 
+def test_frames_that_came_in_a_burst_are_no_speeding() -> None:
+    """A stalled adapter delivers the frames it held at once: two samples at one instant,
+    150 counts apart, are an ordinary 1.5 rad/s drive measured over the window — and a
+    corrupt jump in the same burst is still one."""
+    times = [0.01 * k for k in range(40)]
+    times[20] = times[21]  # frame 20 came late, together with frame 21
+    samples = [EncoderSample(t, 150 * k, 150 * k) for k, t in enumerate(times)]
+    report = check_path(build_path(samples, RobotGeometry()), SETTINGS)
+    assert not [v for v in report.violations if v.bound == BOUND_WHEEL_SPEED]
+    jump = [EncoderSample(s.t, s.n_right + (10**9 if k > 20 else 0), s.n_left)
+            for k, s in enumerate(samples)]
+    report = check_path(build_path(jump, RobotGeometry()), SETTINGS)
+    speeding = [v for v in report.violations if v.bound == BOUND_WHEEL_SPEED]
+    assert [v.index_start for v in speeding] == [20]
+
+
 # -- the neighbourhood of a fixed point (docs/fixed_points.md) ------------------------------------
 
 CURL = math.radians(1.0)  # the faster motor stops first: the chair pivots on that wheel

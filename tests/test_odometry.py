@@ -11,7 +11,7 @@ from numpy.testing import assert_allclose
 
 from sirius_cli.config import RobotGeometry
 from sirius_cli.kinematics import wrap_angle
-from sirius_cli.odometry import Odometer, odometry_step
+from sirius_cli.odometry import SPEED_WINDOW, Odometer, odometry_step, windowed_speeds
 
 GEOMETRY = RobotGeometry()
 C = GEOMETRY.counts_per_rad
@@ -84,3 +84,23 @@ def test_wrap_angle_is_the_ieee_remainder_into_the_half_open_interval(angle: flo
     assert min(gap, abs(gap - 2.0 * math.pi)) <= 1e-15 * max(1.0, abs(angle))
     if -math.pi < angle <= math.pi:
         assert wrapped == angle
+
+
+def test_regular_frames_give_each_intervals_own_speed() -> None:
+    t = np.arange(50) * 0.01
+    theta = np.cumsum(np.random.default_rng(1).uniform(-0.05, 0.05, 50))
+    assert_allclose(windowed_speeds(t, theta), np.abs(np.diff(theta)) / np.diff(t))
+
+
+def test_a_burst_is_measured_over_the_window() -> None:
+    # frame 2, taken at 0.02 s, came late, with frame 3 (a stalled adapter's catch-up)
+    t = np.array([0.0, 0.01, 0.03, 0.03, 0.04])
+    theta = np.array([0.0, 0.02, 0.04, 0.06, 0.08])  # 2 rad/s throughout
+    assert_allclose(windowed_speeds(t, theta), [2.0, 1.0, 2.0, 2.0])  # never a zero gap
+
+
+def test_a_piece_that_starts_with_a_burst_has_no_speed_there() -> None:
+    t = np.array([0.0, 0.0, 0.01 + SPEED_WINDOW])
+    speeds = windowed_speeds(t, np.array([0.0, 1.0, 1.03]))
+    assert math.isnan(speeds[0])
+    assert_allclose(speeds[1], 0.03 / (0.01 + SPEED_WINDOW))

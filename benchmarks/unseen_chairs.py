@@ -1,0 +1,192 @@
+"""Benchmark: the whole workflow on chairs drawn at random, none of them tuned on.
+
+Where ``robustness_envelope.py`` sweeps a grid of symmetric chairs, this draws each chair's
+parameters at random (seeded; ``--seed`` draws another family) from ranges wider than any
+the recovery was tuned on, the two wheels unlike each other:
+
+* command delay 0–80 ms; right motor lag 0.06–0.4 s, the left one 0.7–1.4 times it;
+* acceleration limits 1.2–20 rad/s², the left one 0.6–1.6 times the right;
+* wheel radii up to ±0.8 % off nominal, each wheel its own;
+* slip up to 2 % (correlated over 2 s); 0–8 % lost frames; 0–3 % delayed (≤ 40 ms, out
+  of order); 0–2 counts of encoder noise.
+
+Each chair goes through what a user does with it, all in simulated time:
+
+1. ``sirius identify``'s live manoeuvre and fit (:func:`~sirius_cli.identify.fit_chair`): the
+   symmetric ``[chair]`` table the user would write down;
+2. ``sirius record`` of the four sample drives (:func:`~sirius_cli.recorder.record_sim`),
+   with that table in the configuration;
+3. ``sirius check`` of each recording with it (refused ones are counted, not replayed);
+4. ``sirius batch``'s engine recovers each recording that passes, on the same chair, started
+   where the chair truly stood at the end of its recording, with the path follower and
+
+   * ``identified``: the table of step 1;
+   * ``default``: the ``[chair]`` table sirius ships (a user who never ran ``identify``).
+
+Printed: each chair, then per table the trials, aborts (with their reasons), the worst
+max |e_y| and the worst distance from the true start at rest — the worst case, with the
+chair it came on. The targets of issue 15 for a matched table are no abort, max |e_y| ≤
+1.5 cm and rest ≤ 1.5 cm; they are printed beside the figures, not asserted.
+
+Run: ``.venv/bin/python benchmarks/unseen_chairs.py [--chairs 12] [--seed 2026] [--workers 1]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import random
+import tempfile
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from sirius_cli.batch import TrialResult, evaluate, load_path
+from sirius_cli.bound import CheckSettings, check_path
+from sirius_cli.config import ChairDynamics, SiriusConfig
+from sirius_cli.identify import drive_manoeuvre, fit_chair, manoeuvre
+from sirius_cli.recorder import Recorder, record_sim
+from sirius_cli.scenarios import Scenario
+from sirius_drivers.chair import ChairParams
+from sirius_drivers.script import load_script
+from sirius_drivers.simbus import SimChairBus
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPTS = [ROOT / "sample_logs" / f"{name}.toml"
+           for name in ("bathroom", "corridor", "five_pieces", "long_mixed")]
+TARGET_E_Y = 0.015
+"""m: issue 15's target for max |e_y| with a matched table (printed, not asserted)."""
+TARGET_REST = 0.015
+"""m: issue 15's target for the distance from the start at rest."""
+
+
+@dataclass(frozen=True)
+class Chair:
+    """One chair drawn at random: the simulated chair's settings (``ChairParams`` names)."""
+
+    number: int
+    params: dict[str, float]
+
+    @property
+    def name(self) -> str:
+        p = self.params
+        return (f"chair {self.number} (lag {p['motor_tau']:.2f}/{p['motor_tau_left']:.2f} s, "
+                f"delay {p['delay'] * 1e3:.0f} ms, accel {p['max_wheel_accel']:.1f}/"
+                f"{p['max_wheel_accel_left']:.1f}, radii {p['radius_scale_right']:.4f}/"
+                f"{p['radius_scale_left']:.4f}, drop {p['drop_rate']:.0%})")
+
+
+def draw(number: int, rng: random.Random) -> Chair:
+    """One chair from the family of the module docstring."""
+    lag = rng.uniform(0.06, 0.4)
+    accel = rng.uniform(1.2, 20.0)
+    params = {
+        "delay": rng.uniform(0.0, 0.08),
+        "motor_tau": lag,
+        "motor_tau_left": lag * rng.uniform(0.7, 1.4),
+        "max_wheel_accel": accel,
+        "max_wheel_accel_left": accel * rng.uniform(0.6, 1.6),
+        "radius_scale_right": 1.0 + rng.uniform(-0.008, 0.008),
+        "radius_scale_left": 1.0 + rng.uniform(-0.008, 0.008),
+        "slip": rng.uniform(0.0, 0.02),
+        "drop_rate": rng.uniform(0.0, 0.08),
+        "delay_rate": rng.uniform(0.0, 0.03),
+        "delay_max": 0.04,
+        "encoder_noise": rng.uniform(0.0, 2.0),
+    }
+    return Chair(number, params)
+
+
+def identify(chair: Chair, seed: int) -> ChairDynamics:
+    """The ``[chair]`` table ``sirius identify`` would write for ``chair``."""
+    bus = SimChairBus(params=ChairParams(**chair.params), seed=seed)
+    try:
+        run = drive_manoeuvre(bus, bus.node.codec, manoeuvre(), bus.chair.geometry,
+                              clock=lambda: bus.now)
+    finally:
+        bus.shutdown()
+    return fit_chair(run.excitation()).dynamics()
+
+
+def record(chair: Chair, table: ChairDynamics, script: Path, out: Path) -> Path:
+    """Drive ``script`` on ``chair`` and record it as ``sirius record`` does."""
+    target = out / f"{script.stem}.mcap"
+    with Recorder(target, replace(SiriusConfig(), chair=table)) as recorder:
+        record_sim(load_script(script), recorder, seed=chair.number, **chair.params)
+    return target
+
+
+def checked(paths: Sequence[Path], table: ChairDynamics) -> tuple[list[Path], list[Path]]:
+    """(recordings that pass ``sirius check`` with ``table``, those it refuses)."""
+    good, bad = [], []
+    for path in paths:
+        loaded = load_path(path, replace(SiriusConfig(), chair=table))
+        report = check_path(loaded.model, CheckSettings.from_config(loaded.config))
+        (good if report.ok else bad).append(path)
+    return good, bad
+
+
+def scenario(name: str, chair: Chair, table: ChairDynamics) -> Scenario:
+    """The trials on ``chair`` (``chair.*``) recovered with ``table`` (``model.*``)."""
+    settings = {f"chair.{k}": v for k, v in chair.params.items()}
+    settings |= {f"model.{k}": getattr(table, k) for k in
+                 ("motor_lag", "delay", "max_wheel_accel", "max_wheel_speed")}
+    return Scenario(name, axes=tuple((k, (v,)) for k, v in settings.items()), seeds=(7,))
+
+
+def summary(label: str, rows: Sequence[tuple[Chair, TrialResult]]) -> str:
+    """Trials, aborts with their reasons, and the worst e_y and rest distance, and where."""
+    done = [(c, r) for c, r in rows if r.outcome == "completed"]
+    aborts = [(c, r) for c, r in rows if r.outcome != "completed"]
+    worst_y = max(rows, key=lambda cr: cr[1].max_e_y)
+    line = (f"{label:10s} {len(rows):3d} trials, {len(aborts)} aborts | worst max|e_y| "
+            f"{worst_y[1].max_e_y * 100:.2f} cm (target {TARGET_E_Y * 100:.1f}; "
+            f"{Path(worst_y[1].recording).stem} on chair {worst_y[0].number})")
+    if done:
+        rest = max(done, key=lambda cr: cr[1].end_distance_true)
+        line += (f" | worst rest {rest[1].end_distance_true * 100:.2f} cm (target "
+                 f"{TARGET_REST * 100:.1f}; {Path(rest[1].recording).stem} on chair "
+                 f"{rest[0].number})")
+    for chair, r in aborts:
+        line += f"\n    abort: {Path(r.recording).stem} on chair {chair.number}: {r.reason}"
+    return line
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--chairs", type=int, default=12)
+    parser.add_argument("--seed", type=int, default=2026)
+    parser.add_argument("--workers", type=int, default=1)
+    args = parser.parse_args()
+    rng = random.Random(args.seed)
+    start = time.perf_counter()
+    results: dict[str, list[tuple[Chair, TrialResult]]] = {"identified": [], "default": []}
+    refused: list[str] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in range(args.chairs):
+            chair = draw(n + 1, rng)
+            table = identify(chair, seed=args.seed + n)
+            folder = Path(tmp) / f"chair{n}"
+            folder.mkdir()
+            good, bad = checked([record(chair, table, s, folder) for s in SCRIPTS], table)
+            refused += [f"{p.stem} on chair {chair.number}" for p in bad]
+            cases = [scenario("identified", chair, table),
+                     scenario("default", chair, ChairDynamics())]
+            for row in evaluate(good, cases, controllers=("pf",), workers=args.workers):
+                results[row.scenario].append((chair, row))
+            print(f"{chair.name}: identified lag {table.motor_lag:.3f} s, delay "
+                  f"{table.delay * 1e3:.0f} ms, accel {table.max_wheel_accel:.1f}; "
+                  f"{len(good)} pass check, {len(bad)} refused "
+                  f"({time.perf_counter() - start:.0f} s)", flush=True)
+    print()
+    for label, rows in results.items():
+        if rows:
+            print(summary(label, rows))
+    print(f"recordings check refused: {len(refused)} of {args.chairs * len(SCRIPTS)}")
+    for item in refused:
+        print(f"    {item}")
+    print(f"wall time {time.perf_counter() - start:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
