@@ -7,8 +7,8 @@ the recovery was tuned on, the two wheels unlike each other:
 * command delay 0–80 ms; right motor lag 0.06–0.4 s, the left one 0.7–1.4 times it;
 * acceleration limits 1.2–20 rad/s², the left one 0.6–1.6 times the right;
 * wheel radii up to ±0.8 % off nominal, each wheel its own;
-* slip up to 2 % (correlated over 2 s); 0–8 % lost frames; 0–3 % delayed (≤ 40 ms, out
-  of order); 0–2 counts of encoder noise.
+* 0–8 % lost frames; 0–3 % delayed (up to 40 ms, the frames behind a late one waiting for
+  it: bursts); 0–2 counts of encoder noise.
 
 Each chair goes through what a user does with it, all in simulated time:
 
@@ -21,7 +21,12 @@ Each chair goes through what a user does with it, all in simulated time:
    where the chair truly stood at the end of its recording, with the path follower and
 
    * ``identified``: the table of step 1;
-   * ``default``: the ``[chair]`` table sirius ships (a user who never ran ``identify``).
+   * ``default``: the ``[chair]`` table sirius ships (a user who never ran ``identify``);
+   * ``slip``: the identified table, the wheels slipping (``SLIP``, relative, correlated
+     over 2 s) while the chair *recovers* (the recording was made without). Encoders do not
+     see slip: the odometry the recovery follows drifts from the true pose, and the rest
+     distance measures that drift, not the controller — the limit of recovering by
+     odometry alone (docs/design.md §12).
 
 Printed: each chair, then per table the trials, aborts (with their reasons), the worst
 max |e_y| and the worst distance from the true start at rest — the worst case, with the
@@ -58,6 +63,8 @@ TARGET_E_Y = 0.015
 """m: issue 15's target for max |e_y| with a matched table (printed, not asserted)."""
 TARGET_REST = 0.015
 """m: issue 15's target for the distance from the start at rest."""
+SLIP = 0.002
+"""Standard deviation of the relative wheel slip of the ``slip`` case."""
 
 
 @dataclass(frozen=True)
@@ -88,7 +95,6 @@ def draw(number: int, rng: random.Random) -> Chair:
         "max_wheel_accel_left": accel * rng.uniform(0.6, 1.6),
         "radius_scale_right": 1.0 + rng.uniform(-0.008, 0.008),
         "radius_scale_left": 1.0 + rng.uniform(-0.008, 0.008),
-        "slip": rng.uniform(0.0, 0.02),
         "drop_rate": rng.uniform(0.0, 0.08),
         "delay_rate": rng.uniform(0.0, 0.03),
         "delay_max": 0.04,
@@ -126,9 +132,10 @@ def checked(paths: Sequence[Path], table: ChairDynamics) -> tuple[list[Path], li
     return good, bad
 
 
-def scenario(name: str, chair: Chair, table: ChairDynamics) -> Scenario:
-    """The trials on ``chair`` (``chair.*``) recovered with ``table`` (``model.*``)."""
-    settings = {f"chair.{k}": v for k, v in chair.params.items()}
+def scenario(name: str, chair: Chair, table: ChairDynamics, slip: float = 0.0) -> Scenario:
+    """The trials on ``chair`` (``chair.*``, its wheels slipping by ``slip``) recovered with
+    ``table`` (``model.*``)."""
+    settings = {f"chair.{k}": v for k, v in {**chair.params, "slip": slip}.items()}
     settings |= {f"model.{k}": getattr(table, k) for k in
                  ("motor_lag", "delay", "max_wheel_accel", "max_wheel_speed")}
     return Scenario(name, axes=tuple((k, (v,)) for k, v in settings.items()), seeds=(7,))
@@ -160,7 +167,8 @@ def main() -> None:
     args = parser.parse_args()
     rng = random.Random(args.seed)
     start = time.perf_counter()
-    results: dict[str, list[tuple[Chair, TrialResult]]] = {"identified": [], "default": []}
+    results: dict[str, list[tuple[Chair, TrialResult]]] = {"identified": [], "default": [],
+                                                          "slip": []}
     refused: list[str] = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in range(args.chairs):
@@ -171,7 +179,8 @@ def main() -> None:
             good, bad = checked([record(chair, table, s, folder) for s in SCRIPTS], table)
             refused += [f"{p.stem} on chair {chair.number}" for p in bad]
             cases = [scenario("identified", chair, table),
-                     scenario("default", chair, ChairDynamics())]
+                     scenario("default", chair, ChairDynamics()),
+                     scenario("slip", chair, table, slip=SLIP)]
             for row in evaluate(good, cases, controllers=("pf",), workers=args.workers):
                 results[row.scenario].append((chair, row))
             print(f"{chair.name}: identified lag {table.motor_lag:.3f} s, delay "

@@ -120,6 +120,7 @@ KIND_CURVATURE_JUMP = "curvature_jump"
 
 SIDE_START = "start"
 SIDE_END = "end"
+SIDE_TUBE = "tube"
 WAIVABLE = (BOUND_SIMPLIFIED, BOUND_EQ13, BOUND_UNIQUENESS)
 """The bounds a fixed point's neighbourhood waives: the forms of projection uniqueness.
 Fixed points inside a piece and implausible wheel speeds are never waived."""
@@ -376,6 +377,12 @@ class CheckSettings:
         than ``near_point`` (m of motion distance; ``jump_distance``) from the fixed point —
         closer, a non-unique projection moves the desired point no further than a jump does.
         ρ from :func:`leaving_tube`.
+    tube_error
+        m: anywhere else in a piece a violation is waived only if the projection is unique
+        for every d_q up to more than this at every point of the stretch, and the supervisor
+        then holds the recovery to that d_q there (:attr:`CheckReport.tubes`): ε/2, half
+        the error ellipse the bound asks uniqueness for (``docs/fixed_points.md``, "Inside
+        a piece"). 0 waives nothing there.
     b_phi
         b_φ, m: the heading's weight in the motion distance √(ν² + b_φ²ω²) that measures L.
     """
@@ -394,6 +401,7 @@ class CheckSettings:
     b_phi: float = 0.25
     leaving_error: float = leaving_tube(_DEFAULTS.recovery)
     near_point: float = _DEFAULTS.recovery.jump_distance
+    tube_error: float = 0.05
 
     @classmethod
     def from_config(cls, config: SiriusConfig) -> CheckSettings:
@@ -411,6 +419,7 @@ class CheckSettings:
             b_phi=gains.b_phi,
             leaving_error=leaving_tube(config.recovery),
             near_point=config.recovery.jump_distance,
+            tube_error=0.5 * limits.epsilon,
         )
 
     @property
@@ -481,39 +490,48 @@ class Violation:
 
 @dataclass(frozen=True)
 class Waiver:
-    """A uniqueness violation not held against the path: it lies wholly in a fixed point's
-    neighbourhood (``docs/fixed_points.md``).
+    """A uniqueness violation not held against the path (``docs/fixed_points.md``): it lies
+    wholly in a fixed point's neighbourhood, or the recovery is held to a tube there.
 
-    ``side``: ``"start"`` — the piece's first sample, where the chair pulled away (the
-    recovery arrives there and jumps); ``"end"`` — its last, where the chair braked (the
-    recovery leaves from there, at the replay's start or after a jump). ``fixed_point``: the
-    recording's sample index of that point. ``reach``: motion distance from the fixed point
-    to the far end of the violated stretch, m (≤ ``neighbourhood``, L). On the braking side
-    ``unique_within``: the largest d_q (m) for which the projection is unique over the part
-    of the stretch beyond ``near_point`` (:func:`unique_radius`; ``None``: no error breaks
-    it there, or the stretch lies wholly within ``near_point``), above ``leaving_error``
-    (ρ, m); on the pull-away side both are ``None``.
+    ``side``: ``"start"`` — within the neighbourhood of the piece's first sample, where the
+    chair pulled away (the recovery arrives there and jumps); ``"end"`` — of its last, where
+    the chair braked (the recovery leaves from there, at the replay's start or after a
+    jump); ``"tube"`` — anywhere else, where the projection is still unique for every d_q
+    the supervisor lets the recovery have there. ``fixed_point``: the recording's sample
+    index of that point (``None`` for a tube). ``reach``: motion distance from the fixed
+    point to the far end of the violated stretch, m (≤ ``neighbourhood``, L; for a tube the
+    distance to the nearer end, and ``neighbourhood`` NaN). On the braking side and for a
+    tube ``unique_within``: the largest d_q (m) for which the projection is unique over the
+    stretch (:func:`unique_radius`; on the braking side beyond ``near_point``, ``None``: no
+    error breaks it there, or the stretch lies wholly within ``near_point``), above
+    ``leaving_error`` (ρ, m); on the pull-away side both are ``None``. ``certified``: the
+    stretch of the piece, (r_start, r_end), over which the recovery must keep d_q within
+    ``unique_within`` (the supervisor aborts beyond it: :attr:`CheckReport.tubes`): the
+    braking neighbourhood, or the violated stretch; ``None`` on the pull-away side.
     """
 
     violation: Violation
     side: str
-    fixed_point: int
+    fixed_point: int | None
     reach: float
     neighbourhood: float
     reason: str
     unique_within: float | None = None
     leaving_error: float | None = None
+    certified: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
 class Tube:
-    """Where ``check`` certified the start of a recovery leg only for small errors: over the
-    first ``length`` m of motion distance of the leg leaving the end of piece ``piece``, the
-    projection is unique for d_q ≤ ``radius`` m (the least ``unique_within`` of the waivers
-    there). The supervisor holds the recovery to it (``sirius_cli.engine``)."""
+    """Where ``check`` certified a stretch of the path only for small errors: on piece
+    ``piece`` between ``r_start`` and ``r_end`` (its own r) the projection is unique for
+    d_q ≤ ``radius`` m (a waiver's ``unique_within``). The supervisor holds the recovery to
+    it (``sirius_cli.engine``): the braking neighbourhood a leg leaves a fixed point
+    through, or a stretch inside a piece whose uniqueness bound was waived for the tube."""
 
     piece: int
-    length: float
+    r_start: float
+    r_end: float
     radius: float
 
 
@@ -530,14 +548,10 @@ class CheckReport:
 
     @property
     def tubes(self) -> tuple[Tube, ...]:
-        """The leaving tubes of the braking-side waivers, one per piece that has any."""
-        radius: dict[int, float] = {}
-        for waiver in self.waivers:
-            if waiver.side == SIDE_END and waiver.unique_within is not None:
-                piece = waiver.violation.piece
-                radius[piece] = min(radius.get(piece, waiver.unique_within),
-                                    waiver.unique_within)
-        return tuple(Tube(p, self.settings.neighbourhood_end, r) for p, r in sorted(radius.items()))
+        """The tubes the waivers certified (braking side and inside pieces), in order."""
+        return tuple(Tube(w.violation.piece, *w.certified, w.unique_within)
+                     for w in self.waivers
+                     if w.certified is not None and w.unique_within is not None)
 
     @property
     def ok(self) -> bool:
@@ -808,11 +822,13 @@ def _near(grid: _Grid, violation: Violation, table: tuple[FloatArray, FloatArray
     return _Near(reach, float(np.min(radius, initial=np.inf)))
 
 
-def _waiver(piece: Piece, violation: Violation, near: _Near,
-            settings: CheckSettings) -> Waiver | None:
+def _waiver(piece: Piece, violation: Violation, near: _Near, settings: CheckSettings,
+            table: tuple[FloatArray, FloatArray]) -> Waiver | None:
     """The waiver of ``violation`` if it lies within L of one of the piece's ends (and, on
     the braking side, the projection is unique there for the errors the recovery leaves
-    the fixed point with)."""
+    the fixed point with), or, anywhere, if the projection is unique over the stretch for
+    d_q beyond ρ (a tube the supervisor holds the recovery to). ``table``: the piece's
+    motion distance (r, m) (:func:`sirius_cli.recovery.motion_distance`)."""
     if violation.bound not in WAIVABLE:
         return None
     reach = near.reach
@@ -827,18 +843,32 @@ def _waiver(piece: Piece, violation: Violation, near: _Near,
                     "below jump_speed"),
         )
     tube = settings.leaving_error
-    if reach[1] > settings.neighbourhood_end or near.unique_within <= tube:
-        return None
     unique = _finite(near.unique_within)
+    within = "any error" if unique is None else f"d_q up to {1e3 * unique:.1f} mm"
+    if reach[1] <= settings.neighbourhood_end:
+        if near.unique_within <= tube:
+            return None
+        r, metres = table
+        r_hold = float(np.interp(metres[-1] - settings.neighbourhood_end, metres, r))
+        return Waiver(
+            violation=violation, side=SIDE_END, fixed_point=piece.last_sample,
+            reach=reach[1], neighbourhood=settings.neighbourhood_end, unique_within=unique,
+            leaving_error=tube, certified=(r_hold, piece.r_max),
+            reason=(f"within {1e3 * reach[1]:.1f} mm of the fixed point at sample "
+                    f"{piece.last_sample} (the chair braked into it; the recovery leaves from "
+                    f"there), inside the {1e3 * settings.neighbourhood_end:.1f} mm it crosses "
+                    f"below jump_speed, and the projection is unique there for {within}"
+                    f" (the recovery leaves a fixed point with d_q ≤ {1e3 * tube:.1f} mm)"),
+        )
+    if settings.tube_error <= 0.0 or near.unique_within <= settings.tube_error:
+        return None
     return Waiver(
-        violation=violation, side=SIDE_END, fixed_point=piece.last_sample, reach=reach[1],
-        neighbourhood=settings.neighbourhood_end, unique_within=unique, leaving_error=tube,
-        reason=(f"within {1e3 * reach[1]:.1f} mm of the fixed point at sample "
-                f"{piece.last_sample} (the chair braked into it; the recovery leaves from "
-                f"there), inside the {1e3 * settings.neighbourhood_end:.1f} mm it crosses "
-                "below jump_speed, and the projection is unique there for "
-                + ("any error" if unique is None else f"d_q up to {1e3 * unique:.1f} mm")
-                + f" (the recovery leaves a fixed point with d_q ≤ {1e3 * tube:.1f} mm)"),
+        violation=violation, side=SIDE_TUBE, fixed_point=None, reach=min(reach),
+        neighbourhood=math.nan, unique_within=unique, leaving_error=settings.tube_error,
+        certified=(violation.r_start, violation.r_end),
+        reason=(f"the projection is unique there for {within}, more than the "
+                f"{1e3 * settings.tube_error:.1f} mm (ε/2) a tube needs; the recovery is "
+                "held within it"),
     )
 
 
@@ -856,7 +886,8 @@ def _waive(
     kept, waivers = [], []
     waived = np.zeros(len(grid.r), dtype=bool)
     for v in found:
-        waiver = _waiver(piece, v, _near(grid, v, table, piece.knots, settings), settings)
+        waiver = _waiver(piece, v, _near(grid, v, table, piece.knots, settings), settings,
+                         table)
         if waiver is None:
             kept.append(v)
             continue

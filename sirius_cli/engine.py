@@ -60,7 +60,6 @@ from sirius_cli.recovery import (
     breached,
     failure_reason,
     k_mov_at,
-    leaving_reason,
     limit_breach,
     measured_speed,
     mismatch_reason,
@@ -69,6 +68,7 @@ from sirius_cli.recovery import (
     progress_mark,
     remaining_in,
     stall_reason,
+    tube_reason,
     verdict,
 )
 
@@ -381,6 +381,31 @@ class MotionTables:
             return found
         return int(grids.first[leg]) + grids.interval_of(leg, ew.as_float(r))
 
+    def tube_radii(self, tubes: Sequence[Tube], pieces: Sequence[Piece]) -> FloatArray:
+        """The d_q (m) the recovery may have at each point of the stacked grid: inf, or the
+        radius of the tubes ``check`` certified there (the least where they overlap). A
+        tube covers the grid points of its stretch and the one on either side, so every
+        grid interval that meets the stretch has it at an end (:meth:`tube_radius`)."""
+        radii = np.full(len(self.grids.values), np.inf)
+        leg_of = {piece.index: leg for leg, piece in enumerate(pieces)}
+        for tube in tubes:
+            leg = leg_of[tube.piece]
+            first = int(self.grids.first[leg])
+            grid = self.grids.grids[leg]
+            lo = max(int(np.searchsorted(grid, tube.r_start, side="right")) - 1, 0)
+            hi = min(int(np.searchsorted(grid, tube.r_end, side="left")), len(grid) - 1)
+            span = slice(first + lo, first + hi + 1)
+            radii[span] = np.minimum(radii[span], tube.radius)
+        return radii
+
+    def tube_radius(self, radii: FloatArray, leg: Rows, r: Real) -> Real:
+        """The d_q (m) the recovery may have at r on each leg (:meth:`tube_radii`): the
+        lesser of its grid interval's ends."""
+        k = self._interval(leg, r)
+        if isinstance(k, np.ndarray):
+            return np.minimum(radii[k], radii[k + 1])
+        return min(float(radii[k]), float(radii[k + 1]))
+
     def remaining(self, leg: Rows, r: Real) -> Real:
         """:func:`~sirius_cli.recovery.remaining_in` of each trial on its leg, m."""
         k = self._interval(leg, r)
@@ -503,9 +528,10 @@ class RecoveryEngine:
     follower
         The controller of every trial.
     tubes
-        Where ``sirius check`` certified a leg's start only for small errors
-        (:attr:`sirius_cli.bound.CheckReport.tubes`): over its first ``length`` m the
-        recovery aborts when d_q exceeds ``radius``.
+        Where ``sirius check`` certified a stretch only for small errors
+        (:attr:`sirius_cli.bound.CheckReport.tubes`): the braking neighbourhood a leg
+        leaves a fixed point through, or a stretch inside a piece; on it the recovery aborts
+        when d_q exceeds the tube's radius.
     """
 
     model: PathModel
@@ -519,7 +545,7 @@ class RecoveryEngine:
     _wheels: dict[str, FloatArray] = field(init=False)
     _drives: FloatArray = field(init=False)
     _rows: dict[int, Settings] = field(init=False, default_factory=dict)
-    _tube: tuple[FloatArray, FloatArray] = field(init=False)
+    _radii: FloatArray = field(init=False)
     _subset: tuple[IntArray, Settings] | None = field(init=False, default=None)
     _leg: IntArray = field(init=False)
     _plan: IntArray = field(init=False)
@@ -546,11 +572,7 @@ class RecoveryEngine:
         self._off = np.full(n, np.nan)
         self._leg = np.zeros(n, dtype=np.intp)
         self._jumps = np.zeros(n, dtype=np.intp)
-        tube = {t.piece: t for t in self.tubes}
-        self._tube = (np.array([tube[p.index].length if p.index in tube else 0.0
-                                for p in self.stack.pieces]),
-                      np.array([tube[p.index].radius if p.index in tube else np.inf
-                                for p in self.stack.pieces]))
+        self._radii = self.tables.tube_radii(self.tubes, self.stack.pieces)
         self._flags = {name: np.zeros(n, dtype=bool)
                        for name in ("started", "moved", "ramping", "measured")}
 
@@ -638,8 +660,9 @@ class RecoveryEngine:
             return ABORTED, stall_reason(piece, float(_at(step.stalled, j)))
         if kind is Verdict.MISMATCH:
             return ABORTED, self._mismatch(trial)
-        if kind is Verdict.LEAVING:
-            return ABORTED, leaving_reason(piece, float(_at(v.d_q, j)), float(self._tube[1][leg]))
+        if kind is Verdict.TUBE:
+            radius = self.tables.tube_radius(self._radii, leg, r)
+            return ABORTED, tube_reason(piece, float(_at(v.d_q, j)), ew.as_float(radius))
         limits = self.configs[trial].limits
         if kind is Verdict.OVERSHOT:
             left = float(self.tables.remaining(leg, r))
@@ -700,18 +723,16 @@ class RecoveryEngine:
         self._best[ids] = best
         self._put(ids, since=since, remaining=remaining)
         breach = breached(v.e_x, v.e_y, v.e_phi, v.d_q, v.nu, v.omega, s, s.k_phi)
-        leaving: Truth = False
-        if self.tubes:  # where check certified a leg's start only for small errors
-            length, radius = self._tube
-            along = self._cols["leg_metres"][ids] - remaining
-            leaving = (along <= length[legs]) & (v.d_q > radius[legs])
+        outside: Truth = False
+        if self.tubes:  # where check certified the path only for small errors
+            outside = v.d_q > self.tables.tube_radius(self._radii, legs, v.r)
         # a jump goes on driving: it waits for the chair to be within jump_distance; the end
         # stops it: it comes when a zero command lets the chair coast to within rest_distance
         last = legs == self.legs - 1
         within = ew.select(last, s.rest_distance, s.jump_distance)
         coasting = ew.select(last, self._coast(ids, s), 0.0)
         code = verdict(v.status, breach, t - since, remaining, speed, s, s.e_x_max, coasting,
-                       mismatched, within, leaving)
+                       mismatched, within, outside)
         return code, t - since
 
     # -- the inner loop and the mismatch guard ---------------------------------------------------

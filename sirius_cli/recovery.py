@@ -181,15 +181,16 @@ class Verdict(IntEnum):
     """At the fixed point and slow enough (or a peer reached its end): jump, or end."""
     MISMATCH = 6
     """The wheels do not do what the chair model predicts for the commands: abort."""
-    LEAVING = 7
-    """Leaving a fixed point, d_q is beyond the error for which ``sirius check`` found the
-    leg's start unique (its tube, where the uniqueness bound was waived): abort."""
+    TUBE = 7
+    """d_q is beyond the error for which ``sirius check`` found the projection unique where
+    it waived a uniqueness bound (a tube: the braking neighbourhood a leg leaves a fixed
+    point through, or a stretch inside a piece): abort."""
 
 
 def verdict(status: Code, breach: Truth, stalled_for: R, remaining: R, speed: R,
             tuning: TuningLike[R], overshoot: R | float, coast: R | float = 0.0,
             mismatched: Truth = False, within: R | float | None = None,
-            leaving: Truth = False) -> Code:
+            outside: Truth = False) -> Code:
     """The :class:`Verdict` (an int, or one per trial) of a step with controller ``status``.
 
     ``remaining``: motion distance to the piece's start (m, negative past it); ``speed``:
@@ -199,7 +200,7 @@ def verdict(status: Code, breach: Truth, stalled_for: R, remaining: R, speed: R,
     its delay and lag), so the chair arrives when it will *come to rest* within
     ``within`` of the point (default ``jump_distance``; the end uses ``rest_distance``);
     ``mismatched``: the wheels left the chair model's prediction (:data:`Verdict.MISMATCH`);
-    ``leaving``: the step is outside its leg's leaving tube (:data:`Verdict.LEAVING`).
+    ``outside``: the step is outside the tube ``check`` certified there (:data:`Verdict.TUBE`).
     """
     within = tuning.jump_distance if within is None else within
     failed: Truth = (status != int(Status.OK)) & (status != int(Status.END))
@@ -208,7 +209,7 @@ def verdict(status: Code, breach: Truth, stalled_for: R, remaining: R, speed: R,
     arrived = ended | near
     return ew.select_code(failed, int(Verdict.FAILED), ew.select_code(
         breach, int(Verdict.BREACH), ew.select_code(
-            leaving, int(Verdict.LEAVING), ew.select_code(
+            outside, int(Verdict.TUBE), ew.select_code(
                 mismatched, int(Verdict.MISMATCH), ew.select_code(
                     stalled_for > tuning.stall_time, int(Verdict.STALLED), ew.select_code(
                         remaining < -overshoot, int(Verdict.OVERSHOT),
@@ -238,10 +239,10 @@ def stall_reason(piece: int, stalled: float) -> str:
     return f"no progress along piece {piece} for {stalled:.1f} s (blocked?)"
 
 
-def leaving_reason(piece: int, d_q: float, radius: float) -> str:
-    """The abort reason of a chair outside its leg's leaving tube (d_q, radius in m)."""
-    return (f"d_q = {d_q * 100:.1f} cm leaving the fixed point onto piece {piece}: beyond the "
-            f"{radius * 100:.1f} cm within which sirius check found that start unique")
+def tube_reason(piece: int, d_q: float, radius: float) -> str:
+    """The abort reason of a chair outside the tube ``check`` certified (d_q, radius in m)."""
+    return (f"d_q = {d_q * 100:.1f} cm on piece {piece}: beyond the {radius * 100:.1f} cm "
+            "within which sirius check found the path unique there")
 
 
 def mismatch_reason(wheel: str, measured: float, expected: tuple[float, float],

@@ -23,6 +23,7 @@ from sirius_cli.bound import (
     KIND_STOP,
     SIDE_END,
     SIDE_START,
+    SIDE_TUBE,
     CheckReport,
     CheckSettings,
     ball_axes,
@@ -709,6 +710,40 @@ def test_sharp_clothoid_mid_piece_is_refused() -> None:
                 and w.violation.r_end < 150]
 
 
+def ramp(k_start: float, slope: float, k_end: float) -> Shape:
+    """Curvature from ``k_start`` to ``k_end`` at K' = ``slope`` m⁻²."""
+    length = (k_end - k_start) / slope
+    return lambda u: (length * u, k_start * length * u + 0.5 * slope * (length * u) ** 2)
+
+
+def tightening_turn() -> list[tuple[float, Shape]]:
+    """A tight turn (K = 8 m⁻¹) that tightens to K = 12 at K' = 1000 m⁻² in the middle of a
+    piece: a chair whose motors differ does this when its user steers on in a turn."""
+    return [(3.0, line(1.0)), (2.0, ramp(0.0, 20.0, 8.0)), (1.0, arc(1.0 / 8.0, 0.5)),
+            (0.5, ramp(8.0, 1000.0, 12.0)), (1.0, arc(1.0 / 12.0, 0.5)), (1.0, pause()),
+            (3.0, line(1.0))]
+
+
+def test_a_mild_violation_inside_a_piece_is_held_to_a_tube() -> None:
+    """The tightening turn breaks uniqueness for some errors of the ellipse, but not for
+    d_q up to more than ε/2 (59 mm): check passes it and certifies that tube for the
+    supervisor (docs/fixed_points.md, "Inside a piece")."""
+    segments = tightening_turn()
+    _, report = check(segments)
+    assert report.ok, report.violations
+    tubes = [w for w in report.waivers if w.side == SIDE_TUBE]
+    assert tubes and all(w.fixed_point is None for w in tubes)
+    assert all(w.unique_within is not None and w.unique_within > SETTINGS.tube_error
+               for w in tubes)
+    assert {(t.r_start, t.r_end) for t in report.tubes} >= {w.certified for w in tubes}
+    narrowest = min(t.radius for t in report.tubes)
+    assert narrowest == min(w.unique_within for w in tubes if w.unique_within is not None)
+    _, untubed = check_with(segments, tube_error=0.0)
+    assert not untubed.ok  # the guard: without tubes inside pieces it is refused
+    _, stricter = check_with(segments, tube_error=narrowest)
+    assert not stricter.ok  # and so it is where the tube is narrower than asked for
+
+
 def test_waivers_in_the_json_report() -> None:
     _, report = check(braking_curl(-CURL))
     data = json.loads(json.dumps(report.to_dict(), allow_nan=False))
@@ -716,7 +751,7 @@ def test_waivers_in_the_json_report() -> None:
     assert data["waivers"]
     first = data["waivers"][0]
     assert set(first) == {"violation", "side", "fixed_point", "reach", "neighbourhood", "reason",
-                          "unique_within", "leaving_error"}
+                          "unique_within", "leaving_error", "certified"}
     assert first["leaving_error"] == SETTINGS.leaving_error
     assert first["violation"]["bound"] in {"simplified", "eq13", "uniqueness"}
     assert data["settings"]["neighbourhood_end"] == SETTINGS.neighbourhood_end

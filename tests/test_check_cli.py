@@ -279,9 +279,9 @@ def test_waivers_are_tabled_and_in_the_json(
     report = tmp_path / "report.json"
     code, out, err = sirius(["check", str(rec), "--json", str(report)], capsys)
     assert code == 0, err
-    assert "Waived near fixed points" in out and "braking" in out
+    assert "Waived (near fixed points" in out and "braking" in out
     assert "> 20.0" in out  # unique for d_q beyond the 20 mm the recovery leaves with
-    assert "waived near fixed points)" in out
+    assert "waived: see the table)" in out
     data = json.loads(report.read_text())
     (first, *_) = data["waivers"]
     assert first["side"] == "end"
@@ -289,3 +289,19 @@ def test_waivers_are_tabled_and_in_the_json(
     assert first["leaving_error"] == pytest.approx(0.02)
     assert first["unique_within"] is None or first["unique_within"] > 0.02
     assert data["settings"]["leaving_error"] == pytest.approx(0.02)
+
+
+def test_a_tube_inside_a_piece_is_tabled_and_in_the_json(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A tightening turn inside a piece: passed, held to a tube of more than ε/2."""
+    from tests.test_bound import drive, tightening_turn  # noqa: PLC0415
+
+    rec = write_recording(tmp_path / "turn.mcap", drive(tightening_turn()))
+    report = tmp_path / "report.json"
+    code, out, err = sirius(["check", str(rec), "--json", str(report)], capsys)
+    assert code == 0, err
+    assert "tube" in out and "> 50.0" in out
+    tubes = [w for w in json.loads(report.read_text())["waivers"] if w["side"] == "tube"]
+    assert tubes and all(w["fixed_point"] is None and w["neighbourhood"] is None for w in tubes)
+    assert all(w["unique_within"] > 0.05 and len(w["certified"]) == 2 for w in tubes)

@@ -8,6 +8,7 @@ recovery with the chair model (the ``[chair]`` table) against the kinematic one.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -284,7 +285,42 @@ def test_a_chair_off_a_waived_start_by_more_than_its_tube_aborts(
     assert tubes, "the uneven chair's braking curls are waived"
     smallest = min(t.radius for t in tubes)
     far = kicked(path, tubes, smallest + 0.01)
-    assert "leaving the fixed point onto piece" in far, far
-    assert "within which sirius check found that start unique" in far
+    assert "within which sirius check found the path unique there" in far, far
     assert kicked(path, tubes, 0.005) == "completed"
-    assert "leaving the fixed point" not in kicked(path, (), smallest + 0.01)
+    assert "found the path unique" not in kicked(path, (), smallest + 0.01)
+
+
+def pushed_in(path: Path, tubes: tuple[Tube, ...], offset: float) -> str:
+    """Recover ``path`` on a chair that obeys at once, pushed ``offset`` m sideways once, as
+    it enters the first tube's stretch; the reason it ended."""
+    config = replace(SiriusConfig(), chair=KINEMATIC, recovery=UNGUARDED)
+    loaded = load_path(path, config)
+    recovery = Recovery(loaded.model, PathFollower(loaded.config.gains), loaded.config, tubes)
+    q, dt, pushed, tube = loaded.model.end_pose, 0.01, False, tubes[0]
+    for k in range(30_000):
+        out = recovery.step(k * dt, q)
+        if out.done:
+            return out.abort or "completed"
+        assert out.state is not None
+        q = arc_step(*q, out.state.nu * dt, out.state.omega * dt)
+        inside = out.state.piece == tube.piece and tube.r_start <= out.state.r <= tube.r_end
+        if inside and not pushed:
+            q, pushed = offset_pose(q, (0.0, offset, 0.0)), True
+    raise AssertionError("the recovery did not end")
+
+
+def test_a_chair_off_a_tube_inside_a_piece_aborts_there() -> None:
+    """Where check held a stretch inside a piece to a tube (``bound.SIDE_TUBE``), the
+    supervisor aborts a chair whose d_q there exceeds the tube's radius, naming it, and
+    lets one within it go on; the same push without the tube is not judged."""
+    path = Path(__file__).resolve().parents[1] / "sample_logs" / "five_pieces.mcap"
+    loaded = load_path(path, SiriusConfig())
+    piece = loaded.model.pieces[2]
+    middle = 0.5 * piece.r_max
+    tube = (Tube(piece.index, middle - 2.0, middle + 2.0, 0.03),)
+    far = pushed_in(path, tube, 0.05)
+    assert f"on piece {piece.index}: beyond the 3.0 cm within which sirius check found the " \
+           "path unique there" in far, far
+    assert pushed_in(path, tube, 0.01) == "completed"
+    assert pushed_in(path, (Tube(piece.index, middle - 2.0, middle + 2.0, math.inf),),
+                     0.05) == "completed"

@@ -4,9 +4,10 @@ Reads the recording, builds its path model and checks every piece against the si
 SIRIUS bound, bound (13) and the general uniqueness margin (:mod:`sirius_cli.bound`); lists
 the singular points (stops, unlabelled standstills, fixed points inside a piece, curvature
 jumps), the violations, and the violations waived because they lie wholly in a fixed
-point's neighbourhood (the braking creep and starting pull of an uneven chair,
-``docs/fixed_points.md``), as tables on the terminal and, with ``--json``, the same content
-as a JSON file (``waivers``).
+point's neighbourhood (the braking creep and starting pull of an uneven chair) or because
+the projection there is still unique for every d_q up to more than ε/2 (a tube the
+supervisor then holds the recovery to; ``docs/fixed_points.md``), as tables on the terminal
+and, with ``--json``, the same content as a JSON file (``waivers``).
 
 Exit codes: 0 the path may be recovered; 1 it may not (violations); 2 bad input (not MCAP,
 truncated before its data, wrong schema, fewer than two samples, non-finite values, bad
@@ -27,7 +28,15 @@ from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
-from sirius_cli.bound import SIDE_START, CheckReport, CheckSettings, PieceStats, check_path
+from sirius_cli.bound import (
+    SIDE_END,
+    SIDE_START,
+    SIDE_TUBE,
+    CheckReport,
+    CheckSettings,
+    PieceStats,
+    check_path,
+)
 from sirius_cli.commands.rendering import report_console
 from sirius_cli.config import RobotGeometry, config_file, load_config
 from sirius_cli.errors import ViolationError
@@ -150,9 +159,12 @@ def _unique(within: float | None, tube: float | None) -> str:
     return f"{text} > {1e3 * tube:.1f}"
 
 
+_SIDES = {SIDE_START: "pull-away", SIDE_END: "braking", SIDE_TUBE: "tube"}
+
+
 def _waivers_table(report: CheckReport) -> Table:
-    table = Table(title="Waived near fixed points (the recovery crosses them below jump_speed; "
-                        "braking: unique for every d_q it leaves the point with)")
+    table = Table(title="Waived (near fixed points the recovery crosses them below jump_speed; "
+                        "braking and tubes: unique for every d_q the recovery may have there)")
     for name in ("bound", "piece", "samples", "t s", "fixed point", "side", "reach mm",
                  "allowed mm", "unique for d_q mm", "margin"):
         table.add_column(name)
@@ -160,10 +172,10 @@ def _waivers_table(report: CheckReport) -> Table:
         v = w.violation
         table.add_row(*_cells(
             v.bound, str(v.piece), f"{v.index_start}–{v.index_end}",
-            f"{v.t_start:.2f}–{v.t_end:.2f}", str(w.fixed_point),
-            "pull-away" if w.side == SIDE_START else "braking", f"{1e3 * w.reach:.1f}",
-            f"{1e3 * w.neighbourhood:.1f}", _unique(w.unique_within, w.leaving_error),
-            _num(v.margin, 2),
+            f"{v.t_start:.2f}–{v.t_end:.2f}", "–" if w.fixed_point is None else str(w.fixed_point),
+            _SIDES[w.side], f"{1e3 * w.reach:.1f}",
+            "–" if math.isnan(w.neighbourhood) else f"{1e3 * w.neighbourhood:.1f}",
+            _unique(w.unique_within, w.leaving_error), _num(v.margin, 2),
         ))
     return table
 
@@ -187,7 +199,7 @@ def render(console: Console, recording: Recording, report: CheckReport) -> None:
         console.print(_violations_table(report))
     for warning in report.warnings:
         console.print(f"[yellow]warning: {warning}")
-    waived = f" ({len(report.waivers)} waived near fixed points)" if report.waivers else ""
+    waived = f" ({len(report.waivers)} waived: see the table)" if report.waivers else ""
     verdict = f"[green]ok: the path may be recovered{waived}" if report.ok else (
         f"[red]{len(report.violations)} violation(s): the path may not be recovered"
     )
