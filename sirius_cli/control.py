@@ -307,9 +307,9 @@ def lyapunov_rate(
     return a * nu + k_phi * k_phi * e_phi * omega
 
 
-def exigency(nu: float, omega: float, b_phi: float) -> float:
+def exigency(nu: R, omega: R, b_phi: R | float) -> R:
     """sqrt(ν² + b_φ² ω²), the left side of the motion exigency (5), m/s."""
-    return math.hypot(nu, b_phi * omega)
+    return ew.hypot(nu, b_phi * omega)
 
 
 def circle_cut(a: R, b: R, c: R, radius: R | float) -> tuple[R, R, R, R, Truth]:

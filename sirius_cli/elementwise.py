@@ -130,6 +130,14 @@ def hypot(x: R, y: R | float) -> R:
     return float(np.hypot(x, y))  # math.hypot differs from numpy's in the last bit
 
 
+def atan2(y: R, x: R | float) -> R:
+    """The angle of (x, y), rad in [−π, π] (numpy's for floats too: :mod:`math`'s differs from
+    it in the last bit)."""
+    if isinstance(y, np.ndarray) or isinstance(x, np.ndarray):
+        return np.arctan2(y, x)
+    return float(np.arctan2(y, x))
+
+
 def copysign(x: R, y: R | float) -> R:
     """|x| with the sign of y."""
     if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):

@@ -12,9 +12,9 @@ reading) at once. A step is pure computation: no I/O, no clock; the caller hands
 time and the odometry pose of each trial and sends the command it returns.
 
 The controllers are :class:`Follower` objects: :class:`PaperFollower` (the path follower,
-over arrays) and :class:`PeerFollower` (Kanayama, pure pursuit: their scalar laws run per
-trial, and their steps are judged by the same minimal-distance projection as the
-follower's, so every controller meets the same guards).
+over arrays) and :class:`PeerFollower` (Kanayama, pure pursuit: their laws over the same
+arrays, judged by the same minimal-distance projection as the follower's, so every
+controller meets the same guards).
 """
 
 from __future__ import annotations
@@ -34,7 +34,6 @@ from sirius_cli.bound import Tube
 from sirius_cli.config import RecoveryTuning, SiriusConfig
 from sirius_cli.control import (
     Controller,
-    ControllerState,
     PathFollower,
     Point,
     SolverSettings,
@@ -42,7 +41,6 @@ from sirius_cli.control import (
     StepResult,
     distance,
     newton,
-    project,
     start_r,
     step_values,
 )
@@ -50,7 +48,8 @@ from sirius_cli.dynamics import coast, lead_command, limit_command, motor_respon
 from sirius_cli.elementwise import Code, Real, Truth
 from sirius_cli.kinematics import arc_step, body_speeds, wheel_speeds
 from sirius_cli.odometry import SPEED_WINDOW
-from sirius_cli.path import PathArrays, PathModel, PathPoint, Piece, PieceStack, StackedGrids
+from sirius_cli.path import PathModel, PathPoint, Piece, PieceStack, StackedGrids
+from sirius_cli.peers import Kanayama, Peer, PurePursuit, piece_rows, stack_rows
 from sirius_cli.planner import PlanLimits, plan_speeds, wheel_rates
 from sirius_cli.records import Event, ReplayState
 from sirius_cli.recovery import (
@@ -245,99 +244,67 @@ def _path_of(stack: PieceStack, legs: Rows) -> Callable[[Real], Point]:
 
 @dataclass
 class PeerFollower:
-    """A scalar controller (a peer of :mod:`sirius_cli.peers`) run trial by trial.
+    """A peer of :mod:`sirius_cli.peers` (Kanayama, pure pursuit) over floats or arrays.
 
-    Its command is its own; its errors are those of the minimal-distance projection (7),
-    tracked from the peer's own r, so a peer is judged — and logged — as the follower is,
-    and where that projection fails the step fails (loss of uniqueness is a guard for every
-    controller).
+    Its command is its own (:meth:`~sirius_cli.peers.Peer.values`, the same formulas for one
+    trial and for many); its errors are those of the minimal-distance projection (7),
+    Newton's (:func:`~sirius_cli.control.newton`) from the judge r of each trial's previous
+    step (at first from the peer's own r), so a peer is judged — and logged — as the
+    follower is, and where that projection fails the step fails with its status (loss of
+    uniqueness is a guard for every controller). The judge r are one array element per
+    trial, NaN until a trial's first judged step; :meth:`open` resets them.
     """
 
-    controller: Controller
+    peer: Peer
     settings: SolverSettings = field(default_factory=SolverSettings)
-    _judge: dict[int, float] = field(default_factory=dict)
+    _judge: FloatArray = field(default_factory=lambda: np.zeros(0), init=False, repr=False)
 
     def open(self, stack: PieceStack, ids: Rows, legs: Rows, q: Poses, s: Settings) -> Real:
-        """Each trial's :meth:`Controller.start` on its leg from r_max."""
-        if not isinstance(ids, np.ndarray):
-            return self._start(stack.pieces[int(legs)], ids, _one_pose(q),
-                               ew.as_float(s.k_mov_min))
-        assert isinstance(legs, np.ndarray)
-        poses, k_mov_min = _arrays(q), ew.as_array(s.k_mov_min)
-        out = np.empty(len(ids))
-        for j, (i, leg) in enumerate(zip(ids.tolist(), legs.tolist(), strict=True)):
-            out[j] = self._start(stack.pieces[leg], i, _pose(poses, j), float(k_mov_min[j]))
-        return out
-
-    def _start(self, piece: Piece, trial: int, q: Pose, k_mov_min: float) -> float:
-        self._judge.pop(trial, None)
-        start = self.controller.start(piece, q, SIGMA, k_mov_min, r_guess=piece.r_max)
-        return float(start.r)
+        """Each trial starts its leg at r_max (:meth:`~sirius_cli.peers.Kanayama.start` from
+        ``r_guess`` = r_max), unjudged."""
+        size = int(np.max(ids)) + 1
+        if size > len(self._judge):
+            self._judge = np.concatenate((self._judge, np.full(size - len(self._judge), np.nan)))
+        self._judge[ids] = np.nan
+        r_end: Real = stack.r_max[legs]
+        return r_end if isinstance(legs, np.ndarray) else float(r_end)
 
     def step(self, stack: PieceStack, ids: Rows, legs: Rows, q: Poses, prev: Previous,
              dt: Real, k_mov: Real, s: Settings) -> StepResult:
-        """Each trial's scalar step, judged by the projection (stacked into arrays for many
-        trials)."""
-        if not isinstance(ids, np.ndarray):
-            state = ControllerState(*map(ew.as_float, prev))
-            one = self._one(stack.pieces[int(legs)], ids, _one_pose(q), state, ew.as_float(dt),
-                            ew.as_float(k_mov), ew.as_float(s.k_phi))
-            return one._replace(status=int(one.status), law=int(one.law))
-        assert isinstance(legs, np.ndarray)
-        poses, states = _arrays(q), tuple(map(ew.as_array, prev))
-        dts, k_movs, k_phis = ew.as_array(dt), ew.as_array(k_mov), ew.as_array(s.k_phi)
-        steps = [self._one(stack.pieces[leg], i, _pose(poses, j), _state(states, j),
-                           float(dts[j]), float(k_movs[j]), float(k_phis[j]))
-                 for j, (i, leg) in enumerate(zip(ids.tolist(), legs.tolist(), strict=True))]
-        return _stacked(steps)
+        """The peer's step of each trial, judged by the projection (7)."""
+        path = _path_of(stack, legs)
+        r_max: Real
+        if isinstance(legs, np.ndarray):
+            rows, r_max = stack_rows(stack, legs), ew.as_array(stack.r_max[legs])
+        else:
+            rows, r_max = piece_rows(stack.pieces[int(legs)]), float(stack.r_max[legs])
+        own = self.peer.values(path, rows, r_max, q, prev.r, dt, SIGMA, k_mov)
+        return self._judged(path, ids, q, own, s.k_phi)
 
-    def _one(self, piece: Piece, trial: int, q: Pose, prev: ControllerState, dt: float,
-             k_mov: float, k_phi: float) -> StepResult[float]:
-        result = self.controller.step(piece, q, prev, dt, SIGMA, k_mov)
-        if result.status not in (Status.OK, Status.END):
-            return result
-        proj = project(piece, q, self._judge.get(trial, float(result.r)), k_phi, self.settings)
-        if proj.status is not Status.OK:
-            return result._replace(status=proj.status)
-        self._judge[trial] = float(proj.r)
+    def _judged(self, path: Callable[[Real], Point], ids: Rows, q: Poses, own: StepResult,
+                k_phi: Real) -> StepResult:
+        """``own`` with the errors and d_q (6) of the projection (7), or its failure."""
+        judge: Real = self._judge[ids]
+        seed = ew.select(ew.isfinite(judge), judge, own.r)
+        proj = newton(path, q, seed, k_phi, self.settings)
+        judged: Truth = (own.status == int(Status.OK)) | (own.status == int(Status.END))
+        projected: Truth = proj.status == int(Status.OK)
+        ok = judged & projected
+        self._judge[ids] = ew.select(ok, proj.r, judge)
         d_q = distance(proj.e_x, proj.e_y, proj.e_phi, k_phi)
-        return result._replace(e_x=proj.e_x, e_y=proj.e_y, e_phi=proj.e_phi, d_q=d_q)
+        return own._replace(
+            e_x=ew.select(ok, proj.e_x, own.e_x), e_y=ew.select(ok, proj.e_y, own.e_y),
+            e_phi=ew.select(ok, proj.e_phi, own.e_phi), d_q=ew.select(ok, d_q, own.d_q),
+            status=ew.select_code(judged & ew.negate(projected), proj.status, own.status))
 
 
 def follower_for(controller: Controller) -> Follower:
-    """The engine's follower for a controller: the array path follower, or a peer."""
+    """The engine's follower for a controller: the path follower, or a peer."""
     if isinstance(controller, PathFollower):
         return PaperFollower(controller.settings)
-    return PeerFollower(controller)
-
-
-def _one_pose(q: Poses) -> Pose:
-    """One trial's pose, as it is."""
-    return ew.as_float(q[0]), ew.as_float(q[1]), ew.as_float(q[2])
-
-
-def _arrays(q: Poses) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Many trials' poses, as arrays."""
-    return ew.as_array(q[0]), ew.as_array(q[1]), ew.as_array(q[2])
-
-
-def _pose(q: tuple[FloatArray, FloatArray, FloatArray], j: int) -> Pose:
-    return float(q[0][j]), float(q[1][j]), float(q[2][j])
-
-
-def _state(prev: Sequence[FloatArray], j: int) -> ControllerState:
-    return ControllerState(float(prev[0][j]), float(prev[1][j]), float(prev[2][j]),
-                           float(prev[3][j]))
-
-
-def _stacked(steps: Sequence[StepResult[float]]) -> StepResult[FloatArray]:
-    """Scalar steps as one :class:`StepResult` of arrays (status and law as ints)."""
-    des = PathArrays._make(np.array([tuple(s.des) for s in steps], dtype=np.float64).T)
-    columns = [np.array([float(v) for v in values]) for values in zip(*(s[:9] for s in steps),
-                                                                       strict=True)]
-    status = np.array([int(s.status) for s in steps], dtype=np.intp)
-    law = np.array([int(s.law) for s in steps], dtype=np.intp)
-    return StepResult._make((*columns, status, law, des))
+    if isinstance(controller, Kanayama | PurePursuit):
+        return PeerFollower(controller)
+    raise TypeError(f"the recovery engine has no follower for {type(controller).__name__}")
 
 
 # -- motion-distance tables ---------------------------------------------------------------------

@@ -31,13 +31,18 @@ rotate-in-place ω = v κ vanishes with v: pure pursuit alone cannot turn on the
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
+from numpy.typing import NDArray
 
+from sirius_cli import elementwise as ew
 from sirius_cli.control import (
     ControllerState,
     Law,
+    Point,
     Pose,
     SolverSettings,
     Status,
@@ -47,40 +52,217 @@ from sirius_cli.control import (
     initial_projection,
     path_errors,
 )
+from sirius_cli.elementwise import Code, R, Truth
 from sirius_cli.kinematics import wrap_angle
-from sirius_cli.path import PathPoint, Piece
+from sirius_cli.path import PathArrays, Piece, PieceStack
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+BoolArray = NDArray[np.bool_]
+Rows = Callable[[IntArray, FloatArray], PathArrays]
+"""The path on a grid of r for some of the trials stepped: ``rows(which, r)``, ``r`` of shape
+(len(which), M), row i on the leg of trial ``which[i]`` (positions among the trials)."""
+CHUNK = 64
+"""Grid steps of each chunk of the carrot search."""
+FIRST_CHUNKS = 4
+"""Chunks of the carrot search evaluated at once in its first round (then twice as many)."""
 
 
-def robot_frame_errors(q: Pose, ref: PathPoint) -> tuple[float, float, float]:
+# -- formulas over floats (one trial) or arrays (one element per trial) --------------------------
+
+
+def robot_frame_errors(q: tuple[R, R, R], ref: Point[R]) -> tuple[R, R, R]:
     """Kanayama's (x_e, y_e, θ_e): the reference pose seen from the robot, m, m, rad."""
     x, y, phi = q
-    c, s = math.cos(phi), math.sin(phi)
+    c, s = ew.cos(phi), ew.sin(phi)
     dx, dy = ref.x - x, ref.y - y
     return c * dx + s * dy, c * dy - s * dx, wrap_angle(ref.phi - phi)
 
 
 def kanayama_law(
-    v_r: float, w_r: float, errors: tuple[float, float, float], gains: KanayamaGains
-) -> tuple[float, float]:
+    v_r: R, w_r: R, errors: tuple[R, R, R], gains: KanayamaGains
+) -> tuple[R, R]:
     """(v, ω) of Kanayama's tracking law, m/s and rad/s."""
     x_e, y_e, th_e = errors
-    v = v_r * math.cos(th_e) + gains.k_x * x_e
-    w = w_r + v_r * (gains.k_y * y_e + gains.k_theta * math.sin(th_e))
+    v = v_r * ew.cos(th_e) + gains.k_x * x_e
+    w = w_r + v_r * (gains.k_y * y_e + gains.k_theta * ew.sin(th_e))
     return v, w
 
 
-def reference_rate(des: PathPoint, sigma: int, k_mov: float, b_phi: float) -> float:
+def reference_rate(des: Point[R], sigma: int, k_mov: R | float, b_phi: float) -> R:
     """ṙ_ref = σ K_mov / sqrt(ν_des² + b_φ² ω_des²): the reference on the exigency (5)."""
     scale = exigency(des.nu, des.omega, b_phi)
-    return sigma * k_mov / scale if scale > 0.0 else 0.0
+    moving = scale > 0.0
+    return ew.select(moving, sigma * k_mov / ew.select(moving, scale, 1.0), 0.0)
 
 
-def onto_ellipse(v: float, w: float, k_mov: float, b_phi: float) -> tuple[float, float]:
+def onto_ellipse(v: R, w: R, k_mov: R | float, b_phi: float) -> tuple[R, R]:
     """(v, ω) scaled down, if needed, to lie inside the ellipse (5) of radius K_mov."""
     size = exigency(v, w, b_phi)
-    if size <= k_mov or size == 0.0:
-        return v, w
-    return v * k_mov / size, w * k_mov / size
+    inside = (size <= k_mov) | (size == 0.0)
+    safe = ew.select(inside, 1.0, size)
+    return ew.select(inside, v, v * k_mov / safe), ew.select(inside, w, w * k_mov / safe)
+
+
+def pursuit_curvature(x_c: R, y_c: R) -> R:
+    """κ = 2 y_c / (x_c² + y_c²) of the arc through the carrot at (x_c, y_c) in the robot
+    frame, 1/m (the carrot at the robot: as 1e-12 m² away)."""
+    return 2.0 * y_c / ew.maximum(x_c * x_c + y_c * y_c, 1e-12)
+
+
+def _nan(like: R) -> R:
+    """NaN, of the kind of ``like`` (the D of a peer, which does not project)."""
+    return like * math.nan
+
+
+def _code(like: R, code: int) -> Code:
+    """``code`` for every trial of ``like`` (an int for one trial)."""
+    if isinstance(like, np.ndarray):
+        return np.full(like.shape, code, dtype=np.intp)
+    return code
+
+
+# -- grid searches (arrays: one row per trial, a single trial as a row of one) --------------------
+
+
+def grid_rows(lo: FloatArray, hi: FloatArray, n: IntArray) -> tuple[FloatArray, BoolArray]:
+    """Row i: ``numpy.linspace(lo[i], hi[i], n[i])`` (n ≥ 2) with its arithmetic, padded with
+    ``hi[i]`` to the longest row; and which entries are the grid's (not padding)."""
+    k = np.arange(int(n.max()), dtype=np.float64)
+    div = (n - 1).astype(np.float64)[:, None]
+    delta = (hi - lo)[:, None]
+    step = delta / div
+    r = np.where(step == 0.0, k / div * delta, k * step) + lo[:, None]
+    r = np.where(k >= div, hi[:, None], r)
+    return r, k <= div
+
+
+def nearest_rows(rows: Rows, x: FloatArray, y: FloatArray, r_from: FloatArray,
+                 r_to: FloatArray, step: float) -> FloatArray:
+    """Per trial, the r of a grid from ``r_from`` to ``r_to`` (steps of about ``step``) nearest
+    to (x, y) in the plane (the first such r of the grid)."""
+    n = np.maximum((np.abs(r_to - r_from) / step).astype(np.intp), 1) + 1
+    r, valid = grid_rows(r_from, r_to, n)
+    p = rows(np.arange(len(r)), r)
+    d2 = np.where(valid, (p.x - x[:, None]) ** 2 + (p.y - y[:, None]) ** 2, np.inf)
+    found: FloatArray = np.take_along_axis(r, np.argmin(d2, axis=1)[:, None], axis=1)[:, 0]
+    return found
+
+
+def carrot_rows(rows: Rows, x: FloatArray, y: FloatArray, r_near: FloatArray, sigma: int,
+                r_end: FloatArray, params: PursuitParams) -> FloatArray:
+    """Per trial, the first r beyond ``r_near`` (direction σ) at distance ≥ L from (x, y),
+    linear between grid points; ``r_end`` where there is none.
+
+    The grid goes in chunks of :data:`CHUNK` steps of ``resolution`` from ``r_near`` (the last
+    chunk to ``r_end``), each chunk a :func:`grid_rows` row. The trials still searching
+    evaluate their next few chunks at once, twice as many each round (:func:`_chunks`): the
+    same grid points and the same first crossing as one chunk at a time.
+    """
+    found, lo = r_end.copy(), r_near.copy()
+    todo = np.flatnonzero(sigma * (r_end - lo) > 0.0)
+    block = FIRST_CHUNKS
+    while len(todo):
+        end = r_end[todo]
+        starts, ends, usable = _chunks(lo[todo], end, sigma, block, params.resolution)
+        n = np.maximum(np.rint(np.abs(ends - starts) / params.resolution).astype(np.intp), 1) + 1
+        r, valid = grid_rows(starts.ravel(), ends.ravel(), n.ravel())
+        p = rows(np.repeat(todo, block), r)
+        dist = np.hypot(p.x - np.repeat(x[todo], block)[:, None],
+                        p.y - np.repeat(y[todo], block)[:, None])
+        beyond: BoolArray = (valid & (dist >= params.lookahead)).reshape(len(todo), block, -1)
+        beyond &= usable[:, :, None]
+        crossed: BoolArray = np.any(beyond, axis=2)
+        hit = crossed.any(axis=1)
+        row = np.arange(len(todo)) * block + np.argmax(crossed, axis=1)  # its first chunk
+        k = np.argmax(beyond.reshape(len(todo) * block, -1)[row], axis=1)
+        before = np.maximum(k - 1, 0)
+        d0, d1, r0, r1 = dist[row, before], dist[row, k], r[row, before], r[row, k]
+        first = k == 0
+        f = (params.lookahead - d0) / np.where(first, 1.0, d1 - d0)
+        found[todo[hit]] = np.where(first, r1, r0 + f * (r1 - r0))[hit]
+        lo[todo] = ends[:, -1]
+        todo = todo[~hit & (sigma * (end - ends[:, -1]) > 0.0)]
+        block *= 2
+    return found
+
+
+def _chunks(lo: FloatArray, end: FloatArray, sigma: int, count: int,
+            resolution: float) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """The next ``count`` chunks of the carrot search from ``lo`` towards ``end`` (per trial):
+    their first and last r (shape (trials, count)), and which are before the end."""
+    starts, ends, usable = [], [], []
+    for _ in range(count):
+        hi = np.where(sigma * (end - lo) < CHUNK * resolution, end, lo + CHUNK * resolution * sigma)
+        starts.append(lo)
+        ends.append(hi)
+        usable.append(sigma * (end - lo) > 0.0)
+        lo = hi
+    return np.column_stack(starts), np.column_stack(ends), np.column_stack(usable)
+
+
+def _lifted(value: R) -> FloatArray:
+    """A float as an array of one (a single trial as a row); an array as it is."""
+    return np.atleast_1d(np.asarray(value, dtype=np.float64))
+
+
+def _like(values: FloatArray, kind: R) -> R:
+    """A search's values (one per trial) in the kind of ``kind``: a float for one trial."""
+    if isinstance(kind, np.ndarray):
+        return values
+    return float(values[0])
+
+
+def piece_rows(piece: Piece) -> Rows:
+    """:data:`Rows` of one trial on ``piece``: :meth:`Piece.points`."""
+    def rows(which: IntArray, r: FloatArray) -> PathArrays:
+        return PathArrays._make(v.reshape(r.shape) for v in piece.points(r.ravel()))
+    return rows
+
+
+def stack_rows(stack: PieceStack, legs: IntArray) -> Rows:
+    """:data:`Rows` of trials on ``legs`` of ``stack``: :meth:`PieceStack.points`."""
+    def rows(which: IntArray, r: FloatArray) -> PathArrays:
+        return stack.points(np.broadcast_to(legs[which][:, None], r.shape), r)
+    return rows
+
+
+def nearest_xy(piece: Piece, x: float, y: float, r_from: float, r_to: float, step: float) -> float:
+    """The r in [r_from, r_to] (either order) nearest to (x, y) in the plane, on a grid."""
+    x_, y_, lo, hi = map(_lifted, (x, y, r_from, r_to))
+    return float(nearest_rows(piece_rows(piece), x_, y_, lo, hi, step)[0])
+
+
+def carrot(piece: Piece, q: Pose, r_near: float, sigma: int, params: PursuitParams) -> float:
+    """The first r beyond ``r_near`` (direction σ) at distance ≥ L from q; else the end."""
+    x, y, near, end = map(_lifted, (q[0], q[1], r_near, _end(piece.r_max, sigma)))
+    return float(carrot_rows(piece_rows(piece), x, y, near, sigma, end, params)[0])
+
+
+def _end(r_max: R, sigma: int) -> R:
+    """Where a leg followed the way σ ends: r_max, or 0."""
+    return r_max if sigma > 0 else 0.0 * r_max
+
+
+# -- the peers ----------------------------------------------------------------------------------
+
+
+class Peer(Protocol):
+    """A peer's control step over floats (one trial) or arrays (one element per trial)."""
+
+    def values(self, path: Callable[[R], Point[R]], rows: Rows, r_max: R, q: tuple[R, R, R],
+               r_prev: R, dt: R, sigma: int, k_mov: R) -> StepResult[R]:
+        """One step at poses ``q``, ``dt`` s after the step that reached ``r_prev``.
+
+        ``path``: each trial's leg at r (:meth:`Piece.point`, or a stacked table); ``rows``:
+        the same legs on grids of r; ``r_max``: the legs' ends. Status and law as ints.
+        """
+        ...
+
+
+def _enums(step: StepResult[float]) -> StepResult[float]:
+    """A step of one trial with its status and law as enums (the :class:`Controller`'s)."""
+    return step._replace(status=Status(int(step.status)), law=Law(int(step.law)))
 
 
 @dataclass(frozen=True)
@@ -127,27 +309,33 @@ class Kanayama:
         proj = initial_projection(piece, q, self.gains.k_phi, SolverSettings())
         return ControllerState(proj.r)
 
-    def _advance(self, piece: Piece, r: float, dt: float, sigma: int, k_mov: float) -> float:
-        """The reference parameter after dt (midpoint rule)."""
-        b_phi = self.gains.b_phi
-        half = r + 0.5 * dt * reference_rate(piece.point(r), sigma, k_mov, b_phi)
-        return r + dt * reference_rate(piece.point(half), sigma, k_mov, b_phi)
-
     def step(
         self, piece: Piece, q: Pose, prev: ControllerState, dt: float, sigma: int, k_mov: float
     ) -> StepResult[float]:
         """Advance the reference by dt and apply the tracking law at pose q."""
+        return _enums(self.values(piece.point, piece_rows(piece), piece.r_max, q, prev.r, dt,
+                                  sigma, k_mov))
+
+    def values(self, path: Callable[[R], Point[R]], rows: Rows, r_max: R, q: tuple[R, R, R],
+               r_prev: R, dt: R, sigma: int, k_mov: R) -> StepResult[R]:
+        """:meth:`step` over floats or arrays (:class:`Peer`); ``rows``, ``r_max`` unused."""
         gains = self.gains
-        r = self._advance(piece, prev.r, dt, sigma, k_mov) if dt > 0.0 else prev.r
-        des = piece.point(r)
+        r = ew.select(dt > 0.0, self._advance(path, r_prev, dt, sigma, k_mov), r_prev)
+        des = path(r)
         rate = reference_rate(des, sigma, k_mov, gains.b_phi)
         v, w = kanayama_law(des.nu * rate, des.omega * rate, robot_frame_errors(q, des), gains)
         if gains.saturate:
             v, w = onto_ellipse(v, w, k_mov, gains.b_phi)
         e_x, e_y, e_phi = path_errors(q[0], q[1], q[2], des)
         d_q = distance(e_x, e_y, e_phi, gains.k_phi)
-        return StepResult(r, rate, e_x, e_y, e_phi, d_q, v, w, math.nan, Status.OK, Law.TRACK,
-                          des)
+        return StepResult._make((r, rate, e_x, e_y, e_phi, d_q, v, w, _nan(r),
+                                 _code(r, Status.OK), _code(r, Law.TRACK), des))
+
+    def _advance(self, path: Callable[[R], Point[R]], r: R, dt: R, sigma: int, k_mov: R) -> R:
+        """The reference parameter after dt (midpoint rule)."""
+        b_phi = self.gains.b_phi
+        half = r + 0.5 * dt * reference_rate(path(r), sigma, k_mov, b_phi)
+        return r + dt * reference_rate(path(half), sigma, k_mov, b_phi)
 
 
 @dataclass(frozen=True)
@@ -192,38 +380,6 @@ class PursuitParams:
     resolution: float = 0.05
 
 
-def _end(piece: Piece, sigma: int) -> float:
-    return piece.r_max if sigma > 0 else 0.0
-
-
-def nearest_xy(piece: Piece, x: float, y: float, r_from: float, r_to: float, step: float) -> float:
-    """The r in [r_from, r_to] (either order) nearest to (x, y) in the plane, on a grid."""
-    n = max(int(abs(r_to - r_from) / step), 1) + 1
-    r = np.linspace(r_from, r_to, n)
-    p = piece.points(r)
-    return float(r[int(np.argmin((p.x - x) ** 2 + (p.y - y) ** 2))])
-
-
-def carrot(piece: Piece, q: Pose, r_near: float, sigma: int, params: PursuitParams) -> float:
-    """The first r beyond ``r_near`` (direction σ) at distance ≥ L from q; else the end."""
-    end, step = _end(piece, sigma), params.resolution * sigma
-    lo = r_near
-    while sigma * (end - lo) > 0.0:
-        hi = end if sigma * (end - lo) < 64 * abs(step) else lo + 64 * step
-        r = np.linspace(lo, hi, max(round(abs(hi - lo) / abs(step)), 1) + 1)
-        p = piece.points(r)
-        dist = np.hypot(p.x - q[0], p.y - q[1])
-        beyond = np.nonzero(dist >= params.lookahead)[0]
-        if beyond.size:
-            k = int(beyond[0])
-            if k == 0:
-                return float(r[0])
-            f = (params.lookahead - dist[k - 1]) / (dist[k] - dist[k - 1])
-            return float(r[k - 1] + f * (r[k] - r[k - 1]))
-        lo = hi
-    return end
-
-
 @dataclass(frozen=True)
 class PurePursuit:
     """Pure pursuit (curvature 2y/L²) with Nav2-style rotate-in-place."""
@@ -238,51 +394,55 @@ class PurePursuit:
             return ControllerState(r_guess)
         return ControllerState(nearest_xy(piece, q[0], q[1], 0.0, piece.r_max, 0.25))
 
-    def _rotation(self, angle: float, k_mov: float) -> tuple[float, float, Law]:
-        speed = min(self.params.rotate_speed, k_mov / self.params.b_phi)
-        return 0.0, math.copysign(speed, angle), Law.ROTATE
-
-    def _pursue(
-        self, q: Pose, target: PathPoint, direction: float, k_mov: float
-    ) -> tuple[float, float, Law]:
-        x_c, y_c, _ = robot_frame_errors(q, target)
-        angle = math.atan2(y_c, x_c)
-        if direction < 0.0:
-            angle = wrap_angle(angle + math.pi)
-        if self.params.rotate and abs(angle) > self.params.rotate_min_angle:
-            return self._rotation(angle, k_mov)
-        kappa = 2.0 * y_c / max(x_c * x_c + y_c * y_c, 1e-12)
-        v = direction * k_mov / math.hypot(1.0, self.params.b_phi * kappa)
-        return v, v * kappa, Law.TRACK
-
-    def _at_goal(self, q: Pose, goal: PathPoint, k_mov: float) -> tuple[float, float, Law] | None:
-        """Final rotation (or stop) when within the goal tolerance of the path end."""
-        params = self.params
-        if math.hypot(goal.x - q[0], goal.y - q[1]) > params.goal_tolerance:
-            return None
-        heading = wrap_angle(goal.phi - q[2])
-        if abs(heading) <= params.yaw_tolerance:
-            return 0.0, 0.0, Law.HOLD
-        return self._rotation(heading, k_mov) if params.rotate else None
-
     def step(
         self, piece: Piece, q: Pose, prev: ControllerState, dt: float, sigma: int, k_mov: float
     ) -> StepResult[float]:
         """Nearest point, carrot, then rotate, pursue or finish."""
+        return _enums(self.values(piece.point, piece_rows(piece), piece.r_max, q, prev.r, dt,
+                                  sigma, k_mov))
+
+    def values(self, path: Callable[[R], Point[R]], rows: Rows, r_max: R, q: tuple[R, R, R],
+               r_prev: R, dt: R, sigma: int, k_mov: R) -> StepResult[R]:
+        """:meth:`step` over floats or arrays (:class:`Peer`)."""
         params = self.params
-        r_near = nearest_xy(piece, q[0], q[1], prev.r,
-                            float(np.clip(prev.r + sigma * params.window, 0.0, piece.r_max)),
-                            params.resolution)
-        near = piece.point(r_near)
-        r_end, r_c = _end(piece, sigma), carrot(piece, q, r_near, sigma, params)
-        goal = self._at_goal(q, piece.point(r_end), k_mov) if r_c == r_end else None
-        if goal is None:
-            direction = -1.0 if sigma * near.nu < 0.0 else 1.0
-            goal = self._pursue(q, piece.point(r_c), direction, k_mov)
-        nu, omega, law = goal
-        status = Status.END if law is Law.HOLD else Status.OK
+        x, y = _lifted(q[0]), _lifted(q[1])
+        r_to = ew.clip(r_prev + sigma * params.window, 0.0, r_max)
+        r_near = _like(nearest_rows(rows, x, y, _lifted(r_prev), _lifted(r_to),
+                                    params.resolution), r_prev)
+        near, r_end = path(r_near), _end(r_max, sigma)
+        r_c = _like(carrot_rows(rows, x, y, _lifted(r_near), sigma, _lifted(r_end), params),
+                    r_prev)
+        at_end: Truth = r_c == r_end
+        nu, omega, law = self._command(q, path(r_end), at_end, path(r_c), near, sigma, k_mov)
         e_x, e_y, e_phi = path_errors(q[0], q[1], q[2], near)
         d_q = distance(e_x, e_y, e_phi, params.k_phi)
-        r_dot = (r_near - prev.r) / dt if dt > 0.0 else 0.0
-        return StepResult(r_near, r_dot, e_x, e_y, e_phi, d_q, nu, omega, math.nan, status,
-                          law, near)
+        moved = dt > 0.0
+        r_dot = ew.select(moved, (r_near - r_prev) / ew.select(moved, dt, 1.0), 0.0)
+        status = ew.select_code(law == int(Law.HOLD), int(Status.END), int(Status.OK))
+        return StepResult._make((r_near, r_dot, e_x, e_y, e_phi, d_q, nu, omega, _nan(r_near),
+                                 status, law, near))
+
+    def _command(self, q: tuple[R, R, R], goal: Point[R], at_end: Truth, target: Point[R],
+                 near: Point[R], sigma: int, k_mov: R) -> tuple[R, R, Code]:
+        """(ν, ω, law): within the goal tolerance of the path end (the carrot at the end),
+        rotate to its heading or stop; else rotate towards the carrot, or pursue it on the
+        ellipse (5), v = K_mov / sqrt(1 + b_φ² κ²), ω = v κ (backwards where σ ν_des < 0)."""
+        p = self.params
+        speed = ew.minimum(k_mov / p.b_phi, p.rotate_speed)
+        heading = wrap_angle(goal.phi - q[2])
+        within = at_end & ew.negate(ew.hypot(goal.x - q[0], goal.y - q[1]) > p.goal_tolerance)
+        hold = within & (ew.fabs(heading) <= p.yaw_tolerance)
+        finish = within & ew.negate(hold) & p.rotate
+        direction = ew.select(sigma * near.nu < 0.0, -1.0, 1.0)
+        x_c, y_c, _ = robot_frame_errors(q, target)
+        angle = ew.atan2(y_c, x_c)
+        angle = ew.select(direction < 0.0, wrap_angle(angle + math.pi), angle)
+        turn = ew.negate(hold | finish) & p.rotate & (ew.fabs(angle) > p.rotate_min_angle)
+        kappa = pursuit_curvature(x_c, y_c)
+        v = direction * k_mov / ew.hypot(p.b_phi * kappa, 1.0)
+        track = ew.negate(hold | finish | turn)
+        omega = ew.select(finish, ew.copysign(speed, heading),
+                          ew.select(turn, ew.copysign(speed, angle), v * kappa))
+        law = ew.select_code(track, int(Law.TRACK),
+                             ew.select_code(hold, int(Law.HOLD), int(Law.ROTATE)))
+        return ew.select(track, v, 0.0), ew.select(hold, 0.0, omega), law

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numpy.testing import assert_array_equal
 
 from sirius_cli.batch import (
     TrialLog,
@@ -24,9 +25,17 @@ from sirius_cli.batch import (
 )
 from sirius_cli.bound import Tube
 from sirius_cli.config import ChairDynamics, RecoveryTuning, SiriusConfig
-from sirius_cli.control import PathFollower
-from sirius_cli.engine import COMPLETED, PaperFollower, Recovery, RecoveryEngine
+from sirius_cli.control import PathFollower, StepResult
+from sirius_cli.engine import (
+    COMPLETED,
+    PaperFollower,
+    Recovery,
+    RecoveryEngine,
+    follower_for,
+)
 from sirius_cli.kinematics import arc_step, offset_pose
+from sirius_cli.path import PathModel
+from sirius_cli.peers import Kanayama, PurePursuit, PursuitParams
 from sirius_cli.recorder import Recorder, record_sim
 from sirius_cli.replay import Reading, ReplayOutcome, run_link
 from sirius_cli.scenarios import Scenario
@@ -288,3 +297,48 @@ def test_a_chair_off_a_waived_start_by_more_than_its_tube_aborts(
     assert "within which sirius check found that start unique" in far
     assert kicked(path, tubes, 0.005) == "completed"
     assert "leaving the fixed point" not in kicked(path, (), smallest + 0.01)
+
+
+# -- the peers in the engine ---------------------------------------------------------------------
+
+
+PEERS = (Kanayama(), pytest.param(PurePursuit(PursuitParams(resolution=0.25)),
+                                  marks=pytest.mark.slow))
+"""The peers; pure pursuit on a coarser grid than its default (the same code, sooner)."""
+
+
+def _fields(values: StepResult, j: int | None) -> list[float]:
+    """A step's numbers (the path point's too) of the trial at ``j`` (None: one trial's)."""
+    flat = [*values[:9], values.status, values.law, *values.des]
+    return [float(v if j is None else np.asarray(v)[j]) for v in flat]
+
+
+@pytest.mark.parametrize("peer", PEERS, ids=("kanayama", "pure-pursuit"))
+def test_a_batch_of_peers_steps_as_its_replays(peer: Kanayama | PurePursuit,
+                                               three_pieces: PathModel) -> None:
+    """Three trials of a peer stepped together over arrays (those still going, a subset once
+    some end) give the values each gives stepped alone over floats, bit for bit; through
+    the jumps between the three pieces and the end."""
+    model = three_pieces
+    config = replace(SiriusConfig(), chair=KINEMATIC, recovery=UNGUARDED)
+    offsets = [(0.0, -0.02, 0.0), (0.0, 0.0, 0.04), (0.0, 0.03, -0.1)]
+    starts = [offset_pose(model.end_pose, o) for o in offsets]
+    batch = RecoveryEngine(model, [config] * len(starts), follower_for(peer))
+    alone = [RecoveryEngine(model, [config], follower_for(peer)) for _ in starts]
+    poses, live, dt, jumped = [list(q) for q in starts], list(range(len(starts))), 0.01, 0
+    for k in range(3000):
+        ids = np.array(live, dtype=np.intp)
+        q = tuple(np.array([poses[i][c] for i in live]) for c in range(3))
+        many = batch.step(ids, k * dt, q)  # type: ignore[arg-type]
+        for j, i in enumerate(live):
+            one = alone[i].step(0, k * dt, (poses[i][0], poses[i][1], poses[i][2]))
+            assert_array_equal(_fields(one.values, None), _fields(many.values, j), str((k, i)))
+            assert (one.done, one.jumped) == (bool(many.done[j]), bool(many.jumped[j]))
+            assert batch.reason(many, j) == alone[i].reason(one, 0) if one.done else True
+            jumped += bool(one.jumped)
+            nu, omega = float(one.values.nu), float(one.values.omega)
+            poses[i] = list(arc_step(*poses[i], nu * dt, omega * dt))
+        live = [i for j, i in enumerate(live) if not many.done[j]]
+        if not live:
+            break
+    assert not live and jumped > 0

@@ -6,25 +6,30 @@ import math
 
 import numpy as np
 import pytest
-from numpy.testing import assert_allclose
+from hypothesis import example, given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose, assert_array_equal
 
 from sirius_cli.config import Gains, RobotGeometry
-from sirius_cli.control import Controller, Law, PathFollower, Status
-from sirius_cli.path import PathPoint, Piece
+from sirius_cli.control import Controller, ControllerState, Law, PathFollower, Status
+from sirius_cli.path import PathPoint, Piece, PieceStack, build_path
 from sirius_cli.peers import (
     Kanayama,
     KanayamaGains,
     PurePursuit,
     PursuitParams,
     carrot,
+    grid_rows,
     kanayama_law,
     nearest_xy,
     onto_ellipse,
+    piece_rows,
     reference_rate,
     robot_frame_errors,
+    stack_rows,
 )
 from sirius_cli.plant import SimResult, path_errors_along, simulate
-from tests.conftest import line_piece, spin_piece
+from tests.conftest import line_piece, segment_samples, spin_piece
 
 GEO = RobotGeometry()
 PAPER = Gains(k_mov=0.5, tau_xy=0.5, tau_phi=0.5)
@@ -190,3 +195,61 @@ def test_kanayama_cannot_correct_position_on_a_zero_radius_turn() -> None:
     assert res.final is Status.OK
     assert math.hypot(res.x[-1], res.y[-1]) > 0.01
     assert_allclose(res.omega, 2.0, rtol=1e-9)
+
+
+# -- one implementation over floats and arrays -----------------------------------------------------
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(-50.0, 300.0), st.floats(-50.0, 300.0), st.integers(2, 90))
+def test_grid_rows_are_numpys_linspace(lo: float, hi: float, n: int) -> None:
+    rows, valid = grid_rows(np.array([lo, hi, lo]), np.array([hi, lo, lo]), np.array([n, 2, n]))
+    assert_array_equal(rows[0], np.linspace(lo, hi, n))
+    assert_array_equal(rows[1][valid[1]], np.linspace(hi, lo, 2))
+    assert_array_equal(rows[2], np.linspace(lo, lo, n))
+    assert valid.sum(axis=1).tolist() == [n, 2, n] and np.all(rows[1][~valid[1]] == lo)
+
+
+TURN = build_path(segment_samples(GEO, [("line", 1.0, 100), ("spin", math.pi / 2, 60),
+                                        ("line", 0.8, 80)]), GEO)
+STACK = PieceStack(TURN.recovery_order())
+PEERS = (Kanayama(), Kanayama(KanayamaGains(saturate=True)), PurePursuit(),
+         PurePursuit(PursuitParams(rotate=False)))
+"""Controllers of every branch: with and without saturation, rotation."""
+
+poses_near = st.tuples(st.integers(0, 2), st.floats(0.0, 1.0), st.floats(-0.4, 0.4),
+                       st.floats(-0.4, 0.4), st.floats(-3.5, 3.5), st.floats(0.0, 1.0))
+"""A trial: leg, where on it (share of r_max), offsets (m, m, rad), the share of K_mov."""
+
+
+@settings(max_examples=40, deadline=None)
+@example(PurePursuit(), [(0, 0.0, 0.0, 0.0, 0.0, 1.0), (0, 0.0, 0.01, 0.0, 1.0, 1.0),
+                         (2, 0.5, 0.1, 0.0, 3.0, 0.5), (1, 0.5, 0.0, 0.0, 0.0, 0.5)], 0.01)
+@given(st.sampled_from(PEERS), st.lists(poses_near, min_size=1, max_size=6),
+       st.sampled_from([0.0, 0.01, 0.03]))
+def test_a_peers_step_over_arrays_is_its_step_of_each_trial(
+    peer: Kanayama | PurePursuit, trials: list[tuple[int, float, float, float, float, float]],
+    dt: float,
+) -> None:
+    """Trials near the path, far off it, facing away, at the ends (pure pursuit: stopping,
+    rotating and pursuing in one step): the array step of many gives, in each element, the
+    float step of that trial alone, bit for bit; and the :class:`Controller`'s step."""
+    legs = np.array([t[0] for t in trials], dtype=np.intp)
+    r = np.array([t[1] * STACK.pieces[t[0]].r_max for t in trials])
+    at = STACK.points(legs, r)
+    q = (at.x + np.array([t[2] for t in trials]), at.y + np.array([t[3] for t in trials]),
+         at.phi + np.array([t[4] for t in trials]))
+    k_mov = 0.5 * np.array([t[5] for t in trials])
+    many = peer.values(STACK.at(legs), stack_rows(STACK, legs), STACK.r_max[legs], q, r,
+                       np.full(len(trials), dt), -1, k_mov)
+    for j, leg in enumerate(legs.tolist()):
+        piece = STACK.pieces[leg]
+        one = peer.values(piece.point, piece_rows(piece), piece.r_max,
+                          (float(q[0][j]), float(q[1][j]), float(q[2][j])), float(r[j]), dt,
+                          -1, float(k_mov[j]))
+        assert_array_equal([*one[:11], *one.des],
+                           [np.asarray(v)[j] for v in (*many[:11], *many.des)])
+        step = peer.step(piece, (float(q[0][j]), float(q[1][j]), float(q[2][j])),
+                         ControllerState(float(r[j])), dt, -1, float(k_mov[j]))
+        assert_array_equal([*step[:11], *step.des], [*one[:11], *one.des])
+        assert isinstance(step.status, Status) and isinstance(step.law, Law)
