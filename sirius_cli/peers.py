@@ -54,14 +54,15 @@ from sirius_cli.control import (
 )
 from sirius_cli.elementwise import Code, R, Truth
 from sirius_cli.kinematics import wrap_angle
-from sirius_cli.path import PathArrays, Piece, PieceStack
+from sirius_cli.path import Piece, PieceStack
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 BoolArray = NDArray[np.bool_]
-Rows = Callable[[IntArray, FloatArray], PathArrays]
-"""The path on a grid of r for some of the trials stepped: ``rows(which, r)``, ``r`` of shape
-(len(which), M), row i on the leg of trial ``which[i]`` (positions among the trials)."""
+Rows = Callable[[IntArray, FloatArray], tuple[FloatArray, FloatArray]]
+"""The path's (X, Y) on a grid of r for some of the trials stepped: ``rows(which, r)``, ``r``
+of shape (len(which), M), row i on the leg of trial ``which[i]`` (positions among the
+trials), m."""
 CHUNK = 64
 """Grid steps of each chunk of the carrot search."""
 FIRST_CHUNKS = 4
@@ -143,8 +144,8 @@ def nearest_rows(rows: Rows, x: FloatArray, y: FloatArray, r_from: FloatArray,
     to (x, y) in the plane (the first such r of the grid)."""
     n = np.maximum((np.abs(r_to - r_from) / step).astype(np.intp), 1) + 1
     r, valid = grid_rows(r_from, r_to, n)
-    p = rows(np.arange(len(r)), r)
-    d2 = np.where(valid, (p.x - x[:, None]) ** 2 + (p.y - y[:, None]) ** 2, np.inf)
+    px, py = rows(np.arange(len(r)), r)
+    d2 = np.where(valid, (px - x[:, None]) ** 2 + (py - y[:, None]) ** 2, np.inf)
     found: FloatArray = np.take_along_axis(r, np.argmin(d2, axis=1)[:, None], axis=1)[:, 0]
     return found
 
@@ -167,9 +168,9 @@ def carrot_rows(rows: Rows, x: FloatArray, y: FloatArray, r_near: FloatArray, si
         starts, ends, usable = _chunks(lo[todo], end, sigma, block, params.resolution)
         n = np.maximum(np.rint(np.abs(ends - starts) / params.resolution).astype(np.intp), 1) + 1
         r, valid = grid_rows(starts.ravel(), ends.ravel(), n.ravel())
-        p = rows(np.repeat(todo, block), r)
-        dist = np.hypot(p.x - np.repeat(x[todo], block)[:, None],
-                        p.y - np.repeat(y[todo], block)[:, None])
+        px, py = rows(np.repeat(todo, block), r)
+        dist = np.hypot(px - np.repeat(x[todo], block)[:, None],
+                        py - np.repeat(y[todo], block)[:, None])
         beyond: BoolArray = (valid & (dist >= params.lookahead)).reshape(len(todo), block, -1)
         beyond &= usable[:, :, None]
         crossed: BoolArray = np.any(beyond, axis=2)
@@ -214,16 +215,24 @@ def _like(values: FloatArray, kind: R) -> R:
 
 
 def piece_rows(piece: Piece) -> Rows:
-    """:data:`Rows` of one trial on ``piece``: :meth:`Piece.points`."""
-    def rows(which: IntArray, r: FloatArray) -> PathArrays:
-        return PathArrays._make(v.reshape(r.shape) for v in piece.points(r.ravel()))
+    """:data:`Rows` of one trial on ``piece``: :meth:`Piece.poses` (the X, Y of
+    :meth:`Piece.points`, without the inputs the searches do not need)."""
+    def rows(which: IntArray, r: FloatArray) -> tuple[FloatArray, FloatArray]:
+        x, y, _ = piece.poses(r.ravel())
+        return x.reshape(r.shape), y.reshape(r.shape)
     return rows
 
 
 def stack_rows(stack: PieceStack, legs: IntArray) -> Rows:
-    """:data:`Rows` of trials on ``legs`` of ``stack``: :meth:`PieceStack.points`."""
-    def rows(which: IntArray, r: FloatArray) -> PathArrays:
-        return stack.points(np.broadcast_to(legs[which][:, None], r.shape), r)
+    """:data:`Rows` of trials on ``legs`` of ``stack``: :func:`piece_rows` of each leg's
+    trials (a loop over the few legs, not the trials)."""
+    def rows(which: IntArray, r: FloatArray) -> tuple[FloatArray, FloatArray]:
+        on = legs[which]
+        x, y = np.empty(r.shape), np.empty(r.shape)
+        for leg in np.unique(on).tolist():
+            mine = on == leg
+            x[mine], y[mine] = piece_rows(stack.pieces[leg])(which[mine], r[mine])
+        return x, y
     return rows
 
 
