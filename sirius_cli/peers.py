@@ -67,6 +67,9 @@ CHUNK = 64
 """Grid steps of each chunk of the carrot search."""
 FIRST_CHUNKS = 4
 """Chunks of the carrot search evaluated at once in its first round (then twice as many)."""
+GRID_BUDGET = 1 << 19
+"""Grid points a round of the carrot search evaluates at most (over all its trials), so that
+a batch's rounds stay in the caches rather than in fresh memory."""
 
 
 # -- formulas over floats (one trial) or arrays (one element per trial) --------------------------
@@ -157,12 +160,13 @@ def carrot_rows(rows: Rows, x: FloatArray, y: FloatArray, r_near: FloatArray, si
 
     The grid goes in chunks of :data:`CHUNK` steps of ``resolution`` from ``r_near`` (the last
     chunk to ``r_end``), each chunk a :func:`grid_rows` row. The trials still searching
-    evaluate their next few chunks at once, twice as many each round (:func:`_chunks`): the
-    same grid points and the same first crossing as one chunk at a time.
+    evaluate their next few chunks at once, twice as many each round up to
+    :data:`GRID_BUDGET` points (:func:`_chunks`): the same grid points and the same first
+    crossing as one chunk at a time.
     """
     found, lo = r_end.copy(), r_near.copy()
     todo = np.flatnonzero(sigma * (r_end - lo) > 0.0)
-    block = FIRST_CHUNKS
+    block = max(1, min(FIRST_CHUNKS, GRID_BUDGET // (CHUNK * max(len(todo), 1))))
     while len(todo):
         end = r_end[todo]
         starts, ends, usable = _chunks(lo[todo], end, sigma, block, params.resolution)
@@ -184,7 +188,7 @@ def carrot_rows(rows: Rows, x: FloatArray, y: FloatArray, r_near: FloatArray, si
         found[todo[hit]] = np.where(first, r1, r0 + f * (r1 - r0))[hit]
         lo[todo] = ends[:, -1]
         todo = todo[~hit & (sigma * (end - ends[:, -1]) > 0.0)]
-        block *= 2
+        block = max(1, min(2 * block, GRID_BUDGET // (CHUNK * max(len(todo), 1))))
     return found
 
 
