@@ -18,7 +18,14 @@ Measured, side by side in one run:
 Printed: both rates, their ratio, and whether the targets are met; then a batch of 64 trials
 with 1 and with 2 workers (best of three each), which must not be slower with 2.
 
-Run: ``.venv/bin/python benchmarks/batch_speed.py [--trials N] [--workers W]``
+``--followers``: instead, each controller in the recovery engine alone (no chair, no link:
+the law's (ν, ω) integrated exactly), ``--trials`` trials for ``--ticks`` control periods in
+one process, against the same engine stepping those trials one at a time on floats (the
+replay's path: what a per-trial loop runs), for the path follower and the two peers
+(:class:`sirius_cli.engine.PeerFollower`).
+
+Run: ``.venv/bin/python benchmarks/batch_speed.py [--trials N] [--workers W]``, or
+``.venv/bin/python benchmarks/batch_speed.py --followers [--trials N] [--ticks K]``
 """
 
 from __future__ import annotations
@@ -29,10 +36,16 @@ import platform
 import time
 from pathlib import Path
 
+import numpy as np
+
 from sirius_cli.batch import evaluate, load_path, make_controller, plan_trial
 from sirius_cli.config import SiriusConfig
+from sirius_cli.engine import RecoveryEngine, follower_for
+from sirius_cli.kinematics import arc_step, offset_pose
 from sirius_cli.odometry import Odometer
+from sirius_cli.path import PathModel
 from sirius_cli.scenarios import Scenario
+from sirius_cli.trial import CONTROLLERS
 from sirius_drivers.chair import Chair
 
 RECORDING = Path(__file__).resolve().parent.parent / "sample_logs" / "bathroom.mcap"
@@ -80,14 +93,65 @@ def _one_trial(model: object, config: SiriusConfig, error: tuple[float, float, f
         chair.advance_to(t)
 
 
+def followers(trials: int, ticks: int, alone: int) -> None:
+    """Print each controller's engine steps/s over arrays of ``trials`` and over floats."""
+    loaded = load_path(RECORDING, SiriusConfig())
+    print(f"recovery engine alone, {RECORDING.name}, lateral errors within ±2 cm, {ticks} "
+          f"ticks (1 process)")
+    for name in CONTROLLERS:
+        controller = make_controller(name, loaded.config.gains)
+        batch = RecoveryEngine(loaded.model, [loaded.config] * trials, follower_for(controller))
+        steps, wall = _engine_run(loaded.model, batch, trials, ticks, many=True)
+        singles = [RecoveryEngine(loaded.model, [loaded.config], follower_for(controller))
+                   for _ in range(alone)]
+        one_steps, one_wall = 0, 0.0
+        for single in singles:
+            counted, spent = _engine_run(loaded.model, single, 1, ticks, many=False)
+            one_steps, one_wall = one_steps + counted, one_wall + spent
+        rate, one_rate = steps / wall, one_steps / one_wall
+        print(f"{name:>12}: arrays of {trials} {rate:>11,.0f} steps/s, one trial at a time "
+              f"({alone} trials) {one_rate:>9,.0f} steps/s, ratio {rate / one_rate:6.1f}x")
+
+
+def _engine_run(model: PathModel, engine: RecoveryEngine, trials: int, ticks: int,
+                many: bool) -> tuple[int, float]:
+    """(trial steps, wall seconds) of ``ticks`` periods of the engine's trials."""
+    rng = np.random.default_rng(0)
+    starts = [offset_pose(model.end_pose, (0.0, float(dy), 0.0))
+              for dy in rng.uniform(-0.02, 0.02, trials)]
+    x, y, phi = (np.array(c) for c in zip(*starts, strict=True))
+    ids, steps, start = np.arange(trials), 0, time.perf_counter()
+    for k in range(ticks):
+        if many:
+            out = engine.step(ids, k * PERIOD, (x, y, phi))
+        else:
+            out = engine.step(0, k * PERIOD, (float(x[0]), float(y[0]), float(phi[0])))
+        steps += len(ids)
+        nu, omega = np.asarray(out.values.nu), np.asarray(out.values.omega)
+        x, y, phi = arc_step(x, y, phi, nu * PERIOD, omega * PERIOD)
+        going = ~np.asarray(out.done, dtype=bool).reshape(-1)
+        ids, x, y, phi = ids[going], x[going], y[going], phi[going]
+        if not len(ids):
+            break
+    return steps, time.perf_counter() - start
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--trials", type=int, default=4096, help="seeds per initial error")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--baseline-trials", type=int, default=4)
+    parser.add_argument("--followers", action="store_true",
+                        help="each controller in the recovery engine alone (module docstring)")
+    parser.add_argument("--ticks", type=int, default=20, help="with --followers")
+    parser.add_argument("--alone", type=int, default=8,
+                        help="with --followers: trials stepped one at a time")
     args = parser.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}")
+    if args.followers:
+        followers(args.trials, args.ticks, args.alone)
+        return
     print(f"recording: {RECORDING.name}, path follower, {len(ERRORS)} initial errors")
     base_steps, base_wall = plain_loop(args.baseline_trials)
     steps, wall, done = engine(args.trials, args.workers)
