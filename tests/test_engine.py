@@ -9,6 +9,7 @@ recovery with the chair model (the ``[chair]`` table) against the kinematic one.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -38,6 +39,7 @@ from sirius_cli.kinematics import arc_step, offset_pose
 from sirius_cli.path import PathModel
 from sirius_cli.peers import Kanayama, PurePursuit, PursuitParams
 from sirius_cli.recorder import Recorder, record_sim
+from sirius_cli.recovery import StepOutput
 from sirius_cli.replay import Reading, ReplayOutcome, run_link
 from sirius_cli.scenarios import Scenario
 from sirius_cli.trial import SimLink
@@ -266,9 +268,10 @@ def curled(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, tuple[Tube, 
     return path, refuse_failing(loaded.model, loaded.config, str(path), force=False).tubes
 
 
-def kicked(path: Path, tubes: tuple[Tube, ...], offset: float) -> str:
+def pushed(path: Path, tubes: tuple[Tube, ...], offset: float,
+           when: Callable[[StepOutput], bool]) -> str:
     """Recover ``path`` on a chair that obeys at once (the law's ν, ω integrated exactly),
-    pushed ``offset`` m sideways at each jump; the reason it ended."""
+    pushed ``offset`` m sideways after each step ``when`` picks; the reason it ended."""
     config = replace(SiriusConfig(), chair=KINEMATIC, recovery=UNGUARDED)
     loaded = load_path(path, config)
     recovery = Recovery(loaded.model, PathFollower(loaded.config.gains), loaded.config, tubes)
@@ -279,9 +282,14 @@ def kicked(path: Path, tubes: tuple[Tube, ...], offset: float) -> str:
             return out.abort or "completed"
         assert out.state is not None
         q = arc_step(*q, out.state.nu * dt, out.state.omega * dt)
-        if any(e.kind == "jump" for e in out.events):
+        if when(out):
             q = offset_pose(q, (0.0, offset, 0.0))
     raise AssertionError("the recovery did not end")
+
+
+def kicked(path: Path, tubes: tuple[Tube, ...], offset: float) -> str:
+    """:func:`pushed` at each jump."""
+    return pushed(path, tubes, offset, lambda out: any(e.kind == "jump" for e in out.events))
 
 
 def test_a_chair_off_a_waived_start_by_more_than_its_tube_aborts(
@@ -300,22 +308,19 @@ def test_a_chair_off_a_waived_start_by_more_than_its_tube_aborts(
 
 
 def pushed_in(path: Path, tubes: tuple[Tube, ...], offset: float) -> str:
-    """Recover ``path`` on a chair that obeys at once, pushed ``offset`` m sideways once, as
-    it enters the first tube's stretch; the reason it ended."""
-    config = replace(SiriusConfig(), chair=KINEMATIC, recovery=UNGUARDED)
-    loaded = load_path(path, config)
-    recovery = Recovery(loaded.model, PathFollower(loaded.config.gains), loaded.config, tubes)
-    q, dt, pushed, tube = loaded.model.end_pose, 0.01, False, tubes[0]
-    for k in range(30_000):
-        out = recovery.step(k * dt, q)
-        if out.done:
-            return out.abort or "completed"
-        assert out.state is not None
-        q = arc_step(*q, out.state.nu * dt, out.state.omega * dt)
-        inside = out.state.piece == tube.piece and tube.r_start <= out.state.r <= tube.r_end
-        if inside and not pushed:
-            q, pushed = offset_pose(q, (0.0, offset, 0.0)), True
-    raise AssertionError("the recovery did not end")
+    """:func:`pushed` once, as the recovery enters the first tube's stretch."""
+    tube, done = tubes[0], []
+
+    def entering(out: StepOutput) -> bool:
+        state = out.state
+        inside = (state is not None and state.piece == tube.piece
+                  and tube.r_start <= state.r <= tube.r_end)
+        if inside and not done:
+            done.append(True)
+            return True
+        return False
+
+    return pushed(path, tubes, offset, entering)
 
 
 def test_a_chair_off_a_tube_inside_a_piece_aborts_there() -> None:
