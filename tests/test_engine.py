@@ -323,6 +323,7 @@ def pushed_in(path: Path, tubes: tuple[Tube, ...], offset: float) -> str:
     return pushed(path, tubes, offset, entering)
 
 
+@pytest.mark.slow
 def test_a_chair_off_a_tube_inside_a_piece_aborts_there() -> None:
     """Where check held a stretch inside a piece to a tube (``bound.SIDE_TUBE``), the
     supervisor aborts a chair whose d_q there exceeds the tube's radius, naming it, and
