@@ -378,7 +378,9 @@ class CheckSettings:
         closer, a non-unique projection moves the desired point no further than a jump does.
         ρ from :func:`leaving_tube`.
     tube_error
-        m: anywhere else in a piece a violation is waived only if the projection is unique
+        m: anywhere else in a piece a violation of the general margin (not of the paper's
+        simplified bound or (13), which are kept where they are judged) is waived only if
+        the projection is unique
         for every d_q up to more than this at every point of the stretch, and the supervisor
         then holds the recovery to that d_q there (:attr:`CheckReport.tubes`): ε/2, half
         the error ellipse the bound asks uniqueness for (``docs/fixed_points.md``, "Inside
@@ -826,8 +828,9 @@ def _waiver(piece: Piece, violation: Violation, near: _Near, settings: CheckSett
             table: tuple[FloatArray, FloatArray]) -> Waiver | None:
     """The waiver of ``violation`` if it lies within L of one of the piece's ends (and, on
     the braking side, the projection is unique there for the errors the recovery leaves
-    the fixed point with), or, anywhere, if the projection is unique over the stretch for
-    d_q beyond ρ (a tube the supervisor holds the recovery to). ``table``: the piece's
+    the fixed point with), or, anywhere else, a violation of the general margin (the only
+    form judged in tight turns) where the projection is unique over the stretch for d_q
+    beyond ``tube_error`` (a tube the supervisor holds the recovery to). ``table``: the piece's
     motion distance (r, m) (:func:`sirius_cli.recovery.motion_distance`)."""
     if violation.bound not in WAIVABLE:
         return None
@@ -860,8 +863,9 @@ def _waiver(piece: Piece, violation: Violation, near: _Near, settings: CheckSett
                     f"below jump_speed, and the projection is unique there for {within}"
                     f" (the recovery leaves a fixed point with d_q ≤ {1e3 * tube:.1f} mm)"),
         )
-    if settings.tube_error <= 0.0 or near.unique_within <= settings.tube_error:
-        return None
+    if (violation.bound != BOUND_UNIQUENESS or settings.tube_error <= 0.0
+            or near.unique_within <= settings.tube_error):
+        return None  # inside a piece the paper's own bound, where it is judged, is kept
     return Waiver(
         violation=violation, side=SIDE_TUBE, fixed_point=None, reach=min(reach),
         neighbourhood=math.nan, unique_within=unique, leaving_error=settings.tube_error,

@@ -36,12 +36,17 @@ def windowed_speeds(t: FloatArray, theta: FloatArray, window: float = SPEED_WIND
     wheel's angles there, rad. NaN where no time has passed at all (a piece whose first
     samples came in one burst: no speed can be told).
     """
-    end = t[1:]
-    start = np.searchsorted(t, end - window, side="right") - 1
-    start = np.clip(start, 0, np.arange(len(end)))
-    dt = end - t[start]
-    speed = np.full(len(end), np.nan)
-    np.divide(np.abs(theta[1:] - theta[start]), dt, out=speed, where=dt > 0.0)
+    dt = np.diff(t)
+    turned = np.abs(np.diff(theta))
+    short = np.flatnonzero(dt < window)
+    if short.size:  # only there does the window reach back past sample k
+        end = t[short + 1]
+        start = np.minimum(np.maximum(np.searchsorted(t, end - window, side="right") - 1, 0),
+                           short)
+        dt[short] = end - t[start]
+        turned[short] = np.abs(theta[short + 1] - theta[start])
+    speed = np.full(len(dt), np.nan)
+    np.divide(turned, dt, out=speed, where=dt > 0.0)
     return speed
 
 
