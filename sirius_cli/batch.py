@@ -67,7 +67,7 @@ from numpy.typing import NDArray
 
 from sirius_cli.bound import Tube
 from sirius_cli.config import RobotGeometry, SiriusConfig
-from sirius_cli.engine import COMPLETED
+from sirius_cli.engine import COMPLETED, follower_for
 from sirius_cli.errors import BadInputError
 from sirius_cli.fleet import Fleet, FleetOutcome, FleetTrial
 from sirius_cli.fleet import supported as fleet_supports
@@ -202,8 +202,8 @@ class TrialResult:
     max_deviation: float
     deviation_reference: str
     engine: str = "per-trial"
-    """How the trial ran: ``lock-step`` (the fleet), or ``per-trial`` (the loop: peers, run
-    logs, delayed frames, ``--engine loop``, or a fleet that failed — logged)."""
+    """How the trial ran: ``lock-step`` (the fleet), or ``per-trial`` (the loop: run logs,
+    delayed frames, ``--engine loop``, or a fleet that failed — logged)."""
 
     @property
     def metrics(self) -> TrialMetrics:
@@ -298,8 +298,8 @@ def _finish(spec: TrialSpec, source: Source, plan: TrialPlan, log: TrialLog,
 def run_chunk(chunk: Chunk) -> list[TrialResult]:
     """Run a chunk's trials (the function executors call; picklable); rows in spec order.
 
-    With the ``fleet`` engine the path follower's trials go through :class:`Fleet` (one per
-    b_φ), and the rest — peers, run logs, what the fleet does not model — through
+    With the ``fleet`` engine the trials go through :class:`Fleet` (one per controller and
+    b_φ), and the rest — run logs, what the fleet does not model — through
     :func:`run_trial`; both give the same rows (tested).
     """
     model = chunk.source.model()
@@ -315,7 +315,7 @@ def run_chunk(chunk: Chunk) -> list[TrialResult]:
 
 def _fleet_trial(chunk: Chunk, spec: TrialSpec, model: PathModel) -> FleetTrial | None:
     """The trial as the fleet runs it, or None when the per-trial loop must run it."""
-    if spec.controller != "pf" or chunk.log_dir is not None:
+    if chunk.log_dir is not None:
         return None
     try:
         config = trial_config(chunk.config, chunk.source.geometry, spec.point)
@@ -331,17 +331,22 @@ def _fleet_trial(chunk: Chunk, spec: TrialSpec, model: PathModel) -> FleetTrial 
 
 def _run_fleets(chunk: Chunk, model: PathModel, reference: PathReference,
                 codec: ChairCodec) -> dict[int, TrialResult]:
-    """The chunk's trials that the fleet models, run in fleets of one b_φ each."""
-    groups: dict[float, list[tuple[TrialSpec, FleetTrial]]] = {}
+    """The chunk's trials that the fleet models, run in fleets of one controller and one
+    b_φ each (and, for a peer, one K_φ: its gains are the controller's own)."""
+    groups: dict[tuple[str, float, float], list[tuple[TrialSpec, FleetTrial]]] = {}
     for spec in chunk.specs:
         trial = _fleet_trial(chunk, spec, model)
         if trial is not None:
-            groups.setdefault(trial.config.gains.b_phi, []).append((spec, trial))
+            gains = trial.config.gains
+            k_phi = gains.k_phi if spec.controller != "pf" else math.nan
+            key = (spec.controller, gains.b_phi, k_phi)
+            groups.setdefault(key, []).append((spec, trial))
     results: dict[int, TrialResult] = {}
-    for group in groups.values():
+    for (name, _, _), group in groups.items():
         try:
+            follower = follower_for(make_controller(name, group[0][1].config.gains))
             outcomes = Fleet(model, [trial for _, trial in group], codec, reference,
-                             tubes=chunk.source.tubes).run()
+                             tubes=chunk.source.tubes, follower=follower).run()
         except Exception as exc:  # the per-trial loop runs these trials, and words any error row
             logger.warning("lock-step engine failed on %d trial(s) of %s (%s: %s); running them"
                            " in the per-trial loop, which is much slower", len(group),
@@ -403,14 +408,14 @@ def plan_specs(n_sources: int, scenarios: Sequence[Scenario],
 
 def make_chunks(sources: Sequence[Source], specs: Sequence[TrialSpec], config: SiriusConfig,
                 workers: int, log_dir: str | None, engine: Engine = "fleet") -> list[Chunk]:
-    """Specs grouped by recording, and by engine: the fleet's trials (the path follower's,
+    """Specs grouped by recording, and by engine: the fleet's trials (every controller's,
     without run logs) in big chunks, the per-trial loop's in small ones (:func:`chunk_size`)."""
     chunks: list[Chunk] = []
     for number, source in enumerate(sources):
         own = [s for s in specs if s.source == number]
         fleet = engine == "fleet" and log_dir is None
-        lockstep = [s for s in own if fleet and s.controller == "pf"]
-        looped = [s for s in own if not (fleet and s.controller == "pf")]
+        lockstep = [s for s in own if fleet]
+        looped = [s for s in own if not fleet]
         for group, kind in ((lockstep, "fleet"), (looped, "loop")):
             size = chunk_size(len(group), workers, "fleet" if kind == "fleet" else "loop")
             for k in range(0, len(group), size):
@@ -493,7 +498,7 @@ def evaluate(
     progress
         Called with (trials done, trials in all) as results come in.
     engine
-        ``"fleet"`` (default): the path follower's trials in lock step
+        ``"fleet"`` (default): every controller's trials in lock step
         (:mod:`sirius_cli.fleet`), everything else per trial; ``"loop"``: every trial
         through the per-trial loop. Both give the same rows.
 

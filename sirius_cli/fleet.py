@@ -44,6 +44,7 @@ from sirius_cli.control import SolverSettings
 from sirius_cli.engine import (
     ABORTED,
     EngineStep,
+    Follower,
     PaperFollower,
     RecoveryEngine,
     Settings,
@@ -200,7 +201,10 @@ class Fleet:
     settings
         The projection's solver settings.
     tubes
-        The recording's leaving tubes (:attr:`sirius_cli.bound.CheckReport.tubes`).
+        The recording's tubes (:attr:`sirius_cli.bound.CheckReport.tubes`).
+    follower
+        The controller of every trial (:func:`sirius_cli.engine.follower_for`); default
+        the paper's path follower with ``settings``.
     """
 
     model: PathModel
@@ -210,6 +214,7 @@ class Fleet:
     settings: SolverSettings = field(default_factory=SolverSettings)
     tubes: Sequence[Tube] = ()
     per_sample: int = 4
+    follower: Follower | None = None
     outcomes: list[FleetOutcome] = field(init=False)
     _engine: RecoveryEngine = field(init=False)
     _vertices: _Vertices | None = field(init=False)
@@ -219,7 +224,8 @@ class Fleet:
 
     def __post_init__(self) -> None:
         self._engine = RecoveryEngine(self.model, [t.config for t in self.trials],
-                                      PaperFollower(self.settings), self.tubes)
+                                      self.follower or PaperFollower(self.settings),
+                                      self.tubes)
         self.codec.quantise_commands(np.zeros(1), np.zeros(1))  # ValueError: not linear
         self.outcomes = [FleetOutcome(supported=supported(t)) for t in self.trials]
         self._vertices = _Vertices.of(self.model, self.reference, self.per_sample)

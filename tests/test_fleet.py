@@ -121,7 +121,7 @@ def test_the_distance_ball_and_a_first_frame_never_seen_end_trials_alike(
 
 
 @pytest.mark.slow
-def test_peers_and_delayed_frames_are_left_to_the_loop(recording: Path) -> None:
+def test_delayed_frames_are_left_to_the_loop_and_peers_give_its_rows(recording: Path) -> None:
     loaded = load_path(recording, SiriusConfig())
     model = loaded.model
     trials = [FleetTrial(loaded.config, offset_pose(model.end_pose, (0.0, 0.01, 0.0)),
@@ -131,9 +131,10 @@ def test_peers_and_delayed_frames_are_left_to_the_loop(recording: Path) -> None:
     assert [o.supported for o in out] == [True, False]
     assert out[0].outcome == COMPLETED and out[1].outcome == ""
     scenario = Scenario("mixed", axes=(("chair.delay_rate", (0.0, 0.1)),), seeds=(3,))
-    both = ("pf", "kanayama")
-    assert_same_rows(evaluate([recording], [scenario], controllers=both, engine="fleet"),
-                     evaluate([recording], [scenario], controllers=both, engine="loop"))
+    every = ("pf", "kanayama", "pure-pursuit")
+    fleet = evaluate([recording], [scenario], controllers=every, engine="fleet")
+    assert_same_rows(fleet, evaluate([recording], [scenario], controllers=every, engine="loop"))
+    assert [r.engine for r in fleet] == [batch.LOCK_STEP] * 3 + ["per-trial"] * 3
 
 
 @pytest.mark.slow
@@ -142,7 +143,7 @@ def test_each_row_says_which_engine_ran_it_and_a_failed_fleet_is_logged(
 ) -> None:
     both = ("pf", "kanayama")
     rows = evaluate([recording], controllers=both)
-    assert [r.engine for r in rows] == [batch.LOCK_STEP, "per-trial"]
+    assert [r.engine for r in rows] == [batch.LOCK_STEP, batch.LOCK_STEP]  # peers too
 
     def broken(self: Fleet) -> list[Any]:
         raise RuntimeError("a fleet that fails")
@@ -222,7 +223,7 @@ def test_nothing_falls_back_to_the_loop_that_the_fleet_models(
 
     monkeypatch.setattr(batch, "run_trial", counting)
     rows = evaluate([recording], [GUARDS], controllers=("pf", "kanayama"), engine="fleet")
-    assert len(rows) == 2 * GUARDS.size and calls == ["kanayama"] * GUARDS.size
+    assert len(rows) == 2 * GUARDS.size and calls == []  # the peers run in the fleet too
 
 
 @pytest.mark.slow
