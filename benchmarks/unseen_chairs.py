@@ -181,7 +181,8 @@ def main() -> None:
             cases = [scenario("identified", chair, table),
                      scenario("default", chair, ChairDynamics()),
                      scenario("slip", chair, table, slip=SLIP)]
-            for row in evaluate(good, cases, controllers=("pf",), workers=args.workers):
+            rows = evaluate(good, cases, controllers=("pf",), workers=args.workers) if good else []
+            for row in rows:
                 results[row.scenario].append((chair, row))
             print(f"{chair.name}: identified lag {table.motor_lag:.3f} s, delay "
                   f"{table.delay * 1e3:.0f} ms, accel {table.max_wheel_accel:.1f}; "

@@ -129,6 +129,18 @@ def lead_command(model: R, target: R, h: R | float, lag: R | float, response: R 
     return ew.select(leads, target + lead, target)
 
 
+def braking_distance(speed: float, lag: float, delay: float, decel: float) -> float:
+    """How far a wheel moving at ``speed`` still travels after a zero command when the
+    model's deceleration is limited to ``decel`` (units of ``speed`` per s): the delay,
+    then sat_A(−θ̇/τ) integrated exactly — at ``decel`` while θ̇ > decel·τ, then the lag's
+    exponential decay: speed·d + (speed² − (decel·τ)²)/(2 decel) + decel·τ², or
+    :func:`coast`'s speed·(d + τ) where the limit never binds."""
+    v, bound = abs(speed), decel * lag
+    if v <= bound or decel <= 0.0:
+        return v * (delay + lag)
+    return v * delay + (v * v - bound * bound) / (2.0 * decel) + bound * lag
+
+
 def coast(speed: R, lag: R | float, delay: R | float) -> R:
     """How far a wheel moving at ``speed`` still travels after a zero command, in the units
     of ``speed`` × s: during the delay, then the lag's exponential decay (speed·(d + τ))."""

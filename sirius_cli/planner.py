@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sirius_cli.config import SiriusConfig
-from sirius_cli.dynamics import coast
+from sirius_cli.dynamics import braking_distance, coast
 
 FloatArray = NDArray[np.float64]
 
@@ -84,8 +84,10 @@ class PlanLimits:
 
 def braking_creep(config: SiriusConfig) -> float:
     """How far a chair creeping at ``jump_speed`` still moves after a zero command, m of
-    motion distance: v_j (τ_m + d) with the ``[chair]`` lag and delay
-    (:func:`~sirius_cli.dynamics.coast`; v_j capped at K_mov).
+    motion distance: with the ``[chair]`` lag, delay and acceleration limit (as a linear
+    deceleration A·R), :func:`~sirius_cli.dynamics.braking_distance` — v_j (τ_m + d) where
+    the limit does not bind, longer on a chair too weak to brake from v_j within its lag
+    (v_j capped at K_mov).
 
     A stop ends in this creep: below ``jump_speed`` the user's command is already zero and
     the chair's path is shaped by its motors alone — on a chair whose two motors differ,
@@ -94,7 +96,9 @@ def braking_creep(config: SiriusConfig) -> float:
     neighbourhood ``check`` waives there (:func:`sirius_cli.bound.slow_stretch`).
     """
     v_j = min(config.recovery.jump_speed, config.gains.k_mov)
-    return float(coast(v_j, config.chair.motor_lag, config.chair.delay))
+    chair = config.chair
+    return braking_distance(v_j, chair.motor_lag, chair.delay,
+                            chair.max_wheel_accel * config.geometry.wheel_radius)
 
 
 def wheel_rates(nu: FloatArray, omega: FloatArray, limits: PlanLimits,

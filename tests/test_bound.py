@@ -556,11 +556,13 @@ def test_leaving_neighbourhood_is_the_braking_creep_the_plan_holds() -> None:
     creep v_j (τ_m + d): 0.1 m/s × 0.23 s = 23 mm with the defaults, longer than the ramp-up's
     10.7 mm, so that is the neighbourhood; it follows the [chair] table."""
     config = SiriusConfig()
-    assert_allclose(braking_creep(config), 0.1 * (0.2 + 0.03))
+    assert_allclose(braking_creep(config), 0.1 * (0.2 + 0.03), rtol=1e-4)  # A·R·τ ≈ v_j
     assert_allclose(SETTINGS.neighbourhood_end, braking_creep(config))
     assert CheckSettings.from_config(config) == SETTINGS
     slow = SiriusConfig().with_overrides({"chair.motor_lag": 0.35, "chair.delay": 0.045})
     assert_allclose(CheckSettings.from_config(slow).neighbourhood_end, 0.1 * 0.395)
+    weak = SiriusConfig().with_overrides({"chair.motor_lag": 0.1, "chair.max_wheel_accel": 1.5})
+    assert CheckSettings.from_config(weak).neighbourhood_end > 1.8 * 0.1 * (0.1 + 0.03)
     assert slow_stretch(0.4, RecoveryTuning(), 0.005)[1] == slow_stretch(0.4, RecoveryTuning())[1]
 
 

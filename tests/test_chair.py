@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
 from sirius_cli.config import ChairDynamics, RobotGeometry, load_config
+from sirius_cli.dynamics import braking_distance
 from sirius_cli.errors import BadInputError, ConfigError
 from sirius_cli.kinematics import wheel_speeds
 from sirius_cli.records import TruthPose
@@ -703,3 +704,14 @@ def test_fleet_refuses_what_it_cannot_run() -> None:
     fleet.command([1.0, math.inf], [1.0, 1.0], [True, False])  # unmasked: not read
     with pytest.raises(ValueError, match="mask of shape"):
         fleet.frame_lost(np.ones(3, dtype=bool))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(0.01, 3.0), st.floats(0.02, 0.5), st.floats(0.0, 0.1), st.floats(0.3, 30.0))
+def test_the_braking_distance_is_the_models_own(speed: float, tau: float, delay: float,
+                                                accel: float) -> None:
+    """braking_distance is motor_response run from ``speed`` to rest with a zero command
+    (after the delay at full speed): the ramp at the limit, then the lag's decay."""
+    _, ramp = motor_response(speed, 0.0, 60.0, tau, accel, 0.0)
+    assert_allclose(braking_distance(speed, tau, delay, accel), speed * delay + ramp,
+                    rtol=1e-9)

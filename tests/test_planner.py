@@ -25,10 +25,17 @@ def straight(length: float, n: int = 2001) -> tuple[np.ndarray, tuple[np.ndarray
 
 
 def test_braking_creep_is_the_coast_at_jump_speed() -> None:
-    """v_j (τ_m + d): the [chair] table's lag and delay, at the recovery's jump speed."""
-    assert_allclose(braking_creep(CONFIG), 0.1 * (0.2 + 0.03))
+    """v_j (τ_m + d): the [chair] table's lag and delay, at the recovery's jump speed — where
+    its acceleration limit does not bind; longer on a chair too weak to brake within it."""
+    assert_allclose(braking_creep(CONFIG), 0.1 * (0.2 + 0.03), rtol=1e-4)
     slow = CONFIG.with_overrides({"chair.motor_lag": 0.4, "recovery.jump_speed": 0.2})
-    assert_allclose(braking_creep(slow), 0.2 * 0.43)
+    assert_allclose(braking_creep(slow), 0.2 * 0.43, rtol=1e-4)
+    weak = CONFIG.with_overrides({"chair.motor_lag": 0.1, "chair.max_wheel_accel": 1.5})
+    decel = 1.5 * CONFIG.geometry.wheel_radius  # m/s², the wheel's limit at the rim
+    bound = decel * 0.1
+    expected = 0.1 * 0.03 + (0.1**2 - bound**2) / (2 * decel) + bound * 0.1
+    assert_allclose(braking_creep(weak), expected)
+    assert braking_creep(weak) > 1.8 * 0.1 * (0.1 + 0.03)
     assert (LIMITS.start_hold, LIMITS.hold_speed) == (braking_creep(CONFIG), 0.1)
     assert CheckSettings.from_config(CONFIG).neighbourhood_end == LIMITS.start_hold
 
