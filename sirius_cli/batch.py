@@ -343,6 +343,8 @@ def _run_fleets(chunk: Chunk, model: PathModel, reference: PathReference,
             groups.setdefault(key, []).append((spec, trial))
     results: dict[int, TrialResult] = {}
     for (name, _, _), group in groups.items():
+        if len(group) < FLEET_MIN:  # the per-trial loop is faster for so few
+            continue
         try:
             follower = follower_for(make_controller(name, group[0][1].config.gains))
             outcomes = Fleet(model, [trial for _, trial in group], codec, reference,
@@ -425,6 +427,11 @@ def make_chunks(sources: Sequence[Source], specs: Sequence[TrialSpec], config: S
 
 FLEET_CHUNK = 4096
 """Trials a fleet chunk may grow to: big enough to vectorise, small enough to report."""
+FLEET_MIN = 6
+"""Trials of one controller (and b_φ) below which the per-trial loop runs them: a fleet's
+set-up and its fixed cost per tick repay themselves from about five trials
+(``bathroom.mcap``: the path follower's 4 trials 2.4 s in a fleet, 1.7 s one by one; 8
+trials 1.7 s against 2.9 s; Kanayama and pure pursuit alike)."""
 FLEET_SPLIT = 1024
 """Trials a fleet chunk keeps at least when the fleet is split between workers. A lock-step
 tick costs a fixed part (about 1 ms) plus about 3 µs per trial, and a worker pool about 1–2 s

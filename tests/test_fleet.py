@@ -130,11 +130,14 @@ def test_delayed_frames_are_left_to_the_loop_and_peers_give_its_rows(recording: 
     out = Fleet(model, trials, codec, PathReference.from_model(model)).run()
     assert [o.supported for o in out] == [True, False]
     assert out[0].outcome == COMPLETED and out[1].outcome == ""
-    scenario = Scenario("mixed", axes=(("chair.delay_rate", (0.0, 0.1)),), seeds=(3,))
+    scenario = Scenario("mixed", axes=(("chair.delay_rate", (0.0, 0.1)),),
+                        seeds=tuple(range(batch.FLEET_MIN)))
     every = ("pf", "kanayama", "pure-pursuit")
     fleet = evaluate([recording], [scenario], controllers=every, engine="fleet")
     assert_same_rows(fleet, evaluate([recording], [scenario], controllers=every, engine="loop"))
-    assert [r.engine for r in fleet] == [batch.LOCK_STEP] * 3 + ["per-trial"] * 3
+    engines = [r.engine for r in fleet]  # controller-minor: each seed's three, then the next
+    assert engines == ([batch.LOCK_STEP] * 3 * batch.FLEET_MIN
+                       + ["per-trial"] * 3 * batch.FLEET_MIN)
 
 
 @pytest.mark.slow
@@ -142,16 +145,20 @@ def test_each_row_says_which_engine_ran_it_and_a_failed_fleet_is_logged(
     recording: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture,
 ) -> None:
     both = ("pf", "kanayama")
-    rows = evaluate([recording], controllers=both)
-    assert [r.engine for r in rows] == [batch.LOCK_STEP, batch.LOCK_STEP]  # peers too
+    enough = Scenario("enough", seeds=tuple(range(batch.FLEET_MIN)))
+    rows = evaluate([recording], [enough], controllers=both)
+    assert {r.engine for r in rows} == {batch.LOCK_STEP}  # peers too
+    few = evaluate([recording], [Scenario("few", seeds=tuple(range(batch.FLEET_MIN - 1)))],
+                   controllers=both)
+    assert {r.engine for r in few} == {"per-trial"}  # too few for a fleet to pay
 
     def broken(self: Fleet) -> list[Any]:
         raise RuntimeError("a fleet that fails")
 
     monkeypatch.setattr(Fleet, "run", broken)
     with caplog.at_level("WARNING", logger="sirius_cli.batch"):
-        fallen = evaluate([recording], controllers=("pf",))
-    assert [r.engine for r in fallen] == ["per-trial"]
+        fallen = evaluate([recording], [enough], controllers=("pf",))
+    assert {r.engine for r in fallen} == {"per-trial"}
     assert fallen[0].outcome == rows[0].outcome
     assert "lock-step engine failed" in caplog.text
 
@@ -230,7 +237,8 @@ def test_nothing_falls_back_to_the_loop_that_the_fleet_models(
 def test_a_fleet_that_fails_leaves_its_trials_to_the_loop(
     recording: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    scenario = Scenario("few", initial_errors=((0.0, 0.02, 0.0),), seeds=(1, 2))
+    scenario = Scenario("some", initial_errors=((0.0, 0.02, 0.0),),
+                        seeds=tuple(range(1, batch.FLEET_MIN + 1)))
     loop = evaluate([recording], [scenario], controllers=("pf",), engine="loop")
 
     def broken(self: Fleet) -> None:
