@@ -44,7 +44,7 @@ from sirius_cli.control import (
     start_r,
     step_values,
 )
-from sirius_cli.dynamics import coast, lead_command, limit_command, motor_response
+from sirius_cli.dynamics import coast, lead_command, limit_command
 from sirius_cli.elementwise import Code, Real, Truth
 from sirius_cli.kinematics import arc_step, body_speeds, wheel_speeds
 from sirius_cli.odometry import SPEED_WINDOW
@@ -79,8 +79,6 @@ Pose = tuple[float, float, float]
 Rows = int | IntArray
 """The trials a step is for: one trial's number — a replay, whose values are then floats, as
 fast as :mod:`math` — or an array of them (the batch), whose values are arrays."""
-Column = TypeVar("Column", Real, Truth)
-"""A per-trial value, or condition, set against per-wheel columns (:func:`_col`)."""
 Picked = TypeVar("Picked", Real, Rows)
 """A per-trial value, or trial number, of which :func:`_pick` takes some trials."""
 
@@ -139,6 +137,8 @@ class Settings:
     max_wheel_speed: Real
     drive_lag: FloatArray
     drive_accel: FloatArray
+    drive_tau: FloatArray
+    drive_knee: FloatArray
 
     def __init__(self, columns: dict[str, Real]) -> None:
         self.columns = columns
@@ -155,32 +155,33 @@ class Settings:
             for name in names:
                 columns[name] = np.array([getattr(getattr(c, section), name) for c in configs],
                                          dtype=np.float64)
-        columns["drive_lag"], columns["drive_accel"] = _drives(columns)
+        lag, accel = _drives(columns)
+        tau = np.where(lag > 0.0, lag, 1.0)  # a lag of 0: no lag (see _drive)
+        columns.update(drive_lag=lag, drive_accel=accel, drive_tau=tau, drive_knee=accel * tau)
         return cls(columns)
 
     def take(self, rows: IntArray | BoolArray) -> Settings:
-        """The settings of the trials at ``rows``."""
-        return Settings({k: ew.as_array(v)[rows] for k, v in self.columns.items()})
+        """The settings of the trials at ``rows`` (the last axis: trials)."""
+        return Settings({k: ew.as_array(v)[..., rows] for k, v in self.columns.items()})
 
     def row(self, trial: int) -> Settings:
         """The settings of one trial, as floats (the drives' as arrays of six)."""
         one: dict[str, Real] = {}
         for k, v in self.columns.items():
             values = ew.as_array(v)
-            one[k] = values[trial] if values.ndim > 1 else float(values[trial])
+            one[k] = values[:, trial] if values.ndim > 1 else float(values[trial])
         return Settings(one)
 
 
 def _drives(columns: dict[str, Real]) -> tuple[FloatArray, FloatArray]:
-    """Per trial (rows), the lag (s) and acceleration limit (rad/s²) of the six wheel drives
-    the engine models (columns: :data:`DRIVES`): the ``[chair]`` table's for the inner loop,
-    and for the mismatch guard's band the drive with the delay folded into the lag,
-    ``MODEL_SPREAD`` times faster and slower."""
+    """The lag (s) and acceleration limit (rad/s²) of the six wheel drives the engine models
+    (rows: :data:`DRIVES`, each for both wheels), one column per trial: the ``[chair]``
+    table's for the inner loop, and for the mismatch guard's band the drive with the delay
+    folded into the lag, ``MODEL_SPREAD`` times faster and slower."""
     lag, late, accel = columns["motor_lag"], columns["delay"], columns["max_wheel_accel"]
     spread = MODEL_SPREAD
-    lags = np.repeat(np.column_stack((lag, (lag + late) / spread, (lag + late) * spread)), 2,
-                     axis=1)
-    accels = np.repeat(np.column_stack((accel, accel * spread, accel / spread)), 2, axis=1)
+    lags = np.repeat(np.vstack((lag, (lag + late) / spread, (lag + late) * spread)), 2, axis=0)
+    accels = np.repeat(np.vstack((accel, accel * spread, accel / spread)), 2, axis=0)
     return lags, accels
 
 
@@ -457,16 +458,17 @@ class EngineStep:
 _COLUMNS = ("r", "r_dot", "nu", "omega", "leg_start", "t_prev", "px", "py", "pphi", "since",
             "remaining", "theta_t", "leg_metres")
 _WHEELS = ("residual", "measured", "sent", "theta")
-"""Per-wheel columns (N, 2): the filtered residual of the measured speed outside the
-mismatch guard's band; the measured speed; the last command sent (rad/s); and the last
-measured wheel angle (rad)."""
+"""Per-wheel rows (2, N), right and left, one column per trial: the filtered residual of
+the measured speed outside the mismatch guard's band; the measured speed; the last command
+sent (rad/s); and the last measured wheel angle (rad)."""
 DRIVES = ("model", "fast", "slow")
-"""The modelled drives, each for both wheels (right, left), side by side in the engine's
-``drives`` (N, 6) array of wheel speeds (rad/s): the inner loop's model at t + delay, and the
-guard's band of speeds now (the drive ``MODEL_SPREAD`` times faster and slower than the
-model)."""
+"""The modelled drives, each for both wheels (right, left), one above the other in the
+engine's ``drives`` (6, N) array of wheel speeds (rad/s), one column per trial: the inner
+loop's model at t + delay, and the guard's band of speeds now (the drive ``MODEL_SPREAD``
+times faster and slower than the model). Wheels and drives are rows, trials the long
+contiguous axis, so a per-trial value broadcasts against them along whole rows."""
 _SENT = np.array([0, 1] * len(DRIVES), dtype=np.intp)
-"""The command's columns for each of the six drives."""
+"""The command's rows for each of the six drives."""
 MODEL_SPREAD = 2.0
 """How far off the ``[chair]`` model the guard still expects a chair to be: lag and delay
 up to this factor shorter or longer, acceleration this factor higher or lower — wide
@@ -533,8 +535,8 @@ class RecoveryEngine:
         self.settings = Settings.of(self.configs)
         n = len(self.configs)
         self._cols = {name: np.zeros(n) for name in _COLUMNS}
-        self._wheels = {name: np.zeros((n, 2)) for name in _WHEELS}
-        self._drives = np.zeros((n, 2 * len(DRIVES)))
+        self._wheels = {name: np.zeros((2, n)) for name in _WHEELS}
+        self._drives = np.zeros((2 * len(DRIVES), n))
         self._best = np.full(n, np.inf)
         self._off = np.full(n, np.nan)
         self._leg = np.zeros(n, dtype=np.intp)
@@ -639,11 +641,11 @@ class RecoveryEngine:
     def _mismatch(self, trial: int) -> str:
         """The mismatch guard's reason for ``trial``: the wheel furthest off its model."""
         w = self._wheels
-        side = int(np.argmax(np.abs(w["residual"][trial])))
+        side = int(np.argmax(np.abs(w["residual"][:, trial])))
         lasted = float(self._cols["t_prev"][trial] - self._off[trial])
-        ends = sorted((float(self._drives[trial, 2 + side]),
-                       float(self._drives[trial, 4 + side])))
-        return mismatch_reason(("right", "left")[side], float(w["measured"][trial, side]),
+        ends = sorted((float(self._drives[2 + side, trial]),
+                       float(self._drives[4 + side, trial])))
+        return mismatch_reason(("right", "left")[side], float(w["measured"][side, trial]),
                                (ends[0], ends[1]), lasted)
 
     # -- parts of a step ------------------------------------------------------------------------
@@ -716,12 +718,11 @@ class RecoveryEngine:
         encoder steps and frame jitter do not count), is the mismatch — a blocked wheel, or
         a ``[chair]`` table far from the chair's.
         """
-        w, h = self._wheels, _col(dt)
-        drives = _drive(self._drives[ids], w["sent"][ids][..., _SENT], h, s.drive_lag,
-                        s.drive_accel)
-        self._drives[ids] = drives
-        low = np.minimum(drives[..., 2:4], drives[..., 4:])
-        high = np.maximum(drives[..., 2:4], drives[..., 4:])
+        w, h = self._wheels, dt
+        drives = _drive(self._drives[:, ids], w["sent"][:, ids][_SENT], h, s)
+        self._drives[:, ids] = drives
+        low = np.minimum(drives[2:4], drives[4:])
+        high = np.maximum(drives[2:4], drives[4:])
         if wheels is None:
             return self._flags["measured"][ids] & False
         theta = _pair(wheels)
@@ -732,19 +733,19 @@ class RecoveryEngine:
         window = t - self._cols["theta_t"][ids]
         seen = before & (window >= SPEED_WINDOW)
         middle = 0.5 * (low + high)
-        held = np.where(_col(before), w["measured"][ids], middle)  # wheel columns: arrays
-        measured = np.where(_col(seen), (theta - w["theta"][ids])
-                            / _col(ew.select(seen, window, 1.0)), held)
+        held = np.where(before, w["measured"][:, ids], middle)  # wheel rows: arrays
+        measured = np.where(seen, (theta - w["theta"][:, ids])
+                            / ew.select(seen, window, 1.0), held)
         outside = measured - np.minimum(np.maximum(measured, low), high)  # 0 inside the band
         blend = h / (RESIDUAL_TIME + h)
-        residual = w["residual"][ids] + blend * (outside - w["residual"][ids])
+        residual = w["residual"][:, ids] + blend * (outside - w["residual"][:, ids])
         fresh = seen | ew.negate(before)  # a new reference for the next estimate
-        w["theta"][ids] = np.where(_col(fresh), theta, w["theta"][ids])
+        w["theta"][:, ids] = np.where(fresh, theta, w["theta"][:, ids])
         self._cols["theta_t"][ids] = ew.select(fresh, t, self._cols["theta_t"][ids])
-        w["measured"][ids], w["residual"][ids] = measured, residual
+        w["measured"][:, ids], w["residual"][:, ids] = measured, residual
         self._flags["measured"][ids] = True
-        beyond = np.abs(residual) > _col(s.mismatch_speed) + MISMATCH_SHARE * np.abs(middle)
-        off = beyond[..., 0] | beyond[..., 1]
+        beyond = np.abs(residual) > s.mismatch_speed + MISMATCH_SHARE * np.abs(middle)
+        off: Truth = beyond[0] | beyond[1]
         off_since = self._off[ids]
         since = ew.select(off, ew.select(np.isnan(off_since), t, off_since), math.nan)
         self._off[ids] = since
@@ -756,15 +757,17 @@ class RecoveryEngine:
         now and modelled then), exactly along the arc (:func:`arc_step`). The law is stepped
         there, so its command suits the pose it will act from (a Smith predictor); with no
         delay it is the pose itself."""
-        turned = 0.5 * (self._wheels["measured"][ids] + self._drives[ids, :2]) * _col(s.delay)
-        ds, dphi = body_speeds(turned[..., 0], turned[..., 1], s.wheel_radius, s.half_track)
+        turned = 0.5 * (self._wheels["measured"][:, ids] + self._drives[:2, ids]) * s.delay
+        ds, dphi = body_speeds(turned[0], turned[1], s.wheel_radius, s.half_track)
         return arc_step(q[0], q[1], q[2], ds, dphi)
 
     def _coast(self, ids: Rows, s: Settings) -> Real:
         """How far each chair still moves after a zero command (motion distance, m): its
         modelled speed through the delay and the lag (:func:`~sirius_cli.dynamics.coast`)."""
-        model = self._drives[ids, :2]
-        nu, omega = body_speeds(model[..., 0], model[..., 1], s.wheel_radius, s.half_track)
+        model: FloatArray = self._drives[:2, ids]
+        right: Real = model[0]
+        left: Real = model[1]
+        nu, omega = body_speeds(right, left, s.wheel_radius, s.half_track)
         return coast(ew.hypot(nu, s.b_phi * omega), s.motor_lag, s.delay)
 
     def _lead(self, ids: Rows, s: Settings, dt: Real, law: tuple[Real, Real],
@@ -772,15 +775,15 @@ class RecoveryEngine:
         """The command that makes the modelled wheels realise the law's speeds
         (:func:`~sirius_cli.dynamics.lead_command`), within the wheel speed limit; zero
         where the trial ended. Kept as the command sent."""
-        h = _col(ew.clip(ew.select(dt > 0.0, dt, PERIOD[0] * 2.0), *PERIOD))
-        lag, accel = _col(s.motor_lag), _col(s.max_wheel_accel)
-        cap = accel * (lag + _col(s.delay))
-        model: Real = self._drives[ids, :2]  # wheel columns, (N, 2) or (2,) for one trial
-        led = lead_command(model, _pair(law), h, lag, _col(s.response_time), cap)
-        assert isinstance(led, np.ndarray)  # wheel columns, as the model
-        right, left = limit_command(led[..., 0], led[..., 1], s.max_wheel_speed)
+        h = ew.clip(ew.select(dt > 0.0, dt, PERIOD[0] * 2.0), *PERIOD)
+        lag, accel = s.motor_lag, s.max_wheel_accel
+        cap = accel * (lag + s.delay)
+        model: Real = self._drives[:2, ids]  # wheel rows, (2, N) or (2,) for one trial
+        led = lead_command(model, _pair(law), h, lag, s.response_time, cap)
+        assert isinstance(led, np.ndarray)  # wheel rows, as the model
+        right, left = limit_command(led[0], led[1], s.max_wheel_speed)
         right, left = ew.select(done, 0.0, right), ew.select(done, 0.0, left)
-        self._wheels["sent"][ids] = _pair((right, left))
+        self._wheels["sent"][:, ids] = _pair((right, left))
         return right, left
 
     # -- legs -----------------------------------------------------------------------------------
@@ -800,26 +803,33 @@ class RecoveryEngine:
             self._cols[name][ids] = value
 
 
-def _drive(speed: FloatArray, command: FloatArray, dt: Real, lag: FloatArray,
-           accel: FloatArray) -> FloatArray:
-    """The modelled wheel speeds after ``dt`` s of ``command`` (:func:`motor_response`
-    without brake); a wheel of no lag takes the command at once."""
-    lagged = lag > 0.0
-    after, _ = motor_response(speed, command, dt, np.where(lagged, lag, 1.0), accel, 0.0)
+def _drive(speed: FloatArray, command: FloatArray, dt: Real, s: Settings) -> FloatArray:
+    """The modelled wheel speeds after ``dt`` s of ``command``: the speed of
+    :func:`~sirius_cli.dynamics.motor_response` without brake, bit for bit (tested), for
+    the drives' lags τ (``s.drive_tau``) and acceleration limits A; a wheel of no lag takes
+    the command at once.
+
+    The speed alone, as the engine needs it, and with the trials' A τ (``s.drive_knee``)
+    kept: a ramp at A while the error exceeds A τ, then the exponential approach. With no
+    brake, a wheel is "braked" (to +0.0) only where the target is zero and the speed left is
+    ±0 already: ``+ 0.0`` turns −0.0 into that +0.0 and changes no other value.
+    """
+    error = command - speed
+    gain = np.minimum(np.maximum(np.abs(error) - s.drive_knee, 0.0), s.drive_accel * dt)
+    jump = np.copysign(gain, error)  # the ramp's speed change, rad/s
+    decay = np.exp(-(dt - gain / s.drive_accel) / s.drive_tau)  # over the rest of dt
+    after: FloatArray = (command - (error - jump) * decay) + 0.0
+    lagged = s.drive_lag > 0.0
+    if lagged.all():
+        return after
     out: FloatArray = np.where(lagged, after, np.where(dt > 0.0, command, speed))
     return out
 
 
-def _col(value: Column) -> Column:
-    """A per-trial value against per-wheel columns: an (N, 1) column of an array, a float
-    as it is."""
-    return value[:, None] if isinstance(value, np.ndarray) else value
-
-
 def _pair(values: tuple[Real, Real]) -> FloatArray:
-    """A (right, left) pair as wheel columns: (N, 2) from arrays, (2,) from floats."""
+    """A (right, left) pair as wheel rows: (2, N) from arrays, (2,) from floats."""
     if isinstance(values[0], np.ndarray):
-        return np.column_stack(values)
+        return np.vstack(values)
     return np.array(values, dtype=np.float64)
 
 

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_array_equal
 
 from sirius_cli.batch import (
@@ -28,11 +30,14 @@ from sirius_cli.batch import (
 from sirius_cli.bound import Tube
 from sirius_cli.config import ChairDynamics, RecoveryTuning, SiriusConfig
 from sirius_cli.control import PathFollower, StepResult
+from sirius_cli.dynamics import motor_response
 from sirius_cli.engine import (
     COMPLETED,
     PaperFollower,
     Recovery,
     RecoveryEngine,
+    Settings,
+    _drive,
     follower_for,
 )
 from sirius_cli.kinematics import arc_step, offset_pose
@@ -384,3 +389,35 @@ def test_a_batch_of_peers_steps_as_its_replays(peer: Kanayama | PurePursuit,
         if not live:
             break
     assert not live and jumped > 0
+
+
+WHEEL_SPEEDS = st.one_of(st.sampled_from([0.0, -0.0, 1e-300, -2.5]),
+                         st.floats(-20.0, 20.0, allow_subnormal=True))
+
+
+@settings(max_examples=100, deadline=None)
+@given(speeds=st.lists(WHEEL_SPEEDS, min_size=12, max_size=12),
+       commands=st.lists(WHEEL_SPEEDS, min_size=12, max_size=12),
+       lags=st.lists(st.sampled_from([0.0, 0.05, 0.2, 1.5]), min_size=2, max_size=2),
+       delays=st.lists(st.sampled_from([0.0, 0.03]), min_size=2, max_size=2),
+       accels=st.lists(st.sampled_from([0.5, 3.0, 1e4]), min_size=2, max_size=2),
+       dts=st.lists(st.sampled_from([0.0, 1e-6, 0.01, 0.05]), min_size=2, max_size=2))
+def test_the_drive_model_is_the_motor_response_without_brake_bit_for_bit(
+        speeds: list[float], commands: list[float], lags: list[float], delays: list[float],
+        accels: list[float], dts: list[float]) -> None:
+    """The engine's six drives per trial (model, fast, slow for each wheel) advance as the
+    chair's own :func:`motor_response` with no brake — bit for bit, the sign of a zero too —
+    and a drive of no lag takes its command at once (once any time has passed)."""
+    configs = [replace(SiriusConfig(), chair=ChairDynamics(motor_lag=lag, delay=delay,
+                                                           max_wheel_accel=accel))
+               for lag, delay, accel in zip(lags, delays, accels, strict=True)]
+    s = Settings.of(configs)
+    speed = np.array(speeds).reshape(6, 2)
+    command = np.array(commands).reshape(6, 2)
+    dt = np.array(dts)
+    lagged = s.drive_lag > 0.0
+    after, _ = motor_response(speed, command, dt, np.where(lagged, s.drive_lag, 1.0),
+                              s.drive_accel, 0.0)
+    expected = np.where(lagged, after, np.where(dt > 0.0, command, speed))
+    got = _drive(speed, command, dt, s)
+    assert got.tobytes() == expected.tobytes()
