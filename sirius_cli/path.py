@@ -39,7 +39,7 @@ from bisect import bisect_right
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -628,24 +628,20 @@ class PieceStack:
 
     def at(self, piece: NDArray[np.intp]) -> Callable[[FloatArray], PathArrays]:
         """The path of each trial's piece as a function of r (arrays of the shape of
-        ``piece``): :meth:`points` with the per-piece lookups done once."""
-        grids = self._knots
-        r_max, first, last = self.r_max[piece], grids.first[piece], grids.last[piece]
-        sub_first = self._sub_first[piece]
-        cache: dict[str, Any] = {}
+        ``piece``): :meth:`points` with the per-piece lookups done once.
+
+        Successive calls (Newton's iterates) mostly stay in their knot interval and Hermite
+        sub-interval: each call looks up, and gathers the table rows of, only the trials
+        that left theirs (:class:`_Lookup`)."""
+        r_max = self.r_max[piece]
+        lookup = _Lookup(self, piece)
 
         def points(r: FloatArray) -> PathArrays:
             inside = np.minimum(np.maximum(r, 0.0), r_max)
-            local = _interval_of(inside, cache)
-            if local is None:
-                local = grids.interval(piece, inside)
-            knot = first + local
-            cache["local"], cache["lo"] = local, grids.values[knot]
-            cache["hi"] = np.where(local < last, grids.values[knot + 1], np.inf)
-            u, width = inside - grids.values[knot], self._widths[knot]
+            local, lo, width = lookup.interval(inside)
+            u = inside - lo
             k, v = _sub_interval(u, width)
-            row = sub_first + local * SUB + k.astype(np.intp)
-            g = _gather(self._table, row, cache)
+            g = lookup.rows(local * SUB + k.astype(np.intp))
             values = _evaluate((g[0], g[1], g[2], g[3]), (g[4], g[5], g[6], g[7]),
                                tuple(g[8:16]), g[16], u, width, v)
             return _prolong_arrays(values, r - inside)
@@ -657,30 +653,62 @@ class PieceStack:
         return self.at(piece)(r)
 
 
-def _interval_of(inside: FloatArray, cache: dict[str, Any]) -> NDArray[np.intp] | None:
-    """The intervals of the last call with this ``cache``, if every r is still in its own
-    (knot ≤ r < next knot; the last interval holds its end too); else None."""
-    local = cache.get("local")
-    if local is None or len(local) != len(inside):
-        return None
-    still = (cache["lo"] <= inside) & (inside < cache["hi"])
-    return local if still.all() else None
+class _Lookup:
+    """Where the last r of each trial of :meth:`PieceStack.at` fell: its knot interval
+    (local index, start, end and width) and its table row with the row's values; the next
+    call updates only the trials whose r left them (the same values as a fresh lookup)."""
 
+    def __init__(self, stack: PieceStack, piece: NDArray[np.intp]) -> None:
+        self.stack, self.piece = stack, piece
+        grids = stack._knots
+        self.first, self.last = grids.first[piece], grids.last[piece]
+        self.sub_first = stack._sub_first[piece]
+        self.local: NDArray[np.intp] | None = None
+        self.lo = self.hi = self.width = np.empty(0)
+        self.row: NDArray[np.intp] | None = None
+        self.g = np.empty((0, 0))
 
-def _gather(table: FloatArray, row: NDArray[np.intp], cache: dict[str, Any]) -> FloatArray:
-    """``table[:, row]``, re-gathering only the columns whose row changed since the last
-    call with this ``cache`` (Newton's iterates mostly stay in their sub-interval)."""
-    before = cache.get("row")
-    if before is None or len(before) != len(row):
-        g = np.take(table, row, axis=1)
-    else:
-        g = cache["g"]
-        moved = np.flatnonzero(row != before)
-        if len(moved):
-            g = g.copy()
-            g[:, moved] = table[:, row[moved]]
-    cache["row"], cache["g"] = row, g
-    return g
+    def interval(self, inside: FloatArray) -> tuple[NDArray[np.intp], FloatArray, FloatArray]:
+        """Each r's knot interval on its piece (``inside`` the piece): local index, start
+        knot and width (:meth:`StackedGrids.interval`, then the last interval holds its
+        end too)."""
+        grids = self.stack._knots
+        if self.local is None:
+            self.local = grids.interval(self.piece, inside)
+            self._knots(slice(None))
+            return self.local, self.lo, self.width
+        left = np.flatnonzero(~((self.lo <= inside) & (inside < self.hi)))
+        if len(left):
+            self.local[left] = grids.interval(self.piece[left], inside[left])
+            self._knots(left)
+        return self.local, self.lo, self.width
+
+    def _knots(self, rows: slice | NDArray[np.intp]) -> None:
+        """Start, end (∞ for a piece's last interval) and width of the intervals at rows."""
+        assert self.local is not None
+        values, local = self.stack._knots.values, self.local[rows]
+        knot = self.first[rows] + local
+        if isinstance(rows, slice):
+            self.lo, self.width = values[knot], self.stack._widths[knot]
+            self.hi = np.where(local < self.last, values[knot + 1], np.inf)
+            return
+        self.lo[rows], self.width[rows] = values[knot], self.stack._widths[knot]
+        self.hi[rows] = np.where(local < self.last[rows], values[knot + 1], np.inf)
+
+    def rows(self, sub: NDArray[np.intp]) -> FloatArray:
+        """``table[:, row]`` of each trial's Hermite sub-interval ``sub`` (counted from its
+        piece's first), gathering only the columns whose row changed since the last call
+        (none of the returned path values is a view of them)."""
+        table = self.stack._table
+        row = self.sub_first + sub
+        if self.row is None:
+            self.g = np.take(table, row, axis=1)
+        else:
+            moved = np.flatnonzero(row != self.row)
+            if len(moved):
+                self.g[:, moved] = table[:, row[moved]]
+        self.row = row
+        return self.g
 
 
 def _sub_rows(piece: Piece) -> FloatArray:
