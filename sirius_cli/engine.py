@@ -341,13 +341,30 @@ class MotionTables:
                    np.concatenate([m for _, m in tables]), slope,
                    np.array([m[-1] for _, m in tables]), plans)
 
-    def _interval(self, leg: Rows, r: Real) -> Rows:
-        """The stacked index of the grid interval holding r on each leg (one leg: an int)."""
+    def interval(self, leg: Rows, r: Real, hint: IntArray | None = None) -> Rows:
+        """The stacked index of the grid interval holding r on each leg (one leg: an int),
+        as :meth:`StackedGrids.interval` finds it (r off the grid: its first or last).
+
+        ``hint``: a stacked index per trial, such as the interval of its last r; where it
+        holds r it is the answer, and only the other trials are searched (the same
+        indices: the hint is checked, not trusted)."""
         grids = self.grids
-        if isinstance(leg, np.ndarray):
-            found: IntArray = grids.first[leg] + grids.interval(leg, ew.as_array(r))
+        if not isinstance(leg, np.ndarray):
+            return int(grids.first[leg]) + grids.interval_of(leg, ew.as_float(r))
+        x = ew.as_array(r)
+        if hint is None:
+            found: IntArray = grids.first[leg] + grids.interval(leg, x)
             return found
-        return int(grids.first[leg]) + grids.interval_of(leg, ew.as_float(r))
+        first, last = grids.first[leg], grids.last[leg]
+        local = hint - first
+        on_leg = (local >= 0) & (local <= last)
+        k = np.where(on_leg, hint, first)
+        g = grids.values
+        holds = on_leg & ((local == 0) | (g[k] <= x)) & ((local == last) | (x < g[k + 1]))
+        if not holds.all():
+            miss = np.flatnonzero(~holds)
+            k[miss] = first[miss] + grids.interval(leg[miss], x[miss])
+        return k
 
     def tube_radii(self, tubes: Sequence[Tube], pieces: Sequence[Piece]) -> FloatArray:
         """The d_q (m) the recovery may have at each point of the stacked grid: inf, or the
@@ -366,26 +383,27 @@ class MotionTables:
             radii[span] = np.minimum(radii[span], tube.radius)
         return radii
 
-    def tube_radius(self, radii: FloatArray, leg: Rows, r: Real) -> Real:
+    def tube_radius(self, radii: FloatArray, leg: Rows, r: Real, k: Rows | None = None) -> Real:
         """The d_q (m) the recovery may have at r on each leg (:meth:`tube_radii`): the
-        lesser of its grid interval's ends."""
-        k = self._interval(leg, r)
+        lesser of its grid interval's ends (``k``: the :meth:`interval` of r, if known)."""
+        k = self.interval(leg, r) if k is None else k
         if isinstance(k, np.ndarray):
             return np.minimum(radii[k], radii[k + 1])
         return min(float(radii[k]), float(radii[k + 1]))
 
-    def remaining(self, leg: Rows, r: Real) -> Real:
-        """:func:`~sirius_cli.recovery.remaining_in` of each trial on its leg, m."""
-        k = self._interval(leg, r)
+    def remaining(self, leg: Rows, r: Real, k: Rows | None = None) -> Real:
+        """:func:`~sirius_cli.recovery.remaining_in` of each trial on its leg, m (``k``:
+        the :meth:`interval` of r, if known)."""
+        k = self.interval(leg, r) if k is None else k
         g, m = self.grids.values, self.metres
         return remaining_in(r, (g[k], g[k + 1]), (m[k], m[k + 1]), self.slope[leg],
                             (self.grids.end[leg], self.end[leg]))
 
-    def planned(self, plan: Rows, leg: Rows, r: Real) -> Real:
+    def planned(self, plan: Rows, leg: Rows, r: Real, hint: IntArray | None = None) -> Real:
         """Each trial's planned K_mov at r on its leg (plan row ``plan``), m/s: linear
-        between grid points, the end values past the ends."""
+        between grid points, the end values past the ends (``hint``: :meth:`interval`'s)."""
         inside = ew.clip(r, 0.0, self.grids.end[leg])
-        k = self._interval(leg, inside)
+        k = self.interval(leg, inside, hint)
         g = self.grids.values
         share: Real = (inside - g[k]) / (g[k + 1] - g[k])
         low: Real
@@ -517,6 +535,8 @@ class RecoveryEngine:
     _radii: FloatArray = field(init=False)
     _subset: tuple[IntArray, Settings] | None = field(init=False, default=None)
     _leg: IntArray = field(init=False)
+    _cell: IntArray = field(init=False)
+    """Each trial's motion-table interval (:meth:`MotionTables.interval`) of its last r."""
     _plan: IntArray = field(init=False)
     _jumps: IntArray = field(init=False)
     _flags: dict[str, BoolArray] = field(init=False)
@@ -540,6 +560,7 @@ class RecoveryEngine:
         self._best = np.full(n, np.inf)
         self._off = np.full(n, np.nan)
         self._leg = np.zeros(n, dtype=np.intp)
+        self._cell = np.zeros(n, dtype=np.intp)
         self._jumps = np.zeros(n, dtype=np.intp)
         self._radii = self.tables.tube_radii(self.tubes, self.stack.pieces)
         self._flags = {name: np.zeros(n, dtype=bool)
@@ -667,7 +688,7 @@ class RecoveryEngine:
         ramped = ew.negate(self._flags["ramping"][ids]) & (remaining < s.ramp_distance)
         self._flags["ramping"][ids] = self._flags["ramping"][ids] | ramped
         ramps = k_mov_at(remaining, t - c["leg_start"][ids], s.k_mov, s)
-        planned = self.tables.planned(self._plan[ids], legs, c["r"][ids])
+        planned = self.tables.planned(self._plan[ids], legs, c["r"][ids], self._hint(ids))
         return speed, ew.minimum(ramps, planned), ramped
 
     def _follow(self, ids: Rows, legs: Rows, s: Settings, t: Real, q: Poses,
@@ -687,14 +708,16 @@ class RecoveryEngine:
                    speed: Real, mismatched: Truth) -> tuple[Code, Real]:
         """Each step's :class:`Verdict` and the seconds since its last progress."""
         v = values
-        remaining = self.tables.remaining(legs, v.r)
+        k = self.tables.interval(legs, v.r, self._hint(ids))
+        self._cell[ids] = k
+        remaining = self.tables.remaining(legs, v.r, k)
         best, since = progress_mark(self._best[ids], self._cols["since"][ids], t, remaining)
         self._best[ids] = best
         self._put(ids, since=since, remaining=remaining)
         breach = breached(v.e_x, v.e_y, v.e_phi, v.d_q, v.nu, v.omega, s, s.k_phi)
         outside: Truth = False
         if self.tubes:  # where check certified the path only for small errors
-            outside = v.d_q > self.tables.tube_radius(self._radii, legs, v.r)
+            outside = v.d_q > self.tables.tube_radius(self._radii, legs, v.r, k)
         # a jump goes on driving: it waits for the chair to be within jump_distance; the end
         # stops it: it comes when a zero command lets the chair coast to within rest_distance
         last = legs == self.legs - 1
@@ -794,9 +817,15 @@ class RecoveryEngine:
         self._leg[ids] = legs
         self._best[ids] = np.inf
         self._flags["ramping"][ids] = False
-        remaining = self.tables.remaining(legs, r)
+        k = self.tables.interval(legs, r)
+        self._cell[ids] = k
+        remaining = self.tables.remaining(legs, r, k)
         self._put(ids, r=r, r_dot=0.0, nu=0.0, omega=0.0, leg_start=t, since=0.0,
                   remaining=remaining, leg_metres=remaining)
+
+    def _hint(self, ids: Rows) -> IntArray | None:
+        """The trials' intervals of their last r, to look the next one up from (arrays)."""
+        return self._cell[ids] if isinstance(ids, np.ndarray) else None
 
     def _put(self, ids: Rows, **values: Real) -> None:
         for name, value in values.items():

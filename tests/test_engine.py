@@ -19,6 +19,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_array_equal
 
+from sirius_cli import elementwise as ew
 from sirius_cli.batch import (
     TrialLog,
     evaluate,
@@ -33,6 +34,7 @@ from sirius_cli.control import PathFollower, StepResult
 from sirius_cli.dynamics import motor_response
 from sirius_cli.engine import (
     COMPLETED,
+    MotionTables,
     PaperFollower,
     Recovery,
     RecoveryEngine,
@@ -421,3 +423,37 @@ def test_the_drive_model_is_the_motor_response_without_brake_bit_for_bit(
     expected = np.where(lagged, after, np.where(dt > 0.0, command, speed))
     got = _drive(speed, command, dt, s)
     assert got.tobytes() == expected.tobytes()
+
+
+@pytest.fixture(scope="module")
+def tables() -> MotionTables:
+    """The motion tables of a sample recording's legs (three pieces)."""
+    sample = Path(__file__).resolve().parents[1] / "sample_logs" / "bathroom.mcap"
+    loaded = load_path(sample, SiriusConfig())
+    return RecoveryEngine(loaded.model, [loaded.config], PaperFollower()).tables
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.data())
+def test_a_motion_table_lookup_from_any_hint_finds_the_searched_interval(
+        tables: MotionTables, data: st.DataObject) -> None:
+    """The engine looks each trial's r up from the interval of its last r: a hint that
+    holds r is the answer, any other (another leg's, off the table, one interval off) is
+    searched again — the same intervals as a search from nothing, and so the same
+    remaining distance, bit for bit."""
+    legs = len(tables.grids.grids)
+    n = 16
+    leg = np.array(data.draw(st.lists(st.integers(0, legs - 1), min_size=n, max_size=n)))
+    end = tables.grids.end[leg]
+    share = np.array(data.draw(st.lists(st.floats(-0.2, 1.2), min_size=n, max_size=n)))
+    r = share * end
+    cells = len(tables.grids.values)
+    hint = np.array(data.draw(st.lists(st.integers(-1, cells), min_size=n, max_size=n)))
+    searched = tables.interval(leg, r)
+    near = np.clip(searched + np.array(data.draw(st.lists(st.integers(-1, 1), min_size=n,
+                                                          max_size=n))), 0, cells - 2)
+    for guess in (hint, near, searched):
+        found = tables.interval(leg, r, guess.astype(np.intp))
+        assert np.array_equal(found, searched)
+        again, fresh = tables.remaining(leg, r, found), tables.remaining(leg, r)
+        assert ew.as_array(again).tobytes() == ew.as_array(fresh).tobytes()
