@@ -536,6 +536,8 @@ class RecoveryEngine:
     _subset: tuple[IntArray, Settings] | None = field(init=False, default=None)
     _leg: IntArray = field(init=False)
     _cell: IntArray = field(init=False)
+    _every: IntArray | None = field(init=False, default=None)
+    """The trials of the step under way when they are every trial in order (see _wide)."""
     """Each trial's motion-table interval (:meth:`MotionTables.interval`) of its last r."""
     _plan: IntArray = field(init=False)
     _jumps: IntArray = field(init=False)
@@ -628,6 +630,7 @@ class RecoveryEngine:
         n = len(self.configs)
         every = len(ids) == n and (n == 1 or bool(ids[0] == 0 and ids[-1] == n - 1
                                                   and np.all(np.diff(ids) == 1)))
+        self._every = ids if every else None
         if every:
             return self.settings
         last = self._subset
@@ -741,9 +744,9 @@ class RecoveryEngine:
         encoder steps and frame jitter do not count), is the mismatch — a blocked wheel, or
         a ``[chair]`` table far from the chair's.
         """
-        w, h = self._wheels, dt
-        drives = _drive(self._drives[:, ids], w["sent"][:, ids][_SENT], h, s)
-        self._drives[:, ids] = drives
+        w, h, at = self._wheels, dt, self._wide(ids)
+        drives = _drive(self._drives[:, at], w["sent"][:, at][_SENT], h, s)
+        self._drives[:, at] = drives
         low = np.minimum(drives[2:4], drives[4:])
         high = np.maximum(drives[2:4], drives[4:])
         if wheels is None:
@@ -756,16 +759,16 @@ class RecoveryEngine:
         window = t - self._cols["theta_t"][ids]
         seen = before & (window >= SPEED_WINDOW)
         middle = 0.5 * (low + high)
-        held = np.where(before, w["measured"][:, ids], middle)  # wheel rows: arrays
-        measured = np.where(seen, (theta - w["theta"][:, ids])
+        held = np.where(before, w["measured"][:, at], middle)  # wheel rows: arrays
+        measured = np.where(seen, (theta - w["theta"][:, at])
                             / ew.select(seen, window, 1.0), held)
         outside = measured - np.minimum(np.maximum(measured, low), high)  # 0 inside the band
         blend = h / (RESIDUAL_TIME + h)
-        residual = w["residual"][:, ids] + blend * (outside - w["residual"][:, ids])
+        residual = w["residual"][:, at] + blend * (outside - w["residual"][:, at])
         fresh = seen | ew.negate(before)  # a new reference for the next estimate
-        w["theta"][:, ids] = np.where(fresh, theta, w["theta"][:, ids])
+        w["theta"][:, at] = np.where(fresh, theta, w["theta"][:, at])
         self._cols["theta_t"][ids] = ew.select(fresh, t, self._cols["theta_t"][ids])
-        w["measured"][:, ids], w["residual"][:, ids] = measured, residual
+        w["measured"][:, at], w["residual"][:, at] = measured, residual
         self._flags["measured"][ids] = True
         beyond = np.abs(residual) > s.mismatch_speed + MISMATCH_SHARE * np.abs(middle)
         off: Truth = beyond[0] | beyond[1]
@@ -780,14 +783,15 @@ class RecoveryEngine:
         now and modelled then), exactly along the arc (:func:`arc_step`). The law is stepped
         there, so its command suits the pose it will act from (a Smith predictor); with no
         delay it is the pose itself."""
-        turned = 0.5 * (self._wheels["measured"][:, ids] + self._drives[:2, ids]) * s.delay
+        at = self._wide(ids)
+        turned = 0.5 * (self._wheels["measured"][:, at] + self._drives[:2, at]) * s.delay
         ds, dphi = body_speeds(turned[0], turned[1], s.wheel_radius, s.half_track)
         return arc_step(q[0], q[1], q[2], ds, dphi)
 
     def _coast(self, ids: Rows, s: Settings) -> Real:
         """How far each chair still moves after a zero command (motion distance, m): its
         modelled speed through the delay and the lag (:func:`~sirius_cli.dynamics.coast`)."""
-        model: FloatArray = self._drives[:2, ids]
+        model: FloatArray = self._drives[:2, self._wide(ids)]
         right: Real = model[0]
         left: Real = model[1]
         nu, omega = body_speeds(right, left, s.wheel_radius, s.half_track)
@@ -801,12 +805,13 @@ class RecoveryEngine:
         h = ew.clip(ew.select(dt > 0.0, dt, PERIOD[0] * 2.0), *PERIOD)
         lag, accel = s.motor_lag, s.max_wheel_accel
         cap = accel * (lag + s.delay)
-        model: Real = self._drives[:2, ids]  # wheel rows, (2, N) or (2,) for one trial
+        at = self._wide(ids)
+        model: Real = self._drives[:2, at]  # wheel rows, (2, N) or (2,) for one trial
         led = lead_command(model, _pair(law), h, lag, s.response_time, cap)
         assert isinstance(led, np.ndarray)  # wheel rows, as the model
         right, left = limit_command(led[0], led[1], s.max_wheel_speed)
         right, left = ew.select(done, 0.0, right), ew.select(done, 0.0, left)
-        self._wheels["sent"][:, ids] = _pair((right, left))
+        self._wheels["sent"][:, at] = _pair((right, left))
         return right, left
 
     # -- legs -----------------------------------------------------------------------------------
@@ -822,6 +827,12 @@ class RecoveryEngine:
         remaining = self.tables.remaining(legs, r, k)
         self._put(ids, r=r, r_dot=0.0, nu=0.0, omega=0.0, leg_start=t, since=0.0,
                   remaining=remaining, leg_metres=remaining)
+
+    def _wide(self, ids: Rows) -> Rows | slice:
+        """``ids`` as an index of the wheel and drive rows: a slice when they are every
+        trial in order, so that reading the rows gives views rather than gathered copies
+        (the step reads each before writing it, as for one trial's views)."""
+        return slice(None) if ids is self._every else ids
 
     def _hint(self, ids: Rows) -> IntArray | None:
         """The trials' intervals of their last r, to look the next one up from (arrays)."""
