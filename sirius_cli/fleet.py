@@ -335,14 +335,19 @@ class Fleet:
         logged = (tr, r, e_x, e_y, e_phi, d_q, halted[0], halted[1], step.k_mov, *q, des.x,
                   des.y, des.phi, halted[2], halted[3], *step.command)
         finite = np.logical_and.reduce([np.isfinite(value) for value in logged])
-        keep = rows[finite]
+        every = bool(finite.all())
+        keep = rows if every else rows[finite]
+
+        def kept(value: FloatArray) -> FloatArray:
+            return value if every else value[finite]
+
         moved = np.hypot(q[0] - live.last_x[rows], q[1] - live.last_y[rows])
-        add = np.where(live.has_state[rows], moved, 0.0)[finite]
-        ay, ap = np.abs(e_y[finite]), np.abs(e_phi[finite])
+        add = kept(np.where(live.has_state[rows], moved, 0.0))
+        ay, ap = np.abs(kept(e_y)), np.abs(kept(e_phi))
         live.put(keep, states=live.states[keep] + 1, sum_e_y2=live.sum_e_y2[keep] + ay * ay,
                  max_e_y=np.maximum(live.max_e_y[keep], ay), travelled=live.travelled[keep] + add,
                  max_e_phi=np.maximum(live.max_e_phi[keep], ap), has_state=True,
-                 last_t=tr[finite], last_x=q[0][finite], last_y=q[1][finite])
+                 last_t=kept(tr), last_x=kept(q[0]), last_y=kept(q[1]))
         slots = live.slot[rows]
         tx, ty = chairs.x[slots], chairs.y[slots]
         live.put(rows, truth_x=tx, truth_y=ty)
@@ -441,7 +446,9 @@ class _Vertices:
     """
 
     grids: StackedGrids
-    points: FloatArray
+    xs: FloatArray
+    ys: FloatArray
+    """The vertices' X and Y (m), each contiguous, in the grids' order."""
 
     @classmethod
     def of(cls, model: PathModel, reference: Reference, per_sample: int) -> _Vertices | None:
@@ -454,11 +461,13 @@ class _Vertices:
         offsets = np.concatenate(([0], np.cumsum(sizes)[:-1])).astype(np.intp)
         legs = list(reversed(range(len(grids))))  # the recovery order
         order = np.concatenate([np.arange(sizes[i]) + offsets[i] for i in legs])
-        return cls(StackedGrids(tuple(grids[i] for i in legs)), reference.points[order])
+        points = reference.points[order]
+        return cls(StackedGrids(tuple(grids[i] for i in legs)),
+                   np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1]))
 
     def bound(self, leg: IntArray, r: FloatArray, x: FloatArray, y: FloatArray) -> FloatArray:
         """An upper bound of each position's reference distance, m (inf off the piece)."""
         end = self.grids.end[leg]
         inside = (r >= 0.0) & (r <= end)
-        v = self.points[self.grids.near(leg, np.clip(r, 0.0, end))]  # any vertex bounds
-        return np.where(inside, np.hypot(x - v[:, 0], y - v[:, 1]), np.inf)
+        v = self.grids.near(leg, np.clip(r, 0.0, end))  # any vertex bounds
+        return np.where(inside, np.hypot(x - self.xs[v], y - self.ys[v]), np.inf)
