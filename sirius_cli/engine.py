@@ -725,7 +725,7 @@ class RecoveryEngine:
         # stops it: it comes when a zero command lets the chair coast to within rest_distance
         last = legs == self.legs - 1
         within = ew.select(last, s.rest_distance, s.jump_distance)
-        coasting = ew.select(last, self._coast(ids, s), 0.0)
+        coasting = ew.select(last, self._coast(ids, s) if ew.any_true(last) else 0.0, 0.0)
         code = verdict(v.status, breach, t - since, remaining, speed, s, s.e_x_max, coasting,
                        mismatched, within, outside)
         return code, t - since
