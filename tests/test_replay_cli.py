@@ -405,3 +405,21 @@ def test_uneven_chair_recording_passes_check_and_is_recovered(
     assert report.outcome.rest_truth is not None
     x, y, _ = report.outcome.rest_truth
     assert math.hypot(x, y) < 0.015
+
+
+@pytest.mark.slow
+def test_a_real_bus_with_the_default_chair_table_is_reminded_to_identify(
+        recordings: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """On a bus (here one where no chair answers: the replay aborts at the encoder timeout)
+    the default ``[chair]`` table gets a note; a configured table and the simulated chair
+    (whose table it is) do not."""
+    code, _ = replay(recordings["straight"], tmp_path, "-i", "virtual", "-c", "sirius-table")
+    out = capsys.readouterr().out
+    assert code == 1 and "run `sirius identify`" in out
+    config = tmp_path / "chair.toml"
+    config.write_text("[chair]\nmotor_lag = 0.15\ndelay = 0.02\n")
+    code, _ = replay(recordings["straight"], tmp_path, "-i", "virtual", "-c", "sirius-table",
+                     "--config", str(config))
+    assert code == 1 and "sirius identify" not in capsys.readouterr().out
+    code, _ = replay(recordings["straight"], tmp_path)
+    assert code == 0 and "sirius identify" not in capsys.readouterr().out

@@ -33,7 +33,7 @@ import typer
 from sirius_cli import foxglove
 from sirius_cli.bus import open_bus, python_can_configured, signals_held, sigterm_interrupts
 from sirius_cli.commands.options import BusKwargs, parse_bus_kwargs
-from sirius_cli.config import Gains, SiriusConfig, config_file, load_config
+from sirius_cli.config import ChairDynamics, Gains, SiriusConfig, config_file, load_config
 from sirius_cli.control import PathFollower
 from sirius_cli.engine import ABORTED, COMPLETED, Recovery
 from sirius_cli.errors import EXIT_INTERRUPTED, BadInputError, ViolationError
@@ -155,9 +155,18 @@ def replay(request: ReplayRequest) -> ReplayReport:
         failure = sink.close(outcome.outcome, outcome.reason)
     x, y, _ = outcome.rest_truth or outcome.pose  # the true pose where the chair is simulated
     x0, y0, _ = model.start_pose
+    notes = tuple(n for n in (note, _table_note(config, simulated)) if n)
     return ReplayReport(outcome, request.output, len(model.pieces), math.hypot(x - x0, y - y0),
-                        recording.recovered, simulated, recording.recovery_note,
-                        (note,) if note else (), failure)
+                        recording.recovered, simulated, recording.recovery_note, notes, failure)
+
+
+def _table_note(config: SiriusConfig, simulated: bool) -> str | None:
+    """A reminder on a real bus whose ``[chair]`` table is still sirius's own default."""
+    if simulated or config.chair != ChairDynamics():
+        return None
+    return ("the [chair] table is sirius's default, not this chair's: run `sirius identify` "
+            "(on chairs drawn at random the default table came to rest up to 4.8 cm from the "
+            "start, an identified one up to 1.7 cm)")
 
 
 def _run_log(request: ReplayRequest, model: PathModel) -> RunLogWriter:
