@@ -97,11 +97,12 @@ def record(chair: Chair, script: Path, out: Path) -> Path:
     return target
 
 
-def checked(paths: Sequence[Path]) -> tuple[list[Path], list[Path]]:
-    """(recordings that pass ``sirius check``, those it refuses)."""
+def checked(paths: Sequence[Path], config: SiriusConfig | None = None,
+            ) -> tuple[list[Path], list[Path]]:
+    """(recordings that pass ``sirius check`` with ``config``, those it refuses)."""
     good, bad = [], []
     for path in paths:
-        loaded = load_path(path, SiriusConfig())
+        loaded = load_path(path, config or SiriusConfig())
         report = check_path(loaded.model, CheckSettings.from_config(loaded.config))
         (good if report.ok else bad).append(path)
     return good, bad

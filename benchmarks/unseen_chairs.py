@@ -46,8 +46,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from sirius_cli.batch import TrialResult, evaluate, load_path
-from sirius_cli.bound import CheckSettings, check_path
+from robustness_envelope import checked
+
+from sirius_cli.batch import TrialResult, evaluate
 from sirius_cli.config import ChairDynamics, SiriusConfig
 from sirius_cli.identify import drive_manoeuvre, fit_chair, manoeuvre
 from sirius_cli.recorder import Recorder, record_sim
@@ -122,16 +123,6 @@ def record(chair: Chair, table: ChairDynamics, script: Path, out: Path) -> Path:
     return target
 
 
-def checked(paths: Sequence[Path], table: ChairDynamics) -> tuple[list[Path], list[Path]]:
-    """(recordings that pass ``sirius check`` with ``table``, those it refuses)."""
-    good, bad = [], []
-    for path in paths:
-        loaded = load_path(path, replace(SiriusConfig(), chair=table))
-        report = check_path(loaded.model, CheckSettings.from_config(loaded.config))
-        (good if report.ok else bad).append(path)
-    return good, bad
-
-
 def scenario(name: str, chair: Chair, table: ChairDynamics, slip: float = 0.0) -> Scenario:
     """The trials on ``chair`` (``chair.*``, its wheels slipping by ``slip``) recovered with
     ``table`` (``model.*``)."""
@@ -176,7 +167,8 @@ def main() -> None:
             table = identify(chair, seed=args.seed + n)
             folder = Path(tmp) / f"chair{n}"
             folder.mkdir()
-            good, bad = checked([record(chair, table, s, folder) for s in SCRIPTS], table)
+            good, bad = checked([record(chair, table, s, folder) for s in SCRIPTS],
+                                replace(SiriusConfig(), chair=table))
             refused += [f"{p.stem} on chair {chair.number}" for p in bad]
             cases = [scenario("identified", chair, table),
                      scenario("default", chair, ChairDynamics()),

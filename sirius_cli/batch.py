@@ -333,12 +333,12 @@ def _run_fleets(chunk: Chunk, model: PathModel, reference: PathReference,
                 codec: ChairCodec) -> dict[int, TrialResult]:
     """The chunk's trials that the fleet models, run in fleets of one controller and one
     b_φ each (and, for a peer, one K_φ: its gains are the controller's own)."""
-    groups: dict[tuple[str, float, float], list[tuple[TrialSpec, FleetTrial]]] = {}
+    groups: dict[tuple[str, float, float | None], list[tuple[TrialSpec, FleetTrial]]] = {}
     for spec in chunk.specs:
         trial = _fleet_trial(chunk, spec, model)
         if trial is not None:
             gains = trial.config.gains
-            k_phi = gains.k_phi if spec.controller != "pf" else math.nan
+            k_phi = None if spec.controller == "pf" else gains.k_phi  # a peer's own gain
             key = (spec.controller, gains.b_phi, k_phi)
             groups.setdefault(key, []).append((spec, trial))
     results: dict[int, TrialResult] = {}

@@ -165,8 +165,8 @@ def _table_note(config: SiriusConfig, simulated: bool) -> str | None:
     if simulated or config.chair != ChairDynamics():
         return None
     return ("the [chair] table is sirius's default, not this chair's: run `sirius identify` "
-            "(on chairs drawn at random the default table came to rest up to 4.8 cm from the "
-            "start, an identified one up to 1.7 cm)")
+            "and recover with its table (the default one comes to rest further from the start:"
+            " README, 'Chairs drawn at random')")
 
 
 def _run_log(request: ReplayRequest, model: PathModel) -> RunLogWriter:
