@@ -129,19 +129,20 @@ def lead_command(model: R, target: R, h: R | float, lag: R | float, response: R 
     return ew.select(leads, target + lead, target)
 
 
-def braking_distance(speed: float, lag: float, delay: float, decel: float) -> float:
-    """How far a wheel moving at ``speed`` still travels after a zero command when the
-    model's deceleration is limited to ``decel`` (units of ``speed`` per s): the delay,
-    then sat_A(−θ̇/τ) integrated exactly — at ``decel`` while θ̇ > decel·τ, then the lag's
-    exponential decay: speed·d + (speed² − (decel·τ)²)/(2 decel) + decel·τ², or
-    :func:`coast`'s speed·(d + τ) where the limit never binds."""
-    v, bound = abs(speed), decel * lag
-    if v <= bound or decel <= 0.0:
-        return v * (delay + lag)
-    return v * delay + (v * v - bound * bound) / (2.0 * decel) + bound * lag
-
-
-def coast(speed: R, lag: R | float, delay: R | float) -> R:
+def coast(speed: R, lag: R | float, delay: R | float, decel: R | float) -> R:
     """How far a wheel moving at ``speed`` still travels after a zero command, in the units
-    of ``speed`` × s: during the delay, then the lag's exponential decay (speed·(d + τ))."""
-    return ew.fabs(speed) * (delay + lag)
+    of ``speed`` × s: the model's own braking, :func:`motor_response` with a zero target
+    integrated to rest. During the delay d it keeps its speed v; then it sheds speed at the
+    limit A = ``decel`` while v > A·τ and decays with the lag τ below that:
+
+        v·d + (v² − (A·τ)²) / (2A) + A·τ²   where v > A·τ,
+        v·(d + τ)                           where the limit does not bind.
+
+    ``decel`` is in the units of ``speed`` per s (> 0, finite): a wheel's rad/s², or A·R for
+    a motion speed in m/s. A lag of 0 (the kinematic chair) still coasts v·d + v²/(2A).
+    Floats or broadcastable arrays.
+    """
+    v = ew.fabs(speed)
+    knee = decel * lag  # the speed below which the limit no longer binds
+    shed = ew.maximum(v - knee, 0.0)  # speed shed at the full deceleration
+    return v * delay + shed * (v + knee) / (2.0 * decel) + ew.minimum(v, knee) * lag

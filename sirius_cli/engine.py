@@ -687,7 +687,8 @@ class RecoveryEngine:
                                                  s.b_phi), math.inf)
         # of the previous step's r (or the leg's start), less the coast at k_mov_min: the
         # ramp ends where a stop command lands the chair on the fixed point
-        remaining = c["remaining"][ids] - coast(s.k_mov_min, s.motor_lag, s.delay)
+        remaining = c["remaining"][ids] - coast(s.k_mov_min, s.motor_lag, s.delay,
+                                                s.max_wheel_accel * s.wheel_radius)
         ramped = ew.negate(self._flags["ramping"][ids]) & (remaining < s.ramp_distance)
         self._flags["ramping"][ids] = self._flags["ramping"][ids] | ramped
         ramps = k_mov_at(remaining, t - c["leg_start"][ids], s.k_mov, s)
@@ -789,13 +790,15 @@ class RecoveryEngine:
         return arc_step(q[0], q[1], q[2], ds, dphi)
 
     def _coast(self, ids: Rows, s: Settings) -> Real:
-        """How far each chair still moves after a zero command (motion distance, m): its
-        modelled speed through the delay and the lag (:func:`~sirius_cli.dynamics.coast`)."""
+        """How far each chair still moves after a zero command (motion distance, m): each
+        wheel's modelled speed braked through the delay, the lag and the acceleration limit
+        (:func:`~sirius_cli.dynamics.coast`), the two wheel angles as a motion."""
         model: FloatArray = self._drives[:2, self._wide(ids)]
-        right: Real = model[0]
-        left: Real = model[1]
-        nu, omega = body_speeds(right, left, s.wheel_radius, s.half_track)
-        return coast(ew.hypot(nu, s.b_phi * omega), s.motor_lag, s.delay)
+        turned = np.copysign(coast(model, s.motor_lag, s.delay, s.max_wheel_accel), model)
+        right: Real = turned[0]
+        left: Real = turned[1]
+        ds, dphi = body_speeds(right, left, s.wheel_radius, s.half_track)
+        return ew.hypot(ds, s.b_phi * dphi)
 
     def _lead(self, ids: Rows, s: Settings, dt: Real, law: tuple[Real, Real],
               done: Truth) -> tuple[Real, Real]:

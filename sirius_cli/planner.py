@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sirius_cli.config import SiriusConfig
-from sirius_cli.dynamics import braking_distance, coast
+from sirius_cli.dynamics import coast
 
 FloatArray = NDArray[np.float64]
 
@@ -54,7 +54,7 @@ class PlanLimits:
     the plan may use (the rest is left to the feedback); ``wheel_radius``, ``half_track``
     (m) and ``b_phi`` (m) give the wheel rates; ``end_hold`` (m): the last stretch of a leg
     that is driven at ``k_mov_min`` — how far the chair coasts after a zero command at that
-    speed (:func:`~sirius_cli.dynamics.coast`), so that it comes to rest on the point;
+    speed (:func:`motion_coast`), so that it comes to rest on the point;
     ``start_hold`` (m): the first stretch of a leg, where the motion is held at or below
     ``hold_speed`` (m/s) — the braking creep at the fixed point it leaves
     (:func:`braking_creep`).
@@ -78,16 +78,24 @@ class PlanLimits:
         k_min = min(rec.k_mov_min, config.gains.k_mov)
         return cls(config.gains.k_mov, k_min, rec.speed_share * chair.max_wheel_speed,
                    rec.accel_share * chair.max_wheel_accel, geo.wheel_radius, geo.half_track,
-                   config.gains.b_phi, float(coast(k_min, chair.motor_lag, chair.delay)),
-                   braking_creep(config), min(rec.jump_speed, config.gains.k_mov))
+                   config.gains.b_phi, motion_coast(k_min, config), braking_creep(config),
+                   min(rec.jump_speed, config.gains.k_mov))
+
+
+def motion_coast(speed: float, config: SiriusConfig) -> float:
+    """How far a chair moving at ``speed`` (m/s of motion) still moves after a zero
+    command, m: :func:`~sirius_cli.dynamics.coast` with the ``[chair]`` lag, delay and
+    acceleration limit, the limit as the linear deceleration A·R."""
+    chair = config.chair
+    return float(coast(speed, chair.motor_lag, chair.delay,
+                       chair.max_wheel_accel * config.geometry.wheel_radius))
 
 
 def braking_creep(config: SiriusConfig) -> float:
     """How far a chair creeping at ``jump_speed`` still moves after a zero command, m of
-    motion distance: with the ``[chair]`` lag, delay and acceleration limit (as a linear
-    deceleration A·R), :func:`~sirius_cli.dynamics.braking_distance` — v_j (τ_m + d) where
-    the limit does not bind, longer on a chair too weak to brake from v_j within its lag
-    (v_j capped at K_mov).
+    motion distance, :func:`motion_coast` at v_j (capped at K_mov): v_j (τ_m + d) where the
+    acceleration limit does not bind, longer on a chair too weak to brake from v_j within
+    its lag.
 
     A stop ends in this creep: below ``jump_speed`` the user's command is already zero and
     the chair's path is shaped by its motors alone — on a chair whose two motors differ,
@@ -95,10 +103,7 @@ def braking_creep(config: SiriusConfig) -> float:
     motion below ``jump_speed`` when a leg leaves a fixed point, and the size of the
     neighbourhood ``check`` waives there (:func:`sirius_cli.bound.slow_stretch`).
     """
-    v_j = min(config.recovery.jump_speed, config.gains.k_mov)
-    chair = config.chair
-    return braking_distance(v_j, chair.motor_lag, chair.delay,
-                            chair.max_wheel_accel * config.geometry.wheel_radius)
+    return motion_coast(min(config.recovery.jump_speed, config.gains.k_mov), config)
 
 
 def wheel_rates(nu: FloatArray, omega: FloatArray, limits: PlanLimits,

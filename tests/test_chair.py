@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
 from sirius_cli.config import ChairDynamics, RobotGeometry, load_config
-from sirius_cli.dynamics import braking_distance
+from sirius_cli.dynamics import coast
 from sirius_cli.errors import BadInputError, ConfigError
 from sirius_cli.kinematics import wheel_speeds
 from sirius_cli.records import TruthPose
@@ -707,11 +707,21 @@ def test_fleet_refuses_what_it_cannot_run() -> None:
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.floats(0.01, 3.0), st.floats(0.02, 0.5), st.floats(0.0, 0.1), st.floats(0.3, 30.0))
-def test_the_braking_distance_is_the_models_own(speed: float, tau: float, delay: float,
-                                                accel: float) -> None:
-    """braking_distance is motor_response run from ``speed`` to rest with a zero command
-    (after the delay at full speed): the ramp at the limit, then the lag's decay."""
-    _, ramp = motor_response(speed, 0.0, 60.0, tau, accel, 0.0)
-    assert_allclose(braking_distance(speed, tau, delay, accel), speed * delay + ramp,
-                    rtol=1e-9)
+@given(st.floats(-3.0, 3.0), st.floats(0.02, 0.5), st.floats(0.0, 0.1), st.floats(0.3, 30.0))
+def test_the_coast_is_the_models_own(speed: float, tau: float, delay: float,
+                                     accel: float) -> None:
+    """coast is motor_response run from ``speed`` to rest with a zero command (after the
+    delay at full speed): the ramp at the limit, then the lag's decay; on arrays, each
+    element's."""
+    _, angle = motor_response(speed, 0.0, 60.0, tau, accel, 0.0)
+    assert_allclose(coast(speed, tau, delay, accel), abs(speed) * delay + abs(angle),
+                    rtol=1e-9, atol=1e-15)
+    speeds = np.array([speed, 0.5 * speed, 0.0])
+    assert_allclose(coast(speeds, tau, delay, accel),
+                    [coast(float(v), tau, delay, accel) for v in speeds], rtol=1e-12)
+
+
+def test_a_chair_without_lag_still_coasts_its_braking_ramp() -> None:
+    """The kinematic table (lag 0) still brakes at its limit: v·d + v²/(2A), not v·d."""
+    assert_allclose(coast(2.0, 0.0, 0.03, 4.0), 2.0 * 0.03 + 4.0 / 8.0)
+    assert_allclose(coast(0.3, 0.2, 0.03, 3.0), 0.3 * 0.23)  # A·τ = 0.6 > v: the lag alone
