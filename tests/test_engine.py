@@ -132,6 +132,17 @@ def test_a_lagging_chair_comes_to_rest_on_the_start(turns: Path) -> None:
     assert rest_distance(old) > rest_distance(log) + 0.005  # it coasted past before
 
 
+def test_a_chair_weak_in_acceleration_comes_to_rest_on_the_start(tmp_path: Path) -> None:
+    # 0.5 rad/s² brakes for longer than its lag: the end prediction must include the ramp
+    # (v²/2A), or the zero command comes late (1.0 cm past the start without it in the end
+    # prediction, 1.35 cm with the plan and ramps unaware of it too)
+    weak = ChairDynamics(motor_lag=0.01, delay=0.03, max_wheel_accel=0.5)
+    path = record("line_spin_line", tmp_path, weak)
+    outcome, log = recover(path, weak, ChairParams.from_dynamics(weak))
+    assert outcome.outcome == COMPLETED and outcome.rested
+    assert rest_distance(log) < 0.008
+
+
 def test_the_commands_lead_the_law_and_never_ask_past_the_limits(arc: Path) -> None:
     _, log = recover(arc, LAGGING)
     law = np.array([[s.wheel_right, s.wheel_left] for s in log.states])
