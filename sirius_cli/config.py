@@ -241,6 +241,11 @@ class ChairDynamics(Section):
     (:func:`sirius_drivers.chair.motor_response`). ``sirius identify`` estimates these values;
     the simulated chair takes its defaults from here, so a configured chair and its
     simulation agree.
+
+    ``motor_lag`` and ``max_wheel_accel`` are the right wheel's, and the left's unless
+    ``motor_lag_left`` / ``max_wheel_accel_left`` give it its own (0: as the right), as
+    ``identify`` writes for a chair whose motors differ: the inner loop leads each wheel by
+    its own lag, and the coasts the recovery predicts brake each wheel at its own limit.
     """
 
     SECTION = "chair"
@@ -250,6 +255,25 @@ class ChairDynamics(Section):
                                   "wheel accel limit")
     max_wheel_speed: float = num_field(10.0, Range(0, 200, "rad/s", lo_open=True),
                                        "wheel speed limit")
+    motor_lag_left: float = num_field(0.0, Range(0, 10, "s"), "left motor lag (0: motor_lag)")
+    max_wheel_accel_left: float = num_field(0.0, Range(0, 1e4, "rad/s²"),
+                                            "left wheel accel limit (0: max_wheel_accel)")
+
+    @property
+    def lags(self) -> tuple[float, float]:
+        """The motors' lags τ_m (right, left), s."""
+        return self.motor_lag, self.motor_lag_left or self.motor_lag
+
+    @property
+    def accels(self) -> tuple[float, float]:
+        """The wheels' acceleration limits (right, left), rad/s²."""
+        return self.max_wheel_accel, self.max_wheel_accel_left or self.max_wheel_accel
+
+    def weaker(self) -> ChairDynamics:
+        """Both wheels as the weaker of the two: the longer lag, the lower limit — the
+        table whose coasts bound both wheels' (a stop is as long as its slower wheel's)."""
+        return replace(self, motor_lag=max(self.lags), max_wheel_accel=min(self.accels),
+                       motor_lag_left=0.0, max_wheel_accel_left=0.0)
 
 
 @dataclass(frozen=True)

@@ -57,6 +57,7 @@ from sirius_cli.recovery import (
     StepOutput,
     Verdict,
     breached,
+    end_tolerance,
     failure_reason,
     k_mov_at,
     limit_breach,
@@ -98,7 +99,8 @@ _TUNING = ("ramp_distance", "k_mov_min", "jump_distance", "jump_speed", "ramp_up
            "encoder_timeout", "stall_time", "rest_distance", "response_time", "mismatch_speed",
            "mismatch_time")
 _GEOMETRY = ("wheel_radius", "half_track", "counts_per_rad")
-_CHAIR = ("motor_lag", "delay", "max_wheel_accel", "max_wheel_speed")
+_CHAIR = ("motor_lag", "delay", "max_wheel_accel", "max_wheel_speed", "motor_lag_left",
+          "max_wheel_accel_left")
 
 
 class Settings:
@@ -135,6 +137,10 @@ class Settings:
     delay: Real
     max_wheel_accel: Real
     max_wheel_speed: Real
+    wheel_lag: FloatArray
+    wheel_accel: FloatArray
+    weak_lag: Real
+    weak_accel: Real
     drive_lag: FloatArray
     drive_accel: FloatArray
     drive_tau: FloatArray
@@ -155,6 +161,12 @@ class Settings:
             for name in names:
                 columns[name] = np.array([getattr(getattr(c, section), name) for c in configs],
                                          dtype=np.float64)
+        wheels = [c.chair for c in configs]
+        columns["wheel_lag"] = np.array([c.lags for c in wheels], dtype=np.float64).T
+        columns["wheel_accel"] = np.array([c.accels for c in wheels], dtype=np.float64).T
+        weaker = [c.weaker() for c in wheels]
+        columns["weak_lag"] = np.array([c.motor_lag for c in weaker], dtype=np.float64)
+        columns["weak_accel"] = np.array([c.max_wheel_accel for c in weaker], dtype=np.float64)
         lag, accel = _drives(columns)
         tau = np.where(lag > 0.0, lag, 1.0)  # a lag of 0: no lag (see _drive)
         columns.update(drive_lag=lag, drive_accel=accel, drive_tau=tau, drive_knee=accel * tau)
@@ -175,13 +187,14 @@ class Settings:
 
 def _drives(columns: dict[str, Real]) -> tuple[FloatArray, FloatArray]:
     """The lag (s) and acceleration limit (rad/s²) of the six wheel drives the engine models
-    (rows: :data:`DRIVES`, each for both wheels), one column per trial: the ``[chair]``
-    table's for the inner loop, and for the mismatch guard's band the drive with the delay
-    folded into the lag, ``MODEL_SPREAD`` times faster and slower."""
-    lag, late, accel = columns["motor_lag"], columns["delay"], columns["max_wheel_accel"]
+    (rows: :data:`DRIVES`, each for the right wheel then the left), one column per trial:
+    each wheel's from the ``[chair]`` table for the inner loop, and for the mismatch guard's
+    band the drive with the delay folded into the lag, ``MODEL_SPREAD`` times faster and
+    slower."""
+    lag, late, accel = columns["wheel_lag"], columns["delay"], columns["wheel_accel"]
     spread = MODEL_SPREAD
-    lags = np.repeat(np.vstack((lag, (lag + late) / spread, (lag + late) * spread)), 2, axis=0)
-    accels = np.repeat(np.vstack((accel, accel * spread, accel / spread)), 2, axis=0)
+    lags = np.vstack((lag, (lag + late) / spread, (lag + late) * spread))
+    accels = np.vstack((accel, accel * spread, accel / spread))
     return lags, accels
 
 
@@ -608,7 +621,8 @@ class RecoveryEngine:
         mismatched = self._watch(ids, s, t, dt, wheels)
         speed, k_mov, ramped = self._inputs(ids, legs, s, t, q)
         values = self._follow(ids, legs, s, t, q, self._ahead(ids, s, q), k_mov)
-        code, stalled = self._supervise(ids, legs, s, t, values, speed, mismatched)
+        h = ew.clip(ew.select(dt > 0.0, dt, PERIOD[0] * 2.0), *PERIOD)  # the next period's
+        code, stalled = self._supervise(ids, legs, s, t, values, speed, mismatched, h)
         last = legs == self.legs - 1
         done = (code != int(Verdict.GO)) & ((code != int(Verdict.ARRIVED)) | last)
         jumped = (code == int(Verdict.ARRIVED)) & ew.negate(done)
@@ -617,7 +631,7 @@ class RecoveryEngine:
             self._open(_pick(ids, jumped), _pick(legs, jumped) + 1, _pick(t, jumped),
                        _pick_pose(q, jumped), _pick_settings(s, jumped))
         law = wheel_speeds(values.nu, values.omega, s.wheel_radius, s.half_track)
-        command = self._lead(ids, s, dt, law, done)
+        command = self._lead(ids, s, h, law, done)
         return EngineStep(ids, values, k_mov, law, command, code, done, legs, stalled,
                           started, ramped, jumped)
 
@@ -685,10 +699,11 @@ class RecoveryEngine:
         before = (c["px"][ids], c["py"][ids], c["pphi"][ids])
         speed = ew.select(moving, measured_speed(q, before, ew.select(moving, t - t_prev, 1.0),
                                                  s.b_phi), math.inf)
-        # of the previous step's r (or the leg's start), less the coast at k_mov_min: the
-        # ramp ends where a stop command lands the chair on the fixed point
-        remaining = c["remaining"][ids] - coast(s.k_mov_min, s.motor_lag, s.delay,
-                                                s.max_wheel_accel * s.wheel_radius)
+        # of the previous step's r (or the leg's start), less the braking at k_mov_min: the
+        # ramp ends where a stop command lands the chair on the fixed point (r is of the pose
+        # a delay ahead, where the command acts: no travel during the delay is added)
+        remaining = c["remaining"][ids] - coast(s.k_mov_min, s.weak_lag, 0.0,
+                                                s.weak_accel * s.wheel_radius)
         ramped = ew.negate(self._flags["ramping"][ids]) & (remaining < s.ramp_distance)
         self._flags["ramping"][ids] = self._flags["ramping"][ids] | ramped
         ramps = k_mov_at(remaining, t - c["leg_start"][ids], s.k_mov, s)
@@ -709,8 +724,9 @@ class RecoveryEngine:
         return values
 
     def _supervise(self, ids: Rows, legs: Rows, s: Settings, t: Real, values: StepResult,
-                   speed: Real, mismatched: Truth) -> tuple[Code, Real]:
-        """Each step's :class:`Verdict` and the seconds since its last progress."""
+                   speed: Real, mismatched: Truth, h: Real) -> tuple[Code, Real]:
+        """Each step's :class:`Verdict` and the seconds since its last progress (``h``: the
+        next step's period, s)."""
         v = values
         k = self.tables.interval(legs, v.r, self._hint(ids))
         self._cell[ids] = k
@@ -724,11 +740,12 @@ class RecoveryEngine:
             outside = v.d_q > self.tables.tube_radius(self._radii, legs, v.r, k)
         # a jump goes on driving: it waits for the chair to be within jump_distance; the end
         # stops it: it comes when a zero command lets the chair coast to within rest_distance
+        # and no nearer than stopping a period later would (end_tolerance)
         last = legs == self.legs - 1
-        within = ew.select(last, s.rest_distance, s.jump_distance)
+        within = ew.select(last, end_tolerance(s.rest_distance, speed, h), s.jump_distance)
         coasting = ew.select(last, self._coast(ids, s) if ew.any_true(last) else 0.0, 0.0)
         code = verdict(v.status, breach, t - since, remaining, speed, s, s.e_x_max, coasting,
-                       mismatched, within, outside)
+                       mismatched, within, outside, last)
         return code, t - since
 
     # -- the inner loop and the mismatch guard ---------------------------------------------------
@@ -790,23 +807,24 @@ class RecoveryEngine:
         return arc_step(q[0], q[1], q[2], ds, dphi)
 
     def _coast(self, ids: Rows, s: Settings) -> Real:
-        """How far each chair still moves after a zero command (motion distance, m): each
-        wheel's modelled speed braked through the delay, the lag and the acceleration limit
-        (:func:`~sirius_cli.dynamics.coast`), the two wheel angles as a motion."""
+        """How far each chair still moves after a zero command sent now (motion distance,
+        m) beyond the pose a delay ahead that its r and ``remaining`` are of (where the
+        command acts, :meth:`_ahead`): each wheel braked from its modelled speed then through
+        its lag and acceleration limit (:func:`~sirius_cli.dynamics.coast` without the delay,
+        which the pose ahead has travelled), the two wheel angles as a motion."""
         model: FloatArray = self._drives[:2, self._wide(ids)]
-        turned = np.copysign(coast(model, s.motor_lag, s.delay, s.max_wheel_accel), model)
+        turned = np.copysign(coast(model, s.wheel_lag, 0.0, s.wheel_accel), model)
         right: Real = turned[0]
         left: Real = turned[1]
         ds, dphi = body_speeds(right, left, s.wheel_radius, s.half_track)
         return ew.hypot(ds, s.b_phi * dphi)
 
-    def _lead(self, ids: Rows, s: Settings, dt: Real, law: tuple[Real, Real],
+    def _lead(self, ids: Rows, s: Settings, h: Real, law: tuple[Real, Real],
               done: Truth) -> tuple[Real, Real]:
-        """The command that makes the modelled wheels realise the law's speeds
-        (:func:`~sirius_cli.dynamics.lead_command`), within the wheel speed limit; zero
-        where the trial ended. Kept as the command sent."""
-        h = ew.clip(ew.select(dt > 0.0, dt, PERIOD[0] * 2.0), *PERIOD)
-        lag, accel = s.motor_lag, s.max_wheel_accel
+        """The command that makes the modelled wheels realise the law's speeds over the
+        next ``h`` s (:func:`~sirius_cli.dynamics.lead_command`), within the wheel speed
+        limit; zero where the trial ended. Kept as the command sent."""
+        lag, accel = s.wheel_lag, s.wheel_accel  # wheel rows
         cap = accel * (lag + s.delay)
         at = self._wide(ids)
         model: Real = self._drives[:2, at]  # wheel rows, (2, N) or (2,) for one trial

@@ -34,7 +34,7 @@ import contextlib
 import math
 import time
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import can
 import numpy as np
@@ -312,11 +312,20 @@ class Identification:
     bounds: TrustBounds = field(default_factory=TrustBounds)
 
     def dynamics(self) -> ChairDynamics:
-        """The ``[chair]`` table of the symmetric model."""
-        b = self.both
-        return ChairDynamics(motor_lag=b.motor_lag, delay=b.delay,
-                             max_wheel_accel=b.max_wheel_accel,
-                             max_wheel_speed=self.max_wheel_speed)
+        """The ``[chair]`` table: the symmetric model, but each wheel's own lag (or
+        acceleration limit, where both wheels reached theirs) where the two wheels' fits
+        differ by more than ``DIFFERENT`` times the uncertainty of their difference."""
+        b, right, left = self.both, self.right, self.left
+        table = ChairDynamics(motor_lag=b.motor_lag, delay=b.delay,
+                              max_wheel_accel=b.max_wheel_accel,
+                              max_wheel_speed=self.max_wheel_speed)
+        if _differ(right.motor_lag, left.motor_lag, right.sigma_lag, left.sigma_lag):
+            table = replace(table, motor_lag=right.motor_lag, motor_lag_left=left.motor_lag)
+        if right.accel_reached and left.accel_reached and _differ(
+                right.max_wheel_accel, left.max_wheel_accel, right.sigma_accel, left.sigma_accel):
+            table = replace(table, max_wheel_accel=right.max_wheel_accel,
+                            max_wheel_accel_left=left.max_wheel_accel)
+        return table
 
     def problems(self) -> list[str]:
         """Why the fit is not to be trusted ([] when it is): poor agreement, or a lag or
@@ -333,6 +342,17 @@ class Identification:
                 out.append(f"{est.wheels}: delay {est.delay * 1e3:.1f} ± "
                            f"{est.sigma_delay * 1e3:.1f} ms is not pinned down")
         return out
+
+
+DIFFERENT = 3.0
+"""How many standard deviations of their difference two wheels' fitted values must be apart
+for the ``[chair]`` table to give each wheel its own (else the symmetric fit, which is the
+better determined)."""
+
+
+def _differ(right: float, left: float, sigma_right: float, sigma_left: float) -> bool:
+    """Whether two wheels' estimates differ by more than ``DIFFERENT`` σ of the difference."""
+    return abs(right - left) > DIFFERENT * math.hypot(sigma_right, sigma_left)
 
 
 _LOWER = np.array([math.log(1e-3), 0.0, math.log(1e-2)])

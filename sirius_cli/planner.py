@@ -53,8 +53,9 @@ class PlanLimits:
     ``wheel_speed`` (rad/s) and ``wheel_accel`` (rad/s²): the shares of the chair's limits
     the plan may use (the rest is left to the feedback); ``wheel_radius``, ``half_track``
     (m) and ``b_phi`` (m) give the wheel rates; ``end_hold`` (m): the last stretch of a leg
-    that is driven at ``k_mov_min`` — how far the chair coasts after a zero command at that
-    speed (:func:`motion_coast`), so that it comes to rest on the point;
+    that is driven at ``k_mov_min`` — how far the chair brakes after a zero command at that
+    speed (:func:`motion_coast`, without the delay: the plan is of the r of the pose a delay
+    ahead, where the command acts), so that it comes to rest on the point;
     ``start_hold`` (m): the first stretch of a leg, where the motion is held at or below
     ``hold_speed`` (m/s) — the braking creep at the fixed point it leaves
     (:func:`braking_creep`).
@@ -74,20 +75,22 @@ class PlanLimits:
     @classmethod
     def of(cls, config: SiriusConfig) -> PlanLimits:
         """The limits of a configuration (its gains, recovery shares and ``[chair]``)."""
-        rec, chair, geo = config.recovery, config.chair, config.geometry
+        rec, chair, geo = config.recovery, config.chair.weaker(), config.geometry
         k_min = min(rec.k_mov_min, config.gains.k_mov)
         return cls(config.gains.k_mov, k_min, rec.speed_share * chair.max_wheel_speed,
                    rec.accel_share * chair.max_wheel_accel, geo.wheel_radius, geo.half_track,
-                   config.gains.b_phi, motion_coast(k_min, config), braking_creep(config),
+                   config.gains.b_phi, motion_coast(k_min, config, 0.0), braking_creep(config),
                    min(rec.jump_speed, config.gains.k_mov))
 
 
-def motion_coast(speed: float, config: SiriusConfig) -> float:
-    """How far a chair moving at ``speed`` (m/s of motion) still moves after a zero
-    command, m: :func:`~sirius_cli.dynamics.coast` with the ``[chair]`` lag, delay and
-    acceleration limit, the limit as the linear deceleration A·R."""
-    chair = config.chair
-    return float(coast(speed, chair.motor_lag, chair.delay,
+def motion_coast(speed: float, config: SiriusConfig, delay: float) -> float:
+    """How far a chair moving at ``speed`` (m/s of motion) still moves after a zero command
+    that acts ``delay`` s later, m: :func:`~sirius_cli.dynamics.coast` with the lag and
+    acceleration limit of the ``[chair]`` table's weaker wheel
+    (:meth:`~sirius_cli.config.ChairDynamics.weaker`), the limit as the linear deceleration
+    A·R."""
+    chair = config.chair.weaker()
+    return float(coast(speed, chair.motor_lag, delay,
                        chair.max_wheel_accel * config.geometry.wheel_radius))
 
 
@@ -103,7 +106,8 @@ def braking_creep(config: SiriusConfig) -> float:
     motion below ``jump_speed`` when a leg leaves a fixed point, and the size of the
     neighbourhood ``check`` waives there (:func:`sirius_cli.bound.slow_stretch`).
     """
-    return motion_coast(min(config.recovery.jump_speed, config.gains.k_mov), config)
+    return motion_coast(min(config.recovery.jump_speed, config.gains.k_mov), config,
+                        config.chair.delay)
 
 
 def wheel_rates(nu: FloatArray, omega: FloatArray, limits: PlanLimits,

@@ -187,10 +187,18 @@ class Verdict(IntEnum):
     point through, or a stretch inside a piece): abort."""
 
 
+def end_tolerance(rest_distance: R, speed: R | float, period: R | float) -> R:
+    """How short of the end the chair's predicted rest may be when the zero command is sent,
+    m: ``rest_distance``, but no more than half the ``speed`` × ``period`` (m/s × s) that
+    the next step would still bring it nearer — so the end comes at the step whose
+    predicted rest is nearest the start, not at the first within ``rest_distance``."""
+    return ew.minimum(rest_distance, 0.5 * speed * period)
+
+
 def verdict(status: Code, breach: Truth, stalled_for: R, remaining: R, speed: R,
             tuning: TuningLike[R], overshoot: R | float, coast: R | float = 0.0,
             mismatched: Truth = False, within: R | float | None = None,
-            outside: Truth = False) -> Code:
+            outside: Truth = False, ending: Truth = False) -> Code:
     """The :class:`Verdict` (an int, or one per trial) of a step with controller ``status``.
 
     ``remaining``: motion distance to the piece's start (m, negative past it); ``speed``:
@@ -200,11 +208,15 @@ def verdict(status: Code, breach: Truth, stalled_for: R, remaining: R, speed: R,
     its delay and lag), so the chair arrives when it will *come to rest* within
     ``within`` of the point (default ``jump_distance``; the end uses ``rest_distance``);
     ``mismatched``: the wheels left the chair model's prediction (:data:`Verdict.MISMATCH`);
-    ``outside``: the step is outside the tube ``check`` certified there (:data:`Verdict.TUBE`).
+    ``outside``: the step is outside the tube ``check`` certified there (:data:`Verdict.TUBE`);
+    ``ending``: the leg is the last, whose end is a stop, not a jump: it comes at any speed
+    once the predicted rest is within (a sluggish chair may still be faster than
+    ``jump_speed`` there, and waiting would only carry it further); a jump waits for the chair
+    to be slower than ``jump_speed``.
     """
     within = tuning.jump_distance if within is None else within
     failed: Truth = (status != int(Status.OK)) & (status != int(Status.END))
-    near = (remaining - coast <= within) & (speed <= tuning.jump_speed)
+    near = (remaining - coast <= within) & ((speed <= tuning.jump_speed) | ending)
     ended: Truth = status == int(Status.END)
     arrived = ended | near
     return ew.select_code(failed, int(Verdict.FAILED), ew.select_code(

@@ -145,9 +145,12 @@ class ChairParams(Section):
 
     @classmethod
     def from_dynamics(cls, dynamics: ChairDynamics, **changes: float) -> ChairParams:
-        """The simulated chair of a ``[chair]`` table (both wheels alike), with ``changes``."""
+        """The simulated chair of a ``[chair]`` table (each wheel's lag and limit), with
+        ``changes``."""
         return cls(**{"motor_tau": dynamics.motor_lag, "delay": dynamics.delay,
+                      "motor_tau_left": dynamics.motor_lag_left,
                       "max_wheel_accel": dynamics.max_wheel_accel,
+                      "max_wheel_accel_left": dynamics.max_wheel_accel_left,
                       "max_wheel_speed": dynamics.max_wheel_speed, **changes})
 
     @property

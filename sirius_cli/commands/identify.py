@@ -129,11 +129,17 @@ def render(ident: Identification, data: Excitation, what: str) -> str:
 
 
 def chair_table(ident: Identification) -> str:
-    """The ``[chair]`` TOML table of the symmetric model."""
+    """The ``[chair]`` TOML table of the fit (:meth:`Identification.dynamics`): the
+    symmetric model, with the left wheel's own lag or limit where the wheels differ."""
     d = ident.dynamics()
-    return ("# sirius identify: the chair's drive (both wheels alike)\n[chair]\n"
+    own = [f"{name} = {value:.4f}\n" for name, value in
+           (("motor_lag_left", d.motor_lag_left), ("max_wheel_accel_left", d.max_wheel_accel_left))
+           if value]
+    alike = "the right wheel's, the left's below" if own else "both wheels alike"
+    return (f"# sirius identify: the chair's drive ({alike})\n[chair]\n"
             f"motor_lag = {d.motor_lag:.4f}\ndelay = {d.delay:.4f}\n"
-            f"max_wheel_accel = {d.max_wheel_accel:.4f}\nmax_wheel_speed = {d.max_wheel_speed:g}\n")
+            f"max_wheel_accel = {d.max_wheel_accel:.4f}\nmax_wheel_speed = {d.max_wheel_speed:g}\n"
+            + "".join(own))
 
 
 def _check_output(path: Path | None, inputs: list[Path]) -> None:
