@@ -745,7 +745,7 @@ class RecoveryEngine:
         within = ew.select(last, end_tolerance(s.rest_distance, speed, h), s.jump_distance)
         coasting = ew.select(last, self._coast(ids, s) if ew.any_true(last) else 0.0, 0.0)
         code = verdict(v.status, breach, t - since, remaining, speed, s, s.e_x_max, coasting,
-                       mismatched, within, outside, last)
+                       mismatched, within, outside)
         return code, t - since
 
     # -- the inner loop and the mismatch guard ---------------------------------------------------
