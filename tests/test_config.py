@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from sirius_cli.config import (
+    ChairDynamics,
     Decimation,
     Gains,
     Limits,
@@ -102,3 +103,16 @@ def test_invalid_override_names_the_key() -> None:
 def test_direct_construction_is_validated() -> None:
     with pytest.raises(ConfigError, match=r"geometry\.half_track"):
         RobotGeometry(half_track=0.0)
+
+
+def test_each_wheel_of_the_chair_table_defaults_to_the_right_one() -> None:
+    even = ChairDynamics(motor_lag=0.2, max_wheel_accel=3.0)
+    assert (even.lags, even.accels) == ((0.2, 0.2), (3.0, 3.0))
+    uneven = ChairDynamics(motor_lag=0.2, motor_lag_left=0.3, max_wheel_accel=3.0,
+                           max_wheel_accel_left=2.0)
+    assert (uneven.lags, uneven.accels) == ((0.2, 0.3), (3.0, 2.0))
+    weaker = uneven.weaker()  # the slower lag with the lower limit, both wheels alike
+    assert (weaker.lags, weaker.accels) == ((0.3, 0.3), (2.0, 2.0))
+    assert weaker.delay == uneven.delay and weaker.max_wheel_speed == uneven.max_wheel_speed
+    with pytest.raises(ConfigError, match=r"chair\.motor_lag_left"):
+        ChairDynamics(motor_lag_left=-0.1)

@@ -143,6 +143,34 @@ def test_a_chair_weak_in_acceleration_comes_to_rest_on_the_start(tmp_path: Path)
     assert rest_distance(log) < 0.008
 
 
+def test_the_end_comes_at_the_step_whose_predicted_rest_is_nearest(tmp_path: Path) -> None:
+    # the remaining distance is of the pose a delay ahead, so the coast adds no travel during
+    # the delay, and the zero command goes at the step whose predicted rest is nearest the
+    # start (end_tolerance), not the first within rest_distance: 1.0 mm from the start, 3.8 mm
+    # short with the delay counted twice, 3.0 mm short at the first step within 3 mm
+    chair = ChairDynamics(motor_lag=0.1, delay=0.08, max_wheel_accel=2.5)
+    path = record("reverse_s", tmp_path, chair)
+    outcome, log = recover(path, chair, ChairParams.from_dynamics(chair))
+    assert outcome.outcome == COMPLETED and outcome.rested
+    assert rest_distance(log) < 0.0015
+
+
+def test_the_inner_loop_leads_each_wheel_by_its_own_lag(tmp_path: Path) -> None:
+    # a chair whose left motor lags 0.3 s and right 0.2 s: with its own lag per wheel the arc
+    # is followed to 0.01 cm; a table of the mean lag leads one wheel too much and the other
+    # too little (0.39 cm)
+    uneven = ChairDynamics(motor_lag=0.2, motor_lag_left=0.3, delay=0.04, max_wheel_accel=3.0)
+    path = record("arc_r5_left", tmp_path, uneven)
+    mean = ChairDynamics(motor_lag=0.25, delay=0.04, max_wheel_accel=3.0)
+    chair = ChairParams.from_dynamics(uneven)
+    assert chair.taus == (0.2, 0.3)
+    own, with_own = recover(path, uneven, chair)
+    _, with_mean = recover(path, mean, chair)
+    assert own.outcome == COMPLETED
+    assert max_e_y(with_own) < 0.001
+    assert max_e_y(with_mean) > 3 * max_e_y(with_own)
+
+
 def test_the_commands_lead_the_law_and_never_ask_past_the_limits(arc: Path) -> None:
     _, log = recover(arc, LAGGING)
     law = np.array([[s.wheel_right, s.wheel_left] for s in log.states])

@@ -78,7 +78,9 @@ def test_live_identification_meets_the_targets(delay: float, lag: float, accel: 
         assert abs(est.delay - delay) < 0.005
         assert est.r2 > 0.99
     assert ident.problems() == []
-    assert ident.dynamics().motor_lag == ident.both.motor_lag
+    table = ident.dynamics()  # an even chair: the symmetric model, better determined
+    assert table.lags == (ident.both.motor_lag,) * 2 and table.motor_lag_left == 0.0
+    assert table.accels == (ident.both.max_wheel_accel,) * 2
 
 
 def test_each_wheel_gets_its_own_and_faults_are_tolerated() -> None:
@@ -93,6 +95,9 @@ def test_each_wheel_gets_its_own_and_faults_are_tolerated() -> None:
         assert est.max_wheel_accel == pytest.approx(4.0, rel=0.1)
         assert abs(est.delay - 0.02) < 0.005
     assert 0.15 < ident.both.motor_lag < 0.3  # the symmetric model lies between
+    table = ident.dynamics()  # the lags differ: each wheel its own; the limits alike
+    assert table.lags == (ident.right.motor_lag, ident.left.motor_lag)
+    assert table.accels == (ident.both.max_wheel_accel,) * 2
 
 
 def test_an_unreached_accel_limit_is_a_lower_bound() -> None:

@@ -36,6 +36,11 @@ def test_braking_creep_is_the_coast_at_jump_speed() -> None:
     expected = 0.1 * 0.03 + (0.1**2 - bound**2) / (2 * decel) + bound * 0.1
     assert_allclose(braking_creep(weak), expected)
     assert braking_creep(weak) > 1.8 * 0.1 * (0.1 + 0.03)
+    uneven = weak.with_overrides({"chair.motor_lag": 0.3, "chair.motor_lag_left": 0.1,
+                                  "chair.max_wheel_accel": 4.0, "chair.max_wheel_accel_left": 1.5})
+    worse = weak.with_overrides({"chair.motor_lag": 0.3})  # the slower lag, the weaker limit
+    assert_allclose(braking_creep(uneven), braking_creep(worse))
+    assert braking_creep(uneven) > braking_creep(weak)
     assert (LIMITS.start_hold, LIMITS.hold_speed) == (braking_creep(CONFIG), 0.1)
     assert CheckSettings.from_config(CONFIG).neighbourhood_end == LIMITS.start_hold
 

@@ -27,6 +27,7 @@ from sirius_cli.recovery import (
     StepOutput,
     Verdict,
     breached,
+    end_tolerance,
     k_mov_at,
     limit_breach,
     motion_distance,
@@ -305,3 +306,14 @@ def test_ramps_verdicts_and_limits_over_arrays_equal_them_per_trial() -> None:
                                   ending=bool(ending[i]))
         assert (best[i], since[i]) == progress_mark(0.3, 0.0, 1.0, float(remaining[i]))
     assert set(np.unique(code)) == {int(v) for v in Verdict}
+
+
+def test_the_end_tolerance_is_half_the_next_steps_travel_within_rest_distance() -> None:
+    """At 0.05 m/s and 10 ms the next step brings the chair 0.5 mm nearer: its zero command
+    goes once the predicted rest is within 0.25 mm; fast, within ``rest_distance``; at the
+    first step (speed unknown: inf), within ``rest_distance``."""
+    assert_allclose(end_tolerance(0.003, 0.05, 0.01), 0.00025)
+    assert end_tolerance(0.003, 1.0, 0.01) == 0.003
+    assert end_tolerance(0.003, math.inf, 0.01) == 0.003
+    assert_allclose(end_tolerance(np.array([0.003, 0.003]), np.array([0.05, 1.0]), 0.01),
+                    [0.00025, 0.003])
