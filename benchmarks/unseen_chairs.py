@@ -13,7 +13,8 @@ the recovery was tuned on, the two wheels unlike each other:
 Each chair goes through what a user does with it, all in simulated time:
 
 1. ``sirius identify``'s live manoeuvre and fit (:func:`~sirius_cli.identify.fit_chair`): the
-   symmetric ``[chair]`` table the user would write down;
+   ``[chair]`` table the user would write down (symmetric, or each wheel its own lag or
+   limit where the fits tell them apart);
 2. ``sirius record`` of the four sample drives (:func:`~sirius_cli.recorder.record_sim`),
    with that table in the configuration;
 3. ``sirius check`` of each recording with it (refused ones are counted, not replayed);
@@ -43,7 +44,7 @@ import random
 import tempfile
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 from robustness_envelope import checked
@@ -127,8 +128,7 @@ def scenario(name: str, chair: Chair, table: ChairDynamics, slip: float = 0.0) -
     """The trials on ``chair`` (``chair.*``, its wheels slipping by ``slip``) recovered with
     ``table`` (``model.*``)."""
     settings = {f"chair.{k}": v for k, v in {**chair.params, "slip": slip}.items()}
-    settings |= {f"model.{k}": getattr(table, k) for k in
-                 ("motor_lag", "delay", "max_wheel_accel", "max_wheel_speed")}
+    settings |= {f"model.{f.name}": getattr(table, f.name) for f in fields(table)}
     return Scenario(name, axes=tuple((k, (v,)) for k, v in settings.items()), seeds=(7,))
 
 
@@ -176,8 +176,10 @@ def main() -> None:
             rows = evaluate(good, cases, controllers=("pf",), workers=args.workers) if good else []
             for row in rows:
                 results[row.scenario].append((chair, row))
-            print(f"{chair.name}: identified lag {table.motor_lag:.3f} s, delay "
-                  f"{table.delay * 1e3:.0f} ms, accel {table.max_wheel_accel:.1f}; "
+            lags, accels = "/".join(f"{v:.3f}" for v in table.lags), "/".join(
+                f"{v:.1f}" for v in table.accels)
+            print(f"{chair.name}: identified lag {lags} s, delay "
+                  f"{table.delay * 1e3:.0f} ms, accel {accels}; "
                   f"{len(good)} pass check, {len(bad)} refused "
                   f"({time.perf_counter() - start:.0f} s)", flush=True)
     print()
