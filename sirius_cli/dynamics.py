@@ -146,3 +146,17 @@ def coast(speed: R, lag: R | float, delay: R | float, decel: R | float) -> R:
     knee = decel * lag  # the speed below which the limit no longer binds
     shed = ew.maximum(v - knee, 0.0)  # speed shed at the full deceleration
     return v * delay + shed * (v + knee) / (2.0 * decel) + ew.minimum(v, knee) * lag
+
+
+def coasting_speed(distance: R, lag: R | float, decel: R | float) -> R:
+    """The speed whose braking after a zero command that acts at once covers ``distance``:
+    the inverse of :func:`coast` without delay, in the units of ``distance`` per s (0 for a
+    distance ≤ 0). With A = ``decel`` and τ = ``lag``: distance/τ while the lag alone
+    brakes (distance ≤ Aτ²), else √(2A(distance − Aτ²) + (Aτ)²); √(2A·distance) without
+    lag. Floats or broadcastable arrays.
+    """
+    reach = ew.maximum(distance, 0.0)
+    knee = decel * lag
+    lagged = reach <= knee * lag  # braked by the lag alone from this speed
+    return ew.select(lagged, reach / ew.select(lag > 0.0, lag, 1.0),
+                     ew.sqrt(ew.maximum(2.0 * decel * (reach - knee * lag) + knee * knee, 0.0)))

@@ -44,7 +44,7 @@ from sirius_cli.control import (
     start_r,
     step_values,
 )
-from sirius_cli.dynamics import coast, lead_command, limit_command
+from sirius_cli.dynamics import coast, coasting_speed, lead_command, limit_command
 from sirius_cli.elementwise import Code, Real, Truth
 from sirius_cli.kinematics import arc_step, body_speeds, wheel_speeds
 from sirius_cli.odometry import SPEED_WINDOW
@@ -708,7 +708,16 @@ class RecoveryEngine:
         self._flags["ramping"][ids] = self._flags["ramping"][ids] | ramped
         ramps = k_mov_at(remaining, t - c["leg_start"][ids], s.k_mov, s)
         planned = self.tables.planned(self._plan[ids], legs, c["r"][ids], self._hint(ids))
-        return speed, ew.minimum(ramps, planned), ramped
+        return speed, ew.minimum(ew.minimum(ramps, planned), self._rest_cap(ids, legs, s)), ramped
+
+    def _rest_cap(self, ids: Rows, legs: Rows, s: Settings) -> Real:
+        """On the last leg, K_mov no faster than the speed from which the weaker wheel's
+        braking ends on the start (:func:`~sirius_cli.dynamics.coasting_speed` of the distance
+        left, not below ``k_mov_min``): a sluggish chair's coast outgrows the ramp's stop, and
+        would carry it past the start before it is slow enough to end (m/s; inf elsewhere)."""
+        reach = coasting_speed(self._cols["remaining"][ids], s.weak_lag,
+                               s.weak_accel * s.wheel_radius)
+        return ew.select(legs == self.legs - 1, ew.maximum(reach, s.k_mov_min), math.inf)
 
     def _follow(self, ids: Rows, legs: Rows, s: Settings, t: Real, q: Poses,
                 ahead: Poses, k_mov: Real) -> StepResult:
