@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
 from sirius_cli.config import ChairDynamics, RobotGeometry, load_config
-from sirius_cli.dynamics import coast
+from sirius_cli.dynamics import coast, coasting_speed
 from sirius_cli.errors import BadInputError, ConfigError
 from sirius_cli.kinematics import wheel_speeds
 from sirius_cli.records import TruthPose
@@ -719,6 +719,18 @@ def test_the_coast_is_the_models_own(speed: float, tau: float, delay: float,
     speeds = np.array([speed, 0.5 * speed, 0.0])
     assert_allclose(coast(speeds, tau, delay, accel),
                     [coast(float(v), tau, delay, accel) for v in speeds], rtol=1e-12)
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.floats(0.0, 3.0), st.floats(0.0, 0.5), st.floats(0.3, 30.0))
+def test_the_coasting_speed_is_the_speed_whose_braking_covers_the_distance(
+        speed: float, tau: float, accel: float) -> None:
+    """coasting_speed inverts coast without delay, on either side of the knee A·τ, with and
+    without lag; a distance ≤ 0 needs no speed."""
+    reach = coast(speed, tau, 0.0, accel)
+    assert_allclose(coasting_speed(reach, tau, accel), speed, rtol=1e-9, atol=1e-12)
+    assert_allclose(coasting_speed(np.array([reach, -1.0]), tau, accel), [speed, 0.0],
+                    rtol=1e-9, atol=1e-12)
 
 
 def test_a_chair_without_lag_still_coasts_its_braking_ramp() -> None:

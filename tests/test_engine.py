@@ -155,6 +155,18 @@ def test_the_end_comes_at_the_step_whose_predicted_rest_is_nearest(tmp_path: Pat
     assert rest_distance(log) < 0.0015
 
 
+def test_a_sluggish_chair_is_slowed_to_end_on_the_start(tmp_path: Path) -> None:
+    # motors lagging 0.38/0.41 s brake over v·τ, longer than the ramp's own stop: the last
+    # leg's K_mov is held to the speed whose braking ends on the start, or the chair is still
+    # faster than jump_speed when its predicted rest reaches the start and rolls on (0.79 cm)
+    sluggish = ChairDynamics(motor_lag=0.38, motor_lag_left=0.41, delay=0.04,
+                             max_wheel_accel=3.0)
+    path = record("line_spin_line", tmp_path, sluggish)
+    outcome, log = recover(path, sluggish, ChairParams.from_dynamics(sluggish))
+    assert outcome.outcome == COMPLETED and outcome.rested
+    assert rest_distance(log) < 0.005
+
+
 def test_the_inner_loop_leads_each_wheel_by_its_own_lag(tmp_path: Path) -> None:
     # a chair whose left motor lags 0.3 s and right 0.2 s: with its own lag per wheel the arc
     # is followed to 0.01 cm; a table of the mean lag leads one wheel too much and the other
