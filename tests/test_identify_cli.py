@@ -37,6 +37,21 @@ def test_live_on_the_simulated_chair_writes_a_chair_table(
     assert found.max_wheel_speed == ChairDynamics().max_wheel_speed
 
 
+def test_an_uneven_chair_gets_a_table_with_the_left_wheels_own_lag(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = chair_config(tmp_path, 0.15, 0.02, 4.0)
+    config.write_text(config.read_text() + "motor_lag_left = 0.3\n")  # the simulated chair's
+    out = tmp_path / "chair.toml"
+    code, stdout, _ = sirius(["identify", "--config", str(config), "-o", str(out)], capsys)
+    assert code == 0, stdout
+    assert "the right wheel's, the left's below" in out.read_text()
+    found = load_config(out).chair
+    assert found.motor_lag == pytest.approx(0.15, rel=0.1)
+    assert found.motor_lag_left == pytest.approx(0.3, rel=0.1)
+    assert found.max_wheel_accel_left == 0.0  # alike: the symmetric fit's
+
+
 @pytest.fixture(scope="module")
 def drive(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """A raw recording of a scripted drive and the run log of its replay (default chair)."""
