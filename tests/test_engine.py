@@ -132,39 +132,31 @@ def test_a_lagging_chair_comes_to_rest_on_the_start(turns: Path) -> None:
     assert rest_distance(old) > rest_distance(log) + 0.005  # it coasted past before
 
 
-def test_a_chair_weak_in_acceleration_comes_to_rest_on_the_start(tmp_path: Path) -> None:
+@pytest.mark.parametrize(("chair", "script", "within"), [
     # 0.5 rad/s² brakes for longer than its lag: the end prediction must include the ramp
     # (v²/2A), or the zero command comes late (1.0 cm past the start without it in the end
     # prediction, 1.35 cm with the plan and ramps unaware of it too)
-    weak = ChairDynamics(motor_lag=0.01, delay=0.03, max_wheel_accel=0.5)
-    path = record("line_spin_line", tmp_path, weak)
-    outcome, log = recover(path, weak, ChairParams.from_dynamics(weak))
-    assert outcome.outcome == COMPLETED and outcome.rested
-    assert rest_distance(log) < 0.008
-
-
-def test_the_end_comes_at_the_step_whose_predicted_rest_is_nearest(tmp_path: Path) -> None:
+    pytest.param(ChairDynamics(motor_lag=0.01, delay=0.03, max_wheel_accel=0.5),
+                 "line_spin_line", 0.008, id="weak-in-acceleration"),
     # the remaining distance is of the pose a delay ahead, so the coast adds no travel during
     # the delay, and the zero command goes at the step whose predicted rest is nearest the
     # start (end_tolerance), not the first within rest_distance: 1.0 mm from the start, 3.8 mm
     # short with the delay counted twice, 3.0 mm short at the first step within 3 mm
-    chair = ChairDynamics(motor_lag=0.1, delay=0.08, max_wheel_accel=2.5)
-    path = record("reverse_s", tmp_path, chair)
-    outcome, log = recover(path, chair, ChairParams.from_dynamics(chair))
-    assert outcome.outcome == COMPLETED and outcome.rested
-    assert rest_distance(log) < 0.0015
-
-
-def test_a_sluggish_chair_is_slowed_to_end_on_the_start(tmp_path: Path) -> None:
+    pytest.param(ChairDynamics(motor_lag=0.1, delay=0.08, max_wheel_accel=2.5),
+                 "reverse_s", 0.0015, id="nearest-step-after-a-long-delay"),
     # motors lagging 0.38/0.41 s brake over v·τ, longer than the ramp's own stop: the last
     # leg's K_mov is held to the speed whose braking ends on the start, or the chair is still
     # faster than jump_speed when its predicted rest reaches the start and rolls on (0.79 cm)
-    sluggish = ChairDynamics(motor_lag=0.38, motor_lag_left=0.41, delay=0.04,
-                             max_wheel_accel=3.0)
-    path = record("line_spin_line", tmp_path, sluggish)
-    outcome, log = recover(path, sluggish, ChairParams.from_dynamics(sluggish))
+    pytest.param(ChairDynamics(motor_lag=0.38, motor_lag_left=0.41, delay=0.04,
+                               max_wheel_accel=3.0),
+                 "line_spin_line", 0.005, id="sluggish"),
+])
+def test_the_chair_comes_to_rest_on_the_start(tmp_path: Path, chair: ChairDynamics,
+                                              script: str, within: float) -> None:
+    path = record(script, tmp_path, chair)
+    outcome, log = recover(path, chair, ChairParams.from_dynamics(chair))
     assert outcome.outcome == COMPLETED and outcome.rested
-    assert rest_distance(log) < 0.005
+    assert rest_distance(log) < within
 
 
 def test_the_inner_loop_leads_each_wheel_by_its_own_lag(tmp_path: Path) -> None:
