@@ -198,25 +198,23 @@ def end_tolerance(rest_distance: R, speed: R | float, period: R | float) -> R:
 def verdict(status: Code, breach: Truth, stalled_for: R, remaining: R, speed: R,
             tuning: TuningLike[R], overshoot: R | float, coast: R | float = 0.0,
             mismatched: Truth = False, within: R | float | None = None,
-            outside: Truth = False, ending: Truth = False) -> Code:
+            outside: Truth = False) -> Code:
     """The :class:`Verdict` (an int, or one per trial) of a step with controller ``status``.
 
     ``remaining``: motion distance to the piece's start (m, negative past it); ``speed``:
     the measured √(ν² + b_φ²ω²) (m/s); ``overshoot``: how far past the start the chair may
     get (m; the e_x limit), beyond which it is not slowing down to jump and must stop;
-    ``coast``: how far the chair still moves after a zero command (m, from the chair model:
-    its delay and lag), so the chair arrives when it will *come to rest* within
+    ``coast``: how far the chair still moves after a zero command (m, from the chair model
+    beyond the pose ``remaining`` is of), so the chair arrives when it will *come to rest* within
     ``within`` of the point (default ``jump_distance``; the end uses ``rest_distance``);
     ``mismatched``: the wheels left the chair model's prediction (:data:`Verdict.MISMATCH`);
-    ``outside``: the step is outside the tube ``check`` certified there (:data:`Verdict.TUBE`);
-    ``ending``: the leg is the last, whose end is a stop, not a jump: it comes at any speed
-    once the predicted rest is within (a sluggish chair may still be faster than
-    ``jump_speed`` there, and waiting would only carry it further); a jump waits for the chair
-    to be slower than ``jump_speed``.
+    ``outside``: the step is outside the tube ``check`` certified there (:data:`Verdict.TUBE`).
+    A jump and the end alike wait for the chair to be slower than ``jump_speed``
+    (docs/design.md §12).
     """
     within = tuning.jump_distance if within is None else within
     failed: Truth = (status != int(Status.OK)) & (status != int(Status.END))
-    near = (remaining - coast <= within) & ((speed <= tuning.jump_speed) | ending)
+    near = (remaining - coast <= within) & (speed <= tuning.jump_speed)
     ended: Truth = status == int(Status.END)
     arrived = ended | near
     return ew.select_code(failed, int(Verdict.FAILED), ew.select_code(

@@ -288,12 +288,11 @@ def test_ramps_verdicts_and_limits_over_arrays_equal_them_per_trial() -> None:
     coast = rng.uniform(0.0, 0.02, n)
     mismatched = rng.uniform(0.0, 1.0, n) < 0.1
     leaving = rng.uniform(0.0, 1.0, n) < 0.1
-    ending = rng.uniform(0.0, 1.0, n) < 0.3
     limits = Limits()
     k_mov = k_mov_at(remaining, elapsed, k_nom, tuning)
     breach = breached(*errors.T, limits, 0.25)
     code = verdict(status, breach, stalled, remaining, speed, tuning, 0.05, coast, mismatched,
-                   outside=leaving, ending=ending)
+                   outside=leaving)
     best, since = progress_mark(np.full(n, 0.3), np.zeros(n), 1.0, remaining)
     for i in range(n):
         assert k_mov[i] == k_mov_at(float(remaining[i]), float(elapsed[i]), float(k_nom[i]),
@@ -302,8 +301,7 @@ def test_ramps_verdicts_and_limits_over_arrays_equal_them_per_trial() -> None:
         assert bool(breach[i]) == one
         assert code[i] == verdict(int(status[i]), one, float(stalled[i]), float(remaining[i]),
                                   float(speed[i]), tuning, 0.05, float(coast[i]),
-                                  bool(mismatched[i]), outside=bool(leaving[i]),
-                                  ending=bool(ending[i]))
+                                  bool(mismatched[i]), outside=bool(leaving[i]))
         assert (best[i], since[i]) == progress_mark(0.3, 0.0, 1.0, float(remaining[i]))
     assert set(np.unique(code)) == {int(v) for v in Verdict}
 
