@@ -89,7 +89,8 @@ import zstandard
 from mcap.exceptions import McapError
 from numpy.typing import NDArray
 
-from sirius_cli import __version__, foxglove, mcapfile
+import sirius_cli
+from sirius_cli import foxglove, mcapfile
 from sirius_cli.config import RobotGeometry
 from sirius_cli.errors import BadInputError, ConfigError, FileFormatError
 from sirius_cli.outputs import Output, write_error
@@ -593,7 +594,8 @@ class _LogWriter:
         self._stream = self._output.stream
         self._mcap = Writer(self._stream, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
         try:
-            self._mcap.start(profile=PROFILE, library=f"sirius/{__version__} {LIBRARY_IDENTIFIER}")
+            library = f"sirius/{sirius_cli.__version__} {LIBRARY_IDENTIFIER}"
+            self._mcap.start(profile=PROFILE, library=library)
             self._mcap.add_metadata(self._metadata_name, self._meta)
             self.flush()  # header and metadata on disk before the first sample
         except OSError as exc:
@@ -747,7 +749,7 @@ class _LogWriter:
 def _clock_meta(start_ns: int) -> dict[str, Any]:
     stamp = datetime.datetime.fromtimestamp(start_ns / 1e9, tz=datetime.UTC)
     return {
-        "sirius_version": __version__,
+        "sirius_version": sirius_cli.__version__,
         "start_time_ns": start_ns,
         "start_time": stamp.isoformat(),
     }
@@ -1079,15 +1081,15 @@ class _Scan:
     def encoder_columns(self) -> SampleColumns:
         """A recording's samples: from its block if intact, else from its messages.
 
-        Every chunk is decompressed and CRC-checked either way; the messages are walked
-        only without an intact block.
+        Every chunk is decompressed and CRC-checked either way. The block comes last, so
+        the chunks wait for the end of the walk: with an intact block their records are
+        only checked (:func:`sirius_cli.mcapfile.check_chunk`: none kept), without one they
+        are walked for the messages.
         """
         units: list[tuple[int, int, bytes]] = []  # (opcode, offset, body) in file order
         with _open_mcap(self.path) as buf, self._reading():
             for op, offset, body in self._top(buf):
-                if op == mcapfile.OP_CHUNK:
-                    units.append((op, offset, mcapfile.chunk_records(body, offset)))
-                elif op == mcapfile.OP_MESSAGE:
+                if op in (mcapfile.OP_CHUNK, mcapfile.OP_MESSAGE):
                     units.append((op, offset, body))
                 elif op == mcapfile.OP_ATTACHMENT:
                     self._attachment(body, offset)
@@ -1095,6 +1097,10 @@ class _Scan:
                     self._take(op, body, offset)
         columns = self._block_columns()
         if columns is not None:
+            with self._damage():  # a damaged chunk is an error, as in the walk
+                for op, offset, body in units:
+                    if op == mcapfile.OP_CHUNK:
+                        mcapfile.check_chunk(body, offset)
             self.count = len(columns)
             return columns
         datas: list[bytes] = []
@@ -1105,12 +1111,13 @@ class _Scan:
     def _expand(self, units: list[tuple[int, int, bytes]], out: list[bytes]) -> None:
         """The loaded channels' payloads of chunks and top-level messages, in file order."""
         with self._damage():  # a damaged record inside a chunk is an error, as above
-            for op, offset, data in units:
+            for op, offset, body in units:
                 if op == mcapfile.OP_CHUNK:
-                    mcapfile.chunk_messages(data, offset, self._wanted, self._topics, out,
+                    mcapfile.chunk_messages(mcapfile.chunk_records(body, offset), offset,
+                                            self._wanted, self._topics, out,
                                             functools.partial(self._take_at, offset))
                 else:
-                    item = self._take(op, data, offset)
+                    item = self._take(op, body, offset)
                     if item is not None:
                         out.append(item[1])
 

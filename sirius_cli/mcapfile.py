@@ -148,6 +148,56 @@ def chunk_records(body: bytes, offset: int) -> bytes:
         A malformed chunk, a compression that fails or gives the wrong size, a CRC that
         disagrees, or a compression other than zstd, lz4 (if installed) or none.
     """
+    compression, packed, size, crc = _chunk_parts(body, offset)
+    data = _decompress(compression, packed, size, offset)
+    _check_size_crc(len(data), size, crc, zlib.crc32(data) if crc else 0, offset)
+    return data
+
+
+CHECK_BUFFER: Final = 1 << 18
+"""Bytes :func:`check_chunk` decompresses at a time: a buffer that stays in the cache."""
+
+
+def check_chunk(body: bytes, offset: int) -> None:
+    """Check the Chunk record at byte ``offset`` as :func:`chunk_records` does (the same
+    errors), without keeping its records: a zstd chunk is decompressed ``CHECK_BUFFER``
+    bytes at a time into one buffer, its CRC computed as it goes.
+
+    For a reader that needs none of a chunk's records (a recording read from its block):
+    the whole of an hour's chunks, 21.5 MB decompressed, is 5,000 pages of fresh memory
+    that the kernel must map (half the read's CPU), where one buffer stays in the cache.
+    A frame that declares a size other than the chunk's is refused unread; one that does not
+    declare its size, as soon as it decompresses past the chunk's.
+    """
+    compression, packed, size, crc = _chunk_parts(body, offset)
+    if compression != "zstd":
+        chunk_records(body, offset)
+        return
+    import zstandard  # noqa: PLC0415  (only files with zstd chunks need it)
+
+    buffer = bytearray(CHECK_BUFFER)
+    view = memoryview(buffer)
+    total = running = 0
+    try:
+        declared = zstandard.frame_content_size(packed)  # −1: the frame does not say
+        if declared >= 0 and declared != size:
+            _check_size_crc(declared, size, crc, running, offset)
+        with zstandard.ZstdDecompressor().stream_reader(packed) as reader:
+            while got := reader.readinto(buffer):
+                total += got
+                if total > size:  # never decompress a damaged chunk's runaway frame whole
+                    raise DamageError(offset, f"a chunk that decompresses to more than {size}"
+                                      " bytes")
+                if crc:
+                    running = zlib.crc32(view[:got], running)
+    except (zstandard.ZstdError, MemoryError) as exc:
+        raise DamageError(offset, f"a zstd chunk that does not decompress ({exc})") from None
+    _check_size_crc(total, size, crc, running, offset)
+
+
+def _chunk_parts(body: bytes, offset: int) -> tuple[str, memoryview, int, int]:
+    """A Chunk record's compression, compressed records (a view of ``body``: no copy),
+    uncompressed size and CRC."""
     try:
         _, _, size, crc = _CHUNK_HEAD.unpack_from(body)
         compression, pos = _string(body, _CHUNK_HEAD.size)
@@ -157,17 +207,20 @@ def chunk_records(body: bytes, offset: int) -> bytes:
     pos += 8
     if pos + length != len(body):
         raise DamageError(offset, "a chunk whose records' length disagrees with the record's")
-    data = _decompress(compression, body[pos:], size, offset)
-    if len(data) != size:
-        raise DamageError(offset, f"a chunk that decompresses to {len(data)} bytes, not {size}")
-    if crc and zlib.crc32(data) != crc:
+    return compression, memoryview(body)[pos:], size, crc
+
+
+def _check_size_crc(got: int, size: int, crc: int, found: int, offset: int) -> None:
+    """A decompressed chunk of ``got`` bytes and CRC ``found`` against its record's."""
+    if got != size:
+        raise DamageError(offset, f"a chunk that decompresses to {got} bytes, not {size}")
+    if crc and found != crc:
         raise DamageError(offset, "a chunk that fails its CRC check")
-    return data
 
 
-def _decompress(compression: str, data: bytes, size: int, offset: int) -> bytes:
+def _decompress(compression: str, data: memoryview, size: int, offset: int) -> bytes:
     if compression == "":
-        return data
+        return bytes(data)
     if compression == "zstd":
         import zstandard  # noqa: PLC0415  (only files with zstd chunks need it)
 

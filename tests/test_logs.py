@@ -818,6 +818,16 @@ def test_a_chunk_failing_its_crc_is_an_error_naming_its_offset(tmp_path: Path):
                              "its CRC check; not read")
 
 
+def test_a_damaged_chunk_beside_an_intact_block_is_still_an_error(tmp_path: Path):
+    """The block spares the walk through the chunks' messages, not their check."""
+    path = record(tmp_path / "r.mcap", ramp(20))
+    data = bytearray(path.read_bytes())
+    chunk = next(at for op, at, _ in mcapfile.records(bytes(data)) if op == mcapfile.OP_CHUNK)
+    data[chunk + 9 + 24] ^= 1  # the CRC field: after the op, length, times and size
+    path.write_bytes(bytes(data))
+    assert problem(path) == f"damaged at byte {chunk}: a chunk that fails its CRC check; not read"
+
+
 def test_a_length_running_past_the_end_of_an_intact_file_is_damage(tmp_path: Path):
     path = record(tmp_path / "r.mcap", ramp(20))
     data = bytearray(path.read_bytes())

@@ -1,15 +1,27 @@
-"""Writing many MCAP messages at once gives the file one add_message per message gives."""
+"""Writing many MCAP messages at once gives the file one add_message per message gives;
+checking a chunk without keeping its records finds what reading them finds."""
 
 from __future__ import annotations
 
 import io
 import random
+from collections.abc import Callable
 
 import pytest
+import zstandard
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from sirius_cli.mcapfile import _writer_parts, add_messages
+from sirius_cli.mcapfile import (
+    CHECK_BUFFER,
+    OP_CHUNK,
+    DamageError,
+    _writer_parts,
+    add_messages,
+    check_chunk,
+    chunk_records,
+    records,
+)
 
 
 def _write(batched: bool, chunk_size: int, seed: int, chunking: bool = True) -> bytes:
@@ -61,3 +73,60 @@ def test_the_installed_mcap_takes_the_fast_path() -> None:
 def test_a_writer_without_chunks_gets_the_messages_one_by_one() -> None:
     assert _writer_parts(Writer(io.BytesIO(), use_chunking=False)) is None
     assert _write(True, 1000, 3, chunking=False) == _write(False, 1000, 3, chunking=False)
+
+
+# ------------------------------------------------------------------- checking without keeping
+
+
+def _chunk(compression: CompressionType, seed: int = 4) -> tuple[bytes, int]:
+    """The body and offset of the first chunk of a small file."""
+    out = io.BytesIO()
+    writer = Writer(out, chunk_size=1 << 20, compression=compression)
+    writer.start("test", "test")
+    channel = writer.register_channel("/c", "json", writer.register_schema("s", "jsonschema",
+                                                                           b"{}"))
+    rnd = random.Random(seed)
+    for k in range(3000):  # several CHECK_BUFFERs decompressed
+        writer.add_message(channel, k, rnd.randbytes(50) * 4, k)
+    writer.finish()
+    return next((body, at) for op, at, body in records(out.getvalue()) if op == OP_CHUNK)
+
+
+def _problem(check: Callable[[bytes, int], object], body: bytes, at: int) -> str | None:
+    try:
+        check(body, at)
+    except DamageError as exc:
+        assert exc.offset == at
+        return exc.problem
+    return None
+
+
+@pytest.mark.parametrize("compression", [CompressionType.ZSTD, CompressionType.NONE])
+def test_checking_a_chunk_finds_what_reading_it_finds(compression: CompressionType) -> None:
+    body, at = _chunk(compression)
+    assert len(chunk_records(body, at)) > 2 * CHECK_BUFFER
+    assert _problem(check_chunk, body, at) is None
+    head = 16  # start and end time; then the uncompressed size (8 bytes) and its CRC (4)
+    size = int.from_bytes(body[head : head + 8], "little")
+    damaged = {
+        "crc": body[: head + 8] + bytes([body[head + 8] ^ 1]) + body[head + 9 :],
+        "size": body[:head] + (size - 1).to_bytes(8, "little") + body[head + 8 :],
+        "cut": body[:-100],
+        "records": body[:-300] + bytes(b ^ 0x5A for b in body[-300:-200]) + body[-200:],
+    }
+    for name, broken in damaged.items():
+        found = _problem(chunk_records, broken, at)
+        assert found is not None, name
+        checked = _problem(check_chunk, broken, at)
+        assert checked is not None, name  # the same problem (zstd words its reason per call)
+        assert checked.split(" (")[0] == found.split(" (")[0], name
+
+
+def test_a_zstd_chunk_past_its_size_is_refused_before_it_is_all_decompressed() -> None:
+    body, at = _chunk(CompressionType.ZSTD)
+    records_ = chunk_records(body, at)
+    frame = zstandard.ZstdCompressor(write_content_size=False).compress(records_)
+    head = body[:16] + (CHECK_BUFFER // 2).to_bytes(8, "little") + body[24:28]
+    unsized = head + b"\x04\x00\x00\x00zstd" + len(frame).to_bytes(8, "little") + frame
+    assert _problem(check_chunk, unsized, at) == (
+        f"a chunk that decompresses to more than {CHECK_BUFFER // 2} bytes")
