@@ -16,7 +16,7 @@ from typing import Annotated
 import typer
 from typer._click import exceptions as click_exceptions
 
-from sirius_cli import __version__
+import sirius_cli
 from sirius_cli.commands.group import LazyCommand, LazyGroup
 from sirius_cli.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_SOFTWARE, SiriusError
 from sirius_cli.outputs import os_error_line
@@ -80,7 +80,7 @@ STATE = _State()
 
 def _version(value: bool) -> None:
     if value:
-        typer.echo(f"sirius {__version__}")
+        typer.echo(f"sirius {sirius_cli.__version__}")  # looked up only here
         raise typer.Exit()
 
 

@@ -94,9 +94,10 @@ def _margin(value: float | None) -> str:
 
 
 def _cells(*texts: str) -> list[Text]:
-    """Table cells as rich ``Text``: what rich makes of each string (its markup, if any),
-    without its per-cell markup pass over plain strings (a third of the tables' time)."""
-    return [Text.from_markup(t) if "[" in t or ":" in t else Text(t) for t in texts]
+    """Table cells as rich ``Text``: what rich makes of each string (its markup, if any;
+    no emoji codes, as :func:`report_console`), without its per-cell markup pass over
+    plain strings (a third of the tables' time)."""
+    return [Text.from_markup(t, emoji=False) if "[" in t else Text(t) for t in texts]
 
 
 def _piece_row(p: PieceStats) -> list[str]:

@@ -7,7 +7,6 @@ import contextlib
 from collections.abc import Callable, Iterator
 
 from rich.console import Console
-from rich.live import Live
 
 
 def report_console(width: int, *, stderr: bool = False) -> Console:
@@ -16,12 +15,14 @@ def report_console(width: int, *, stderr: bool = False) -> Console:
 
     Without rich's highlighter: the report marks up what it colours itself, and the
     highlighter's regular expressions over every cell were 40 % of printing ``sirius check``'s
-    tables of an hour's recording (issue 18); the text is the same.
+    tables of an hour's recording (issue 18); the text is the same. Without emoji codes: a
+    file name with ``:name:`` in it is printed as it is, and rich's table of emoji names
+    (3 ms to import) stays unread.
     """
-    console = Console(stderr=stderr, highlight=False)
+    console = Console(stderr=stderr, highlight=False, emoji=False)
     if console.is_terminal:
         return console
-    return Console(width=width, stderr=stderr, highlight=False)
+    return Console(width=width, stderr=stderr, highlight=False, emoji=False)
 
 
 @contextlib.contextmanager
@@ -31,6 +32,8 @@ def live_line(refresh_per_second: float = 8.0) -> Iterator[Callable[[str], None]
     if not console.is_terminal:
         yield lambda text: None
         return
+    from rich.live import Live  # noqa: PLC0415  (only on a terminal: not for the reports)
+
     with Live("", console=console, refresh_per_second=refresh_per_second,
               transient=True) as live:
         yield live.update
