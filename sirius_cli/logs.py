@@ -592,7 +592,8 @@ class _LogWriter:
 
         self._output = Output(self.path, atomic=not live, overwrite=overwrite)
         self._stream = self._output.stream
-        self._mcap = Writer(self._stream, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        self._mcap = Writer(self._stream, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD,
+                            enable_data_crcs=True)
         try:
             library = f"sirius/{sirius_cli.__version__} {LIBRARY_IDENTIFIER}"
             self._mcap.start(profile=PROFILE, library=library)
@@ -1081,25 +1082,30 @@ class _Scan:
     def encoder_columns(self) -> SampleColumns:
         """A recording's samples: from its block if intact, else from its messages.
 
-        Every chunk is decompressed and CRC-checked either way. The block comes last, so
-        the chunks wait for the end of the walk: with an intact block their records are
-        only checked (:func:`sirius_cli.mcapfile.check_chunk`: none kept), without one they
-        are walked for the messages.
+        Every chunk is checked either way. The block comes last, so the chunks wait for the
+        end of the walk: with an intact block they are only checked, by the file's
+        data-section CRC where it has one that agrees (:func:`sirius_cli.mcapfile.
+        data_crc_agrees`: sirius writes one), else each decompressed and CRC-checked
+        (:func:`sirius_cli.mcapfile.check_chunk`: none kept); without one they are walked
+        for the messages.
         """
         units: list[tuple[int, int, bytes]] = []  # (opcode, offset, body) in file order
+        checked = False
         with _open_mcap(self.path) as buf, self._reading():
             for op, offset, body in self._top(buf):
                 if op in (mcapfile.OP_CHUNK, mcapfile.OP_MESSAGE):
                     units.append((op, offset, body))
                 elif op == mcapfile.OP_ATTACHMENT:
                     self._attachment(body, offset)
+                elif op == mcapfile.OP_DATA_END:
+                    checked = mcapfile.data_crc_agrees(buf, offset, body)
                 else:
                     self._take(op, body, offset)
         columns = self._block_columns()
         if columns is not None:
             with self._damage():  # a damaged chunk is an error, as in the walk
                 for op, offset, body in units:
-                    if op == mcapfile.OP_CHUNK:
+                    if op == mcapfile.OP_CHUNK and not checked:
                         mcapfile.check_chunk(body, offset)
             self.count = len(columns)
             return columns

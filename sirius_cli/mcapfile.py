@@ -41,6 +41,7 @@ OP_MESSAGE: Final = 0x05
 OP_CHUNK: Final = 0x06
 OP_ATTACHMENT: Final = 0x09
 OP_METADATA: Final = 0x0C
+OP_DATA_END: Final = 0x0F
 
 _OP_LEN: Final = struct.Struct("<BQ")
 _U16: Final = struct.Struct("<H")
@@ -193,6 +194,25 @@ def check_chunk(body: bytes, offset: int) -> None:
     except (zstandard.ZstdError, MemoryError) as exc:
         raise DamageError(offset, f"a zstd chunk that does not decompress ({exc})") from None
     _check_size_crc(total, size, crc, running, offset)
+
+
+def data_crc_agrees(buf: Buffer, offset: int, body: bytes) -> bool:
+    """Whether the Data End record at byte ``offset`` carries a data-section CRC that the
+    file's bytes before it agree with (the MCAP spec, "Data End": the CRC-32 of every byte
+    from the magic to the record, 0 for none). False for none, or a malformed record.
+
+    The bytes of every chunk as written, compressed: where it agrees, the chunks'
+    own CRCs over their decompressed records can only agree too (a chance of 2⁻³² that a
+    damaged file passes), at a tenth of the work of decompressing them to see.
+    """
+    if len(body) < 4:
+        return False
+    crc: int = _U32.unpack_from(body)[0]
+    if not crc:
+        return False
+    with memoryview(buf) as whole, whole[:offset] as data:
+        found: int = zlib.crc32(data)
+    return found == crc
 
 
 def _chunk_parts(body: bytes, offset: int) -> tuple[str, memoryview, int, int]:

@@ -15,6 +15,7 @@ import sys
 import textwrap
 import threading
 import time
+import zlib
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -824,6 +825,39 @@ def test_a_damaged_chunk_beside_an_intact_block_is_still_an_error(tmp_path: Path
     data = bytearray(path.read_bytes())
     chunk = next(at for op, at, _ in mcapfile.records(bytes(data)) if op == mcapfile.OP_CHUNK)
     data[chunk + 9 + 24] ^= 1  # the CRC field: after the op, length, times and size
+    path.write_bytes(bytes(data))
+    assert problem(path) == f"damaged at byte {chunk}: a chunk that fails its CRC check; not read"
+
+
+def _data_end(data: bytes) -> tuple[int, int]:
+    """Offset and data-section CRC of a file's Data End record."""
+    at = next(at for op, at, _ in mcapfile.records(data) if op == mcapfile.OP_DATA_END)
+    return at, int.from_bytes(data[at + 9 : at + 13], "little")
+
+
+def test_a_recording_carries_a_data_section_crc_that_agrees(tmp_path: Path):
+    data = record(tmp_path / "r.mcap", ramp(20)).read_bytes()
+    at, crc = _data_end(data)
+    assert crc != 0 and crc == zlib.crc32(data[:at])
+    assert mcapfile.data_crc_agrees(data, at, data[at + 9 : at + 13])
+    assert not mcapfile.data_crc_agrees(data, at, bytes(4))  # 0: the writer gave none
+    assert not mcapfile.data_crc_agrees(data, at, b"\x01")  # malformed: none either
+
+
+def test_an_agreeing_data_section_crc_stands_for_the_chunks_crcs(tmp_path: Path):
+    """With the block and a data-section CRC that agrees, the chunks are not decompressed
+    to be checked: a chunk CRC wrong since it was written (here forged, the data CRC made
+    to agree) goes unseen, where a file without the data CRC is refused for it."""
+    samples = ramp(20)
+    path = record(tmp_path / "r.mcap", samples)
+    data = bytearray(path.read_bytes())
+    chunk = next(at for op, at, _ in mcapfile.records(bytes(data)) if op == mcapfile.OP_CHUNK)
+    data[chunk + 9 + 24] ^= 1  # the chunk's CRC field
+    at, _ = _data_end(bytes(data))
+    data[at + 9 : at + 13] = zlib.crc32(data[:at]).to_bytes(4, "little")
+    path.write_bytes(bytes(data))
+    assert read_recording(path).samples.records() == tuple(samples)
+    data[at + 9 : at + 13] = bytes(4)  # no data CRC: each chunk is checked
     path.write_bytes(bytes(data))
     assert problem(path) == f"damaged at byte {chunk}: a chunk that fails its CRC check; not read"
 
