@@ -123,6 +123,25 @@ def _cubic_rates(a: R, b: R, c: R, u: R) -> tuple[R, R]:
     return (3.0 * a * u + 2.0 * b) * u + c, 6.0 * a * u + 2.0 * b
 
 
+def _slope_in_place(a: FloatArray, b: FloatArray, c: FloatArray, u: FloatArray) -> FloatArray:
+    """The first derivative of :func:`_cubic_rates` for a grid ``u`` (coefficients broadcast
+    against its rows), by the same operations in place: the same values, without the second
+    derivative or a temporary per operation."""
+    first: FloatArray = (3.0 * a) * u
+    first += 2.0 * b
+    first *= u
+    first += c
+    return first
+
+
+def _rates_in_place(a: FloatArray, b: FloatArray, c: FloatArray,
+                    u: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """:func:`_cubic_rates` for a grid ``u``, in place (the same values)."""
+    second: FloatArray = (6.0 * a) * u
+    second += 2.0 * b
+    return _slope_in_place(a, b, c, u), second
+
+
 def _hermite_basis(u: R) -> tuple[R, R, R, R]:
     """The cubic Hermite basis on [0, 1] at u: weights of p0, m0, p1, m1."""
     u2 = u * u
@@ -186,8 +205,12 @@ def _columns(
 def _velocity(nu: FloatArray, phi: FloatArray) -> tuple[FloatArray, FloatArray]:
     """(X', Y') = ν (cos φ, sin φ) (eq. 1 along the path): the cosine and the sine, each a
     real ufunc over a contiguous array (the complex exponential gives the same bits, but
-    casts φ to complex through a buffer and leaves strided halves: 40 % slower here)."""
-    return nu * np.cos(phi), nu * np.sin(phi)
+    casts φ to complex through a buffer and leaves strided halves: 40 % slower here),
+    each multiplied by ν in place."""
+    vx, vy = np.cos(phi), np.sin(phi)
+    vx *= nu
+    vy *= nu
+    return vx, vy
 
 
 def median(values: FloatArray) -> float:
@@ -324,8 +347,8 @@ class Piece:
         whose long contiguous rows numpy runs through fast (one interval per row, with a
         few points each, costs three times as much)."""
         u = grid - self.knots[:-1]
-        s, p = self._s_cols, self._p_cols
-        nu, _ = _cubic_rates(s[0], s[1], s[2], u)
+        p = self._p_cols
+        nu = self._speed_columns(u)
         phi = p[0] * u  # φ_0 + ((a u + b) u + c) u + d, in place (the same operations)
         phi += p[1]
         phi *= u
@@ -334,6 +357,12 @@ class Piece:
         phi += p[3]
         phi += self._phi0
         return phi, nu
+
+    def _speed_columns(self, u: FloatArray) -> FloatArray:
+        """ν_des at the local coordinates ``u`` of a grid laid out as in
+        :meth:`_body_columns` (the same values as :meth:`_body`'s)."""
+        s = self._s_cols
+        return _slope_in_place(s[0], s[1], s[2], u)
 
     def _grid(self, steps: int) -> FloatArray:
         """``steps`` equal sub-steps of every sample interval, interval last: shape
@@ -401,7 +430,10 @@ class Piece:
         """Distance travelled by P_o along the piece, m: ∫ |ν_des| dr."""
         h = self._widths
         mids = self.knots[:-1] + 0.5 * h * (1.0 + _GAUSS_X)[:, None]  # (3, n − 1)
-        _, nu = self._body_columns(mids) if self._in_columns(mids) else self._body(mids)
+        if self._in_columns(mids):
+            nu = self._speed_columns(mids - self.knots[:-1])
+        else:
+            _, nu = self._body(mids)
         return float(np.sum(np.abs(_by_interval(nu)) @ _GAUSS_W * (0.5 * h)))
 
     @property
@@ -501,8 +533,8 @@ class Piece:
             return r, InputArrays(p.nu, p.omega, p.dnu, p.domega)
         u = grid - self.knots[:-1]
         s, p_ = self._s_cols, self._p_cols
-        nu, dnu = _cubic_rates(s[0], s[1], s[2], u)
-        omega, domega = _cubic_rates(p_[0], p_[1], p_[2], u)
+        nu, dnu = _rates_in_place(s[0], s[1], s[2], u)
+        omega, domega = _rates_in_place(p_[0], p_[1], p_[2], u)
         i, u_end = self._interval(self.knots[-1:])
         nu_end, dnu_end = _cubic_rates(*_columns(self._s, i)[:3], u_end)
         omega_end, domega_end = _cubic_rates(*_columns(self._p, i)[:3], u_end)
