@@ -8,7 +8,6 @@ so it is never mistaken for bad input. ``--debug`` re-raises so the traceback sh
 
 from __future__ import annotations
 
-import logging
 import sys
 from dataclasses import dataclass
 from typing import Annotated
@@ -21,9 +20,6 @@ from sirius_cli.commands.group import LazyCommand, LazyGroup
 from sirius_cli.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_SOFTWARE, SiriusError
 from sirius_cli.outputs import os_error_line
 
-# python-can's readers log parse warnings (TRC, ASC) through the root "last resort" handler;
-# sirius reports a bad capture in its own one line instead.
-logging.getLogger("can").addHandler(logging.NullHandler())
 
 class _Commands(LazyGroup):
     """The subcommands in the order a user meets them, each imported only when used."""
@@ -35,7 +31,7 @@ class _Commands(LazyGroup):
                     "Record a drive's encoder counts into a recording (Δ_max rule, stop labels)."),
         LazyCommand("check", "sirius_cli.commands.check",
                     "Check that a recorded path may be recovered (curvature bounds, singular "
-                    "points)."),
+                    "points).", uses_python_can=False),
         LazyCommand("replay", "sirius_cli.commands.replay",
                     "Recover a recorded path in reverse with the paper's path follower."),
         LazyCommand("identify", "sirius_cli.commands.identify",

@@ -68,7 +68,6 @@ import contextlib
 import dataclasses
 import datetime
 import functools
-import hashlib
 import json
 import math
 import mmap
@@ -1423,6 +1422,8 @@ def recording_geometry(recording: Recording, fallback: RobotGeometry) -> RobotGe
 
 def file_sha256(path: str | os.PathLike[str]) -> str:
     """Hex SHA-256 of a file's bytes (run logs name their source recording by it)."""
+    import hashlib  # noqa: PLC0415  (OpenSSL's start-up: only for the run logs that name one)
+
     digest = hashlib.sha256()
     with Path(path).open("rb") as stream:
         for block in iter(lambda: stream.read(1 << 20), b""):

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import secrets
 from collections.abc import Iterable
 from pathlib import Path
 from typing import IO, Final
@@ -96,7 +95,8 @@ def refuse_inputs(
 
 def _part_name(target: Path) -> Path:
     name = target.name[:_NAME_KEEP]
-    return target.with_name(f".{name}.{secrets.token_hex(4)}{PART_SUFFIX}")
+    tag = os.urandom(4).hex()  # secrets.token_hex(4), without importing OpenSSL for it
+    return target.with_name(f".{name}.{tag}{PART_SUFFIX}")
 
 
 def create_error(path: str | os.PathLike[str], problem: str) -> BadInputError:

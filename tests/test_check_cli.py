@@ -305,3 +305,28 @@ def test_a_tube_inside_a_piece_is_tabled_and_in_the_json(
     tubes = [w for w in json.loads(report.read_text())["waivers"] if w["side"] == "tube"]
     assert tubes and all(w["fixed_point"] is None and w["neighbourhood"] is None for w in tubes)
     assert all(w["unique_within"] > 0.05 and len(w["certified"]) == 2 for w in tubes)
+
+
+HEAVY = ("scipy", "cantools", "can", "matplotlib", "pydantic", "logging", "importlib.metadata",
+         "rich.live", "rich._emoji_codes", "hashlib", "sirius_cli.recovery", "sirius_cli.engine")
+"""Modules ``sirius check`` of a recording that may be recovered does without (issue 18):
+the optimiser, the DBC and bus stack, plotting, typer ≥ 0.29's option coercion, logging
+(for python-can's logger only), the package metadata (``--version`` only), live displays,
+emoji codes, OpenSSL (run logs' hashes), the recovery controller and the batch engine."""
+
+
+def test_checking_a_recording_imports_none_of_the_heavy_modules(tmp_path: Path) -> None:
+    path = write_recording(tmp_path / "r.mcap", line_samples(30) + [
+        EncoderSample(0.03 * (30 + k), 1000 + STEP * 29 + STEP * k, 1000 + STEP * 29,
+                      stop=k == 0) for k in range(30)])  # a stop, then a turn on one wheel
+    probe = ("import sys, io\n"
+             "from sirius_cli.cli import run\n"
+             "sys.stdout = io.StringIO()\n"
+             f"code = run(['check', {str(path)!r}])\n"
+             "report = sys.stdout.getvalue()\n"
+             "sys.stdout = sys.__stdout__\n"
+             "print(code, 'Singular points' in report,\n"
+             f"      [m for m in {HEAVY!r} if m in sys.modules])")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          check=False, cwd=tmp_path)
+    assert done.stdout.strip().split(maxsplit=2) == ["0", "True", "[]"], done.stderr

@@ -106,3 +106,18 @@ def test_a_command_imports_no_pydantic(tmp_path: Path) -> None:
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                           check=False, cwd=tmp_path)
     assert done.stdout.split() == ["2", "False"], done.stderr
+
+
+def test_python_cans_parse_warnings_stay_off_the_terminal(tmp_path: Path) -> None:
+    """A capture line python-can's TRC reader cannot split is logged as a warning, which
+    logging's last-resort handler would print beside sirius's own one line."""
+    capture = tmp_path / "bad.trc"
+    capture.write_text(";$FILEVERSION=2.1\n;$STARTTIME=45000.0\n;$COLUMNS=N,O,T,I,d,l,D\n;\n"
+                       "      1         0.000 DT 0123 Rx 2 00 00\n"
+                       "      2        10.000 DT\n")
+    done = _sirius(["record", "--from-log", str(capture), "-o", str(tmp_path / "r.mcap")])
+    assert done.returncode == 2
+    assert done.stderr.splitlines() == [
+        f"sirius: error: {capture}: no encoder frame of the chair (EncoderCounts, 0x181) in the "
+        "capture (1 frame(s) of other ids); nothing recorded"]
+

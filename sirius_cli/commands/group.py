@@ -53,6 +53,17 @@ class SiriusCommand(FlagsAsFlags, TyperCommand):
         return super().parse_args(ctx, expand_bus_kwargs(args))
 
 
+def quiet_python_can() -> None:
+    """Give python-can's logger a handler that drops what it logs: its readers log parse
+    warnings (TRC, ASC) through :mod:`logging`'s "last resort" handler, and sirius reports
+    a bad capture in its own one line instead."""
+    import logging  # noqa: PLC0415  (6 ms: only for the commands that may use python-can)
+
+    logger = logging.getLogger("can")
+    if not any(isinstance(h, logging.NullHandler) for h in logger.handlers):
+        logger.addHandler(logging.NullHandler())
+
+
 @dataclass(frozen=True)
 class LazyCommand:
     """A subcommand not yet imported: its name, module and the one line ``--help`` lists.
@@ -64,6 +75,9 @@ class LazyCommand:
     name: str
     module: str
     summary: str
+    uses_python_can: bool = True
+    """False for a command that never imports python-can (``check``: a test keeps it so),
+    which then imports no :mod:`logging` for it either (:func:`quiet_python_can`)."""
 
     def placeholder(self) -> _click.Command:
         """A stand-in that only lists the command (name and one-line help)."""
@@ -71,6 +85,8 @@ class LazyCommand:
 
     def load(self, rich_markup_mode: Any) -> _click.Command:
         """Import the module and build the real command."""
+        if self.uses_python_can:
+            quiet_python_can()
         function = importlib.import_module(self.module).command
         info = CommandInfo(name=self.name, callback=function, cls=SiriusCommand)
         return get_command_from_info(info, pretty_exceptions_short=True,
