@@ -38,6 +38,15 @@ from typing import NoReturn  # noqa: E402
 
 _INTERRUPTED = 130  # sirius_cli.errors.EXIT_INTERRUPTED, without importing anything
 
+BLAS_THREADS = "OPENBLAS_NUM_THREADS"
+"""One BLAS thread unless the user asks for more: numpy's OpenBLAS starts a pool of worker
+threads on import that spin waiting for work, 0.055 s of CPU of every command on this
+2-core machine (a third of numpy's import) for a pool sirius never uses — its linear
+algebra is 3×3 solves and gemv on (n, 3) matrices, bit-identical on one thread, and the
+batch engine runs in parallel by processes. Set before numpy is imported, and inherited
+by a command's worker processes."""
+os.environ.setdefault(BLAS_THREADS, "1")
+
 
 def _terminate(signum: int, frame: object) -> None:
     raise KeyboardInterrupt("SIGTERM")

@@ -36,3 +36,17 @@ def test_the_console_script_is_the_signal_safe_entry() -> None:
 
     project = tomllib.loads((Path(__file__).parent.parent / "pyproject.toml").read_text())
     assert project["project"]["scripts"]["sirius"] == "sirius_cli.entry:main"
+
+
+def test_numpy_starts_no_blas_threads_unless_asked() -> None:
+    """OpenBLAS's idle pool spins for 0.055 s of CPU at every start (issue 18); a user's own
+    OPENBLAS_NUM_THREADS stands."""
+    probe = ("import os, sirius_cli.entry, numpy\n"
+             "print(os.environ['OPENBLAS_NUM_THREADS'], len(os.listdir('/proc/self/task')))")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          check=True, env=env)
+    assert done.stdout.split() == ["1", "1"]
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          check=True, env={**env, "OPENBLAS_NUM_THREADS": "2"})
+    assert done.stdout.split()[0] == "2"
