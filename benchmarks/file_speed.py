@@ -9,9 +9,10 @@ Measured, each the best of ``ROUNDS`` interleaved rounds (this 2-core machine is
 
 * ``sirius check`` of the recording: CPU (user + system) of the whole process, imports
   included, target ≤ 0.5 s; beside it, in the same run, the interpreter with numpy alone
-  (the floor any numpy command pays), the interpreter with the command line's third-party
-  stack (numpy, typer and rich; typer is held below 0.29, which imports pydantic for every
-  option),
+  (the floor any numpy command pays; with OpenBLAS's default thread pool and with the one
+  thread sirius asks for, :data:`sirius_cli.entry.BLAS_THREADS`), the interpreter with the
+  command line's third-party stack (numpy on one BLAS thread, typer and rich; typer is held
+  below 0.29, which imports pydantic for every option),
   the same check of the old file, and the same check with sirius's bytecode cached, as an
   installed package has it (this environment sets ``PYTHONDONTWRITEBYTECODE``, and an
   editable install has no bytecode: every run compiles sirius's modules). The reports
@@ -23,7 +24,9 @@ Measured, each the best of ``ROUNDS`` interleaved rounds (this 2-core machine is
   the path), and ``sirius plot`` too (it calls the same ``read_recording``).
 * ``sirius record --from-log`` of the capture: CPU of the whole process; baseline
   ``python -m can.logconvert`` of the same capture to a candump ``.log`` (python-can's own
-  reader and writer), target ratio ≤ 1.0.
+  reader and writer), target ratio ≤ 1.0. python-can loads the reader and writer plugins
+  of the installed packages, sirius's among them (numpy): the baseline runs on one BLAS
+  thread as sirius does (and, beside it, with OpenBLAS's default pool, as a user runs it).
 
 Run: ``.venv/bin/python benchmarks/file_speed.py``
 """
@@ -54,10 +57,16 @@ STACK = "import numpy, typer, rich.console, rich.table, typer.core"
 """What every ``sirius`` command with options imports before sirius does anything."""
 
 
+BLAS_DEFAULT = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+"""The environment without a BLAS thread setting: sirius's own choice, or OpenBLAS's."""
+ONE_THREAD = {**BLAS_DEFAULT, "OPENBLAS_NUM_THREADS": "1"}
+
+
 def child_cpu(args: list[str], env: dict[str, str] | None = None) -> tuple[float, str]:
     """CPU seconds (user + system) of one child process, and its standard output."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    done = subprocess.run(args, capture_output=True, text=True, check=False, env=env)
+    done = subprocess.run(args, capture_output=True, text=True, check=False,
+                          env=BLAS_DEFAULT if env is None else env)
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if done.returncode not in (0, 1):
         raise SystemExit(f"{' '.join(args)} failed: {done.stderr}")
@@ -96,7 +105,7 @@ def without_block(src: Path, dst: Path) -> Path:
 def bytecode_env(prefix: Path) -> dict[str, str]:
     """The environment with bytecode written and read under ``prefix`` (the first check
     run writes it; the worktree stays clean)."""
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env = {k: v for k, v in BLAS_DEFAULT.items() if k != "PYTHONDONTWRITEBYTECODE"}
     env["PYTHONPYCACHEPREFIX"] = str(prefix)
     subprocess.run([*SIRIUS, "check", "--help"], env=env, capture_output=True, check=True)
     return env
@@ -113,6 +122,8 @@ def best(rounds: list[dict[str, float]], key: str) -> float:
 
 
 def main() -> None:
+    print("load average (1, 5, 15 min): {:.2f} {:.2f} {:.2f} on {} cores".format(
+        *os.getloadavg(), os.cpu_count()))
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         capture, recording = make(folder)
@@ -130,7 +141,8 @@ def main() -> None:
         for _ in range(ROUNDS):
             r: dict[str, float] = {}
             r["numpy"], _ = child_cpu([sys.executable, "-c", "import numpy"])
-            r["stack"], _ = child_cpu([sys.executable, "-c", STACK])
+            r["numpy_1"], _ = child_cpu([sys.executable, "-c", "import numpy"], ONE_THREAD)
+            r["stack"], _ = child_cpu([sys.executable, "-c", STACK], ONE_THREAD)
             r["check"], out = child_cpu([*SIRIUS, "check", str(recording)])
             reports.add(out.replace(str(recording), "FILE"))
             r["check_old"], out = child_cpu([*SIRIUS, "check", str(old)])
@@ -144,13 +156,17 @@ def main() -> None:
             r["record"], _ = child_cpu([*SIRIUS, "record", "--from-log", str(capture), "-o",
                                         str(folder / "again.mcap")])
             r["logconvert"], _ = child_cpu([sys.executable, "-m", "can.logconvert",
-                                            str(capture), str(folder / "again.log")])
+                                            str(capture), str(folder / "again.log")],
+                                           ONE_THREAD)  # it loads sirius's plugins: numpy
+            r["logconvert_pool"], _ = child_cpu([sys.executable, "-m", "can.logconvert",
+                                                 str(capture), str(folder / "again.log")])
             rounds.append(r)
         check, read, rec = best(rounds, "check"), best(rounds, "read"), best(rounds, "record")
         conv = best(rounds, "logconvert")
         print(f"sirius check (CPU, whole process): {check:7.3f} s   target ≤ 0.5 s: "
               f"{'met' if check <= 0.5 else 'MISSED'}")
-        print(f"  baseline: python -c 'import numpy' {best(rounds, 'numpy'):7.3f} s; the CLI's "
+        print(f"  baseline: python -c 'import numpy' {best(rounds, 'numpy'):.3f} s (one BLAS "
+              f"thread: {best(rounds, 'numpy_1'):.3f} s); the CLI's "
               f"third-party stack {best(rounds, 'stack'):.3f} s; check of the old file "
               f"{best(rounds, 'check_old'):.3f} s; with sirius's bytecode cached "
               f"{best(rounds, 'check_cached'):.3f} s")
@@ -164,6 +180,9 @@ def main() -> None:
               f"{best(rounds, 'load_path'):.3f} s")
         print(f"record --from-log (CPU):           {rec:7.3f} s   can.logconvert {conv:.3f} s"
               f"   ratio {rec / conv:.2f}x, target ≤ 1.0: {'met' if rec <= conv else 'MISSED'}")
+        print(f"  can.logconvert with OpenBLAS's default thread pool (as a user runs it): "
+              f"{best(rounds, 'logconvert_pool'):.3f} s")
+    print("load average (1, 5, 15 min): {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
 
 
 if __name__ == "__main__":
