@@ -197,8 +197,10 @@ def _columns(
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """The four columns of a table (cubic coefficients, or X, Y, X', Y') at ``rows``, each
     gathered into an array of its own (contiguous: the arithmetic on them runs faster than
-    on the strided columns of ``table[rows]``)."""
-    picked = np.take(table.T, rows, axis=1)
+    on the strided columns of ``table[rows]``). The rows are gathered first, then turned:
+    ``np.take`` along the columns of ``table.T`` would first copy the whole table into
+    that order (for one row, 0.15 ms of a piece of an hour's recording)."""
+    picked = np.ascontiguousarray(np.moveaxis(np.take(table, rows, axis=0), -1, 0))
     return picked[0], picked[1], picked[2], picked[3]
 
 
