@@ -82,14 +82,13 @@ from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, Any, Final, Self
 
-import msgspec
 import numpy as np
 import zstandard
 from mcap.exceptions import McapError
 from numpy.typing import NDArray
 
 import sirius_cli
-from sirius_cli import foxglove, mcapfile
+from sirius_cli import mcapfile
 from sirius_cli.config import RobotGeometry
 from sirius_cli.errors import BadInputError, ConfigError, FileFormatError
 from sirius_cli.outputs import Output, write_error
@@ -126,7 +125,6 @@ _NS_MAX: Final = 2**64 - 1
 _INT64_MIN: Final = -(2**63)
 _INT64_MAX: Final = 2**63 - 1
 _NOT_CLOSED: Final = "the run log was not closed (its writer stopped before the end)"
-_ENCODER: Final = msgspec.json.Encoder()  # compact JSON; the callers check floats are finite
 _DECODER: Final = json.JSONDecoder()  # decode(str): no per-message encoding detection
 
 
@@ -583,6 +581,9 @@ class _LogWriter:
         self._last_ns: dict[int, int] = {}
         self._closed = False
         self._due = 0.0
+        from sirius_cli.messagejson import ENCODER  # noqa: PLC0415  (writers only)
+
+        self._encode = ENCODER.encode
         from mcap.writer import (  # noqa: PLC0415  (the readers do not need it)
             LIBRARY_IDENTIFIER,
             CompressionType,
@@ -689,7 +690,7 @@ class _LogWriter:
         try:
             if not math.isfinite(t):
                 raise ValueError(f"time {t} is not finite")
-            data = _ENCODER.encode(obj)
+            data = self._encode(obj)
         except (TypeError, ValueError, OverflowError) as exc:
             raise BadInputError(
                 f"{self.path}: cannot write a {channel.topic} message: {exc}"
@@ -725,17 +726,21 @@ class _LogWriter:
     def add_foxglove(self, topic: str, schema: str, message: Mapping[str, Any]) -> None:
         """Write one message in a Foxglove schema (:mod:`sirius_cli.foxglove`); log time is
         its own ``timestamp``."""
+        from sirius_cli import foxglove  # noqa: PLC0415  (writers only)
+
         if self._closed:
             raise ValueError(f"{self.path}: the writer is closed")
         cid = self._ids.get(topic) or self._register_topic(
             topic, schema, foxglove.schema_data(schema))
         stamp = message["timestamp"]
-        self._write(cid, _ENCODER.encode(message),
+        self._write(cid, self._encode(message),
                     stamp["sec"] * 1_000_000_000 + stamp["nsec"])
 
     def add_path(self, poses: Iterable[Pose] | NDArray[np.float64],
                  stops: Iterable[Pose]) -> None:
         """The recorded path, for Foxglove: its poses and its stops (t = 0)."""
+        from sirius_cli import foxglove  # noqa: PLC0415  (writers only)
+
         ns = self._ns(0.0)
         self.add_foxglove("/foxglove/path", foxglove.POSES_IN_FRAME,
                           foxglove.poses_in_frame(ns, poses))
@@ -753,17 +758,6 @@ def _clock_meta(start_ns: int) -> dict[str, Any]:
         "start_time_ns": start_ns,
         "start_time": stamp.isoformat(),
     }
-
-
-class _Sample(msgspec.Struct, gc=False):
-    """A ``/sirius/encoders`` message as the writer encodes it: the JSON of the dict
-    ``{"t", "n_right", "n_left", "stop"}``, byte for byte (fields in that order), made
-    faster than the dict (no cyclic GC)."""
-
-    t: float
-    n_right: int
-    n_left: int
-    stop: bool
 
 
 class RecordingWriter(_LogWriter):
@@ -812,8 +806,10 @@ class RecordingWriter(_LogWriter):
         self._samples_written = end
         cid = self._ids.get(ENCODERS.topic) or self._register(ENCODERS)
         stamps = self._stamps(cid, t[first:end])
-        encode = _ENCODER.encode
-        datas = [encode(_Sample(*values)) for values in zip(
+        from sirius_cli.messagejson import Sample  # noqa: PLC0415  (writers only)
+
+        encode = self._encode
+        datas = [encode(Sample(*values)) for values in zip(
             t[first:end], right[first:end], left[first:end], stop[first:end], strict=True)]
         try:
             mcapfile.add_messages(self._mcap, cid, stamps, datas)
@@ -887,6 +883,8 @@ class RunLogWriter(_LogWriter):
 
     def add_state(self, state: ReplayState) -> None:
         """Append one control step (and its Foxglove poses and ``odom`` → ``base_link``)."""
+        from sirius_cli import foxglove  # noqa: PLC0415  (writers only)
+
         self._add_record(STATES, state)
         ns = self._ns(state.t)
         odom = (state.x, state.y, state.phi)
@@ -900,12 +898,16 @@ class RunLogWriter(_LogWriter):
         """Append one event; its kind must be one of :data:`~sirius_cli.records.EVENT_KINDS`."""
         if event.kind not in EVENT_KINDS:
             raise ValueError(f"event kind {event.kind!r} is not one of {', '.join(EVENT_KINDS)}")
+        from sirius_cli import foxglove  # noqa: PLC0415  (writers only)
+
         self._add_record(EVENTS, event)
         self.add_foxglove("/foxglove/events", foxglove.LOG,
                           foxglove.log(self._ns(event.t), event.kind, event.detail))
 
     def add_truth(self, pose: TruthPose) -> None:
         """Append the simulated chair's true pose (and ``odom`` → ``base_link_true``)."""
+        from sirius_cli import foxglove  # noqa: PLC0415  (writers only)
+
         self._add_record(TRUTH, pose)
         ns, xyphi = self._ns(pose.t), (pose.x, pose.y, pose.phi)
         self.add_foxglove("/foxglove/truth", foxglove.POSE_IN_FRAME,
@@ -1239,18 +1241,6 @@ class _Scan:
         return f"{self.note}; kept the {self.count} messages before it" if self.note else ""
 
 
-class _EncoderMessage(msgspec.Struct, gc=False):
-    """A ``/sirius/encoders`` message as msgspec decodes it (the fields of :data:`ENCODERS`)."""
-
-    t: float
-    n_right: int
-    n_left: int
-    stop: bool
-
-
-_ENCODER_MESSAGES: Final = msgspec.json.Decoder(list[_EncoderMessage])
-
-
 def _encoder_columns(path: Path, datas: list[bytes]) -> SampleColumns:
     """The columns of ``/sirius/encoders`` payloads: one msgspec decode of them all.
 
@@ -1258,9 +1248,11 @@ def _encoder_columns(path: Path, datas: list[bytes]) -> SampleColumns:
     invalid UTF-8), the messages are decoded one by one so the error names the first bad
     message and field exactly as for every other channel.
     """
+    from sirius_cli.messagejson import ENCODER_MESSAGES, DecodeError  # noqa: PLC0415
+
     try:
         # str, not bytes: the per-message check refuses invalid UTF-8 even where unused
-        items = _ENCODER_MESSAGES.decode("[" + b",".join(datas).decode() + "]")
+        items = ENCODER_MESSAGES.decode("[" + b",".join(datas).decode() + "]")
         columns = SampleColumns(
             np.array([m.t for m in items], dtype=np.float64),
             np.array([m.n_right for m in items], dtype=np.int64),
@@ -1269,7 +1261,7 @@ def _encoder_columns(path: Path, datas: list[bytes]) -> SampleColumns:
         )
         if np.all(np.isfinite(columns.t)):
             return columns
-    except (msgspec.DecodeError, UnicodeDecodeError, OverflowError):
+    except (DecodeError, UnicodeDecodeError, OverflowError):
         pass
     samples = [_decode_one(path, ENCODERS, i, d) for i, d in enumerate(datas)]
     try:
