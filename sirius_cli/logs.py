@@ -726,15 +726,17 @@ class _LogWriter:
     def add_foxglove(self, topic: str, schema: str, message: Mapping[str, Any]) -> None:
         """Write one message in a Foxglove schema (:mod:`sirius_cli.foxglove`); log time is
         its own ``timestamp``."""
-        from sirius_cli import foxglove  # noqa: PLC0415  (writers only)
-
         if self._closed:
             raise ValueError(f"{self.path}: the writer is closed")
-        cid = self._ids.get(topic) or self._register_topic(
-            topic, schema, foxglove.schema_data(schema))
+        cid = self._ids.get(topic) or self._register_foxglove(topic, schema)
         stamp = message["timestamp"]
         self._write(cid, self._encode(message),
                     stamp["sec"] * 1_000_000_000 + stamp["nsec"])
+
+    def _register_foxglove(self, topic: str, schema: str) -> int:
+        from sirius_cli import foxglove  # noqa: PLC0415  (writers only)
+
+        return self._register_topic(topic, schema, foxglove.schema_data(schema))
 
     def add_path(self, poses: Iterable[Pose] | NDArray[np.float64],
                  stops: Iterable[Pose]) -> None:
