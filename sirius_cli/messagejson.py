@@ -19,9 +19,10 @@ DecodeError: Final = msgspec.DecodeError
 
 
 class Sample(msgspec.Struct, gc=False):
-    """A ``/sirius/encoders`` message as the writer encodes it: the JSON of the dict
-    ``{"t", "n_right", "n_left", "stop"}``, byte for byte (fields in that order), made
-    faster than the dict (no cyclic GC)."""
+    """A ``/sirius/encoders`` message (the fields of :data:`sirius_cli.logs.ENCODERS`): as
+    the writer encodes it, the JSON of the dict ``{"t", "n_right", "n_left", "stop"}``,
+    byte for byte (fields in that order), made faster than the dict (no cyclic GC); and as
+    the reader of a recording without its block decodes them all at once."""
 
     t: float
     n_right: int
@@ -29,15 +30,5 @@ class Sample(msgspec.Struct, gc=False):
     stop: bool
 
 
-class EncoderMessage(msgspec.Struct, gc=False):
-    """A ``/sirius/encoders`` message as msgspec decodes it (the fields of
-    :data:`sirius_cli.logs.ENCODERS`)."""
-
-    t: float
-    n_right: int
-    n_left: int
-    stop: bool
-
-
-ENCODER_MESSAGES: Final = msgspec.json.Decoder(list[EncoderMessage])
+ENCODER_MESSAGES: Final = msgspec.json.Decoder(list[Sample])
 """Decodes the JSON array of many ``/sirius/encoders`` payloads in one call."""
