@@ -268,12 +268,12 @@ class Fleet:
         chairs.advance_to(t, mask)
         lost = chairs.frame_lost(mask)[live.slot]
         got = ~lost
-        counts = chairs.read_encoders(self._mask(chairs, live.slot[got]))[live.slot]
+        counts = chairs.read_encoders(self._mask(chairs, live.slot[got]))[:, live.slot]
         late = got & (t > live.deadline)  # the loop's own clock check
         self._end(live, late, self._timeout_reasons(live))
-        got, counts = got[~late], counts[~late]
+        got, counts = got[~late], counts[:, ~late]
         if np.any(got):
-            self._step(live, chairs, t, np.flatnonzero(got), counts[got])
+            self._step(live, chairs, t, np.flatnonzero(got), counts[:, got])
         if k % STATUS_EVERY == 0 and len(live):
             self._status(live, t)
 
@@ -299,7 +299,7 @@ class Fleet:
               counts: NDArray[np.int64]) -> None:
         """Odometry, then one recovery step, for the trials at ``rows`` (frames at t)."""
         s = live.settings if len(rows) == len(live) else live.settings.take(rows)
-        n_r, n_l = counts[:, 0].astype(np.float64), counts[:, 1].astype(np.float64)
+        n_r, n_l = counts[0].astype(np.float64), counts[1].astype(np.float64)
         first = ~live.started[rows]
         prev_r = np.where(first, n_r, live.n_right[rows])
         prev_l = np.where(first, n_l, live.n_left[rows])

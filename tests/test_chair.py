@@ -22,6 +22,7 @@ from sirius_drivers.chair import (
     Chair,
     ChairFleet,
     ChairParams,
+    _motor_step,
     encoder_count,
     limit_command,
     motor_response,
@@ -571,11 +572,11 @@ def run_fleet(case: FleetCase, block: int = 512) -> FleetRun:
     for k in range(ticks):
         fleet.advance_to(k / TICK_RATE)
         out.lost[k] = fleet.frame_lost(np.ones(n, dtype=bool))
-        counts = fleet.read_encoders(~out.lost[k])
-        out.counts[k] = np.where(out.lost[k][:, None], 0, counts)
+        counts = fleet.read_encoders(~out.lost[k])  # wheel rows (2, N)
+        out.counts[k] = np.where(out.lost[k][:, None], 0, counts.T)
         out.t[k], out.state[k] = fleet.t, fleet.states()
         out.pose[k] = fleet.poses()
-        out.speed[k], out.theta[k] = fleet.speed, fleet.theta
+        out.speed[k], out.theta[k] = fleet.speed.T, fleet.theta.T
         fleet.command(case.right[k], case.left[k], case.given[k])
     return out
 
@@ -651,8 +652,36 @@ def test_fleet_draws_stay_aligned_through_extra_substeps(delay: float) -> None:
     assert chairs[1].substeps >= 4 * (ticks - 1)  # four pairs of slip draws a tick
     for i, chair in enumerate(chairs):
         assert_allclose(fleet.poses()[i], (chair.x, chair.y, chair.phi), rtol=0, atol=1e-12)
-        assert_allclose(fleet.slip[i], chair._slip, rtol=0, atol=1e-15)
+        assert_allclose(fleet.slip[:, i], chair._slip, rtol=0, atol=1e-15)
     assert abs(shifted.y - chairs[0].y) > 1e-6  # what a one-pair misalignment would do
+
+
+FLEET_SPEEDS = st.one_of(st.sampled_from([0.0, -0.0, 0.005, -0.02, 1e-300, -2.5]),
+                         st.floats(-12.0, 12.0, allow_subnormal=True))
+
+
+@settings(max_examples=100, deadline=None)
+@given(speeds=st.lists(FLEET_SPEEDS, min_size=8, max_size=8),
+       goals=st.lists(FLEET_SPEEDS, min_size=8, max_size=8),
+       taus=st.lists(st.sampled_from([0.05, 0.2, 0.35]), min_size=8, max_size=8),
+       accels=st.lists(st.sampled_from([1.5, 3.0, 15.0, 1e4]), min_size=8, max_size=8),
+       dts=st.lists(st.sampled_from([1e-18, 1e-6, 0.003, 0.01, 0.2]), min_size=4, max_size=4),
+       brakes=st.lists(st.sampled_from([0.0, 0.01, 0.3]), min_size=4, max_size=4))
+def test_the_fleets_motor_step_is_motor_response_bit_for_bit(
+        speeds: list[float], goals: list[float], taus: list[float], accels: list[float],
+        dts: list[float], brakes: list[float]) -> None:
+    """ChairFleet's motors (wheel rows, constants kept, no allocation) step as
+    :func:`motor_response` — bit for bit, the sign of a zero too — braked wheels included."""
+    speed, goal = np.array(speeds).reshape(2, 4), np.array(goals).reshape(2, 4)
+    tau, accel = np.array(taus).reshape(2, 4), np.array(accels).reshape(2, 4)
+    dt, brake = np.array(dts), np.array(brakes)
+    want = motor_response(speed, goal, dt, tau, accel, brake)
+    target = np.where(np.abs(goal) < brake, 0.0, goal)
+    stopping = target == 0.0
+    got = _motor_step(speed, target, stopping if stopping.any() else None, dt, tau, accel,
+                      accel * tau, brake, np.empty((7, 2, 4)))
+    for g, w in zip(got, want, strict=True):
+        assert np.asarray(g).tobytes() == np.asarray(w).tobytes()
 
 
 def test_fleet_reads_noise_only_for_masked_chairs() -> None:
@@ -663,7 +692,7 @@ def test_fleet_reads_noise_only_for_masked_chairs() -> None:
     for mask in masks:
         got = fleet.read_encoders(mask)
         for i, chair in enumerate(chairs):
-            assert tuple(got[i]) == (chair.read_encoders() if mask[i] else chair.counts())
+            assert tuple(got[:, i]) == (chair.read_encoders() if mask[i] else chair.counts())
 
 
 def test_fleet_snapshot_truth_and_states() -> None:

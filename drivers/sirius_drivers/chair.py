@@ -446,18 +446,46 @@ class _Draws:
         self._flat = self._buffer.reshape(-1)
         self._base = np.arange(len(self._rngs), dtype=np.intp) * block
         self._next = np.full(len(self._rngs), block, dtype=np.intp)  # first unused, per row
+        self._even: int | None = None  # every row's first unused, while they are all alike
         self._refill(np.arange(len(self._rngs)))
 
     def take(self, rows: Index | slice, k: int) -> FloatArray:
-        """The next ``k`` variates of each of ``rows`` (distinct; a slice: all), (rows, k)."""
+        """The next ``k`` variates of each of ``rows`` (distinct; a slice: all), (k, rows):
+        variate-major, as the fleet's wheel rows. Read it before the next take."""
+        if isinstance(rows, slice):
+            return self._take_all(k)
+        self._even = None
         start = self._next[rows]
         short = start > self._buffer.shape[1] - k
         if short.any():
-            self._refill(np.flatnonzero(short) if isinstance(rows, slice) else rows[short])
+            self._refill(rows[short])
             start = self._next[rows]
-        taken: FloatArray = self._flat.take((self._base[rows] + start)[:, None] + np.arange(k))
-        self._next[rows] = start + k  # after the read: with a slice, start is a view
+        taken: FloatArray = self._flat.take(np.arange(k)[:, None] + (self._base[rows] + start))
+        self._next[rows] = start + k
         return taken
+
+    def _take_all(self, k: int) -> FloatArray:
+        """:meth:`take` of every row: while all rows are at the same variate, a view of
+        their next ``k`` columns (no gather)."""
+        first = self._even
+        if first is None:
+            first = int(self._next[0])
+            if not (self._next == first).all():  # rows apart: gather each row's own
+                start = self._next
+                short = start > self._buffer.shape[1] - k
+                if short.any():
+                    self._refill(np.flatnonzero(short))
+                taken: FloatArray = self._flat.take(np.arange(k)[:, None]
+                                                    + (self._base + self._next))
+                self._next += k
+                return taken
+        if first > self._buffer.shape[1] - k:
+            self._refill(np.arange(len(self._rngs)))
+            first = 0
+        self._next.fill(first + k)
+        self._even = first + k
+        view: FloatArray = self._buffer[:, first:first + k].T
+        return view
 
     def _refill(self, rows: Index) -> None:
         """Move each row's unused variates to its front and draw the rest of its block."""
@@ -467,6 +495,7 @@ class _Draws:
             line[:block - used] = line[used:]
             self._draw(self._rngs[row], line[block - used:])
         self._next[rows] = 0
+        self._even = None
 
 
 def _normals(rng: np.random.Generator, out: FloatArray) -> object:
@@ -500,16 +529,67 @@ class _Stream:
         return cls(chairs, rows, _Draws([rngs(int(i)) for i in chairs], draw, block))
 
     def take(self, chairs: Index | slice, k: int) -> FloatArray:
-        """The next ``k`` variates of each of ``chairs`` (distinct users), (len(chairs), k).
+        """The next ``k`` variates of each of ``chairs`` (distinct users), (k, len(chairs)).
 
         A slice stands for all chairs, when all are users.
         """
         return self.draws.take(slice(None) if isinstance(chairs, slice) else self.rows[chairs], k)
 
 
-def _column(values: Sequence[float]) -> FloatArray:
-    """Per-chair values as a column (N, 1), to broadcast against (N, 2) wheel arrays."""
-    return np.array(values, dtype=float)[:, None]
+def _row(values: Sequence[float]) -> FloatArray:
+    """Per-chair values as a row (N,), to broadcast against (2, N) wheel rows."""
+    return np.array(values, dtype=float)
+
+
+def _wheels(values: Sequence[Pair]) -> FloatArray:
+    """Per-chair (right, left) pairs as wheel rows (2, N), each row contiguous."""
+    return np.ascontiguousarray(np.array(values, dtype=float).reshape(-1, 2).T)
+
+
+def _motor_step(speed: FloatArray, target: FloatArray, stopping: BoolArray | None,
+                dt: FloatArray, tau: FloatArray, accel: FloatArray, knee: FloatArray,
+                brake: FloatArray, work: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """:func:`~sirius_cli.dynamics.motor_response` of the fleet's wheel rows, bit for bit
+    (tested), with the per-chair constants kept and no array allocated.
+
+    ``target`` already has the commands slower than the brake speed as zero, ``stopping``
+    is where it is zero (None: nowhere, so no wheel brakes), ``knee`` is accel·τ. Wheel rows
+    (2, n); ``dt`` and ``brake`` rows (n,); ``work`` (7, 2, n) scratch, which the returned
+    (speed, angle travelled) live in (read them before the next call).
+    """
+    error, gain, angle, moved, decay, travel, rest = work
+    np.subtract(target, speed, out=error)
+    np.abs(error, out=gain)
+    gain -= knee
+    np.maximum(gain, 0.0, out=gain)
+    np.minimum(gain, np.multiply(accel, dt, out=rest), out=gain)  # rad/s gained on the ramp
+    ramp = np.divide(gain, accel, out=rest)  # s at full acceleration
+    jump = np.copysign(gain, error, out=gain)
+    np.multiply(0.5, jump, out=angle)
+    angle += speed
+    angle *= ramp
+    np.add(speed, jump, out=moved)  # the exponential phase, from target − (error − jump)
+    error -= jump
+    np.subtract(dt, ramp, out=rest)  # the rest of dt
+    np.negative(rest, out=decay)
+    decay /= tau
+    np.exp(decay, out=decay)
+    after = np.multiply(error, decay, out=gain)
+    np.subtract(target, after, out=after)
+    np.multiply(target, rest, out=travel)
+    travel += angle
+    lagged = np.multiply(error, tau, out=error)
+    lagged *= np.subtract(1.0, decay, out=rest)
+    travel -= lagged
+    if stopping is None:
+        return after, travel
+    braked = np.abs(moved) * decay <= brake
+    braked &= stopping
+    if not braked.any():
+        return after, travel
+    held = np.minimum(np.maximum(moved, -brake), brake)
+    stopped = angle + tau * (moved - held)
+    return np.where(braked, 0.0, after), np.where(braked, stopped, travel)
 
 
 class ChairFleet:
@@ -522,9 +602,12 @@ class ChairFleet:
     :meth:`advance_to` it, :meth:`frame_lost`, :meth:`read_encoders` of the frames not lost,
     then :meth:`command`. The watchdog and the command delay are modelled (each chair keeps
     its queue of pending target changes, and its substeps split at them as
-    :meth:`Chair.advance_to` does), as are per-wheel lags, acceleration limits and radii
-    ((N, 2) columns); the e-stop is not, nor are delayed frames, so a chair with
-    ``delay_rate > 0`` is refused (run it on the scalar path).
+    :meth:`Chair.advance_to` does), as are per-wheel lags, acceleration limits and radii;
+    the e-stop is not, nor are delayed frames, so a chair with ``delay_rate > 0`` is refused
+    (run it on the scalar path).
+
+    The wheels are rows (2, N) — right, left — with the chairs the contiguous axis, so that
+    a step of every chair reads and writes whole rows (views, not gathered copies).
 
     Parameters
     ----------
@@ -548,9 +631,9 @@ class ChairFleet:
     x, y, phi
         (N,) true pose, m, m, rad (φ continuous).
     speed, theta
-        (N, 2) wheel speeds, rad/s, and angles, rad (right, left).
+        (2, N) wheel speeds, rad/s, and angles, rad (rows: right, left).
     slip
-        (N, 2) the wheels' relative slip ε.
+        (2, N) the wheels' relative slip ε.
 
     The arrays are the fleet's state: read them, do not write them.
     """
@@ -570,33 +653,40 @@ class ChairFleet:
         self.size = n
         self.t = np.zeros(n)
         self.x, self.y, self.phi = (start[:, i].copy() for i in range(3))
-        self.speed = np.zeros((n, 2))
-        self.theta = np.zeros((n, 2))
-        self.slip = np.zeros((n, 2))
-        self._offset = np.broadcast_to(np.asarray(counts, dtype=np.int64), (n, 2)).copy()
+        self.speed = np.zeros((2, n))
+        self.theta = np.zeros((2, n))
+        self.slip = np.zeros((2, n))
+        given = np.broadcast_to(np.asarray(counts, dtype=np.int64), (n, 2))
+        self._offset = np.ascontiguousarray(given.T)
         self._deadline = np.full(n, -math.inf)  # last command + watchdog; −∞: none yet
-        self._goal = np.zeros((n, 2))  # the motors' targets now
-        self._when = np.full((n, 4), math.inf)  # pending target changes, s, ascending; ∞: none
-        self._what = np.zeros((n, 4, 2))  # their targets, rad/s
+        self._goal = np.zeros((2, n))  # the motors' targets now
+        self._target = np.zeros((2, n))  # the same, zero where slower than the brake speed
+        self._stopping: BoolArray | None = np.ones((2, n), dtype=bool)  # where that is zero
+        self._when = np.full((4, n), math.inf)  # pending target changes, s, ascending; ∞: none
+        self._what = np.zeros((4, 2, n))  # their targets, rad/s
+        self._used = 1  # rows of _when that may be finite (at least one: _when[0] is read)
+        self._work = np.empty((7, 2, n))  # scratch of the motors' step
+        self._every = np.arange(n)
         self._set_params(params, geometry)
         self._set_streams(seeds, block)
 
     def _set_params(self, params: Sequence[ChairParams], geometry: Sequence[RobotGeometry]) -> None:
-        self._tau = np.array([p.taus for p in params])
-        self._accel = np.array([p.accels for p in params])
-        self._scale = np.array([p.radius_scales for p in params])
-        self._delay = np.array([p.delay for p in params])
-        self._brake = _column([p.brake_speed for p in params])
-        self._max_speed = np.array([p.max_wheel_speed for p in params])
-        self._watchdog = np.array([p.watchdog for p in params])
-        self._max_step = np.array([p.max_step for p in params])
-        self._sigma = _column([p.slip for p in params])
-        self._slip_tau = _column([p.slip_tau for p in params])
-        self._noise = _column([p.encoder_noise for p in params])
-        self._drop = np.array([p.drop_rate for p in params])
-        self._radius = np.array([g.wheel_radius for g in geometry])
-        self._half_track = np.array([g.half_track for g in geometry])
-        self._counts_per_rad = _column([g.counts_per_rad for g in geometry])
+        self._tau = _wheels([p.taus for p in params])
+        self._accel = _wheels([p.accels for p in params])
+        self._knee = self._accel * self._tau  # rad/s: the error beyond which a wheel ramps
+        self._scale = _wheels([p.radius_scales for p in params])
+        self._delay = _row([p.delay for p in params])
+        self._brake = _row([p.brake_speed for p in params])
+        self._max_speed = _row([p.max_wheel_speed for p in params])
+        self._watchdog = _row([p.watchdog for p in params])
+        self._max_step = _row([p.max_step for p in params])
+        self._sigma = _row([p.slip for p in params])
+        self._slip_tau = _row([p.slip_tau for p in params])
+        self._noise = _row([p.encoder_noise for p in params])
+        self._drop = _row([p.drop_rate for p in params])
+        self._radius = _row([g.wheel_radius for g in geometry])
+        self._half_track = _row([g.half_track for g in geometry])
+        self._counts_per_rad = _row([g.counts_per_rad for g in geometry])
 
     def _set_streams(self, seeds: Sequence[int | None], block: int) -> None:
         """Slip, noise and fault generators as :class:`Chair` and the node seed them."""
@@ -605,8 +695,8 @@ class ChairFleet:
         def rng(kind: int) -> Callable[[int], np.random.Generator]:
             return lambda i: np.random.default_rng(sequences[i][kind])
 
-        self._slip_stream = _Stream.build(self._sigma[:, 0] > 0.0, rng(0), _normals, block)
-        self._noise_stream = _Stream.build(self._noise[:, 0] > 0.0, rng(1), _normals, block)
+        self._slip_stream = _Stream.build(self._sigma > 0.0, rng(0), _normals, block)
+        self._noise_stream = _Stream.build(self._noise > 0.0, rng(1), _normals, block)
         self._fault_stream = _Stream.build(self._drop > 0.0, rng(2), _uniforms, block)
 
     def __len__(self) -> int:
@@ -633,50 +723,81 @@ class ChairFleet:
         bad = ~(np.isfinite(wheel_r) & np.isfinite(wheel_l))
         if bad.any():
             i = int(np.argmax(bad))
-            chair = np.arange(self.size)[chosen][i]
+            chair = self._every[chosen][i]
             raise BadInputError(f"wheel-speed command ({wheel_r[i]}, {wheel_l[i]}) of chair "
                                 f"{chair} must be finite")
         limited = limit_command(wheel_r, wheel_l, self._max_speed[chosen])
         self._deadline[chosen] = self.t[chosen] + self._watchdog[chosen]
-        rows = np.arange(self.size)[chosen]
-        delay = self._delay[rows]
-        self._plan(rows, self.t[rows] + delay, np.stack(limited, axis=1),
-                   self._deadline[rows] + delay)
+        delay = self._delay[chosen]
+        self._plan(chosen, self.t[chosen] + delay, np.stack(limited),
+                   self._deadline[chosen] + delay)
 
-    def _plan(self, rows: Index, start: FloatArray, goal: FloatArray, stop: FloatArray) -> None:
-        """:meth:`Chair._plan` of a command to ``rows``: target ``goal`` (rows, 2) from
+    def _plan(self, rows: Index | slice, start: FloatArray, goal: FloatArray,
+              stop: FloatArray) -> None:
+        """:meth:`Chair._plan` of a command to ``rows``: target ``goal`` (2, rows) from
         ``start``, zero from ``stop`` (s); pending changes from ``start`` on are dropped."""
-        when = self._when[rows]
-        keep = np.count_nonzero(when < start[:, None], axis=1)  # ascending, ∞-padded
-        if keep.max(initial=0) + 2 > when.shape[1]:
+        keep = np.count_nonzero(self._when[:self._used, rows] < start, axis=0)  # ascending
+        most = int(keep.max(initial=0))
+        while most + 2 > self._when.shape[0]:
             self._grow()
-            when = self._when[rows]
-        what = self._what[rows]
-        when[np.arange(when.shape[1]) >= keep[:, None]] = math.inf
-        line = np.arange(rows.size)
-        when[line, keep], when[line, keep + 1] = start, stop
-        what[line, keep], what[line, keep + 1] = goal, 0.0
-        self._when[rows], self._what[rows] = when, what
-        self._apply_due(rows)
+        if isinstance(rows, slice) and most == int(keep.min(initial=0)):  # rows, not cells
+            self._when[most], self._when[most + 1] = start, stop
+            self._when[most + 2:self._used] = math.inf
+            self._what[most], self._what[most + 1] = goal, 0.0
+        else:
+            self._plan_cells(self._every[rows], keep, start, goal, stop)
+        self._used = max(self._used, most + 2)
+        self._apply_due()
+
+    def _plan_cells(self, chairs: Index, keep: Index, start: FloatArray, goal: FloatArray,
+                    stop: FloatArray) -> None:
+        """:meth:`_plan` of chairs that keep different numbers of changes, cell by cell."""
+        n = self.size
+        when, what = self._when.reshape(-1), self._what.reshape(-1)
+        for k in range(int(keep.min(initial=0)) + 2, self._used):  # after the new changes
+            when[k * n + chairs[keep + 2 <= k]] = math.inf
+        when[keep * n + chairs], when[(keep + 1) * n + chairs] = start, stop
+        first, second = keep * (2 * n) + chairs, (keep + 1) * (2 * n) + chairs
+        what[first], what[first + n] = goal
+        what[second], what[second + n] = 0.0, 0.0
 
     def _grow(self) -> None:
         """Double the room for pending target changes."""
-        room = self._when.shape[1]
-        self._when = np.concatenate([self._when, np.full((self.size, room), math.inf)], axis=1)
-        self._what = np.concatenate([self._what, np.zeros((self.size, room, 2))], axis=1)
+        room = self._when.shape[0]
+        self._when = np.concatenate([self._when, np.full((room, self.size), math.inf)])
+        self._what = np.concatenate([self._what, np.zeros((room, 2, self.size))])
 
-    def _apply_due(self, sel: slice | Index) -> None:
-        """:meth:`Chair._apply_due` for the chairs ``sel``: due changes become the targets."""
-        due = self._when[sel, 0] <= self.t[sel]
+    def _apply_due(self) -> None:
+        """:meth:`Chair._apply_due` of every chair: due changes become the targets.
+
+        Between calls no chair has a due change (each call makes them targets), so only
+        the chairs that moved or were commanded since can have one. Rows of the queue from
+        ``_used`` on are ∞ for every chair and are not shifted.
+        """
+        due = self._when[0] <= self.t
         if not due.any():
             return
-        rows = np.arange(self.size)[sel][due]
-        while rows.size:
-            self._goal[rows] = self._what[rows, 0]
-            self._when[rows, :-1] = self._when[rows, 1:]
-            self._what[rows, :-1] = self._what[rows, 1:]
-            self._when[rows, -1] = math.inf
-            rows = rows[self._when[rows, 0] <= self.t[rows]]
+        while True:
+            used = self._used
+            if due.all():  # every chair's next change: shift whole rows
+                self._goal[:] = self._what[0]
+                self._when[:used - 1] = self._when[1:used]
+                self._what[:used - 1] = self._what[1:used]
+                self._when[used - 1] = math.inf
+                self._used = used - 1
+            else:
+                np.copyto(self._goal, self._what[0], where=due)
+                for k in range(used - 1):
+                    np.copyto(self._when[k], self._when[k + 1], where=due)
+                    np.copyto(self._what[k], self._what[k + 1], where=due)
+                np.copyto(self._when[used - 1], math.inf, where=due)
+            due &= self._when[0] <= self.t
+            if not due.any():
+                break
+        slow = np.abs(self._goal) < self._brake  # as motor_response zeroes such targets
+        self._target = np.where(slow, 0.0, self._goal)
+        stopping = self._target == 0.0
+        self._stopping = stopping if stopping.any() else None
 
     def advance_to(self, t: float, active: ArrayLike | None = None) -> None:
         """Run each chair of ``active`` (default: all) up to time ``t`` (s).
@@ -695,21 +816,25 @@ class ChairFleet:
     def _advance(self, sel: slice | Index, t: float) -> None:
         """One substep of the chairs ``sel`` towards ``t`` (s): :meth:`Chair._advance`."""
         now = self.t[sel]
-        change = self._when[sel, 0]
+        change = self._when[0, sel]
         end = np.minimum(t, now + self._max_step[sel])
         end = np.where((now < change) & (change < end), change, end)
         h = end - now
-        speed, travel = motor_response(self.speed[sel], self._goal[sel], h[:, None],
-                                       self._tau[sel], self._accel[sel], self._brake[sel])
-        self.speed[sel] = speed
-        self.theta[sel] += travel
-        ground = travel * self._scale[sel] * (1.0 + self.slip[sel])
-        radius, half_track = self._radius[sel], self._half_track[sel]  # one R, d per chair
-        ds, dphi = body_speeds(ground[:, 0], ground[:, 1], radius, half_track)
+        stopping = None if self._stopping is None else self._stopping[:, sel]
+        work = self._work if isinstance(sel, slice) else np.empty((7, 2, sel.size))
+        speed, travel = _motor_step(self.speed[:, sel], self._target[:, sel], stopping, h,
+                                    self._tau[:, sel], self._accel[:, sel],
+                                    self._knee[:, sel], self._brake[sel], work)
+        self.speed[:, sel] = speed
+        self.theta[:, sel] += travel
+        ground = np.multiply(travel, self._scale[:, sel], out=travel)
+        if self._slip_stream.chairs.size:  # (1 + 0) changes no ground travel
+            ground *= 1.0 + self.slip[:, sel]
+        ds, dphi = body_speeds(ground[0], ground[1], self._radius[sel], self._half_track[sel])
         self.x[sel], self.y[sel], self.phi[sel] = arc_step(self.x[sel], self.y[sel],
                                                            self.phi[sel], ds, dphi)
         self.t[sel] = end
-        self._apply_due(sel)
+        self._apply_due()
         self._update_slip(sel, h)
 
     def _update_slip(self, sel: slice | Index, h: FloatArray) -> None:
@@ -718,36 +843,40 @@ class ChairFleet:
             slipping = self._slip_stream.chairs
             h = h[self._whole(slipping)]
         else:  # h of the chairs sel
-            keep = self._sigma[sel, 0] > 0.0
+            keep = self._sigma[sel] > 0.0
             slipping, h = sel[keep], h[keep]
         if slipping.size == 0:
             return
         chairs = self._whole(slipping)
         kicks = self._slip_stream.take(chairs, 2)
-        self.slip[chairs] = slip_update(self.slip[chairs], kicks, h[:, None],
-                                        self._sigma[chairs], self._slip_tau[chairs])
+        self.slip[:, chairs] = slip_update(self.slip[:, chairs], kicks, h,
+                                           self._sigma[chairs], self._slip_tau[chairs])
 
     def _whole(self, chairs: Index) -> Index | slice:
         """``chairs`` (distinct), as a slice when they are all the fleet: views, not copies."""
         return slice(None) if chairs.size == self.size else chairs
 
     def counts(self) -> IntArray:
-        """True unwrapped encoder counts (N, 2) = offset + ⌊θ c⌋, without noise."""
+        """True unwrapped encoder counts (2, N) = offset + ⌊θ c⌋, without noise."""
         counts: IntArray = encoder_count(self._offset, self.theta, self._counts_per_rad)
         return counts
 
     def read_encoders(self, mask: ArrayLike) -> IntArray:
-        """(N, 2) counts: :meth:`Chair.read_encoders` for the chairs in ``mask``.
+        """(2, N) counts (rows: right, left): :meth:`Chair.read_encoders` for the chairs in
+        ``mask``.
 
-        Noise is drawn only for those with ``encoder_noise > 0``; other rows are the
+        Noise is drawn only for those with ``encoder_noise > 0``; other columns are the
         noiseless :meth:`counts`.
         """
         counts = self.counts()
-        noisy = np.flatnonzero(self._mask(mask) & (self._noise[:, 0] > 0.0))
+        chosen = self._mask(mask)
+        if not self._noise_stream.chairs.size:
+            return counts
+        noisy = np.flatnonzero(chosen & (self._noise > 0.0))
         if noisy.size:
             chairs = self._whole(noisy)
             normal = 0.0 + self._noise[chairs] * self._noise_stream.take(chairs, 2)
-            counts[chairs] += np.rint(normal).astype(np.int64)  # Generator.normal(0, σ)
+            counts[:, chairs] += np.rint(normal).astype(np.int64)  # Generator.normal(0, σ)
         return counts
 
     def frame_lost(self, mask: ArrayLike) -> BoolArray:
@@ -757,10 +886,13 @@ class ChairFleet:
         uniform variate of the chair's fault stream, only where ``drop_rate > 0``.
         """
         lost = np.zeros(self.size, dtype=bool)
-        faulty = np.flatnonzero(self._mask(mask) & (self._drop > 0.0))
+        chosen = self._mask(mask)
+        if not self._fault_stream.chairs.size:
+            return lost
+        faulty = np.flatnonzero(chosen & (self._drop > 0.0))
         if faulty.size:
             chairs = self._whole(faulty)
-            lost[chairs] = self._fault_stream.take(chairs, 1)[:, 0] < self._drop[chairs]
+            lost[chairs] = self._fault_stream.take(chairs, 1)[0] < self._drop[chairs]
         return lost
 
     def states(self) -> NDArray[np.int8]:
@@ -780,12 +912,12 @@ class ChairFleet:
 
     def snapshot(self, i: int) -> ChairSnapshot:
         """Everything about chair ``i`` now, as :meth:`Chair.snapshot` (never in e-stop)."""
-        n_r, n_l = (int(n) for n in self.counts()[i])
+        n_r, n_l = (int(n) for n in self.counts()[:, i])
         return ChairSnapshot(
             t=float(self.t[i]), x=float(self.x[i]), y=float(self.y[i]),
-            phi=float(self.phi[i]), speed_right=float(self.speed[i, 0]),
-            speed_left=float(self.speed[i, 1]), theta_right=float(self.theta[i, 0]),
-            theta_left=float(self.theta[i, 1]), counts_right=n_r, counts_left=n_l,
+            phi=float(self.phi[i]), speed_right=float(self.speed[0, i]),
+            speed_left=float(self.speed[1, i]), theta_right=float(self.theta[0, i]),
+            theta_left=float(self.theta[1, i]), counts_right=n_r, counts_left=n_l,
             state=ChairState(int(self.states()[i])), estop=False,
         )
 
