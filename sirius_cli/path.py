@@ -438,6 +438,23 @@ class Piece:
             _, nu = self._body(mids)
         return float(np.sum(np.abs(_by_interval(nu)) @ _GAUSS_W * (0.5 * h)))
 
+    @cached_property
+    def xy_rate(self) -> float:
+        """An upper bound of |d(X, Y)/dr| over the piece and its prolongations, m per unit r.
+
+        On each Hermite sub-interval of width h the derivative of (X, Y) is a quadratic
+        Bézier curve in the local coordinate, with control points (per unit r) the end
+        slopes m₀, m₁ and 3 (p₁ − p₀)/h − m₀ − m₁, so its norm is at most theirs (the convex
+        hull); the prolongations move at the end slopes. Two path points r apart are thus at
+        most ``xy_rate`` |Δr| apart in the plane (the carrot search relies on it,
+        :func:`sirius_cli.peers.carrot_rows`)."""
+        table = self._xy
+        h = np.repeat(self._widths / SUB, SUB)[:, None]
+        slopes = table[:, 2:]
+        middle = 3.0 * (table[1:, :2] - table[:-1, :2]) / h - slopes[:-1] - slopes[1:]
+        return float(max(np.hypot(slopes[:, 0], slopes[:, 1]).max(),
+                         np.hypot(middle[:, 0], middle[:, 1]).max()))
+
     @property
     def end_pose(self) -> Pose:
         """q_des(r_max), m, m, rad."""

@@ -59,10 +59,6 @@ from sirius_cli.path import Piece, PieceStack
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 BoolArray = NDArray[np.bool_]
-Rows = Callable[[IntArray, FloatArray], tuple[FloatArray, FloatArray]]
-"""The path's (X, Y) on a grid of r for some of the trials stepped: ``rows(which, r)``, ``r``
-of shape (len(which), M), row i on the leg of trial ``which[i]`` (positions among the
-trials), m."""
 CHUNK = 64
 """Grid steps of each chunk of the carrot search."""
 FIRST_CHUNKS = 4
@@ -70,6 +66,25 @@ FIRST_CHUNKS = 4
 GRID_BUDGET = 1 << 19
 """Grid points a round of the carrot search evaluates at most (over all its trials), so that
 a batch's rounds stay in the caches rather than in fresh memory."""
+TRACE_ROUNDS = 40
+"""Rounds of the carrot's certified trace (:func:`carrot_rows`) before the trials still
+tracing are scanned point by point from where they are."""
+TRACE_MARGIN = 1e-9
+"""m: how much closer than the lookahead a grid point must be for its distance to vouch for
+its neighbours (the rounding of the path's evaluation is about 1e-15 m)."""
+
+
+class Rows(Protocol):
+    """The path's (X, Y) on a grid of r for some of the trials stepped: ``rows(which, r)``, ``r``
+    of shape (len(which), M), row i on the leg of trial ``which[i]`` (positions among the
+    trials), m."""
+
+    def __call__(self, which: IntArray, r: FloatArray) -> tuple[FloatArray, FloatArray]: ...
+
+    def rate(self, which: IntArray) -> FloatArray:
+        """Per trial of ``which``, an upper bound of |d(X, Y)/dr| on its leg, m per unit r
+        (:attr:`sirius_cli.path.Piece.xy_rate`)."""
+        ...
 
 
 # -- formulas over floats (one trial) or arrays (one element per trial) --------------------------
@@ -134,11 +149,16 @@ def grid_rows(lo: FloatArray, hi: FloatArray, n: IntArray) -> tuple[FloatArray, 
     ``hi[i]`` to the longest row; and which entries are the grid's (not padding)."""
     k = np.arange(int(n.max()), dtype=np.float64)
     div = (n - 1).astype(np.float64)[:, None]
-    delta = (hi - lo)[:, None]
+    return grid_point(k, lo[:, None], hi[:, None], div), k <= div
+
+
+def grid_point(k: FloatArray, lo: FloatArray, hi: FloatArray, div: FloatArray) -> FloatArray:
+    """Point k (0 … div) of ``numpy.linspace(lo, hi, div + 1)``, with its arithmetic
+    (broadcasting arrays)."""
+    delta = hi - lo
     step = delta / div
-    r = np.where(step == 0.0, k / div * delta, k * step) + lo[:, None]
-    r = np.where(k >= div, hi[:, None], r)
-    return r, k <= div
+    r: FloatArray = np.where(k >= div, hi, np.where(step == 0.0, k / div * delta, k * step) + lo)
+    return r
 
 
 def nearest_rows(rows: Rows, x: FloatArray, y: FloatArray, r_from: FloatArray,
@@ -159,37 +179,198 @@ def carrot_rows(rows: Rows, x: FloatArray, y: FloatArray, r_near: FloatArray, si
     linear between grid points; ``r_end`` where there is none.
 
     The grid goes in chunks of :data:`CHUNK` steps of ``resolution`` from ``r_near`` (the last
-    chunk to ``r_end``), each chunk a :func:`grid_rows` row. The trials still searching
-    evaluate their next few chunks at once, twice as many each round up to
-    :data:`GRID_BUDGET` points (:func:`_chunks`): the same grid points and the same first
-    crossing as one chunk at a time.
+    chunk to ``r_end``), each chunk a :func:`grid_rows` row: the grid of :func:`_scan`, which
+    evaluates it point by point. Here it is traced instead (:class:`_Trace`): the path moves
+    at most V (``rows.rate``) in the plane per unit r, so a grid point at distance D < L from
+    (x, y) vouches for every point less than (L − D)/V from it — none of them can be the
+    first at L. From ``r_near``, each round evaluates the last grid point so vouched for
+    (at least the next one) and stops at the first point at L or beyond, or at the end: the
+    scan's crossing, from the same evaluated distances, bit for bit — in about ten path
+    evaluations per trial instead of L / (V resolution) (a thousand on a sample recording).
     """
-    found, lo = r_end.copy(), r_near.copy()
-    todo = np.flatnonzero(sigma * (r_end - lo) > 0.0)
-    block = max(1, min(FIRST_CHUNKS, GRID_BUDGET // (CHUNK * max(len(todo), 1))))
-    while len(todo):
-        end = r_end[todo]
-        starts, ends, usable = _chunks(lo[todo], end, sigma, block, params.resolution)
+    found = r_end.copy()
+    todo = np.flatnonzero(sigma * (r_end - r_near) > 0.0)
+    if len(todo):
+        trace = _Trace(rows, todo, x[todo], y[todo], r_near[todo], r_end[todo], sigma, params)
+        traced, r_c, scan, lo = trace.run()
+        found[traced] = r_c
+        if len(scan):
+            found[scan] = _scan(rows, x, y, lo, sigma, r_end, params, scan)
+    return found
+
+
+def _scan(rows: Rows, x: FloatArray, y: FloatArray, r_from: FloatArray, sigma: int,
+          r_end: FloatArray, params: PursuitParams, todo: IntArray) -> FloatArray:
+    """:func:`carrot_rows` of the trials ``todo`` by evaluating every grid point from the chunk
+    starts ``r_from`` (one per trial of ``todo``) on.
+
+    The trials still searching evaluate their next few chunks at once, twice as many each
+    round up to :data:`GRID_BUDGET` points (:func:`_chunks`): the same grid points and the
+    same first crossing as one chunk at a time.
+    """
+    found, lo = r_end[todo].copy(), r_from.copy()
+    going = np.arange(len(todo))
+    block = max(1, min(FIRST_CHUNKS, GRID_BUDGET // (CHUNK * max(len(going), 1))))
+    while len(going):
+        end, which = r_end[todo[going]], todo[going]
+        starts, ends, usable = _chunks(lo[going], end, sigma, block, params.resolution)
         n = np.maximum(np.rint(np.abs(ends - starts) / params.resolution).astype(np.intp), 1) + 1
         r, valid = grid_rows(starts.ravel(), ends.ravel(), n.ravel())
-        px, py = rows(np.repeat(todo, block), r)
-        dist = np.hypot(px - np.repeat(x[todo], block)[:, None],
-                        py - np.repeat(y[todo], block)[:, None])
-        beyond: BoolArray = (valid & (dist >= params.lookahead)).reshape(len(todo), block, -1)
+        px, py = rows(np.repeat(which, block), r)
+        dist = np.hypot(px - np.repeat(x[which], block)[:, None],
+                        py - np.repeat(y[which], block)[:, None])
+        beyond: BoolArray = (valid & (dist >= params.lookahead)).reshape(len(going), block, -1)
         beyond &= usable[:, :, None]
         crossed: BoolArray = np.any(beyond, axis=2)
         hit = crossed.any(axis=1)
-        row = np.arange(len(todo)) * block + np.argmax(crossed, axis=1)  # its first chunk
-        k = np.argmax(beyond.reshape(len(todo) * block, -1)[row], axis=1)
+        row = np.arange(len(going)) * block + np.argmax(crossed, axis=1)  # its first chunk
+        k = np.argmax(beyond.reshape(len(going) * block, -1)[row], axis=1)
         before = np.maximum(k - 1, 0)
         d0, d1, r0, r1 = dist[row, before], dist[row, k], r[row, before], r[row, k]
         first = k == 0
         f = (params.lookahead - d0) / np.where(first, 1.0, d1 - d0)
-        found[todo[hit]] = np.where(first, r1, r0 + f * (r1 - r0))[hit]
-        lo[todo] = ends[:, -1]
-        todo = todo[~hit & (sigma * (end - ends[:, -1]) > 0.0)]
-        block = max(1, min(2 * block, GRID_BUDGET // (CHUNK * max(len(todo), 1))))
+        found[going[hit]] = np.where(first, r1, r0 + f * (r1 - r0))[hit]
+        lo[going] = ends[:, -1]
+        going = going[~hit & (sigma * (end - ends[:, -1]) > 0.0)]
+        block = max(1, min(2 * block, GRID_BUDGET // (CHUNK * max(len(going), 1))))
     return found
+
+
+class _Trace:
+    """The certified trace of :func:`carrot_rows` for its trials ``todo`` (one element each).
+
+    Each trial is at a grid point (c, k) — chunk c, point k of it — whose distance D from
+    the trial's (x, y) is known. The chunk starts are the scan's own sums (``r_near`` plus
+    CHUNK × resolution, chunk after chunk: :class:`_ChunkStarts`), so every grid point has
+    the scan's r, and so the same path point and distance.
+    """
+
+    def __init__(self, rows: Rows, todo: IntArray, x: FloatArray, y: FloatArray,
+                 r_near: FloatArray, r_end: FloatArray, sigma: int,
+                 params: PursuitParams) -> None:
+        self.rows, self.todo, self.sigma, self.params = rows, todo, sigma, params
+        self.x, self.y, self.end = x, y, r_end
+        self.rate = rows.rate(todo) * (1.0 + 1e-9) + 1e-300  # m per unit r, never zero
+        self.width = CHUNK * params.resolution
+        self.starts = _ChunkStarts(r_near, CHUNK * params.resolution * sigma)
+        m = len(todo)
+        self.col = np.arange(m)  # each live trial's element of the arrays above
+        self.c = np.zeros(m, dtype=np.intp)
+        self.k = np.zeros(m)
+        self.lo, self.hi, self.div = self._chunk(self.col, self.c)
+        self.r = r_near.copy()
+        self.prev_r, self.prev_d = np.full(m, np.nan), np.full(m, np.nan)
+        self.follows = np.zeros(m, dtype=bool)  # whether prev is the grid point before (c, k)
+
+    def _chunk(self, col: IntArray, c: IntArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Chunk c's start, end and number of steps (as the scan's :func:`_chunks`)."""
+        lo, end, res = self.starts.at(col, c), self.end[col], self.params.resolution
+        hi = np.where(self.sigma * (end - lo) < self.width, end, lo + CHUNK * res * self.sigma)
+        n = np.maximum(np.rint(np.abs(hi - lo) / res).astype(np.intp), 1) + 1
+        return lo, hi, (n - 1).astype(np.float64)
+
+    def run(self) -> tuple[IntArray, FloatArray, IntArray, FloatArray]:
+        """(trials traced, their carrots, trials left to the scan, their scan starts): the
+        trials as positions among the search's, the scan's starts as chunk starts."""
+        done: list[tuple[IntArray, FloatArray]] = []
+        left: list[tuple[IntArray, FloatArray]] = []
+        for _ in range(TRACE_ROUNDS):
+            if not len(self.col):
+                break
+            self._round(done, left)
+        if len(self.col):  # still tracing: scan from the chunk before (its points are vouched)
+            back = np.maximum(self.c - 1, 0)
+            left.append((self.col, self.starts.at(self.col, back)))
+        traced = np.concatenate([self.todo[i] for i, _ in done] + [np.empty(0, np.intp)])
+        scan = np.concatenate([self.todo[i] for i, _ in left] + [np.empty(0, np.intp)])
+        return (traced, np.concatenate([v for _, v in done] + [np.empty(0)]), scan,
+                np.concatenate([v for _, v in left] + [np.empty(0)]))
+
+    def _round(self, done: list[tuple[IntArray, FloatArray]],
+               left: list[tuple[IntArray, FloatArray]]) -> None:
+        """Evaluate every live trial's grid point; finish those at L or past the end;
+        move the others to their next point."""
+        col, sigma, lookahead = self.col, self.sigma, self.params.lookahead
+        px, py = self.rows(self.todo[col], self.r[:, None])
+        d = np.hypot(px[:, 0] - self.x[col], py[:, 0] - self.y[col])
+        at = d >= lookahead
+        first = at & (self.c == 0) & (self.k == 0.0)
+        follows = at & ~first & self.follows
+        unsure = at & ~first & ~self.follows  # at L after a jump: only rounding does that
+        d0, r0 = self.prev_d, self.prev_r
+        f = (lookahead - d0) / np.where(follows, d - d0, 1.0)
+        done.append((col[first | follows], np.where(first, self.r, r0 + f * (self.r - r0))[
+            first | follows]))
+        if unsure.any():
+            left.append((col[unsure], self.starts.at(col[unsure],
+                                                     np.maximum(self.c[unsure] - 1, 0))))
+        gap = lookahead - TRACE_MARGIN - d
+        beyond = sigma * (self.end[col] - self.r)
+        none = ~at & ((beyond <= 0.0) | (beyond * self.rate[col] < gap))  # the end vouched
+        done.append((col[none], self.end[col][none]))
+        going = ~(at | none)
+        self._keep(going)
+        self._move(d[going], gap[going])
+
+    def _keep(self, going: BoolArray) -> None:
+        for name in ("col", "c", "k", "lo", "hi", "div", "r", "prev_r", "prev_d", "follows"):
+            setattr(self, name, getattr(self, name)[going])
+
+    def _move(self, d: FloatArray, gap: FloatArray) -> None:
+        """From each grid point at distance ``d``, to the last point it vouches for (its
+        successor at least)."""
+        col, sigma = self.col, self.sigma
+        reach = np.where(gap > 0.0, gap, 0.0) / self.rate[col]  # units of r
+        t = self.r + sigma * reach
+        c = np.maximum(np.floor(sigma * (t - self.starts.at(col, 0)) / self.width)
+                       .astype(np.intp), self.c)
+        while True:  # the chunk holding t: its start at or before t
+            lo = self.starts.at(col, c)
+            over = (sigma * (lo - t) > 0.0) & (c > self.c)
+            if not over.any():
+                break
+            c = c - over
+        lo, hi, div = self._chunk(col, c)
+        step = np.abs((hi - lo) / div)
+        k = np.clip(np.floor(sigma * (t - lo) / np.where(step > 0.0, step, 1.0)), 0.0, div)
+        r = grid_point(k, lo, hi, div)
+        k = np.where((sigma * (r - t) > 0.0) & (k > 0.0), k - 1.0, k)
+        ahead = (c > self.c) | ((c == self.c) & (k > self.k))
+        # no further vouched point: the successor, in this chunk or at the next's point 1
+        nxt = ~ahead & (self.k >= self.div)
+        c = np.where(ahead, c, self.c + nxt)
+        if nxt.any():
+            lo_n, hi_n, div_n = self._chunk(col[nxt], c[nxt])
+            lo[nxt], hi[nxt], div[nxt] = lo_n, hi_n, div_n
+        stay = ~ahead & ~nxt
+        lo, hi, div = (np.where(stay, old, new) for old, new in
+                       ((self.lo, lo), (self.hi, hi), (self.div, div)))
+        k = np.where(ahead, k, np.where(nxt, 1.0, self.k + 1.0))
+        self.prev_r, self.prev_d = self.r, d
+        self.follows = ~ahead
+        self.c, self.k, self.lo, self.hi, self.div = c, k, lo, hi, div
+        self.r = grid_point(k, lo, hi, div)
+
+
+class _ChunkStarts:
+    """The carrot search's chunk starts: ``r_near``, then each plus ``advance`` (σ CHUNK
+    resolution), summed one after the other as the scan does — row c is chunk c's start;
+    rows are added as the trace reaches them."""
+
+    def __init__(self, r_near: FloatArray, advance: float) -> None:
+        self.advance = advance
+        self.table = r_near[None, :].copy()
+
+    def at(self, col: IntArray, c: IntArray | int) -> FloatArray:
+        """Chunk ``c`` start of the trials ``col`` (elements of ``r_near``)."""
+        need = int(np.max(c)) + 1 if np.size(c) else 1
+        if need > len(self.table):
+            more = max(need - len(self.table), len(self.table))
+            block = np.full((more + 1, self.table.shape[1]), self.advance)
+            block[0] = self.table[-1]
+            self.table = np.concatenate([self.table, np.add.accumulate(block, axis=0)[1:]])
+        starts: FloatArray = self.table[c, col]
+        return starts
 
 
 def _chunks(lo: FloatArray, end: FloatArray, sigma: int, count: int,
@@ -218,26 +399,51 @@ def _like(values: FloatArray, kind: R) -> R:
     return float(values[0])
 
 
+@dataclass(frozen=True)
+class _PieceRows:
+    """:data:`Rows` of trials on one piece."""
+
+    piece: Piece
+
+    def __call__(self, which: IntArray, r: FloatArray) -> tuple[FloatArray, FloatArray]:
+        x, y, _ = self.piece.poses(r.ravel())
+        return x.reshape(r.shape), y.reshape(r.shape)
+
+    def rate(self, which: IntArray) -> FloatArray:
+        return np.full(len(which), self.piece.xy_rate)
+
+
+@dataclass(frozen=True)
+class _StackRows:
+    """:data:`Rows` of trials on ``legs`` of a stack (a loop over the few legs)."""
+
+    stack: PieceStack
+    legs: IntArray
+
+    def __call__(self, which: IntArray, r: FloatArray) -> tuple[FloatArray, FloatArray]:
+        on = self.legs[which]
+        x, y = np.empty(r.shape), np.empty(r.shape)
+        for leg in np.unique(on).tolist():
+            mine = on == leg
+            x[mine], y[mine] = _PieceRows(self.stack.pieces[leg])(which[mine], r[mine])
+        return x, y
+
+    def rate(self, which: IntArray) -> FloatArray:
+        rates = np.array([piece.xy_rate for piece in self.stack.pieces])
+        picked: FloatArray = rates[self.legs[which]]
+        return picked
+
+
 def piece_rows(piece: Piece) -> Rows:
     """:data:`Rows` of one trial on ``piece``: :meth:`Piece.poses` (the X, Y of
     :meth:`Piece.points`, without the inputs the searches do not need)."""
-    def rows(which: IntArray, r: FloatArray) -> tuple[FloatArray, FloatArray]:
-        x, y, _ = piece.poses(r.ravel())
-        return x.reshape(r.shape), y.reshape(r.shape)
-    return rows
+    return _PieceRows(piece)
 
 
 def stack_rows(stack: PieceStack, legs: IntArray) -> Rows:
     """:data:`Rows` of trials on ``legs`` of ``stack``: :func:`piece_rows` of each leg's
     trials (a loop over the few legs, not the trials)."""
-    def rows(which: IntArray, r: FloatArray) -> tuple[FloatArray, FloatArray]:
-        on = legs[which]
-        x, y = np.empty(r.shape), np.empty(r.shape)
-        for leg in np.unique(on).tolist():
-            mine = on == leg
-            x[mine], y[mine] = piece_rows(stack.pieces[leg])(which[mine], r[mine])
-        return x, y
-    return rows
+    return _StackRows(stack, legs)
 
 
 def nearest_xy(piece: Piece, x: float, y: float, r_from: float, r_to: float, step: float) -> float:

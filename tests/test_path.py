@@ -55,6 +55,40 @@ def spin(turn: float) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
     return lambda u: (a * u, -a * u)
 
 
+SAMPLE = Path(__file__).resolve().parents[1] / "sample_logs" / "bathroom.mcap"
+
+
+@pytest.fixture(scope="module")
+def recorded() -> tuple[Piece, ...]:
+    """The pieces of a sample recording (a line, a turn on the spot, a line)."""
+    recording = read_recording(SAMPLE)
+    model = build_path(recording.samples, recording_geometry(recording, SiriusConfig().geometry))
+    return model.pieces
+
+
+@settings(max_examples=60, deadline=None)
+@given(which=st.integers(0, 2), a=st.floats(-0.1, 1.1), b=st.floats(-0.1, 1.1))
+def test_no_two_path_points_are_further_apart_than_the_rate_bound(
+        recorded: tuple[Piece, ...], which: int, a: float, b: float) -> None:
+    """|p(r₁) − p(r₂)| ≤ xy_rate |r₁ − r₂| in the plane (to rounding), prolongations
+    included: the bound the carrot search trusts to skip grid points."""
+    piece = recorded[which]
+    ends = piece.points(np.array([a, b]) * piece.r_max)
+    apart = math.hypot(ends.x[1] - ends.x[0], ends.y[1] - ends.y[0])
+    assert apart <= piece.xy_rate * abs(b - a) * piece.r_max * (1 + 1e-9) + 1e-14
+
+
+def test_the_rate_bound_is_the_paths_top_speed(recorded: tuple[Piece, ...]) -> None:
+    """On a fine grid the path's speed in the plane reaches its bound, and never exceeds
+    it (by more than rounding): the bound is tight, so the carrot search skips far."""
+    for piece in recorded:
+        r = np.linspace(0.0, piece.r_max, 100001)
+        x, y, _ = piece.poses(r)
+        speed = np.hypot(np.diff(x), np.diff(y)) / np.diff(r)
+        assert speed.max() <= piece.xy_rate * (1 + 1e-9)
+        assert piece.xy_rate <= 1.01 * speed.max()
+
+
 def test_straight_line_length_and_end_pose() -> None:
     path = build_path(samples_from(line(3.0), 301), FINE)
     (piece,) = path.pieces

@@ -10,6 +10,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
+from sirius_cli import peers
 from sirius_cli.config import Gains, RobotGeometry
 from sirius_cli.control import Controller, ControllerState, Law, PathFollower, Status
 from sirius_cli.path import PathPoint, Piece, PieceStack, build_path
@@ -29,7 +30,7 @@ from sirius_cli.peers import (
     stack_rows,
 )
 from sirius_cli.plant import SimResult, path_errors_along, simulate
-from tests.conftest import line_piece, segment_samples, spin_piece
+from tests.conftest import circle_piece, line_piece, segment_samples, spin_piece
 
 GEO = RobotGeometry()
 PAPER = Gains(k_mov=0.5, tau_xy=0.5, tau_phi=0.5)
@@ -79,6 +80,41 @@ def test_carrot_is_lookahead_away_and_the_end_when_none() -> None:
     assert carrot(SPIN, (0.05, 0.0, 0.0), 3.0, 1, params) == SPIN.r_max  # no XY extent
     nearest = LINE.point(nearest_xy(LINE, 2.02, 0.3, 30.0, 50.0, 0.05)).x
     assert nearest == pytest.approx(2.02, abs=1.5e-3)  # the grid step is 0.05 r ≈ 2.5 mm
+
+
+CIRCLE = circle_piece(0.4)
+"""A circle smaller than the lookahead: from inside it, the distance along the path is not
+monotonic, and from its centre no point is at L."""
+
+
+@settings(max_examples=80, deadline=None)
+@given(data=st.data(), rounds=st.sampled_from([peers.TRACE_ROUNDS, 1, 3]),
+       lookahead=st.sampled_from([0.3, 0.6, 0.8]), resolution=st.sampled_from([0.05, 0.37]))
+def test_the_traced_carrot_is_the_scanned_one_bit_for_bit(
+        data: st.DataObject, rounds: int, lookahead: float, resolution: float) -> None:
+    """The carrot search skips the grid points its rate bound vouches for, and gives the
+    point-by-point scan's carrot exactly (trials cut short of rounds are scanned on)."""
+    stack = PieceStack((LINE, SPIN, CIRCLE))
+    n = 24
+    legs = np.array(data.draw(st.lists(st.integers(0, 2), min_size=n, max_size=n)))
+    near = np.array(data.draw(st.lists(st.floats(0.0, 1.0), min_size=n, max_size=n)))
+    off = np.array(data.draw(st.lists(st.floats(-0.6, 0.6), min_size=2 * n, max_size=2 * n)))
+    sigma = data.draw(st.sampled_from([-1, 1]))
+    r_near = near * stack.r_max[legs]
+    rows = stack_rows(stack, legs)
+    px, py = rows(np.arange(n), r_near[:, None])
+    x, y = px[:, 0] + off[:n], py[:, 0] + off[n:]
+    x[legs == 2] = np.where(near[legs == 2] < 0.2, 0.0, x[legs == 2])  # some at the centre
+    y[legs == 2] = np.where(near[legs == 2] < 0.2, 0.4, y[legs == 2])
+    end = stack.r_max[legs] if sigma > 0 else 0.0 * stack.r_max[legs]
+    params = PursuitParams(lookahead=lookahead, resolution=resolution)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(peers, "TRACE_ROUNDS", rounds)
+        got = peers.carrot_rows(rows, x, y, r_near, sigma, end, params)
+    todo = np.flatnonzero(sigma * (end - r_near) > 0.0)
+    want = end.copy()
+    want[todo] = peers._scan(rows, x, y, r_near[todo], sigma, end, params, todo)
+    assert got.tobytes() == want.tobytes()
 
 
 # -- line with large initial errors: PF vs Kanayama (paper Fig. 6) ---------------------------------
