@@ -737,10 +737,12 @@ class ChairFleet:
         """:meth:`Chair._plan` of a command to ``rows``: target ``goal`` (2, rows) from
         ``start``, zero from ``stop`` (s); pending changes from ``start`` on are dropped."""
         keep = np.count_nonzero(self._when[:self._used, rows] < start, axis=0)  # ascending
-        most = int(keep.max(initial=0))
+        if not keep.size:
+            return
+        least, most = int(keep.min()), int(keep.max())
         while most + 2 > self._when.shape[0]:
             self._grow()
-        if isinstance(rows, slice) and most == int(keep.min(initial=0)):  # rows, not cells
+        if isinstance(rows, slice) and most == least:  # whole rows, not cells
             self._when[most], self._when[most + 1] = start, stop
             self._when[most + 2:self._used] = math.inf
             self._what[most], self._what[most + 1] = goal, 0.0
@@ -754,7 +756,7 @@ class ChairFleet:
         """:meth:`_plan` of chairs that keep different numbers of changes, cell by cell."""
         n = self.size
         when, what = self._when.reshape(-1), self._what.reshape(-1)
-        for k in range(int(keep.min(initial=0)) + 2, self._used):  # after the new changes
+        for k in range(int(keep.min()) + 2, self._used):  # after the new changes
             when[k * n + chairs[keep + 2 <= k]] = math.inf
         when[keep * n + chairs], when[(keep + 1) * n + chairs] = start, stop
         first, second = keep * (2 * n) + chairs, (keep + 1) * (2 * n) + chairs
