@@ -149,7 +149,7 @@ class _Live:
         """Replace whole columns."""
         self.columns.update(values)
 
-    def put(self, rows: IntArray, **values: Column | float) -> None:
+    def put(self, rows: IntArray | slice, **values: Column | float) -> None:
         """Write ``values`` into the rows ``rows`` of their columns."""
         for name, value in values.items():
             self.columns[name][rows] = value
@@ -264,15 +264,22 @@ class Fleet:
         self._end(live, t > live.chain, self._timeout_reasons(live))  # no frame in time
         if not len(live):
             return
-        mask = self._mask(chairs, live.slot)
+        whole = len(live) == len(chairs)  # every chair, in order: no masks, no gathers
+        mask = None if whole else self._mask(chairs, live.slot)
         chairs.advance_to(t, mask)
-        lost = chairs.frame_lost(mask)[live.slot]
-        got = ~lost
-        counts = chairs.read_encoders(self._mask(chairs, live.slot[got]))[:, live.slot]
+        lost = chairs.frame_lost(mask)
+        got = ~lost if whole else ~lost[live.slot]
+        counts = chairs.read_encoders(mask if whole and got.all() else
+                                      self._mask(chairs, live.slot[got]))
+        if not whole:
+            counts = counts[:, live.slot]
         late = got & (t > live.deadline)  # the loop's own clock check
-        self._end(live, late, self._timeout_reasons(live))
-        got, counts = got[~late], counts[:, ~late]
-        if np.any(got):
+        if late.any():
+            self._end(live, late, self._timeout_reasons(live))
+            got, counts = got[~late], counts[:, ~late]
+        if len(got) and got.all():
+            self._step(live, chairs, t, np.arange(len(got)), counts)
+        elif np.any(got):
             self._step(live, chairs, t, np.flatnonzero(got), counts[:, got])
         if k % STATUS_EVERY == 0 and len(live):
             self._status(live, t)
@@ -298,18 +305,19 @@ class Fleet:
     def _step(self, live: _Live, chairs: ChairFleet, t: float, rows: IntArray,
               counts: NDArray[np.int64]) -> None:
         """Odometry, then one recovery step, for the trials at ``rows`` (frames at t)."""
-        s = live.settings if len(rows) == len(live) else live.settings.take(rows)
+        at = _all(rows, live)  # a slice when the rows are every trial: views, not copies
+        s = live.settings if isinstance(at, slice) else live.settings.take(rows)
         n_r, n_l = counts[0].astype(np.float64), counts[1].astype(np.float64)
-        first = ~live.started[rows]
-        prev_r = np.where(first, n_r, live.n_right[rows])
-        prev_l = np.where(first, n_l, live.n_left[rows])
-        pose = (live.x[rows], live.y[rows], live.phi[rows])
+        first = ~live.started[at]
+        prev_r = np.where(first, n_r, live.n_right[at])
+        prev_l = np.where(first, n_l, live.n_left[at])
+        pose = (live.x[at], live.y[at], live.phi[at])
         x, y, phi = map(ew.as_array, odometry_step(pose, n_r - prev_r, n_l - prev_l, s))
-        t0 = np.where(first, t, live.t0[rows])
+        t0 = np.where(first, t, live.t0[at])
         tr = t - t0
-        live.put(rows, n_right=n_r, n_left=n_l, x=x, y=y, phi=phi, t0=t0, started=True)
+        live.put(at, n_right=n_r, n_left=n_l, x=x, y=y, phi=phi, t0=t0, started=True)
         wheels = (n_r / s.counts_per_rad, n_l / s.counts_per_rad)
-        step = self._engine.step(live.ids[rows], tr, (x, y, phi), wheels)
+        step = self._engine.step(live.ids[at], tr, (x, y, phi), wheels)
         self._log(live, chairs, rows, tr, (x, y, phi), step)
         going = ~step.done
         right, left = map(ew.as_array, step.command)
@@ -334,23 +342,26 @@ class Fleet:
                   for value in (v.nu, v.omega, *step.law_wheels)]
         logged = (tr, r, e_x, e_y, e_phi, d_q, halted[0], halted[1], step.k_mov, *q, des.x,
                   des.y, des.phi, halted[2], halted[3], *step.command)
-        finite = np.logical_and.reduce([np.isfinite(value) for value in logged])
-        every = bool(finite.all())
-        keep = rows if every else rows[finite]
+        every = _all_finite(logged)
+        finite = np.ones(len(rows), dtype=bool) if every else np.logical_and.reduce(
+            [np.isfinite(value) for value in logged])
+        at = _all(rows, live)
+        keep = at if every else rows[finite]
 
         def kept(value: FloatArray) -> FloatArray:
             return value if every else value[finite]
 
-        moved = np.hypot(q[0] - live.last_x[rows], q[1] - live.last_y[rows])
-        add = kept(np.where(live.has_state[rows], moved, 0.0))
+        moved = np.hypot(q[0] - live.last_x[at], q[1] - live.last_y[at])
+        add = kept(np.where(live.has_state[at], moved, 0.0))
         ay, ap = np.abs(kept(e_y)), np.abs(kept(e_phi))
         live.put(keep, states=live.states[keep] + 1, sum_e_y2=live.sum_e_y2[keep] + ay * ay,
                  max_e_y=np.maximum(live.max_e_y[keep], ay), travelled=live.travelled[keep] + add,
                  max_e_phi=np.maximum(live.max_e_phi[keep], ap), has_state=True,
                  last_t=kept(tr), last_x=kept(q[0]), last_y=kept(q[1]))
-        slots = live.slot[rows]
-        tx, ty = chairs.x[slots], chairs.y[slots]
-        live.put(rows, truth_x=tx, truth_y=ty)
+        slots = live.slot[at]
+        whole = len(slots) == len(chairs)  # every chair, in order
+        tx, ty = (chairs.x, chairs.y) if whole else (chairs.x[slots], chairs.y[slots])
+        live.put(at, truth_x=tx, truth_y=ty)
         ids = live.ids[rows]
         if self._vertices is not None:  # only positions that may raise a trial's maximum
             legs = step.legs
@@ -367,11 +378,14 @@ class Fleet:
         command the frame encoder would refuse."""
         right, left, ok = self.codec.quantise_commands(wr, wl)
         slots = live.slot[rows]
-        full_r, full_l = np.zeros(len(chairs.t)), np.zeros(len(chairs.t))
-        full_r[slots], full_l[slots] = right, left
-        chairs.command(full_r, full_l, self._mask(chairs, slots[ok]))
+        if len(slots) == len(chairs) and ok.all():  # every chair, in order
+            chairs.command(right, left)
+        else:
+            full_r, full_l = np.zeros(len(chairs.t)), np.zeros(len(chairs.t))
+            full_r[slots], full_l[slots] = right, left
+            chairs.command(full_r, full_l, self._mask(chairs, slots[ok]))
         deadline = t + timeout
-        live.put(rows, deadline=deadline, chain=receive_until(t, deadline))
+        live.put(_all(rows, live), deadline=deadline, chain=receive_until(t, deadline))
         return rows[~ok]
 
     # -- ends ----------------------------------------------------------------------------------
@@ -432,6 +446,21 @@ class Fleet:
         self._buffer = []
         if len(ids):
             np.maximum.at(self._worst, ids, self.reference.distances(xy))
+
+
+def _all(rows: IntArray, live: _Live) -> IntArray | slice:
+    """``rows`` (ascending, distinct) as a slice when they are every live trial."""
+    return slice(None) if len(rows) == len(live) else rows
+
+
+def _all_finite(values: Sequence[ew.FloatOrArray]) -> bool:
+    """Whether every element of ``values`` is finite: their sum is finite exactly then
+    (a NaN or an infinity survives any sum), unless finite values overflow — then the
+    caller's elementwise check decides (False here)."""
+    total = values[0] + values[1]
+    for value in values[2:]:
+        total += value
+    return bool(np.isfinite(total).all())
 
 
 @dataclass(frozen=True)

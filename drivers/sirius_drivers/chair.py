@@ -710,13 +710,14 @@ class ChairFleet:
             raise ValueError(f"ChairFleet: mask of shape {chosen.shape}, wanted ({self.size},)")
         return chosen
 
-    def command(self, right: ArrayLike, left: ArrayLike, mask: ArrayLike) -> None:
-        """:meth:`Chair.command` for the chairs in ``mask`` (N,), at each one's time.
+    def command(self, right: ArrayLike, left: ArrayLike, mask: ArrayLike | None = None) -> None:
+        """:meth:`Chair.command` for the chairs in ``mask`` (N,; default all), at each one's
+        time.
 
         ``right``, ``left``: (N,) wheel-speed commands, rad/s (only masked ones are read);
         a non-finite one raises BadInputError and changes nothing.
         """
-        chosen = self._whole(np.flatnonzero(self._mask(mask)))
+        chosen = slice(None) if mask is None else self._whole(np.flatnonzero(self._mask(mask)))
         shape = (self.size,)
         wheel_r = np.broadcast_to(np.asarray(right, dtype=float), shape)[chosen]
         wheel_l = np.broadcast_to(np.asarray(left, dtype=float), shape)[chosen]
@@ -863,9 +864,9 @@ class ChairFleet:
         counts: IntArray = encoder_count(self._offset, self.theta, self._counts_per_rad)
         return counts
 
-    def read_encoders(self, mask: ArrayLike) -> IntArray:
+    def read_encoders(self, mask: ArrayLike | None = None) -> IntArray:
         """(2, N) counts (rows: right, left): :meth:`Chair.read_encoders` for the chairs in
-        ``mask``.
+        ``mask`` (default all).
 
         Noise is drawn only for those with ``encoder_noise > 0``; other columns are the
         noiseless :meth:`counts`.
@@ -881,8 +882,8 @@ class ChairFleet:
             counts[:, chairs] += np.rint(normal).astype(np.int64)  # Generator.normal(0, σ)
         return counts
 
-    def frame_lost(self, mask: ArrayLike) -> BoolArray:
-        """(N,) whether the encoder frame of each chair in ``mask`` is lost now.
+    def frame_lost(self, mask: ArrayLike | None = None) -> BoolArray:
+        """(N,) whether the encoder frame of each chair in ``mask`` (default all) is lost now.
 
         The decision of :class:`~sirius_drivers.simbus.ChairNode` for one encoder tick: one
         uniform variate of the chair's fault stream, only where ``drop_rate > 0``.
