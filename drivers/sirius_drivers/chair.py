@@ -690,10 +690,14 @@ class ChairFleet:
 
     def _set_streams(self, seeds: Sequence[int | None], block: int) -> None:
         """Slip, noise and fault generators as :class:`Chair` and the node seed them."""
-        sequences = [np.random.SeedSequence(seed).spawn(3) for seed in seeds]
+        sequences: dict[int, list[np.random.SeedSequence]] = {}  # only for chairs that draw
 
         def rng(kind: int) -> Callable[[int], np.random.Generator]:
-            return lambda i: np.random.default_rng(sequences[i][kind])
+            def made(i: int) -> np.random.Generator:
+                if i not in sequences:
+                    sequences[i] = np.random.SeedSequence(seeds[i]).spawn(3)
+                return np.random.default_rng(sequences[i][kind])
+            return made
 
         self._slip_stream = _Stream.build(self._sigma > 0.0, rng(0), _normals, block)
         self._noise_stream = _Stream.build(self._noise > 0.0, rng(1), _normals, block)
