@@ -171,7 +171,7 @@ def _sub_interval(u: R, width: R) -> tuple[R, R]:
 def _evaluate(
     s: tuple[R, R, R, R],
     p: tuple[R, R, R, R],
-    xy: tuple[R, ...],
+    xy: tuple[R, ...] | FloatArray,
     phi0: R,
     u: R,
     width: R,
@@ -180,13 +180,23 @@ def _evaluate(
     """(x, y, φ, ν, ω, ν', ω') at local coordinate u of an interval of ``width``.
 
     ``s``, ``p``: the interval's cubic coefficients of s(r) and p(r); ``xy``: the Hermite
-    end rows (X, Y, X', Y') of the sub-interval holding u, eight values; ``v`` the
-    coordinate within it. Floats (one point) or arrays (many points) alike.
+    end rows (X, Y, X', Y') of the sub-interval holding u, eight values — or, for many
+    points, those rows as an (8, n) array, whose X and Y rows are interpolated together
+    (the same operations on a (2, n) pair); ``v`` the coordinate within it. Floats (one
+    point) or arrays (many points) alike.
     """
     nu, dnu = _cubic_rates(s[0], s[1], s[2], u)
     turn, omega, domega = _cubic(*p, u)
     h = width / SUB
     basis = _hermite_basis(v)
+    if isinstance(xy, np.ndarray):  # many points: then u, v and width are arrays too
+        h00, h10, h01, h11 = (ew.as_array(b) for b in basis)
+        step = ew.as_array(h)
+        pair = _hermite_at((h00, h10, h01, h11), xy[0:2], xy[4:6], step * xy[2:4],
+                           step * xy[6:8])
+        x_row: R = pair[0]
+        y_row: R = pair[1]
+        return x_row, y_row, phi0 + turn, nu, omega, dnu, domega
     x = _hermite_at(basis, xy[0], xy[4], h * xy[2], h * xy[6])
     y = _hermite_at(basis, xy[1], xy[5], h * xy[3], h * xy[7])
     return x, y, phi0 + turn, nu, omega, dnu, domega
@@ -694,7 +704,7 @@ class PieceStack:
             k, v = _sub_interval(u, width)
             g = lookup.rows(local * SUB + k.astype(np.intp))
             values = _evaluate((g[0], g[1], g[2], g[3]), (g[4], g[5], g[6], g[7]),
-                               tuple(g[8:16]), g[16], u, width, v)
+                               g[8:16], g[16], u, width, v)
             return _prolong_arrays(values, r - inside)
 
         return points
