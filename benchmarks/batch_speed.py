@@ -24,6 +24,9 @@ one process, against the same engine stepping those trials one at a time on floa
 replay's path: what a per-trial loop runs), for the path follower and the two peers
 (:class:`sirius_cli.engine.PeerFollower`).
 
+``--controllers pf,kanayama,pure-pursuit``: the engine's batch with the peers too (one fleet
+per controller; the plain loop stays the path follower's).
+
 Run: ``.venv/bin/python benchmarks/batch_speed.py [--trials N] [--workers W]``, or
 ``.venv/bin/python benchmarks/batch_speed.py --followers [--trials N] [--ticks K]``
 """
@@ -57,11 +60,12 @@ SMALL_TRIALS = 64
 """Issue 14: a batch this small is never slower with 2 workers than with 1."""
 
 
-def engine(trials: int, workers: int) -> tuple[int, float, int]:
+def engine(trials: int, workers: int, controllers: tuple[str, ...] = ("pf",)
+           ) -> tuple[int, float, int]:
     """(control steps, wall seconds, completed trials) of one evaluate() call."""
     scenario = Scenario("bench", initial_errors=ERRORS, seeds=tuple(range(trials)))
     start = time.perf_counter()
-    rows = evaluate([RECORDING], [scenario], controllers=("pf",), workers=workers)
+    rows = evaluate([RECORDING], [scenario], controllers=controllers, workers=workers)
     wall = time.perf_counter() - start
     return sum(r.steps for r in rows), wall, sum(r.outcome == "completed" for r in rows)
 
@@ -146,17 +150,22 @@ def main() -> None:
     parser.add_argument("--ticks", type=int, default=20, help="with --followers")
     parser.add_argument("--alone", type=int, default=8,
                         help="with --followers: trials stepped one at a time")
+    parser.add_argument("--controllers", default="pf",
+                        help="controllers of the engine's batch, comma-separated (the peers: "
+                             "pf,kanayama,pure-pursuit); the plain loop is the path follower's")
     args = parser.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}")
     if args.followers:
         followers(args.trials, args.ticks, args.alone)
         return
-    print(f"recording: {RECORDING.name}, path follower, {len(ERRORS)} initial errors")
+    controllers = tuple(args.controllers.split(","))
+    print(f"recording: {RECORDING.name}, {', '.join(controllers)}, {len(ERRORS)} initial errors")
     base_steps, base_wall = plain_loop(args.baseline_trials)
-    steps, wall, done = engine(args.trials, args.workers)
+    steps, wall, done = engine(args.trials, args.workers, controllers)
     rate, base_rate = steps / wall, base_steps / base_wall
-    print(f"engine     ({args.workers} workers, {len(ERRORS) * args.trials} trials, {done} "
+    trials = len(ERRORS) * args.trials * len(controllers)
+    print(f"engine     ({args.workers} workers, {trials} trials, {done} "
           f"completed): {steps:>9,} steps in {wall:6.2f} s = {rate:>11,.0f} steps/s")
     print(f"plain loop (1 process, {len(ERRORS) * args.baseline_trials} trials):"
           f"{'':>16}{base_steps:>9,} steps in {base_wall:6.2f} s = {base_rate:>11,.0f} steps/s")
