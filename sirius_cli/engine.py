@@ -150,6 +150,7 @@ class Settings:
         self.columns = columns
         for name, values in columns.items():
             setattr(self, name, values)
+        self._stack: tuple[FloatArray, dict[str, slice | int]] | None = None
 
     @classmethod
     def of(cls, configs: Sequence[SiriusConfig]) -> Settings:
@@ -173,8 +174,21 @@ class Settings:
         return cls(columns)
 
     def take(self, rows: IntArray | BoolArray) -> Settings:
-        """The settings of the trials at ``rows`` (the last axis: trials)."""
-        return Settings({k: ew.as_array(v)[..., rows] for k, v in self.columns.items()})
+        """The settings of the trials at ``rows`` (the last axis: trials): every column
+        gathered at once from their stack (one row per trial-wide row), each a view of it."""
+        if self._stack is None:
+            values = [ew.as_array(v).reshape(-1, ew.as_array(v).shape[-1])
+                      for v in self.columns.values()]
+            places: dict[str, slice | int] = {}
+            top = 0
+            for name, value in zip(self.columns, values, strict=True):
+                one = ew.as_array(self.columns[name]).ndim == 1
+                places[name] = top if one else slice(top, top + len(value))
+                top += len(value)
+            self._stack = (np.concatenate(values), places)
+        stack, places = self._stack
+        picked = stack[:, rows]
+        return Settings({name: picked[at] for name, at in places.items()})
 
     def row(self, trial: int) -> Settings:
         """The settings of one trial, as floats (the drives' as arrays of six)."""

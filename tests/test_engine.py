@@ -468,6 +468,24 @@ def test_the_drive_model_is_the_motor_response_without_brake_bit_for_bit(
     assert got.tobytes() == expected.tobytes()
 
 
+def test_settings_of_some_trials_are_their_columns_gathered() -> None:
+    """Settings.take gathers every column at once from a stack: each column is that of the
+    trials taken, bit for bit, rows of wheels and drives included, by indices or a mask, and
+    a take of a take too."""
+    configs = [replace(SiriusConfig(), chair=ChairDynamics(motor_lag=0.1 * (1 + i % 3),
+                                                           delay=0.01 * i))
+               for i in range(12)]
+    s = Settings.of(configs)
+    for rows in (np.array([3, 7, 7, 1, 11]), np.arange(12) % 3 == 0):
+        some = s.take(rows)
+        for name, column in s.columns.items():
+            assert some.columns[name].tobytes() == np.asarray(column)[..., rows].tobytes()
+            assert getattr(some, name) is some.columns[name]
+        again = some.take(np.array([0, 2]))
+        for name, column in some.columns.items():
+            assert again.columns[name].tobytes() == np.asarray(column)[..., [0, 2]].tobytes()
+
+
 @pytest.fixture(scope="module")
 def tables() -> MotionTables:
     """The motion tables of a sample recording's legs (three pieces)."""
