@@ -158,5 +158,6 @@ def coasting_speed(distance: R, lag: R | float, decel: R | float) -> R:
     reach = ew.maximum(distance, 0.0)
     knee = decel * lag
     lagged = reach <= knee * lag  # braked by the lag alone from this speed
-    return ew.select(lagged, reach / ew.select(lag > 0.0, lag, 1.0),
+    # divided only where it is kept (reach ≤ Aτ², so the quotient ≤ Aτ): no overflow
+    return ew.select(lagged, reach / ew.select(lagged & (lag > 0.0), lag, 1.0),
                      ew.sqrt(ew.maximum(2.0 * decel * (reach - knee * lag) + knee * knee, 0.0)))
