@@ -211,6 +211,7 @@ def astuple(record: object) -> tuple[float, ...]:
     return tuple(float(getattr(record, name)) for name in record.__slots__)  # type: ignore[attr-defined]
 
 
+@pytest.mark.slow
 def test_kept_logs_hold_the_rows_trials(recording: Path, tmp_path: Path) -> None:
     point = Scenario("k", seeds=(2,), initial_errors=((0.0, 0.01, 0.0),))
     rows = evaluate([recording], [point], controllers=("pf", "kanayama"), keep_logs=tmp_path)

@@ -45,6 +45,7 @@ def same(a: can.Message, b: can.Message) -> bool:
     return all(getattr(a, k) == getattr(b, k) for k in ATTRS) and type(a.data) is type(b.data)
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                                  HealthCheck.function_scoped_fixture])
 @given(frames=st.lists(frames_st(), max_size=40))

@@ -124,6 +124,7 @@ def test_a_long_command_delay_is_predicted_away(tmp_path: Path) -> None:
     assert max_e_y(log) < 0.008
 
 
+@pytest.mark.slow
 def test_a_lagging_chair_comes_to_rest_on_the_start(turns: Path) -> None:
     outcome, log = recover(turns, LAGGING)
     assert outcome.outcome == COMPLETED and outcome.jumps == 2 and outcome.rested
@@ -137,7 +138,7 @@ def test_a_lagging_chair_comes_to_rest_on_the_start(turns: Path) -> None:
     # (v²/2A), or the zero command comes late (1.0 cm past the start without it in the end
     # prediction, 1.35 cm with the plan and ramps unaware of it too)
     pytest.param(ChairDynamics(motor_lag=0.01, delay=0.03, max_wheel_accel=0.5),
-                 "line_spin_line", 0.008, id="weak-in-acceleration"),
+                 "line_spin_line", 0.008, id="weak-in-acceleration", marks=pytest.mark.slow),
     # the remaining distance is of the pose a delay ahead, so the coast adds no travel during
     # the delay, and the zero command goes at the step whose predicted rest is nearest the
     # start (end_tolerance), not the first within rest_distance: 1.0 mm from the start, 3.8 mm
@@ -149,7 +150,7 @@ def test_a_lagging_chair_comes_to_rest_on_the_start(turns: Path) -> None:
     # faster than jump_speed when its predicted rest reaches the start and rolls on (0.79 cm)
     pytest.param(ChairDynamics(motor_lag=0.38, motor_lag_left=0.41, delay=0.04,
                                max_wheel_accel=3.0),
-                 "line_spin_line", 0.005, id="sluggish"),
+                 "line_spin_line", 0.005, id="sluggish", marks=pytest.mark.slow),
 ])
 def test_the_chair_comes_to_rest_on_the_start(tmp_path: Path, chair: ChairDynamics,
                                               script: str, within: float) -> None:
@@ -342,6 +343,7 @@ def kicked(path: Path, tubes: tuple[Tube, ...], offset: float) -> str:
     return pushed(path, tubes, offset, lambda out: any(e.kind == "jump" for e in out.events))
 
 
+@pytest.mark.slow
 def test_a_chair_off_a_waived_start_by_more_than_its_tube_aborts(
         curled: tuple[Path, tuple[Tube, ...]]) -> None:
     """Where ``check`` waived the uniqueness bound next to a fixed point, it certified the

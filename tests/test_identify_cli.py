@@ -68,7 +68,8 @@ def drive(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return {"rec": rec, "run": run, "folder": folder}
 
 
-@pytest.mark.parametrize("kind", ["rec", pytest.param("run", marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["rec", "run"])
 def test_from_a_raw_recording_and_a_run_log(
     drive: dict[str, Path], kind: str, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -177,6 +177,7 @@ def test_pure_pursuit_follows_a_line_either_way(sigma: int, start: float) -> Non
     assert np.all(np.hypot(res.nu, 0.25 * res.omega) <= 0.5 + 1e-12)
 
 
+@pytest.mark.slow
 def test_pure_pursuit_rotates_in_place_when_facing_away() -> None:
     res = run(PurePursuit(), LINE, (1.0, 0.0, 2.5), t_end=3.0, r0=None)
     assert res.law[0] == Law.ROTATE and res.nu[0] == 0.0

@@ -245,6 +245,7 @@ def test_sim_ends_cleanly_on_signals(tmp_path: Path, sig: int, code: int, said: 
     assert not log.recovered and len(log.truth) >= 20
 
 
+@pytest.mark.slow
 def test_wait_for_line_loses_no_line() -> None:
     """Lines a call reads past its match are the next call's: every one comes, in order."""
     # the process is still writing while lines are read: readers started per call would race
