@@ -140,7 +140,8 @@ class Settings:
     wheel_lag: FloatArray
     wheel_accel: FloatArray
     weak_lag: Real
-    weak_accel: Real
+    weak_decel: Real
+    end_brake: Real
     drive_lag: FloatArray
     drive_accel: FloatArray
     drive_tau: FloatArray
@@ -165,9 +166,15 @@ class Settings:
         wheels = [c.chair for c in configs]
         columns["wheel_lag"] = np.array([c.lags for c in wheels], dtype=np.float64).T
         columns["wheel_accel"] = np.array([c.accels for c in wheels], dtype=np.float64).T
-        weaker = [c.weaker() for c in wheels]
+        weaker = [c.chair.weaker() for c in configs]
         columns["weak_lag"] = np.array([c.motor_lag for c in weaker], dtype=np.float64)
-        columns["weak_accel"] = np.array([c.max_wheel_accel for c in weaker], dtype=np.float64)
+        columns["weak_decel"] = np.array([c.max_wheel_accel * g.geometry.wheel_radius
+                                          for c, g in zip(weaker, configs, strict=True)])
+        # the braking at k_mov_min (planner.motion_coast of each trial, without the delay:
+        # the pose is a delay ahead): the ramp ends where a stop command lands the chair on
+        # the fixed point
+        columns["end_brake"] = coast(columns["k_mov_min"], columns["weak_lag"], 0.0,
+                                     columns["weak_decel"])
         lag, accel = _drives(columns)
         tau = np.where(lag > 0.0, lag, 1.0)  # a lag of 0: no lag (see _drive)
         columns.update(drive_lag=lag, drive_accel=accel, drive_tau=tau, drive_knee=accel * tau)
@@ -713,11 +720,8 @@ class RecoveryEngine:
         before = (c["px"][ids], c["py"][ids], c["pphi"][ids])
         speed = ew.select(moving, measured_speed(q, before, ew.select(moving, t - t_prev, 1.0),
                                                  s.b_phi), math.inf)
-        # of the previous step's r (or the leg's start), less the braking at k_mov_min: the
-        # ramp ends where a stop command lands the chair on the fixed point (r is of the pose
-        # a delay ahead, where the command acts: no travel during the delay is added)
-        remaining = c["remaining"][ids] - coast(s.k_mov_min, s.weak_lag, 0.0,
-                                                s.weak_accel * s.wheel_radius)
+        # of the previous step's r (or the leg's start), less the braking at k_mov_min
+        remaining = c["remaining"][ids] - s.end_brake
         ramped = ew.negate(self._flags["ramping"][ids]) & (remaining < s.ramp_distance)
         self._flags["ramping"][ids] = self._flags["ramping"][ids] | ramped
         ramps = k_mov_at(remaining, t - c["leg_start"][ids], s.k_mov, s)
@@ -729,8 +733,7 @@ class RecoveryEngine:
         braking ends on the start (:func:`~sirius_cli.dynamics.coasting_speed` of the distance
         left, not below ``k_mov_min``): a sluggish chair's coast outgrows the ramp's stop, and
         would carry it past the start before it is slow enough to end (m/s; inf elsewhere)."""
-        reach = coasting_speed(self._cols["remaining"][ids], s.weak_lag,
-                               s.weak_accel * s.wheel_radius)
+        reach = coasting_speed(self._cols["remaining"][ids], s.weak_lag, s.weak_decel)
         return ew.select(legs == self.legs - 1, ew.maximum(reach, s.k_mov_min), math.inf)
 
     def _follow(self, ids: Rows, legs: Rows, s: Settings, t: Real, q: Poses,
