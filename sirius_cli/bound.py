@@ -115,6 +115,7 @@ BOUND_WHEEL_SPEED = "wheel_speed"
 
 KIND_STOP = "stop"
 KIND_STANDSTILL = "standstill"
+KIND_NEAR_STOP = "near_stop"
 KIND_FIXED_POINT = "fixed_point"
 KIND_CURVATURE_JUMP = "curvature_jump"
 
@@ -959,11 +960,12 @@ def _sample_pose(model: PathModel, index: int) -> tuple[Pose, int, float]:
 
 
 def boundary_points(model: PathModel) -> list[SingularPoint]:
-    """Labelled stops, and unlabelled standstills where the path model split, in time order."""
+    """Labelled stops, and where the path model split without a label — unlabelled
+    standstills, and near stops (:func:`sirius_cli.path.near_stops`) — in time order."""
     indices = dict.fromkeys(np.flatnonzero(model.samples.stop).tolist(), KIND_STOP)
     for before, after in zip(model.pieces, model.pieces[1:], strict=False):
-        if after.first_sample > before.last_sample:
-            indices.setdefault(after.first_sample, KIND_STANDSTILL)
+        kind = KIND_STANDSTILL if after.first_sample > before.last_sample else KIND_NEAR_STOP
+        indices.setdefault(after.first_sample, kind)
     points = []
     for index in sorted(indices):
         pose, piece, r = _sample_pose(model, index)

@@ -39,6 +39,7 @@ from bisect import bisect_right
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from itertools import pairwise
 from typing import NamedTuple
 
 import numpy as np
@@ -49,6 +50,7 @@ from sirius_cli.config import RobotGeometry
 from sirius_cli.elementwise import R
 from sirius_cli.errors import BadInputError
 from sirius_cli.kinematics import arc_step, body_speeds
+from sirius_cli.odometry import windowed_speeds
 from sirius_cli.records import EncoderSample
 from sirius_cli.samples import SampleColumns
 from sirius_cli.spline import not_a_knot_coefficients
@@ -828,6 +830,66 @@ def piece_bounds(samples: Samples) -> list[tuple[int, int]]:
     return bounds
 
 
+NEAR_STOP_SPEED = 0.25
+"""rad/s of wheel-space speed ‖(θ̇_R, θ̇_L)‖ (the metric of the knots): a sample interval
+slower than this (each wheel under 4 cm/s at the rim of a 0.165 m wheel) may be a *near
+stop* (:func:`near_stops`). Measured on chairs with motor lags up to 0.5 s: the pauses
+of the sample drives that the stillness rule did not label cross 0.09–0.16 rad/s; the
+slowest interval of their ordinary driving, 0.57 rad/s."""
+
+
+def near_stops(t: FloatArray, theta: FloatArray, bounds: Sequence[tuple[int, int]],
+               limit: float = NEAR_STOP_SPEED) -> list[int]:
+    """The samples at which the pieces ``bounds`` (:func:`piece_bounds`) are cut at *near
+    stops*, in order.
+
+    A sluggish chair (a motor lag of 0.4 s) braking from a walk still creeps a few mm/s two
+    seconds after the joystick was released, more than the decimator's stillness rule
+    (``still_counts`` in ``stop_time``) lets through: when the user then turns on the spot,
+    the stop is not labelled and the piece runs on through a corner — straight line into a
+    pivot, crossed at a few mm/s — that no projection is unique around (paper section 4).
+    What the chair did there is a stop: the slowest interval of such a stretch, below
+    ``limit`` (:data:`NEAR_STOP_SPEED`; 0 finds none) and slower than both its neighbours
+    (the interval in which the motion turned), is cut at its first sample, which ends one
+    piece and begins the next as a labelled stop does. The corner then lies at the next
+    piece's start, where the recovery arrives at a fixed point below ``jump_speed``
+    (``docs/fixed_points.md``, "Near stops").
+
+    ``t``: the recording's sample times, s; ``theta``: its wheel angles (rows (θ_R, θ_L)),
+    rad. Each part of a piece keeps at least two intervals. Speeds are measured over at
+    least :data:`~sirius_cli.odometry.SPEED_WINDOW` (a burst of frames is no standstill).
+    """
+    speed = np.hypot(windowed_speeds(t, theta[:, 0]), windowed_speeds(t, theta[:, 1]))
+    slow = np.nan_to_num(speed, nan=np.inf)  # ‖θ̇‖ of each interval, over one window
+    inner = slow[1:-1]
+    least = (inner < limit) & (inner <= slow[:-2]) & (inner < slow[2:])
+    firsts = [first for first, _ in bounds]
+    cuts: list[int] = []
+    for k in (np.flatnonzero(least) + 1).tolist():  # interval k → k + 1, a few at most
+        piece = bisect_right(firsts, k) - 1
+        if piece < 0:
+            continue
+        first, last = bounds[piece]
+        if first + 2 <= k <= last - 2 and (not cuts or k - cuts[-1] >= 2):
+            cuts.append(k)
+    return cuts
+
+
+def split_near_stops(bounds: list[tuple[int, int]], t: FloatArray, theta: FloatArray,
+                     limit: float = NEAR_STOP_SPEED) -> list[tuple[int, int]]:
+    """``bounds`` (:func:`piece_bounds`) with the pieces also cut at their near stops
+    (:func:`near_stops` below ``limit``, rad/s; 0 cuts nowhere); the cut sample ends one
+    piece and begins the next."""
+    cuts = near_stops(t, theta, bounds, limit)
+    if not cuts:
+        return bounds
+    out: list[tuple[int, int]] = []
+    for first, last in bounds:
+        inside = [k for k in cuts if first < k < last]
+        out += list(pairwise([first, *inside, last]))
+    return out
+
+
 SHORT_END = 0.25
 """An end interval shorter than this fraction of the piece's median is merged inward."""
 
@@ -884,6 +946,7 @@ def build_path(
     geometry: RobotGeometry,
     start_pose: Pose = (0.0, 0.0, 0.0),
     source: str = "recording",
+    near_stop_speed: float = NEAR_STOP_SPEED,
 ) -> PathModel:
     """Build the path model of a recording (docs/design.md §5).
 
@@ -898,6 +961,10 @@ def build_path(
         Pose (X, Y, φ) of the chair at the first sample, m, m, rad.
     source
         Name used in error messages (usually the file name).
+    near_stop_speed
+        rad/s of wheel-space speed below which a sample interval may be a near stop, where
+        the path is also split (:func:`near_stops`); 0 splits only at labelled stops and
+        zero-length intervals.
 
     Raises
     ------
@@ -909,7 +976,7 @@ def build_path(
     counts = np.column_stack((columns.n_right, columns.n_left)).astype(np.float64)
     theta = (counts - counts[0]) / geometry.counts_per_rad
     times = columns.t
-    bounds = piece_bounds(columns)
+    bounds = split_near_stops(piece_bounds(columns), times, theta, near_stop_speed)
     if not bounds:
         raise BadInputError(f"{source}: the wheels never moved; there is no path to follow")
     pieces: list[Piece] = []

@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 from sirius_cli.bound import (
     KIND_CURVATURE_JUMP,
     KIND_FIXED_POINT,
+    KIND_NEAR_STOP,
     KIND_STANDSTILL,
     KIND_STOP,
     CheckReport,
@@ -78,6 +79,7 @@ SPOT_TURN_LENGTH: Final = 0.01
 _SINGULAR_STYLE: Final = {
     KIND_STOP: ("o", "stop (labelled)"),
     KIND_STANDSTILL: ("s", "standstill (unlabelled)"),
+    KIND_NEAR_STOP: ("v", "near stop (unlabelled)"),
     KIND_FIXED_POINT: ("D", "fixed point inside a piece"),
     KIND_CURVATURE_JUMP: ("X", "curvature jump"),
 }

@@ -6,12 +6,15 @@ import dataclasses
 import json
 import math
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
+from sirius_cli.batch import evaluate
 from sirius_cli.bound import (
     BOUND_FIXED_POINT,
     BOUND_SIMPLIFIED,
@@ -19,6 +22,7 @@ from sirius_cli.bound import (
     BOUND_WHEEL_SPEED,
     KIND_CURVATURE_JUMP,
     KIND_FIXED_POINT,
+    KIND_NEAR_STOP,
     KIND_STANDSTILL,
     KIND_STOP,
     SIDE_END,
@@ -46,6 +50,7 @@ from sirius_cli.bound import (
     uniqueness_margin,
 )
 from sirius_cli.config import (
+    ChairDynamics,
     Decimation,
     Gains,
     Limits,
@@ -54,11 +59,15 @@ from sirius_cli.config import (
     SiriusConfig,
 )
 from sirius_cli.decimate import decimate
+from sirius_cli.logs import read_recording
 from sirius_cli.path import PathModel, build_path
 from sirius_cli.planner import braking_creep
+from sirius_cli.recorder import Recorder, record_sim
 from sirius_cli.records import EncoderSample
 from sirius_cli.recovery import ramp_down, ramp_up
+from sirius_cli.scenarios import Scenario
 from sirius_drivers import wrap_int32
+from sirius_drivers.script import load_script
 
 EPS, DELTA, KPHI = 0.1, 2.0, 0.25
 SETTINGS = CheckSettings()
@@ -415,9 +424,24 @@ def test_line_into_turn_without_stop_fails() -> None:
     assert any(v.bound == BOUND_UNIQUENESS and v.r_end < 195 for v in report.violations)
 
 
-def test_reversal_without_stop_is_a_fixed_point() -> None:
-    """Forward, a pause shorter than the stop time, back: u_des = 0 inside one piece."""
-    _, report = check([(5.0, line(2.0)), (0.3, pause()), (5.0, line(-1.0))])
+def test_reversal_without_stop_is_a_near_stop() -> None:
+    """Forward, a pause shorter than the stop time, back: not labelled, but the slow interval
+    of the reversal is a near stop; the path splits there and may be recovered."""
+    model, report = check([(5.0, line(2.0)), (0.3, pause()), (5.0, line(-1.0))])
+    assert report.ok, report.violations
+    assert len(report.pieces) == 2
+    (point,) = [p for p in report.singular_points if p.kind == KIND_NEAR_STOP]
+    assert not point.labelled
+    assert point.index == model.pieces[1].first_sample == model.pieces[0].last_sample
+    assert_allclose(point.pose, (2.0, 0.0, 0.0), atol=0.011)  # within one sample (1 cm)
+    assert_allclose(point.t, 5.0, atol=0.1)
+
+
+def test_reversal_without_near_stops_is_a_fixed_point() -> None:
+    """The same drive with near stops off: u_des = 0 inside one piece, refused."""
+    model = build_path(drive([(5.0, line(2.0)), (0.3, pause()), (5.0, line(-1.0))]), GEOMETRY,
+                       near_stop_speed=0.0)
+    report = check_path(model, SETTINGS)
     assert len(report.pieces) == 1
     cusps = [p for p in report.singular_points if p.kind == KIND_FIXED_POINT]
     assert len(cusps) == 1
@@ -702,8 +726,9 @@ def test_line_into_turn_mid_piece_is_not_waived() -> None:
 
 
 def test_sharp_clothoid_mid_piece_is_refused() -> None:
-    """K' = 400 m⁻² (five times the simplified bound at K = 0) in the middle of a piece."""
-    segments = [(3.0, line(1.0)), (1.0, clothoid(400.0, 4.0)), (3.0, arc(0.25, 1.0)),
+    """K' = 400 m⁻² (five times the simplified bound at K = 0) in the middle of a piece,
+    driven on at the speed of the line (1 cm in 30 ms: no near stop)."""
+    segments = [(3.0, line(1.0)), (0.03, clothoid(400.0, 4.0)), (3.0, arc(0.25, 1.0)),
                 (1.0, pause()), (3.0, line(1.0))]
     _, report = check(segments)
     assert not report.ok
@@ -757,3 +782,51 @@ def test_waivers_in_the_json_report() -> None:
     assert first["leaving_error"] == SETTINGS.leaving_error
     assert first["violation"]["bound"] in {"simplified", "eq13", "uniqueness"}
     assert data["settings"]["neighbourhood_end"] == SETTINGS.neighbourhood_end
+
+
+# -- a sluggish chair's pauses: near stops --------------------------------------------------------
+
+SLUGGISH = {"motor_tau": 0.4, "motor_tau_left": 0.45, "delay": 0.04, "max_wheel_accel": 15.0,
+            "max_wheel_accel_left": 18.0}
+"""A simulated chair whose motors lag 0.4 / 0.45 s: two seconds after the joystick is released
+it still creeps, and the bathroom drive's pauses are not labelled as stops."""
+SLUGGISH_TABLE = ChairDynamics(motor_lag=0.4, motor_lag_left=0.45, delay=0.04,
+                               max_wheel_accel=15.0, max_wheel_accel_left=18.0)
+BATHROOM = Path(__file__).resolve().parents[1] / "sample_logs" / "bathroom.toml"
+
+
+def sluggish_bathroom(tmp_path: Path) -> tuple[Path, SiriusConfig]:
+    config = dataclasses.replace(SiriusConfig(), chair=SLUGGISH_TABLE)
+    target = tmp_path / "bathroom.mcap"
+    with Recorder(target, config) as recorder:
+        record_sim(load_script(BATHROOM), recorder, seed=1, **SLUGGISH)
+    return target, config
+
+
+def test_a_sluggish_chairs_unlabelled_pauses_are_near_stops(tmp_path: Path) -> None:
+    """Through the door, a pause the chair creeps through, a turn on the spot: the line runs
+    into the pivot inside one piece and is refused, unless the pause is a near stop."""
+    target, config = sluggish_bathroom(tmp_path)
+    samples = read_recording(target).samples
+    settings = CheckSettings.from_config(config)
+    unsplit = check_path(build_path(samples, config.geometry, near_stop_speed=0.0), settings)
+    assert not unsplit.ok
+    assert any(v.bound == BOUND_UNIQUENESS for v in unsplit.violations)
+    report = check_path(build_path(samples, config.geometry), settings)
+    assert report.ok, report.violations
+    assert KIND_NEAR_STOP in kinds(report)
+
+
+@pytest.mark.slow
+def test_a_sluggish_chair_recovers_through_its_near_stops(tmp_path: Path) -> None:
+    target, config = sluggish_bathroom(tmp_path)
+    chair = {f"chair.{k}": v for k, v in SLUGGISH.items()}
+    model = {f"model.{f.name}": getattr(SLUGGISH_TABLE, f.name)
+             for f in dataclasses.fields(SLUGGISH_TABLE)}
+    trial = Scenario("sluggish", axes=tuple((k, (v,)) for k, v in (chair | model).items()),
+                     seeds=(1,))
+    (row,) = evaluate([target], [trial], controllers=("pf",), config=config)
+    assert row.outcome == "completed", row.reason
+    pieces = build_path(read_recording(target).samples, config.geometry).pieces
+    assert row.jumps == len(pieces) - 1 == 2  # through the near stop as at the labelled one
+    assert row.end_distance_true < 0.01

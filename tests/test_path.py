@@ -163,6 +163,52 @@ def test_zero_length_intervals_split_pieces() -> None:
     assert_allclose(path.pieces[0].end_pose, path.pieces[1].pose(0.0), atol=1e-12)
 
 
+def creep_then_turn(pause: float, dt: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """Times and wheel angles (rows θ_R, θ_L) of a line at 2 rad/s per wheel, one slow
+    interval of ``pause`` s (each wheel 0.01 rad: a sluggish chair's creep), a turn on the
+    spot at 2 rad/s: the decimated samples of a stop the stillness rule did not label."""
+    forward = [(k * 0.1, k * 0.1) for k in range(8)]
+    creep = forward[-1][0] + 0.01
+    turn = [(creep + k * 0.1, creep - k * 0.1) for k in range(8)]
+    theta = np.array([*forward, *turn])
+    steps = [dt] * (len(forward) - 1) + [pause] + [dt] * (len(turn) - 1)
+    return np.concatenate(([0.0], np.cumsum(steps))), theta
+
+
+def test_a_slow_interval_between_a_line_and_a_turn_is_a_near_stop() -> None:
+    t, theta = creep_then_turn(pause=0.8)  # 0.014 / 0.8 = 0.018 rad/s
+    assert path_module.near_stops(t, theta, [(0, len(t) - 1)]) == [7]
+    assert path_module.split_near_stops([(0, 15)], t, theta) == [(0, 7), (7, 15)]
+    assert path_module.near_stops(t, theta, [(0, len(t) - 1)], limit=0.0) == []
+
+
+def test_ordinary_driving_and_bursts_are_no_near_stops() -> None:
+    t, theta = creep_then_turn(pause=0.05)  # the creep at 0.28 rad/s, above the limit
+    assert path_module.near_stops(t, theta, [(0, len(t) - 1)]) == []
+    burst = t.copy()
+    burst[8:] -= 0.05  # two frames in one burst: no time passed, no speed told
+    assert path_module.near_stops(burst, theta, [(0, len(t) - 1)]) == []
+
+
+def test_a_near_stop_leaves_two_intervals_each_side() -> None:
+    t, theta = creep_then_turn(pause=0.8)
+    assert path_module.near_stops(t, theta, [(6, 15)]) == []  # one interval before the cut
+    assert path_module.near_stops(t, theta, [(5, 15)]) == [7]
+    assert path_module.near_stops(t, theta, [(0, 9)]) == [7]
+    assert path_module.near_stops(t, theta, [(0, 8)]) == []
+
+
+def test_a_near_stop_splits_the_path_model_at_a_shared_sample() -> None:
+    t, theta = creep_then_turn(pause=0.8)
+    c = GEOMETRY.counts_per_rad
+    s = [EncoderSample(float(tk), round(r * c), round(l_ * c))
+         for tk, (r, l_) in zip(t, theta, strict=True)]
+    path = build_path(s, GEOMETRY)
+    assert [(p.first_sample, p.last_sample) for p in path.pieces] == [(0, 7), (7, 15)]
+    assert_allclose(path.pieces[0].end_pose, path.pieces[1].start_pose, atol=1e-12)
+    assert len(build_path(s, GEOMETRY, near_stop_speed=0.0).pieces) == 1
+
+
 def test_stop_sample_with_same_counts_is_a_zero_length_interval() -> None:
     s = [EncoderSample(0, 0, 0), EncoderSample(1, 400, 400), EncoderSample(2, 400, 400, True),
          EncoderSample(3, 800, 800)]
