@@ -151,6 +151,9 @@ class Source:
     tubes: tuple[Tube, ...] = ()
     """Its leaving tubes (:attr:`sirius_cli.bound.CheckReport.tubes`, with the batch's
     settings, as its refusal): the supervisor holds every trial to them."""
+    rest: Pose | None = None
+    """The odometry's pose at its last reading (:func:`sirius_cli.trial.rest_pose`), where
+    every trial's odometry starts."""
 
     def model(self) -> PathModel:
         """Its path model (built the same way as :func:`load_path` builds it)."""
@@ -274,7 +277,7 @@ def run_trial(chunk: Chunk, spec: TrialSpec, model: PathModel, reference: PathRe
         chair = spec.point.chair_params(chunk.config.chair)
         plan = plan_trial(model, config, make_controller(spec.controller, config.gains),
                           spec.point.initial_error, chair, spec.point.seed,
-                          chunk.source.true_end, chunk.source.tubes)
+                          chunk.source.true_end, chunk.source.tubes, chunk.source.rest)
         if chunk.log_dir is None:
             return _finish(spec, chunk.source, plan, TrialLog(), reference, codec)
         path = _log_path(chunk.log_dir, chunk.source, spec)
@@ -321,7 +324,7 @@ def _fleet_trial(chunk: Chunk, spec: TrialSpec, model: PathModel) -> FleetTrial 
         config = trial_config(chunk.config, chunk.source.geometry, spec.point)
         chair = spec.point.chair_params(chunk.config.chair)
         start, chair_start = start_poses(model, spec.point.initial_error,
-                                         chunk.source.true_end)
+                                         chunk.source.true_end, chunk.source.rest)
     except Exception as exc:  # the per-trial loop words the error row
         logger.debug("trial %d runs in the per-trial loop: %s", spec.index, exc)
         return None
@@ -392,7 +395,8 @@ def load_sources(
         except BadInputError as exc:
             refusal = str(exc)
         sources.append(Source(str(path), file_sha256(path), loaded.recording.samples,
-                              loaded.config.geometry, refusal, loaded.true_end, tubes))
+                              loaded.config.geometry, refusal, loaded.true_end, tubes,
+                              loaded.rest))
     return sources
 
 

@@ -185,6 +185,12 @@ class Decimator:
         self._last_kept = False
         return None
 
+    @property
+    def last_reading(self) -> tuple[float, int, int] | None:
+        """(t s, N_R, N_L) of the last pushed reading, unwrapped, kept or not; None before
+        the first."""
+        return self._last
+
     def finish(self) -> EncoderSample | None:
         """End of the stream: the last pushed sample if it was not kept and the stream does
         not end inside a labelled stop, else ``None``."""

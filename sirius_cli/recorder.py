@@ -81,7 +81,7 @@ from sirius_cli.errors import BadInputError, BusError, FileFormatError, FrameErr
 from sirius_cli.logs import FLUSH_INTERVAL_S, RecordingWriter
 from sirius_cli.outputs import probe
 from sirius_cli.path import build_path
-from sirius_cli.records import SIM_END_POSE, EncoderSample, TruthPose
+from sirius_cli.records import REST_COUNTS, SIM_END_POSE, EncoderSample, TruthPose
 from sirius_drivers.codec import ChairCodec, ChairStatus
 from sirius_drivers.driving import drive_frames
 from sirius_drivers.script import CommandSeries, DriveScript, script_commands
@@ -568,7 +568,10 @@ class Recorder:
         last = self._decimator.finish()
         if last is not None:
             self._keep(last)
-        writer.update_meta({**self._late_meta, "stats": self.stats.to_dict(), "end": end})
+        rest = self._decimator.last_reading
+        at_rest = {} if rest is None else {REST_COUNTS: [rest[1], rest[2]]}
+        writer.update_meta({**self._late_meta, **at_rest, "stats": self.stats.to_dict(),
+                            "end": end})
         _add_foxglove_path(writer, self.config)
         writer.close()
 

@@ -14,6 +14,14 @@ SIM_END_POSE = "sim_end_pose"
 pose at its end, [x m, y m, φ rad], which the recording's odometry only estimates (wheel
 radii differ, wheels slip). A simulated replay starts the chair there."""
 
+REST_COUNTS = "rest_counts"
+"""Metadata key (``sirius.recording``): the unwrapped encoder counts [N_R, N_L] of the last
+reading before the recording closed — where the chair stood, after the creep that a stop
+label folds in (up to ``still_counts`` per wheel, and any reading after it that the Δ_max rule
+did not keep). The replay's odometry starts from the pose those counts give, not from the
+last sample's (:func:`sirius_cli.trial.rest_pose`): on a chair whose motors differ that creep
+turns it by up to a few mrad, which a 15 m recovery would carry to a centimetre at the start."""
+
 
 @dataclass(frozen=True, slots=True)
 class EncoderSample:

@@ -16,15 +16,15 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from sirius_cli.bound import CheckReport, CheckSettings, Tube, check_path
-from sirius_cli.config import Gains, RobotGeometry, SiriusConfig
+from sirius_cli.config import Decimation, Gains, RobotGeometry, SiriusConfig
 from sirius_cli.control import Controller, PathFollower
 from sirius_cli.engine import Recovery
 from sirius_cli.errors import BadInputError
-from sirius_cli.kinematics import offset_pose
+from sirius_cli.kinematics import arc_step, body_speeds, offset_pose
 from sirius_cli.logs import Recording, RunLogWriter, read_recording, recording_geometry
 from sirius_cli.path import PathModel, build_path
 from sirius_cli.peers import Kanayama, KanayamaGains, PurePursuit, PursuitParams
-from sirius_cli.records import SIM_END_POSE, Event, ReplayState, TruthPose
+from sirius_cli.records import REST_COUNTS, SIM_END_POSE, Event, ReplayState, TruthPose
 from sirius_cli.replay import Reading, ReplayOutcome, ReplaySink, run_link
 from sirius_cli.samples import SampleColumns
 from sirius_drivers.chair import ChairParams
@@ -82,6 +82,11 @@ class LoadedPath:
         """Where a simulated chair truly stood at the recording's end (:func:`true_end`)."""
         return true_end(self.recording.meta)
 
+    @property
+    def rest(self) -> Pose | None:
+        """Where the odometry puts the chair when the recording closed (:func:`rest_pose`)."""
+        return rest_pose(self.model, self.recording.meta)
+
 
 def true_end(meta: Mapping[str, object]) -> Pose | None:
     """The true end pose a recording of the simulated chair carries (``sim_end_pose``: x m,
@@ -94,6 +99,41 @@ def true_end(meta: Mapping[str, object]) -> Pose | None:
                for v in value):
         return None
     return float(value[0]), float(value[1]), float(value[2])
+
+
+def rest_pose(model: PathModel, meta: Mapping[str, object]) -> Pose | None:
+    """The pose at the recording's last encoder reading (``rest_counts``,
+    :data:`~sirius_cli.records.REST_COUNTS`): the path's end pose moved on by the wheels'
+    turns since the last sample of its last piece, exactly along the arc
+    (:func:`~sirius_cli.kinematics.arc_step`), m, m, rad. The replay's odometry starts
+    there: the creep a stop folds in turns an uneven chair a little, and over a long
+    recovery that heading is the distance from the start it comes to rest at.
+
+    None — the path's end pose stands for it — for an older file, a value that is not two
+    integers, or counts that the recorder would have kept as a sample ((ΔN_R)² + (ΔN_L)² ≥
+    the recording's Δ_max from its last sample: not this recording's rest).
+    """
+    value = meta.get(REST_COUNTS)
+    if (not isinstance(value, list | tuple) or len(value) != 2
+            or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)):
+        return None
+    columns, last = model.samples, model.pieces[-1].last_sample
+    turned = (int(value[0]) - int(columns.n_right[last]), int(value[1]) - int(columns.n_left[last]))
+    final = (int(value[0]) - int(columns.n_right[-1]), int(value[1]) - int(columns.n_left[-1]))
+    if final[0] ** 2 + final[1] ** 2 >= _delta_max(meta):
+        return None
+    g = model.geometry
+    ds, dphi = body_speeds(turned[0] / g.counts_per_rad, turned[1] / g.counts_per_rad,
+                           g.wheel_radius, g.half_track)
+    return arc_step(*model.end_pose, ds, dphi)
+
+
+def _delta_max(meta: Mapping[str, object]) -> int:
+    """The recording's Δ_max (counts², its ``decimation`` metadata; the default if absent)."""
+    decimation = meta.get("decimation")
+    value = decimation.get("delta_max") if isinstance(decimation, Mapping) else None
+    ok = isinstance(value, int) and not isinstance(value, bool) and value > 0
+    return value if ok and isinstance(value, int) else Decimation().delta_max
 
 
 def load_path(path: Path, config: SiriusConfig) -> LoadedPath:
@@ -136,11 +176,12 @@ class TrialPlan:
 
 
 def start_poses(model: PathModel, initial_error: Pose = (0.0, 0.0, 0.0),
-                true_end: Pose | None = None) -> tuple[Pose, Pose]:
+                true_end: Pose | None = None, rest: Pose | None = None) -> tuple[Pose, Pose]:
     """(odometry start, simulated chair's true start) of a trial (:func:`plan_trial`): the
-    recorded end pose ⊕ ``initial_error``, and where the chair truly ended ⊕ the same error
-    (the recorded end when ``true_end`` is not known)."""
-    start = offset_pose(model.end_pose, initial_error)
+    pose at the recording's rest (:func:`rest_pose`; the recorded end pose when ``rest`` is
+    None) ⊕ ``initial_error``, and where the chair truly ended ⊕ the same error (the
+    odometry start when ``true_end`` is not known)."""
+    start = offset_pose(model.end_pose if rest is None else rest, initial_error)
     return start, start if true_end is None else offset_pose(true_end, initial_error)
 
 
@@ -153,6 +194,7 @@ def plan_trial(
     seed: int | None = None,
     true_end: Pose | None = None,
     tubes: Sequence[Tube] = (),
+    rest: Pose | None = None,
 ) -> TrialPlan:
     """The recovery of ``model`` from its end pose ⊕ ``initial_error`` (e_x, e_y m; e_φ rad).
 
@@ -161,9 +203,11 @@ def plan_trial(
     end of the recording (:func:`true_end`), when known; it starts there ⊕ the error, while
     the odometry starts from the recorded end pose, as on a real chair. ``tubes``: where
     ``sirius check`` certified a leg's start only for small errors (:attr:`CheckReport.tubes`),
-    which the supervisor then holds the recovery to.
+    which the supervisor then holds the recovery to. ``rest``: the odometry's pose at the
+    recording's last reading (:func:`rest_pose`), where the odometry starts (the path's
+    end pose when None).
     """
-    start, chair_start = start_poses(model, initial_error, true_end)
+    start, chair_start = start_poses(model, initial_error, true_end, rest)
     params = chair or ChairParams.from_dynamics(config.chair)
     options = SimOptions(clock="sim", seed=seed, pose=chair_start, params=params,
                          geometry=config.geometry, layout=config.can)

@@ -40,7 +40,7 @@ from sirius_cli.recorder import (
     record_log,
     record_sim,
 )
-from sirius_cli.records import EncoderSample, TruthPose
+from sirius_cli.records import REST_COUNTS, EncoderSample, TruthPose
 from sirius_cli.samples import SampleColumns
 from sirius_drivers.codec import ChairCodec, ChairStatus, default_dbc_path, wrap_int32
 from sirius_drivers.script import load_script, parse_script, sample_script
@@ -117,6 +117,31 @@ def test_metadata_is_what_check_and_later_readers_need(tmp_path: Path) -> None:
     assert meta["bus"]["interface"] == "virtual" and meta["end"] == END_STREAM
     assert meta["stats"]["samples"] > 10 and meta["start_time"].startswith("2023-11-14")
     assert meta["start_time_ns"] == 1_700_000_000_000_000_000
+
+
+def test_the_counts_the_chair_rests_at_are_stored_when_the_stream_ends_in_a_stop(
+        tmp_path: Path) -> None:
+    """A stream that ends inside a labelled stop ends on the stop; the creep after the label
+    (here 20 and 5 counts, within the still tolerance) is not a sample, but its counts are
+    the recording's rest (unwrapped, as the samples are)."""
+    t, right, left = counts_drive()
+    for k in range(1, 91):  # 0.6 s still (the stop is labelled), 0.2 s of creep, 0.1 s still
+        t.append(t[-1] + 0.01)
+        creeping = 60 < k <= 80
+        right.append(right[-1] + (1 if creeping else 0))
+        left.append(left[-1] + (1 if creeping and k <= 65 else 0))
+    record(tmp_path / "r.mcap", encoder_frames(t, right, left))
+    got = read_recording(tmp_path / "r.mcap")
+    assert got.meta[REST_COUNTS] == [right[-1], left[-1]]
+    last = (int(got.samples.n_right[-1]), int(got.samples.n_left[-1]))
+    assert last != (right[-1], left[-1]) and bool(got.samples.stop[-1])
+
+
+def test_the_rest_of_a_stream_that_ends_moving_is_its_last_sample(tmp_path: Path) -> None:
+    t, right, left = counts_drive()
+    record(tmp_path / "r.mcap", encoder_frames(t, right, left))
+    got = read_recording(tmp_path / "r.mcap")
+    assert got.meta[REST_COUNTS] == [int(got.samples.n_right[-1]), int(got.samples.n_left[-1])]
 
 
 def test_distance_is_the_path_length(tmp_path: Path) -> None:

@@ -143,7 +143,7 @@ def replay(request: ReplayRequest) -> ReplayReport:
     request = replace(request, config=config)
     report = refuse_failing(model, config, str(request.recording), request.force)
     plan = plan_trial(model, config, PathFollower(config.gains), request.initial_error,
-                      request.chair, request.seed, loaded.true_end, report.tubes)
+                      request.chair, request.seed, loaded.true_end, report.tubes, loaded.rest)
     codec = ChairCodec(config.can)
     on_sim = _interface(request) == INTERFACE_NAME  # the in-process chair
     # Before the bus: no frame waits while the path is written, and the writer process is
