@@ -53,7 +53,7 @@ from sirius_cli.kinematics import arc_step, body_speeds
 from sirius_cli.odometry import windowed_speeds
 from sirius_cli.records import EncoderSample
 from sirius_cli.samples import SampleColumns
-from sirius_cli.spline import not_a_knot_coefficients
+from sirius_cli.spline import not_a_knot_tables
 
 FloatArray = NDArray[np.float64]
 Pose = tuple[float, float, float]
@@ -107,10 +107,29 @@ class InputArrays(NamedTuple):
     domega: FloatArray
 
 
-def _spline_table(r: FloatArray, values: FloatArray) -> FloatArray:
-    """Per-interval cubic coefficients (highest power first), shape (n − 1, 4); values of
-    shape (n, m): m such tables, (m, n − 1, 4)."""
-    return not_a_knot_coefficients(r, values)  # scipy's CubicSpline, without importing scipy
+class Splines(NamedTuple):
+    """A piece's knots r and its splines s(r), p(r): per-interval cubic coefficients
+    (highest power first), shape (2, n − 1, 4) — scipy's not-a-knot ``CubicSpline``,
+    without importing scipy."""
+
+    knots: FloatArray
+    tables: FloatArray
+
+
+def piece_splines(pieces: Sequence[tuple[FloatArray, FloatArray]],
+                  geometry: RobotGeometry) -> list[Splines]:
+    """The :class:`Splines` of pieces given by their wheel angles (θ_R, θ_L), rad: the
+    knots of :func:`chord_knots` and the splines of the arc s and the turn p, from 0 at the
+    piece's first sample; all pieces' splines computed together (each the same, to the bit,
+    as alone: :func:`sirius_cli.spline.not_a_knot_tables`)."""
+    radius, half = geometry.wheel_radius, geometry.half_track
+    knots, values = [], []
+    for right, left in pieces:
+        knots.append(chord_knots(right, left))
+        arc, turn = body_speeds(right, left, radius, half)
+        values.append(np.column_stack((arc - arc[0], turn - turn[0])))
+    return [Splines(r, t) for r, t in zip(knots, not_a_knot_tables(knots, values),
+                                          strict=True)]
 
 
 def _cubic(a: R, b: R, c: R, d: R, u: R) -> tuple[R, R, R]:
@@ -288,6 +307,9 @@ class Piece:
         φ_0 + R/(2d)(θ_R(0) − θ_L(0)) for the heading of the whole recording.
     sample_indices
         Index in the recording of each sample given; default ``first_sample`` onwards.
+    splines
+        The piece's :func:`piece_splines`, when :func:`build_path` computed them for all
+        pieces at once; by default computed here (the same values).
     """
 
     index: int
@@ -298,6 +320,7 @@ class Piece:
     geometry: RobotGeometry
     start_pose: Pose
     sample_indices: tuple[int, ...] = ()
+    splines: Splines | None = field(default=None, repr=False)
     knots: FloatArray = field(init=False, repr=False)
     _widths: FloatArray = field(init=False, repr=False)
     _knot_list: list[float] = field(init=False, repr=False)
@@ -315,13 +338,14 @@ class Piece:
         if not self.sample_indices:
             object.__setattr__(self, "sample_indices", tuple(range(self.first_sample,
                                                                    self.first_sample + n)))
-        radius, half = self.geometry.wheel_radius, self.geometry.half_track
-        r = chord_knots(self.theta_right, self.theta_left)
+        splines = self.splines
+        if splines is None:
+            (splines,) = piece_splines([(self.theta_right, self.theta_left)], self.geometry)
+            object.__setattr__(self, "splines", splines)
+        r, tables = splines
         object.__setattr__(self, "knots", r)
         object.__setattr__(self, "_widths", np.diff(r))  # each sample interval's width in r
         object.__setattr__(self, "_knot_list", r.tolist())
-        arc, turn = body_speeds(self.theta_right, self.theta_left, radius, half)
-        tables = _spline_table(r, np.column_stack((arc - arc[0], turn - turn[0])))
         object.__setattr__(self, "_s", tables[0])
         object.__setattr__(self, "_p", tables[1])
         object.__setattr__(self, "_s_cols", np.ascontiguousarray(tables[0].T))  # (4, n − 1)
@@ -979,14 +1003,17 @@ def build_path(
     bounds = split_near_stops(piece_bounds(columns), times, theta, near_stop_speed)
     if not bounds:
         raise BadInputError(f"{source}: the wheels never moved; there is no path to follow")
+    rows = [trim_short_ends(theta, first, last) for first, last in bounds]
+    at = [np.array(kept, dtype=np.intp) for kept in rows]  # one conversion for the takes
+    wheels = [(theta[a, 0], theta[a, 1]) for a in at]
+    splines = piece_splines(wheels, geometry)
     pieces: list[Piece] = []
     pose = start_pose  # samples before the first piece do not move (zero-length intervals)
-    for index, (first, last) in enumerate(bounds):
+    for index, (first, _) in enumerate(bounds):
         if pieces:
             pose = pieces[-1].end_pose
-        rows = trim_short_ends(theta, first, last)
-        at = np.array(rows, dtype=np.intp)  # one conversion of the list for the three takes
-        pieces.append(Piece(index, first, times[at], theta[at, 0], theta[at, 1], geometry,
-                            pose, tuple(rows)))
+        right, left = wheels[index]
+        pieces.append(Piece(index, first, times[at[index]], right, left, geometry, pose,
+                            tuple(rows[index]), splines[index]))
     return PathModel(tuple(pieces), geometry, columns, start_pose)
 

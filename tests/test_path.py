@@ -431,3 +431,13 @@ def test_one_x_finds_the_interval_many_do(grids: list[list[int]], xs: list[float
     for which in range(len(grids)):
         many = stacked.interval(np.full(len(xs), which, dtype=np.intp), np.array(xs))
         assert [stacked.interval_of(which, x) for x in xs] == many.tolist()
+
+
+def test_pieces_splined_together_are_each_as_built_alone() -> None:
+    """build_path splines all pieces at once; a piece built on its own has the same knots,
+    tables and (X, Y) table to the bit."""
+    for piece in SAMPLE_PIECES:
+        alone = Piece(piece.index, piece.first_sample, piece.t, piece.theta_right,
+                      piece.theta_left, piece.geometry, piece.start_pose, piece.sample_indices)
+        assert _equal(alone.knots, piece.knots) and _equal(alone._s, piece._s)
+        assert _equal(alone._p, piece._p) and _equal(alone._xy, piece._xy)
