@@ -88,7 +88,7 @@ Everything here is pure: arrays in, frozen dataclasses out, no I/O.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any, NamedTuple
 
@@ -136,6 +136,18 @@ def _arr(x: ArrayLike) -> FloatArray:
     return np.asarray(x, dtype=np.float64)
 
 
+def _where(keep: ArrayLike, values: FloatArray, fill: float | Callable[[], FloatArray]
+           ) -> FloatArray:
+    """``np.where(keep, values, fill)`` — ``fill`` a number, or a function giving the
+    alternative values (called only where some value is not kept) — the same values,
+    but without the pass over every point when all are kept (the common case)."""
+    keep = np.asarray(keep)
+    if keep.all():
+        return np.asarray(values)
+    kept: FloatArray = np.where(keep, values, fill if isinstance(fill, float) else fill())
+    return kept
+
+
 def curvature(nu: ArrayLike, omega: ArrayLike) -> FloatArray:
     """Planar curvature K = ω_des/ν_des, m⁻¹ (±inf where ν = 0 and ω ≠ 0, nan at u = 0)."""
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -167,7 +179,7 @@ def bound_margin(k_slope: ArrayLike, limit: ArrayLike) -> FloatArray:
     lim = _arr(limit)
     with np.errstate(divide="ignore", invalid="ignore"):
         margin = 1.0 - np.abs(_arr(k_slope)) / lim
-    return np.where(lim > 0.0, margin, -np.inf)
+    return _where(lim > 0.0, margin, -np.inf)
 
 
 def bound13_margin(
@@ -209,7 +221,7 @@ def projected_slack(
     cross2 = (m_z * w_y) ** 2 + (m_z * w_x - m_x * w_z) ** 2 + (m_x * w_y) ** 2
     m2 = m_x * m_x + m_z * m_z
     with np.errstate(divide="ignore", invalid="ignore"):
-        slack2 = np.where(m2 > 0.0, cross2 / m2, w_x * w_x + w_y * w_y + w_z * w_z)
+        slack2 = _where(m2 > 0.0, cross2 / m2, lambda: w_x * w_x + w_y * w_y + w_z * w_z)
     return np.sqrt(slack2)
 
 
@@ -242,9 +254,13 @@ def uniqueness_margin(
 ) -> FloatArray:
     """General margin min D / D₀ = 1 − sqrt(fᵀPf)/(ν² + K_φ²ω²); nan at u_des = 0."""
     d0 = path_denominator(nu, omega, k_phi)
-    slack = projected_slack(nu, omega, dnu, domega, k_phi, axes)
+    return _margin_of(d0, projected_slack(nu, omega, dnu, domega, k_phi, axes))
+
+
+def _margin_of(d0: FloatArray, slack: FloatArray) -> FloatArray:
+    """:func:`uniqueness_margin` from D₀ and the slack."""
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(d0 > 0.0, 1.0 - slack / d0, np.nan)
+        return _where(d0 > 0.0, 1.0 - slack / d0, math.nan)
 
 
 def ball_axes(radius: float, k_phi: float) -> tuple[float, float, float]:
@@ -592,6 +608,8 @@ class _Grid(NamedTuple):
     simplified: FloatArray
     eq13: FloatArray
     general: FloatArray
+    speed2: FloatArray
+    """D₀ = ν² + K_φ²ω² (:func:`path_denominator`)."""
 
 
 def _evaluate(piece: Piece, settings: CheckSettings) -> _Grid:
@@ -601,11 +619,13 @@ def _evaluate(piece: Piece, settings: CheckSettings) -> _Grid:
     dk = curvature_slope(u.nu, u.omega, u.dnu, u.domega)
     k_form = np.abs(u.nu) * settings.k_form_limit >= k_phi * np.abs(u.omega)
     k_form &= u.nu != 0.0
-    k_in, dk_in = np.where(k_form, k, 0.0), np.where(k_form, dk, 0.0)
-    simplified = np.where(k_form, simplified_margin(k_in, dk_in, eps, delta, k_phi), np.nan)
-    eq13 = np.where(k_form, bound13_margin(k_in, dk_in, eps, delta, k_phi), np.nan)
-    general = uniqueness_margin(u.nu, u.omega, u.dnu, u.domega, k_phi, settings.axes)
-    return _Grid(r, u, k, dk, k_form, simplified, eq13, general)
+    k_in, dk_in = _where(k_form, k, 0.0), _where(k_form, dk, 0.0)
+    simplified = _where(k_form, simplified_margin(k_in, dk_in, eps, delta, k_phi), math.nan)
+    eq13 = _where(k_form, bound13_margin(k_in, dk_in, eps, delta, k_phi), math.nan)
+    d0 = path_denominator(u.nu, u.omega, k_phi)
+    general = _margin_of(d0, projected_slack(u.nu, u.omega, u.dnu, u.domega, k_phi,
+                                             settings.axes))
+    return _Grid(r, u, k, dk, k_form, simplified, eq13, general, d0)
 
 
 def _nanmin(values: FloatArray) -> float | None:
@@ -632,8 +652,11 @@ def max_turn_rate(piece: Piece) -> float:
 def _max_abs_k(grid: _Grid) -> float:
     """max |K| on the grid; inf where ν vanishes against |u| (a zero-radius turn)."""
     nu, omega = np.abs(grid.u.nu), np.abs(grid.u.omega)
-    speed = np.hypot(nu, omega)
-    if np.any((nu <= 1e-9 * speed) & (omega > 0.0)):
+    # ν ≤ 1e-9·hypot(ν, ω) only where ν ≤ 2e-9 (ν + ω) (hypot ≤ ν + ω): hypot (20 ns a
+    # point) only there
+    near = np.flatnonzero(nu <= 2e-9 * (nu + omega))
+    speed = np.hypot(nu[near], omega[near])
+    if np.any((nu[near] <= 1e-9 * speed) & (omega[near] > 0.0)):
         return math.inf
     with np.errstate(divide="ignore", invalid="ignore"):
         k = np.where(nu > 0.0, omega / nu, 0.0)
@@ -726,13 +749,13 @@ def _speed2(piece: Piece, r: float, k_phi: float) -> float:
 def _fixed_points(piece: Piece, grid: _Grid, settings: CheckSettings) -> list[float]:
     """r of the interior points where u_des vanishes (refined grid minima of |u|)."""
     k_phi = settings.k_phi
-    speed2 = grid.u.nu**2 + k_phi**2 * grid.u.omega**2
+    speed2 = grid.speed2  # ν² + K_φ²ω² on the grid
     scale2 = median(speed2)
-    inner = np.arange(1, len(speed2) - 1)
-    is_min = (speed2[inner] <= speed2[inner - 1]) & (speed2[inner] <= speed2[inner + 1])
-    low = speed2[inner] < _CANDIDATE_SPEED**2 * scale2
+    inner = speed2[1:-1]
+    is_min = (inner <= speed2[:-2]) & (inner <= speed2[2:])
+    low = inner < _CANDIDATE_SPEED**2 * scale2
     found: list[float] = []
-    candidates = inner[is_min & low].tolist()
+    candidates = (np.flatnonzero(is_min & low) + 1).tolist()
     if candidates:  # scipy's optimizer costs 0.3 s to import: only when there is work for it
         from scipy.optimize import minimize_scalar  # noqa: PLC0415
     for i in candidates:
