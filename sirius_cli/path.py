@@ -269,8 +269,13 @@ def _by_interval(grid: FloatArray) -> FloatArray:
 
 def _end_to_end(grid: FloatArray, last: float) -> FloatArray:
     """The points of an interval-last grid in r order, interval by interval, and then
-    the value at the last knot: the 1-D arrays of :meth:`Piece.dense`."""
-    return np.append(_by_interval(grid), last)
+    the value at the last knot: the 1-D arrays of :meth:`Piece.dense` (turned straight
+    into place: one copy, not two)."""
+    flat = grid.reshape(-1, grid.shape[-1])
+    out = np.empty(flat.size + 1)
+    out[:-1].reshape(flat.shape[1], flat.shape[0])[...] = flat.T
+    out[-1] = last
+    return out
 
 
 def _prolong_arrays(values: tuple[FloatArray, ...], beyond: FloatArray) -> PathArrays:
@@ -329,7 +334,7 @@ class Piece:
     _s_cols: FloatArray = field(init=False, repr=False)
     _p_cols: FloatArray = field(init=False, repr=False)
     _phi0: float = field(init=False, repr=False)
-    _xy: FloatArray = field(init=False, repr=False)
+    _xy_table: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         n = len(self.t)
@@ -351,7 +356,7 @@ class Piece:
         object.__setattr__(self, "_s_cols", np.ascontiguousarray(tables[0].T))  # (4, n − 1)
         object.__setattr__(self, "_p_cols", np.ascontiguousarray(tables[1].T))
         object.__setattr__(self, "_phi0", float(self.start_pose[2]))
-        object.__setattr__(self, "_xy", self._integrate_xy())
+        object.__setattr__(self, "_xy_table", self._integrate_xy())
 
     # -- construction helpers ---------------------------------------------------------------
 
@@ -384,9 +389,13 @@ class Piece:
         Interval-last, each interval's coefficient broadcasts along the rows of the grid,
         whose long contiguous rows numpy runs through fast (one interval per row, with a
         few points each, costs three times as much)."""
-        u = grid - self.knots[:-1]
-        p = self._p_cols
-        nu = self._speed_columns(u)
+        return self._body_of(grid - self.knots[:-1], self._s_cols, self._p_cols)
+
+    def _body_of(self, u: FloatArray, s: FloatArray, p: FloatArray
+                 ) -> tuple[FloatArray, FloatArray]:
+        """(φ_des, ν_des) at local coordinates ``u`` of intervals with the coefficient
+        columns ``s``, ``p`` (shape (4, …), broadcasting against u)."""
+        nu = _slope_in_place(s[0], s[1], s[2], u)
         phi = p[0] * u  # φ_0 + ((a u + b) u + c) u + d, in place (the same operations)
         phi += p[1]
         phi *= u
@@ -416,7 +425,9 @@ class Piece:
         return _end_to_end(self._grid(steps), self.knots[-1]), np.repeat(h, steps)
 
     def _integrate_xy(self) -> FloatArray:
-        """Table of (X, Y, X', Y') at every sub-node, X' = ν cos φ; shape (SUB(n−1)+1, 4)."""
+        """Table of (X, Y, X', Y') at every sub-node, X' = ν cos φ; shape (SUB(n−1)+1, 4),
+        with X' and Y' left to :attr:`_xy` (what ``sirius check`` needs are X and Y: the
+        poses of a few points, the pieces' ends)."""
         grid = self._grid(SUB)
         h = self._widths / SUB
         mids = grid[:, None, :] + (0.5 * h) * (1.0 + _GAUSS_X)[:, None]  # (SUB, 3, n − 1)
@@ -432,14 +443,51 @@ class Piece:
         table = np.empty((grid.size + 1, 4))
         table[:, 0] = x0 + np.concatenate(([0.0], np.cumsum(dx)))
         table[:, 1] = y0 + np.concatenate(([0.0], np.cumsum(dy)))
+        return table
+
+    @cached_property
+    def _xy(self) -> FloatArray:
+        """The table of (X, Y, X', Y') at every sub-node, shape (SUB(n−1)+1, 4): the
+        Hermite end rows of every sub-interval (X' = ν cos φ, Y' = ν sin φ, eq. 1)."""
+        grid = self._grid(SUB)
         phi_e, nu_e = self._body(self.knots[-1:])
-        if self._in_columns(grid):
+        if self._nodes_in_columns:
             phi_g, nu_g = self._body_columns(grid)
             phi_n, nu_n = _end_to_end(phi_g, phi_e[0]), _end_to_end(nu_g, nu_e[0])
         else:
             phi_n, nu_n = self._body(_end_to_end(grid, self.knots[-1]))
+        table = self._xy_table
         table[:, 2], table[:, 3] = _velocity(nu_n, phi_n)
         return table
+
+    @cached_property
+    def _nodes_in_columns(self) -> bool:
+        """Whether the sub-nodes pass :meth:`_in_columns` (always, but for knots at the
+        rounding scale)."""
+        return self._in_columns(self._grid(SUB))
+
+    def _xy_rows(self, j: int) -> list[float]:
+        """Rows j and j + 1 of :attr:`_xy`, as eight floats (the same values), without
+        the whole table's X', Y' when it has not been needed yet: those of the two
+        sub-nodes alone, by the same operations."""
+        if "_xy" in self.__dict__:
+            rows: list[float] = self._xy[j : j + 2].ravel().tolist()
+            return rows
+        nodes = np.array([j, j + 1], dtype=np.intp)
+        last = SUB * len(self._widths)
+        i, k = np.minimum(nodes // SUB, len(self._widths) - 1), nodes % SUB
+        r = np.where(nodes < last, self.knots[i] + (self._widths[i] / SUB) * k, self.knots[-1])
+        if self._nodes_in_columns:
+            phi, nu = self._body_of(r - self.knots[i], self._s_cols[:, i], self._p_cols[:, i])
+            end = nodes == last  # the last node: as the table has it, by searching
+            if end.any():
+                phi[end], nu[end] = self._body(self.knots[-1:])
+        else:
+            phi, nu = self._body(r)
+        vx, vy = _velocity(nu, phi)
+        xy = self._xy_table[j : j + 2, :2]
+        return [float(xy[0, 0]), float(xy[0, 1]), float(vx[0]), float(vy[0]),
+                float(xy[1, 0]), float(xy[1, 1]), float(vx[1]), float(vy[1])]
 
     # -- public API ---------------------------------------------------------------------------
 
@@ -513,7 +561,7 @@ class Piece:
         width = knots[i + 1] - knots[i]
         k, v = _sub_interval(u, width)
         j = i * SUB + int(k)
-        xy = self._xy[j : j + 2].ravel().tolist()
+        xy = self._xy_rows(j)
         s, p = self._s[i].tolist(), self._p[i].tolist()
         return PathPoint(*_evaluate((s[0], s[1], s[2], s[3]), (p[0], p[1], p[2], p[3]),
                                     tuple(xy), self._phi0, u, width, v))

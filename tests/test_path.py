@@ -441,3 +441,29 @@ def test_pieces_splined_together_are_each_as_built_alone() -> None:
                       piece.theta_left, piece.geometry, piece.start_pose, piece.sample_indices)
         assert _equal(alone.knots, piece.knots) and _equal(alone._s, piece._s)
         assert _equal(alone._p, piece._p) and _equal(alone._xy, piece._xy)
+
+
+def test_sub_node_rows_before_the_table_are_the_tables_to_the_bit() -> None:
+    """A point's Hermite rows, computed alone before the whole (X, Y, X', Y') table is (what
+    ``sirius check`` does for its few poses), are the table's rows; the table waits."""
+    for piece in SAMPLE_PIECES[:8]:
+        fresh = Piece(piece.index, piece.first_sample, piece.t, piece.theta_right,
+                      piece.theta_left, piece.geometry, piece.start_pose, piece.sample_indices)
+        rows = [fresh._xy_rows(j) for j in range(len(fresh._xy_table) - 1)]
+        _ = fresh.end_pose
+        assert "_xy" not in fresh.__dict__  # a pose did not need the table
+        table = fresh._xy
+        assert all(row == table[j : j + 2].ravel().tolist() for j, row in enumerate(rows))
+        assert _equal(table, piece._xy)
+
+
+def test_sub_node_rows_without_the_row_shortcut_are_the_tables(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(Piece, "_in_columns", lambda self, grid: False)
+    for piece in SAMPLE_PIECES[:3]:
+        fresh = Piece(piece.index, piece.first_sample, piece.t, piece.theta_right,
+                      piece.theta_left, piece.geometry, piece.start_pose, piece.sample_indices)
+        rows = [fresh._xy_rows(j) for j in range(len(fresh._xy_table) - 1)]
+        table = fresh._xy
+        assert all(row == table[j : j + 2].ravel().tolist() for j, row in enumerate(rows))
+        assert _equal(table, piece._xy)
