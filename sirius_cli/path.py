@@ -335,6 +335,7 @@ class Piece:
     _p_cols: FloatArray = field(init=False, repr=False)
     _phi0: float = field(init=False, repr=False)
     _xy_table: FloatArray = field(init=False, repr=False)
+    _nodes_in_columns: bool = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         n = len(self.t)
@@ -439,6 +440,7 @@ class Piece:
         weight = 0.5 * np.repeat(h, SUB)
         dx = _by_interval(vx).reshape(-1, 3) @ _GAUSS_W * weight
         dy = _by_interval(vy).reshape(-1, 3) @ _GAUSS_W * weight
+        object.__setattr__(self, "_nodes_in_columns", self._in_columns(grid))
         x0, y0, _ = self.start_pose
         table = np.empty((grid.size + 1, 4))
         table[:, 0] = x0 + np.concatenate(([0.0], np.cumsum(dx)))
@@ -460,12 +462,6 @@ class Piece:
         table[:, 2], table[:, 3] = _velocity(nu_n, phi_n)
         return table
 
-    @cached_property
-    def _nodes_in_columns(self) -> bool:
-        """Whether the sub-nodes pass :meth:`_in_columns` (always, but for knots at the
-        rounding scale)."""
-        return self._in_columns(self._grid(SUB))
-
     def _xy_rows(self, j: int) -> list[float]:
         """Rows j and j + 1 of :attr:`_xy`, as eight floats (the same values), without
         the whole table's X', Y' when it has not been needed yet: those of the two
@@ -474,14 +470,11 @@ class Piece:
             rows: list[float] = self._xy[j : j + 2].ravel().tolist()
             return rows
         nodes = np.array([j, j + 1], dtype=np.intp)
-        last = SUB * len(self._widths)
+        last = SUB * len(self._widths)  # the last knot's node: in the last interval
         i, k = np.minimum(nodes // SUB, len(self._widths) - 1), nodes % SUB
         r = np.where(nodes < last, self.knots[i] + (self._widths[i] / SUB) * k, self.knots[-1])
         if self._nodes_in_columns:
             phi, nu = self._body_of(r - self.knots[i], self._s_cols[:, i], self._p_cols[:, i])
-            end = nodes == last  # the last node: as the table has it, by searching
-            if end.any():
-                phi[end], nu[end] = self._body(self.knots[-1:])
         else:
             phi, nu = self._body(r)
         vx, vy = _velocity(nu, phi)

@@ -218,22 +218,23 @@ def _reduce(a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray) -> Float
     """Cyclic reduction of systems of 2^L − 1 rows each: a, b, c of shape (systems, rows), d
     (systems, rows, m). Each step eliminates the even-indexed unknowns from the odd-indexed
     rows, the half-size systems are solved the same way, and the even unknowns follow from
-    their own rows."""
+    their own rows (sums in place: the same operations, fewer temporaries)."""
     if a.shape[1] == 1:
         alone: FloatArray = d / b[:, :, None]
         return alone
     alpha = -a[:, 1::2] / b[:, 0:-1:2]
     gamma = -c[:, 1::2] / b[:, 2::2]
-    odd = _reduce(
-        alpha * a[:, 0:-1:2],
-        b[:, 1::2] + alpha * c[:, 0:-1:2] + gamma * a[:, 2::2],
-        gamma * c[:, 2::2],
-        d[:, 1::2] + alpha[:, :, None] * d[:, 0:-1:2] + gamma[:, :, None] * d[:, 2::2],
-    )
-    zero = np.zeros((len(d), 1, d.shape[2]))
-    around = np.concatenate((zero, odd, zero), axis=1)
-    even = ((d[:, 0::2] - a[:, 0::2, None] * around[:, :-1] - c[:, 0::2, None] * around[:, 1:])
-            / b[:, 0::2, None])
+    diag = alpha * c[:, 0:-1:2]
+    diag += b[:, 1::2]
+    diag += gamma * a[:, 2::2]
+    rhs = alpha[:, :, None] * d[:, 0:-1:2]
+    rhs += d[:, 1::2]
+    rhs += gamma[:, :, None] * d[:, 2::2]
+    odd = _reduce(alpha * a[:, 0:-1:2], diag, gamma * c[:, 2::2], rhs)
+    even = d[:, 0::2].copy()  # d − a z_{i−1} − c z_{i+1}; z is 0 beyond either end
+    even[:, 1:] -= a[:, 2::2, None] * odd
+    even[:, :-1] -= c[:, 0:-1:2, None] * odd
+    even /= b[:, 0::2, None]
     z = np.empty_like(d)
     z[:, 0::2], z[:, 1::2] = even, odd
     return z

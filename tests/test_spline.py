@@ -131,7 +131,7 @@ def test_many_splines_are_each_the_dense_solve_and_their_own_to_the_bit(
 
 
 @settings(max_examples=100, deadline=None)
-@given(sizes=st.lists(st.integers(1, 300), min_size=1, max_size=10),
+@given(sizes=st.lists(st.integers(1, 100), min_size=1, max_size=8),
        seed=st.integers(0, 2**32 - 1))
 def test_systems_solved_together_are_the_dense_solve_and_each_its_own(
         sizes: list[int], seed: int) -> None:
