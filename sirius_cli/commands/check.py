@@ -37,7 +37,7 @@ from sirius_cli.bound import (
     PieceStats,
     check_path,
 )
-from sirius_cli.commands.rendering import report_console
+from sirius_cli.commands.rendering import PlainCell, cell, report_console
 from sirius_cli.config import RobotGeometry, config_file, load_config
 from sirius_cli.errors import ViolationError
 from sirius_cli.logs import Recording, read_recording, recording_geometry
@@ -93,11 +93,11 @@ def _margin(value: float | None) -> str:
     return f"[red]{text}[/red]" if value is not None and value < 0 else text
 
 
-def _cells(*texts: str) -> list[Text]:
-    """Table cells as rich ``Text``: what rich makes of each string (its markup, if any;
-    no emoji codes, as :func:`report_console`), without its per-cell markup pass over
-    plain strings (a third of the tables' time)."""
-    return [Text.from_markup(t, emoji=False) if "[" in t else Text(t) for t in texts]
+def _cells(*texts: str) -> list[PlainCell | Text]:
+    """Table cells: what rich makes of each string (its markup, if any), without its
+    per-cell markup pass over plain strings, nor its wrapping of a cell that fits
+    (:func:`~sirius_cli.commands.rendering.cell`)."""
+    return [cell(t) for t in texts]
 
 
 def _piece_row(p: PieceStats) -> list[str]:
