@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from collections.abc import Mapping
 from dataclasses import MISSING, asdict, dataclass, field, fields, replace
 from pathlib import Path
@@ -379,6 +378,8 @@ def load_config(
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
+    import tomllib  # noqa: PLC0415  (2 ms of every command, for a config file only)
+
     try:
         with path.open("rb") as stream:
             return tomllib.load(stream)

@@ -309,12 +309,13 @@ def test_a_tube_inside_a_piece_is_tabled_and_in_the_json(
 
 HEAVY = ("scipy", "cantools", "can", "matplotlib", "pydantic", "logging", "importlib.metadata",
          "rich.live", "rich._emoji_codes", "hashlib", "msgspec", "sirius_cli.foxglove",
-         "sirius_cli.recovery", "sirius_cli.engine")
+         "sirius_cli.recovery", "sirius_cli.engine", "tomllib")
 """Modules ``sirius check`` of a recording that may be recovered does without (issue 18):
 the optimiser, the DBC and bus stack, plotting, typer ≥ 0.29's option coercion, logging
 (for python-can's logger only), the package metadata (``--version`` only), live displays,
 emoji codes, OpenSSL (run logs' hashes), the writers' JSON and Foxglove messages (the
-samples come from the block), the recovery controller and the batch engine."""
+samples come from the block), the recovery controller, the batch engine and, without a
+config file, the TOML parser."""
 
 
 def test_checking_a_recording_imports_none_of_the_heavy_modules(tmp_path: Path) -> None:
