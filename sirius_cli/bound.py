@@ -629,8 +629,12 @@ def _evaluate(piece: Piece, settings: CheckSettings) -> _Grid:
 
 
 def _nanmin(values: FloatArray) -> float | None:
-    finite = values[~np.isnan(values)]
-    return float(np.min(finite)) if finite.size else None
+    """The least value that is not NaN; ``None`` if there is none."""
+    low = float(np.fmin.reduce(values)) if values.size else math.nan  # NaN: none but NaN
+    if low == 0.0:  # a signed zero: the sign of the one np.min picks
+        finite = values[~np.isnan(values)]
+        return float(np.min(finite))
+    return None if math.isnan(low) else low
 
 
 def max_turn_rate(piece: Piece) -> float:
@@ -659,7 +663,7 @@ def _max_abs_k(grid: _Grid) -> float:
     if np.any((nu[near] <= 1e-9 * speed) & (omega[near] > 0.0)):
         return math.inf
     with np.errstate(divide="ignore", invalid="ignore"):
-        k = np.where(nu > 0.0, omega / nu, 0.0)
+        k = _where(nu > 0.0, omega / nu, 0.0)
     return float(np.max(k))
 
 

@@ -30,6 +30,7 @@ from sirius_cli.bound import (
     SIDE_TUBE,
     CheckReport,
     CheckSettings,
+    _nanmin,
     ball_axes,
     bound13_margin,
     bound13_squared,
@@ -830,3 +831,14 @@ def test_a_sluggish_chair_recovers_through_its_near_stops(tmp_path: Path) -> Non
     pieces = build_path(read_recording(target).samples, config.geometry).pieces
     assert row.jumps == len(pieces) - 1 == 2  # through the near stop as at the labelled one
     assert row.end_distance_true < 0.01
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.sampled_from([math.nan, 0.0, -0.0, math.inf, -math.inf, 1.5, -2.25])
+                | st.floats(allow_nan=True), max_size=20))
+def test_the_least_of_the_margins_is_that_of_the_values_not_nan(values: list[float]) -> None:
+    array = np.array(values, dtype=np.float64)
+    finite = array[~np.isnan(array)]
+    want = float(np.min(finite)) if finite.size else None
+    got = _nanmin(array)
+    assert got == want and (want is None or math.copysign(1.0, got) == math.copysign(1.0, want))
