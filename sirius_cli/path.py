@@ -108,9 +108,9 @@ class InputArrays(NamedTuple):
 
 
 class Splines(NamedTuple):
-    """A piece's knots r and its splines s(r), p(r): per-interval cubic coefficients
-    (highest power first), shape (2, n − 1, 4) — scipy's not-a-knot ``CubicSpline``,
-    without importing scipy."""
+    """A piece's knots r and its splines s(r), p(r): cubic coefficients (rows, highest
+    power first) of each interval (columns), shape (2, 4, n − 1) — scipy's not-a-knot
+    ``CubicSpline``, without importing scipy."""
 
     knots: FloatArray
     tables: FloatArray
@@ -223,10 +223,18 @@ def _evaluate(
     return x, y, phi0 + turn, nu, omega, dnu, domega
 
 
+def _at(columns: FloatArray, i: NDArray[np.intp]
+        ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The four rows of a coefficient table laid out one column per interval (shape (4,
+    n − 1): a, b, c, d) at intervals ``i``, each gathered into an array of its own."""
+    picked = np.take(columns, i, axis=1)
+    return picked[0], picked[1], picked[2], picked[3]
+
+
 def _columns(
     table: FloatArray, rows: NDArray[np.intp]
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """The four columns of a table (cubic coefficients, or X, Y, X', Y') at ``rows``, each
+    """The four columns of a table (X, Y, X', Y') at ``rows``, each
     gathered into an array of its own (contiguous: the arithmetic on them runs faster than
     on the strided columns of ``table[rows]``). The rows are gathered first, then turned:
     ``np.take`` along the columns of ``table.T`` would first copy the whole table into
@@ -334,7 +342,7 @@ class Piece:
     _s_cols: FloatArray = field(init=False, repr=False)
     _p_cols: FloatArray = field(init=False, repr=False)
     _phi0: float = field(init=False, repr=False)
-    _xy_table: FloatArray = field(init=False, repr=False)
+    _xy_nodes: FloatArray = field(init=False, repr=False)
     _nodes_in_columns: bool = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -352,25 +360,25 @@ class Piece:
         object.__setattr__(self, "knots", r)
         object.__setattr__(self, "_widths", np.diff(r))  # each sample interval's width in r
         object.__setattr__(self, "_knot_list", r.tolist())
-        object.__setattr__(self, "_s", tables[0])
-        object.__setattr__(self, "_p", tables[1])
-        object.__setattr__(self, "_s_cols", np.ascontiguousarray(tables[0].T))  # (4, n − 1)
-        object.__setattr__(self, "_p_cols", np.ascontiguousarray(tables[1].T))
+        object.__setattr__(self, "_s_cols", tables[0])  # (4, n − 1)
+        object.__setattr__(self, "_p_cols", tables[1])
+        object.__setattr__(self, "_s", tables[0].T)  # (n − 1, 4): a row per interval
+        object.__setattr__(self, "_p", tables[1].T)
         object.__setattr__(self, "_phi0", float(self.start_pose[2]))
-        object.__setattr__(self, "_xy_table", self._integrate_xy())
+        object.__setattr__(self, "_xy_nodes", self._integrate_xy())
 
     # -- construction helpers ---------------------------------------------------------------
 
     def _interval(self, r: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
         """Interval index and local coordinate u = r − knot of each r (vectorised)."""
-        i = np.clip(np.searchsorted(self.knots, r, side="right") - 1, 0, len(self._s) - 1)
+        i = np.clip(np.searchsorted(self.knots, r, side="right") - 1, 0, len(self._widths) - 1)
         return i, r - self.knots[i]
 
     def _body(self, r: FloatArray) -> tuple[FloatArray, FloatArray]:
         """(φ_des, ν_des) at r inside the piece (r ∈ [0, r_max])."""
         i, u = self._interval(r)
-        _, nu, _ = _cubic(*_columns(self._s, i), u)
-        p, _, _ = _cubic(*_columns(self._p, i), u)
+        _, nu, _ = _cubic(*_at(self._s_cols, i), u)
+        p, _, _ = _cubic(*_at(self._p_cols, i), u)
         return self._phi0 + p, nu
 
     def _in_columns(self, grid: FloatArray) -> bool:
@@ -426,9 +434,9 @@ class Piece:
         return _end_to_end(self._grid(steps), self.knots[-1]), np.repeat(h, steps)
 
     def _integrate_xy(self) -> FloatArray:
-        """Table of (X, Y, X', Y') at every sub-node, X' = ν cos φ; shape (SUB(n−1)+1, 4),
-        with X' and Y' left to :attr:`_xy` (what ``sirius check`` needs are X and Y: the
-        poses of a few points, the pieces' ends)."""
+        """(X, Y) at every sub-node, shape (SUB(n−1)+1, 2); X' = ν cos φ and Y' there are
+        left to :attr:`_xy` (``sirius check`` needs poses only: of a few points, of the
+        pieces' ends)."""
         grid = self._grid(SUB)
         h = self._widths / SUB
         mids = grid[:, None, :] + (0.5 * h) * (1.0 + _GAUSS_X)[:, None]  # (SUB, 3, n − 1)
@@ -442,7 +450,7 @@ class Piece:
         dy = _by_interval(vy).reshape(-1, 3) @ _GAUSS_W * weight
         object.__setattr__(self, "_nodes_in_columns", self._in_columns(grid))
         x0, y0, _ = self.start_pose
-        table = np.empty((grid.size + 1, 4))
+        table = np.empty((grid.size + 1, 2))
         table[:, 0] = x0 + np.concatenate(([0.0], np.cumsum(dx)))
         table[:, 1] = y0 + np.concatenate(([0.0], np.cumsum(dy)))
         return table
@@ -458,7 +466,8 @@ class Piece:
             phi_n, nu_n = _end_to_end(phi_g, phi_e[0]), _end_to_end(nu_g, nu_e[0])
         else:
             phi_n, nu_n = self._body(_end_to_end(grid, self.knots[-1]))
-        table = self._xy_table
+        table = np.empty((len(phi_n), 4))
+        table[:, :2] = self._xy_nodes
         table[:, 2], table[:, 3] = _velocity(nu_n, phi_n)
         return table
 
@@ -478,7 +487,7 @@ class Piece:
         else:
             phi, nu = self._body(r)
         vx, vy = _velocity(nu, phi)
-        xy = self._xy_table[j : j + 2, :2]
+        xy = self._xy_nodes[j : j + 2]
         return [float(xy[0, 0]), float(xy[0, 1]), float(vx[0]), float(vy[0]),
                 float(xy[1, 0]), float(xy[1, 1]), float(vx[1]), float(vy[1])]
 
@@ -574,7 +583,7 @@ class Piece:
         k, v = _sub_interval(u, width)
         j = i * SUB + k.astype(np.intp)
         xy = (*_columns(self._xy, j), *_columns(self._xy, j + 1))
-        values = _evaluate(_columns(self._s, i), _columns(self._p, i),
+        values = _evaluate(_at(self._s_cols, i), _at(self._p_cols, i),
                            xy, np.full_like(u, self._phi0), u, width, v)
         return _prolong_arrays(values, r - inside)
 
@@ -591,7 +600,7 @@ class Piece:
         j = i * SUB + k.astype(np.intp)
         x0, y0, dx0, dy0 = _columns(self._xy, j)
         x1, y1, dx1, dy1 = _columns(self._xy, j + 1)
-        a, b, c, d = _columns(self._p, i)
+        a, b, c, d = _at(self._p_cols, i)
         h = width / SUB
         basis = _hermite_basis(v)
         return (_hermite_at(basis, x0, x1, h * dx0, h * dx1),
@@ -632,8 +641,8 @@ class Piece:
         nu, dnu = _rates_in_place(s[0], s[1], s[2], u)
         omega, domega = _rates_in_place(p_[0], p_[1], p_[2], u)
         i, u_end = self._interval(self.knots[-1:])
-        nu_end, dnu_end = _cubic_rates(*_columns(self._s, i)[:3], u_end)
-        omega_end, domega_end = _cubic_rates(*_columns(self._p, i)[:3], u_end)
+        nu_end, dnu_end = _cubic_rates(*_at(self._s_cols, i)[:3], u_end)
+        omega_end, domega_end = _cubic_rates(*_at(self._p_cols, i)[:3], u_end)
         return r, InputArrays(*(_end_to_end(g, float(e[0])) for g, e in (
             (nu, nu_end), (omega, omega_end), (dnu, dnu_end), (domega, domega_end))))
 

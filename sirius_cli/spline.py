@@ -54,7 +54,8 @@ def not_a_knot_coefficients(x: FloatArray, y: FloatArray) -> FloatArray:
         Fewer than two knots, or knots not strictly increasing.
     """
     y = np.asarray(y, dtype=np.float64)
-    (table,) = not_a_knot_tables([x], [y[:, None] if y.ndim == 1 else y])
+    (columns,) = not_a_knot_tables([x], [y[:, None] if y.ndim == 1 else y])
+    table = np.swapaxes(columns, 1, 2)
     if y.ndim == 1:
         single: FloatArray = table[0]
         return single
@@ -73,8 +74,9 @@ def not_a_knot_tables(xs: Sequence[FloatArray], ys: Sequence[FloatArray]) -> lis
 
     Returns
     -------
-    list of ndarray, each of shape (m, n_k − 1, 4)
-        Highest power first, as ``CubicSpline(xs[k], ys[k]).c.T`` for each column.
+    list of ndarray, each of shape (m, 4, n_k − 1)
+        Each spline's coefficients by rows (a, b, c, d: highest power first) and intervals
+        (columns), as ``CubicSpline(xs[k], ys[k]).c`` for each of the m.
 
     Raises
     ------
@@ -140,8 +142,8 @@ class _Spline:
         self.ends = (lower, diag, upper, rhs)
 
     def table(self, inner: FloatArray | None) -> FloatArray:
-        """The table, shape (m, n − 1, 4), from the solved interior slopes (four knots or
-        more) or without (two: the line; three: the parabola, as scipy does)."""
+        """The coefficients, shape (m, 4, n − 1), from the solved interior slopes (four
+        knots or more) or without (two: the line; three: the parabola, as scipy does)."""
         h, m, y = self.h, self.m, self.y
         if inner is not None and self.ends is not None:
             lower, diag, upper, rhs = self.ends
@@ -153,7 +155,7 @@ class _Spline:
         else:
             s = _parabola_slopes(h.reshape(-1), m)
         t = (s[:-1] + s[1:] - 2.0 * m) / h
-        table = np.stack((t / h, (m - s[:-1]) / h - t, s[:-1], y[:-1]), axis=1)
+        table = np.stack((t / h, (m - s[:-1]) / h - t, s[:-1], y[:-1]))  # (4, n − 1, m)
         return np.ascontiguousarray(np.moveaxis(table, 2, 0))
 
 

@@ -449,7 +449,7 @@ def test_sub_node_rows_before_the_table_are_the_tables_to_the_bit() -> None:
     for piece in SAMPLE_PIECES[:8]:
         fresh = Piece(piece.index, piece.first_sample, piece.t, piece.theta_right,
                       piece.theta_left, piece.geometry, piece.start_pose, piece.sample_indices)
-        rows = [fresh._xy_rows(j) for j in range(len(fresh._xy_table) - 1)]
+        rows = [fresh._xy_rows(j) for j in range(len(fresh._xy_nodes) - 1)]
         _ = fresh.end_pose
         assert "_xy" not in fresh.__dict__  # a pose did not need the table
         table = fresh._xy
@@ -463,7 +463,7 @@ def test_sub_node_rows_without_the_row_shortcut_are_the_tables(
     for piece in SAMPLE_PIECES[:3]:
         fresh = Piece(piece.index, piece.first_sample, piece.t, piece.theta_right,
                       piece.theta_left, piece.geometry, piece.start_pose, piece.sample_indices)
-        rows = [fresh._xy_rows(j) for j in range(len(fresh._xy_table) - 1)]
+        rows = [fresh._xy_rows(j) for j in range(len(fresh._xy_nodes) - 1)]
         table = fresh._xy
         assert all(row == table[j : j + 2].ravel().tolist() for j, row in enumerate(rows))
         assert _equal(table, piece._xy)

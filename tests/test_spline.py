@@ -122,8 +122,9 @@ def test_many_splines_are_each_the_dense_solve_and_their_own_to_the_bit(
     ys = [np.random.default_rng(seed).normal(size=(len(x), 2)) * 3.0
           for x, (_, seed) in zip(xs, pieces, strict=True)]
     tables = not_a_knot_tables(xs, ys)
-    for x, y, table in zip(xs, ys, tables, strict=True):
-        assert table.shape == (2, len(x) - 1, 4)
+    for x, y, columns in zip(xs, ys, tables, strict=True):
+        assert columns.shape == (2, 4, len(x) - 1)  # coefficients by rows, intervals by columns
+        table = np.swapaxes(columns, 1, 2)
         assert np.array_equal(table, not_a_knot_coefficients(x, y))  # as alone
         if len(x) > 3:  # the dense system (two knots: the line; three: the parabola)
             want = _dense_not_a_knot(x, y)
