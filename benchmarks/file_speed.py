@@ -28,11 +28,17 @@ Measured, each the best of ``ROUNDS`` interleaved rounds (this 2-core machine is
   of the installed packages, sirius's among them (numpy): the baseline runs on one BLAS
   thread as sirius does (and, beside it, with OpenBLAS's default pool, as a user runs it).
 
-Run: ``.venv/bin/python benchmarks/file_speed.py``
+With ``--before TREE`` (a source tree of an earlier sirius, e.g. ``git worktree add
+/tmp/before main``), the same rounds also time that tree's ``sirius check`` of the same
+files, without and with bytecode, run from its sources (``PYTHONPATH``): before and after
+from one run, interleaved; the reports must be identical to the current ones too.
+
+Run: ``.venv/bin/python benchmarks/file_speed.py [--before TREE] [--rounds N]``
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import resource
 import subprocess
@@ -41,6 +47,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import NamedTuple
 
 from hour import make
 from mcap.reader import make_reader
@@ -51,6 +58,12 @@ from sirius_cli.logs import CHUNK_SIZE, read_recording
 
 ROUNDS = 5
 SIRIUS = [sys.executable, "-m", "sirius_cli"]
+
+
+def tree_env(env: dict[str, str], tree: Path) -> dict[str, str]:
+    """``env`` with the source tree ``tree``'s packages first on the path (sirius_cli and
+    the drivers, as its editable install would find them)."""
+    return {**env, "PYTHONPATH": os.pathsep.join((str(tree), str(tree / "drivers")))}
 
 
 STACK = "import numpy, typer, rich.console, rich.table, typer.core"
@@ -102,10 +115,10 @@ def without_block(src: Path, dst: Path) -> Path:
     return dst
 
 
-def bytecode_env(prefix: Path) -> dict[str, str]:
-    """The environment with bytecode written and read under ``prefix`` (the first check
-    run writes it; the worktree stays clean)."""
-    env = {k: v for k, v in BLAS_DEFAULT.items() if k != "PYTHONDONTWRITEBYTECODE"}
+def bytecode_env(prefix: Path, base: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment (``base``, default :data:`BLAS_DEFAULT`) with bytecode written and
+    read under ``prefix`` (the first check run writes it; the worktree stays clean)."""
+    env = {k: v for k, v in (base or BLAS_DEFAULT).items() if k != "PYTHONDONTWRITEBYTECODE"}
     env["PYTHONPYCACHEPREFIX"] = str(prefix)
     subprocess.run([*SIRIUS, "check", "--help"], env=env, capture_output=True, check=True)
     return env
@@ -121,7 +134,89 @@ def best(rounds: list[dict[str, float]], key: str) -> float:
     return min(r[key] for r in rounds)
 
 
+class Fixtures(NamedTuple):
+    """The files and environments of one run."""
+
+    folder: Path
+    capture: Path
+    recording: Path
+    old: Path
+    cached: dict[str, str]
+    before: tuple[dict[str, str], dict[str, str]] | None
+    """The earlier tree's environments (from sources, bytecode cached), or ``None``."""
+
+
+def check_cpu(path: Path, env: dict[str, str] | None, reports: set[str]) -> float:
+    """CPU of ``sirius check path`` in ``env``; its report (file name aside) into ``reports``."""
+    cpu, out = child_cpu([*SIRIUS, "check", str(path)], env)
+    reports.add(out.replace(str(path), "FILE"))
+    return cpu
+
+
+def one_round(f: Fixtures, reports: set[str]) -> dict[str, float]:
+    """Every figure once, interleaved."""
+    from sirius_cli.batch import load_path  # noqa: PLC0415
+
+    config = SiriusConfig()
+    r: dict[str, float] = {}
+    r["numpy"], _ = child_cpu([sys.executable, "-c", "import numpy"])
+    r["numpy_1"], _ = child_cpu([sys.executable, "-c", "import numpy"], ONE_THREAD)
+    r["stack"], _ = child_cpu([sys.executable, "-c", STACK], ONE_THREAD)
+    r["check"] = check_cpu(f.recording, None, reports)
+    r["check_old"] = check_cpu(f.old, None, reports)
+    r["check_cached"] = check_cpu(f.recording, f.cached, reports)
+    if f.before is not None:
+        r["before"] = check_cpu(f.recording, f.before[0], reports)
+        r["before_cached"] = check_cpu(f.recording, f.before[1], reports)
+    r["read"] = cpu_of(lambda: read_recording(f.recording))
+    r["read_old"] = cpu_of(lambda: read_recording(f.old))
+    r["mcap_read"] = cpu_of(lambda: mcap_linear_read(f.recording))
+    r["load_path"] = cpu_of(lambda: load_path(f.recording, config))
+    r["record"], _ = child_cpu([*SIRIUS, "record", "--from-log", str(f.capture), "-o",
+                                str(f.folder / "again.mcap")])
+    again = str(f.folder / "again.log")
+    r["logconvert"], _ = child_cpu([sys.executable, "-m", "can.logconvert", str(f.capture),
+                                    again], ONE_THREAD)  # it loads sirius's plugins: numpy
+    r["logconvert_pool"], _ = child_cpu([sys.executable, "-m", "can.logconvert",
+                                         str(f.capture), again])
+    return r
+
+
+def report(rounds: list[dict[str, float]], reports: set[str], before: Path | None) -> None:
+    """Print the best of the rounds against the targets."""
+    check, read, rec = best(rounds, "check"), best(rounds, "read"), best(rounds, "record")
+    conv = best(rounds, "logconvert")
+    print(f"sirius check (CPU, whole process): {check:7.3f} s   target ≤ 0.5 s: "
+          f"{'met' if check <= 0.5 else 'MISSED'}")
+    print(f"  baseline: python -c 'import numpy' {best(rounds, 'numpy'):.3f} s (one BLAS "
+          f"thread: {best(rounds, 'numpy_1'):.3f} s); the CLI's "
+          f"third-party stack {best(rounds, 'stack'):.3f} s; check of the old file "
+          f"{best(rounds, 'check_old'):.3f} s; with sirius's bytecode cached "
+          f"{best(rounds, 'check_cached'):.3f} s")
+    if before is not None:
+        print(f"  before ({before}, the same rounds): {best(rounds, 'before'):.3f} s, "
+              f"with its bytecode cached {best(rounds, 'before_cached'):.3f} s")
+    print(f"  reports identical (both files, bytecode or not"
+          f"{', before and now' if before is not None else ''}): {len(reports) == 1}")
+    print(f"read_recording (CPU):              {read:7.3f} s   target ≤ 0.05 s: "
+          f"{'met' if read <= 0.05 else 'MISSED'}")
+    print(f"  baseline: mcap's linear read {best(rounds, 'mcap_read'):.3f} s "
+          f"(ratio {best(rounds, 'mcap_read') / read:.1f}x); the old file "
+          f"{best(rounds, 'read_old'):.3f} s")
+    print(f"load_path (batch, replay; plot reads the same way): "
+          f"{best(rounds, 'load_path'):.3f} s")
+    print(f"record --from-log (CPU):           {rec:7.3f} s   can.logconvert {conv:.3f} s"
+          f"   ratio {rec / conv:.2f}x, target ≤ 1.0: {'met' if rec <= conv else 'MISSED'}")
+    print(f"  can.logconvert with OpenBLAS's default thread pool (as a user runs it): "
+          f"{best(rounds, 'logconvert_pool'):.3f} s")
+
+
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--before", type=Path, help="an earlier sirius source tree to time "
+                        "`sirius check` of in the same rounds")
+    parser.add_argument("--rounds", type=int, default=ROUNDS)
+    args = parser.parse_args()
     print("load average (1, 5, 15 min): {:.2f} {:.2f} {:.2f} on {} cores".format(
         *os.getloadavg(), os.cpu_count()))
     with tempfile.TemporaryDirectory() as tmp:
@@ -132,56 +227,15 @@ def main() -> None:
         print(f"fixtures: {capture.name} {capture.stat().st_size / 1e6:.1f} MB, "
               f"{recording.name} {recording.stat().st_size / 1e6:.2f} MB ({samples:,} samples),"
               f" old.mcap {old.stat().st_size / 1e6:.2f} MB (no block)")
-        from sirius_cli.batch import load_path  # noqa: PLC0415
-
-        config = SiriusConfig()
-        cached = bytecode_env(folder / "pycache")
-        rounds = []
+        before = None
+        if args.before is not None:
+            env = tree_env(BLAS_DEFAULT, args.before.resolve())
+            before = env, bytecode_env(folder / "pycache-before", env)
+        fixtures = Fixtures(folder, capture, recording, old, bytecode_env(folder / "pycache"),
+                            before)
         reports: set[str] = set()
-        for _ in range(ROUNDS):
-            r: dict[str, float] = {}
-            r["numpy"], _ = child_cpu([sys.executable, "-c", "import numpy"])
-            r["numpy_1"], _ = child_cpu([sys.executable, "-c", "import numpy"], ONE_THREAD)
-            r["stack"], _ = child_cpu([sys.executable, "-c", STACK], ONE_THREAD)
-            r["check"], out = child_cpu([*SIRIUS, "check", str(recording)])
-            reports.add(out.replace(str(recording), "FILE"))
-            r["check_old"], out = child_cpu([*SIRIUS, "check", str(old)])
-            reports.add(out.replace(str(old), "FILE"))
-            r["check_cached"], out = child_cpu([*SIRIUS, "check", str(recording)], cached)
-            reports.add(out.replace(str(recording), "FILE"))
-            r["read"] = cpu_of(lambda: read_recording(recording))
-            r["read_old"] = cpu_of(lambda: read_recording(old))
-            r["mcap_read"] = cpu_of(lambda: mcap_linear_read(recording))
-            r["load_path"] = cpu_of(lambda: load_path(recording, config))
-            r["record"], _ = child_cpu([*SIRIUS, "record", "--from-log", str(capture), "-o",
-                                        str(folder / "again.mcap")])
-            r["logconvert"], _ = child_cpu([sys.executable, "-m", "can.logconvert",
-                                            str(capture), str(folder / "again.log")],
-                                           ONE_THREAD)  # it loads sirius's plugins: numpy
-            r["logconvert_pool"], _ = child_cpu([sys.executable, "-m", "can.logconvert",
-                                                 str(capture), str(folder / "again.log")])
-            rounds.append(r)
-        check, read, rec = best(rounds, "check"), best(rounds, "read"), best(rounds, "record")
-        conv = best(rounds, "logconvert")
-        print(f"sirius check (CPU, whole process): {check:7.3f} s   target ≤ 0.5 s: "
-              f"{'met' if check <= 0.5 else 'MISSED'}")
-        print(f"  baseline: python -c 'import numpy' {best(rounds, 'numpy'):.3f} s (one BLAS "
-              f"thread: {best(rounds, 'numpy_1'):.3f} s); the CLI's "
-              f"third-party stack {best(rounds, 'stack'):.3f} s; check of the old file "
-              f"{best(rounds, 'check_old'):.3f} s; with sirius's bytecode cached "
-              f"{best(rounds, 'check_cached'):.3f} s")
-        print(f"  reports identical (both files, bytecode or not): {len(reports) == 1}")
-        print(f"read_recording (CPU):              {read:7.3f} s   target ≤ 0.05 s: "
-              f"{'met' if read <= 0.05 else 'MISSED'}")
-        print(f"  baseline: mcap's linear read {best(rounds, 'mcap_read'):.3f} s "
-              f"(ratio {best(rounds, 'mcap_read') / read:.1f}x); the old file "
-              f"{best(rounds, 'read_old'):.3f} s")
-        print(f"load_path (batch, replay; plot reads the same way): "
-              f"{best(rounds, 'load_path'):.3f} s")
-        print(f"record --from-log (CPU):           {rec:7.3f} s   can.logconvert {conv:.3f} s"
-              f"   ratio {rec / conv:.2f}x, target ≤ 1.0: {'met' if rec <= conv else 'MISSED'}")
-        print(f"  can.logconvert with OpenBLAS's default thread pool (as a user runs it): "
-              f"{best(rounds, 'logconvert_pool'):.3f} s")
+        rounds = [one_round(fixtures, reports) for _ in range(args.rounds)]
+        report(rounds, reports, args.before)
     print("load average (1, 5, 15 min): {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
 
 
