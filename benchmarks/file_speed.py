@@ -62,7 +62,8 @@ SIRIUS = [sys.executable, "-m", "sirius_cli"]
 
 def tree_env(env: dict[str, str], tree: Path) -> dict[str, str]:
     """``env`` with the source tree ``tree``'s packages first on the path (sirius_cli and
-    the drivers, as its editable install would find them)."""
+    the drivers, as its editable install would find them; run in ``tree``, whose
+    ``python -m`` puts it first anyway)."""
     return {**env, "PYTHONPATH": os.pathsep.join((str(tree), str(tree / "drivers")))}
 
 
@@ -75,11 +76,12 @@ BLAS_DEFAULT = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREAD
 ONE_THREAD = {**BLAS_DEFAULT, "OPENBLAS_NUM_THREADS": "1"}
 
 
-def child_cpu(args: list[str], env: dict[str, str] | None = None) -> tuple[float, str]:
+def child_cpu(args: list[str], env: dict[str, str] | None = None,
+              cwd: Path | None = None) -> tuple[float, str]:
     """CPU seconds (user + system) of one child process, and its standard output."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     done = subprocess.run(args, capture_output=True, text=True, check=False,
-                          env=BLAS_DEFAULT if env is None else env)
+                          env=BLAS_DEFAULT if env is None else env, cwd=cwd)
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if done.returncode not in (0, 1):
         raise SystemExit(f"{' '.join(args)} failed: {done.stderr}")
@@ -115,12 +117,14 @@ def without_block(src: Path, dst: Path) -> Path:
     return dst
 
 
-def bytecode_env(prefix: Path, base: dict[str, str] | None = None) -> dict[str, str]:
+def bytecode_env(prefix: Path, base: dict[str, str] | None = None,
+                 cwd: Path | None = None) -> dict[str, str]:
     """The environment (``base``, default :data:`BLAS_DEFAULT`) with bytecode written and
     read under ``prefix`` (the first check run writes it; the worktree stays clean)."""
     env = {k: v for k, v in (base or BLAS_DEFAULT).items() if k != "PYTHONDONTWRITEBYTECODE"}
     env["PYTHONPYCACHEPREFIX"] = str(prefix)
-    subprocess.run([*SIRIUS, "check", "--help"], env=env, capture_output=True, check=True)
+    subprocess.run([*SIRIUS, "check", "--help"], env=env, capture_output=True, check=True,
+                   cwd=cwd)
     return env
 
 
@@ -142,13 +146,15 @@ class Fixtures(NamedTuple):
     recording: Path
     old: Path
     cached: dict[str, str]
-    before: tuple[dict[str, str], dict[str, str]] | None
-    """The earlier tree's environments (from sources, bytecode cached), or ``None``."""
+    before: tuple[Path, dict[str, str], dict[str, str]] | None
+    """The earlier tree and its environments (from sources, bytecode cached), or ``None``."""
 
 
-def check_cpu(path: Path, env: dict[str, str] | None, reports: set[str]) -> float:
-    """CPU of ``sirius check path`` in ``env``; its report (file name aside) into ``reports``."""
-    cpu, out = child_cpu([*SIRIUS, "check", str(path)], env)
+def check_cpu(path: Path, env: dict[str, str] | None, reports: set[str],
+              cwd: Path | None = None) -> float:
+    """CPU of ``sirius check path`` in ``env`` (run in ``cwd``); its report (file name
+    aside) into ``reports``."""
+    cpu, out = child_cpu([*SIRIUS, "check", str(path)], env, cwd)
     reports.add(out.replace(str(path), "FILE"))
     return cpu
 
@@ -166,8 +172,9 @@ def one_round(f: Fixtures, reports: set[str]) -> dict[str, float]:
     r["check_old"] = check_cpu(f.old, None, reports)
     r["check_cached"] = check_cpu(f.recording, f.cached, reports)
     if f.before is not None:
-        r["before"] = check_cpu(f.recording, f.before[0], reports)
-        r["before_cached"] = check_cpu(f.recording, f.before[1], reports)
+        tree, env, cached = f.before
+        r["before"] = check_cpu(f.recording, env, reports, tree)
+        r["before_cached"] = check_cpu(f.recording, cached, reports, tree)
     r["read"] = cpu_of(lambda: read_recording(f.recording))
     r["read_old"] = cpu_of(lambda: read_recording(f.old))
     r["mcap_read"] = cpu_of(lambda: mcap_linear_read(f.recording))
@@ -229,8 +236,9 @@ def main() -> None:
               f" old.mcap {old.stat().st_size / 1e6:.2f} MB (no block)")
         before = None
         if args.before is not None:
-            env = tree_env(BLAS_DEFAULT, args.before.resolve())
-            before = env, bytecode_env(folder / "pycache-before", env)
+            tree = args.before.resolve()
+            env = tree_env(BLAS_DEFAULT, tree)
+            before = tree, env, bytecode_env(folder / "pycache-before", env, tree)
         fixtures = Fixtures(folder, capture, recording, old, bytecode_env(folder / "pycache"),
                             before)
         reports: set[str] = set()
