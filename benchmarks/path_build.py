@@ -2,7 +2,10 @@
 
 The baseline, measured in the same run, is the least any path model must do with the same
 samples: one scipy ``CubicSpline`` per wheel over the whole recording. The ratio says how
-much the full model (pieces, both splines, X/Y quadrature and Hermite tables) costs on top.
+much the full model (pieces, both splines, X/Y quadrature) costs on top; beside it, the
+model with its Hermite tables too (X', Y' at every sub-node, which the model computes when
+a point between sub-nodes is first asked for: replay and batch do, ``sirius check`` does
+not).
 
 Run: ``.venv/bin/python benchmarks/path_build.py``
 """
@@ -50,12 +53,18 @@ def main() -> None:
     def model() -> None:
         build_path(samples, geometry)
 
+    def with_tables() -> None:
+        for piece in build_path(samples, geometry).pieces:
+            _ = piece._xy
+
     base = best_of(3, baseline)
     full = best_of(3, model)
+    tables = best_of(3, with_tables)
     path = build_path(samples, geometry)
     print(f"samples: {N_SAMPLES}, pieces: {len(path.pieces)}, length: {path.length:.0f} m")
     print(f"baseline (two CubicSplines): {base * 1e3:8.1f} ms")
     print(f"build_path:                  {full * 1e3:8.1f} ms   target < 1000 ms")
+    print(f"  with the Hermite tables:   {tables * 1e3:8.1f} ms")
     print(f"ratio build_path / baseline: {full / base:8.1f}x")
     print("PASS" if full < 1.0 else "FAIL", "(target: under 1 s)")
     assert math.isfinite(full)
