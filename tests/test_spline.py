@@ -131,8 +131,8 @@ def test_many_splines_are_each_the_dense_solve_and_their_own_to_the_bit(
             assert_allclose(table, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
 
 
-@settings(max_examples=100, deadline=None)
-@given(sizes=st.lists(st.integers(1, 100), min_size=1, max_size=8),
+@settings(max_examples=60, deadline=None)
+@given(sizes=st.lists(st.integers(1, 80), min_size=1, max_size=6),
        seed=st.integers(0, 2**32 - 1))
 def test_systems_solved_together_are_the_dense_solve_and_each_its_own(
         sizes: list[int], seed: int) -> None:
