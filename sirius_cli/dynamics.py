@@ -16,6 +16,8 @@ from __future__ import annotations
 
 from typing import TypeAlias, overload
 
+import numpy as np
+
 from sirius_cli import elementwise as ew
 from sirius_cli.elementwise import FloatArray, FloatOrArray, R
 
@@ -146,6 +148,24 @@ def coast(speed: R, lag: R | float, delay: R | float, decel: R | float) -> R:
     knee = decel * lag  # the speed below which the limit no longer binds
     shed = ew.maximum(v - knee, 0.0)  # speed shed at the full deceleration
     return v * delay + shed * (v + knee) / (2.0 * decel) + ew.minimum(v, knee) * lag
+
+
+def coast_speeds(speed: FloatArray, lag: float, delay: float, decel: float,
+                 t: FloatArray) -> FloatArray:
+    """The speed of a wheel at times ``t`` (s) after a zero command, from ``speed`` (signed):
+    the profile whose integral is :func:`coast` — held for the delay d, shed at the limit A
+    (``decel``, in the units of ``speed`` per s) down to A·τ, then decaying with the lag τ
+    (at once to 0 without lag). ``speed`` and ``t`` broadcast against each other.
+    """
+    v = np.abs(speed)
+    knee = decel * lag
+    ramp = np.maximum(v - knee, 0.0) / decel  # s at the limit
+    after = t - delay
+    held = np.minimum(v, knee)
+    tail = held * np.exp(-np.maximum(after - ramp, 0.0) / lag) if lag > 0.0 else 0.0 * held
+    shed = np.where(after < ramp, v - decel * np.maximum(after, 0.0), tail)
+    out: FloatArray = np.copysign(np.where(after < 0.0, v, shed), speed)
+    return out
 
 
 def coasting_speed(distance: R, lag: R | float, decel: R | float) -> R:

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sirius_cli.config import SiriusConfig
-from sirius_cli.dynamics import coast
+from sirius_cli.dynamics import coast, coast_speeds
 
 FloatArray = NDArray[np.float64]
 
@@ -96,9 +96,10 @@ def motion_coast(speed: float, config: SiriusConfig, delay: float) -> float:
 
 def braking_creep(config: SiriusConfig) -> float:
     """How far a chair creeping at ``jump_speed`` still moves after a zero command, m of
-    motion distance, :func:`motion_coast` at v_j (capped at K_mov): v_j (τ_m + d) where the
-    acceleration limit does not bind, longer on a chair too weak to brake from v_j within
-    its lag.
+    motion distance: the longer of :func:`motion_coast` at v_j (capped at K_mov) — v_j (τ_m
+    + d) where the acceleration limit does not bind, longer on a chair too weak to brake
+    from v_j within its lag — and :func:`curl_creep`, the same braking with v_j shared
+    between the wheels in the worst way.
 
     A stop ends in this creep: below ``jump_speed`` the user's command is already zero and
     the chair's path is shaped by its motors alone — on a chair whose two motors differ,
@@ -106,8 +107,42 @@ def braking_creep(config: SiriusConfig) -> float:
     motion below ``jump_speed`` when a leg leaves a fixed point, and the size of the
     neighbourhood ``check`` waives there (:func:`sirius_cli.bound.slow_stretch`).
     """
-    return motion_coast(min(config.recovery.jump_speed, config.gains.k_mov), config,
-                        config.chair.delay)
+    speed = min(config.recovery.jump_speed, config.gains.k_mov)
+    return max(motion_coast(speed, config, config.chair.delay), curl_creep(speed, config))
+
+
+CURL_DIRECTIONS = 60
+"""How many shares of a motion between the two wheels :func:`curl_creep` tries (half a
+turn: the other half brakes the same, mirrored)."""
+CURL_STEPS = 400
+"""Time steps of its integration of each braking."""
+
+
+def curl_creep(speed: float, config: SiriusConfig) -> float:
+    """The longest motion distance (m) a chair covers after a zero command from a motion of
+    ``speed`` (m/s, √(ν² + b_φ²ω²)), over every way the two wheels may share it — straight,
+    a pivot on one wheel, a turn on the spot —, each wheel braking with its own lag and
+    acceleration limit after the delay (:func:`~sirius_cli.dynamics.coast_speeds`).
+
+    Straight, a motion of v_j is a rim speed of v_j; on a pivot it is one wheel's rim
+    speed of 1.5 v_j (with the default geometry), and a wheel that sheds its speed at its
+    acceleration limit brakes over the square of its speed: a chair braking at 2–3 rad/s²
+    curls 27 mm where it brakes straight over 20 (``docs/fixed_points.md``).
+    """
+    geometry, chair, b_phi = config.geometry, config.chair, config.gains.b_phi
+    d, wheel = geometry.half_track, geometry.wheel_radius
+    angle = np.linspace(0.0, math.pi, CURL_DIRECTIONS, endpoint=False)[:, None]
+    right, left = np.cos(angle), np.sin(angle)  # rim speeds, m/s, per unit of direction
+    scale = speed / np.hypot(0.5 * (right + left), b_phi * (right - left) / (2.0 * d))
+    right, left = right * scale, left * scale
+    (lag_r, lag_l), (acc_r, acc_l) = chair.lags, chair.accels
+    fastest = float(np.max(np.abs(np.concatenate((right, left)))))
+    horizon = chair.delay + fastest / (wheel * min(acc_r, acc_l)) + 12.0 * max(lag_r, lag_l)
+    t = np.linspace(0.0, horizon, CURL_STEPS)[None, :]
+    r = coast_speeds(right, lag_r, chair.delay, acc_r * wheel, t)
+    l_ = coast_speeds(left, lag_l, chair.delay, acc_l * wheel, t)
+    motion = np.hypot(0.5 * (r + l_), b_phi * (r - l_) / (2.0 * d))
+    return float(np.max(np.trapezoid(motion, t[0], axis=1)))
 
 
 def wheel_rates(nu: FloatArray, omega: FloatArray, limits: PlanLimits,

@@ -62,7 +62,7 @@ from sirius_cli.config import (
 from sirius_cli.decimate import decimate
 from sirius_cli.logs import read_recording
 from sirius_cli.path import PathModel, build_path
-from sirius_cli.planner import braking_creep
+from sirius_cli.planner import braking_creep, motion_coast
 from sirius_cli.recorder import Recorder, record_sim
 from sirius_cli.records import EncoderSample
 from sirius_cli.recovery import ramp_down, ramp_up
@@ -578,14 +578,16 @@ def test_slow_stretch_is_where_the_ramps_are_below_jump_speed() -> None:
 
 def test_leaving_neighbourhood_is_the_braking_creep_the_plan_holds() -> None:
     """Leaving, the K_mov plan holds the motion below jump_speed over the chair's braking
-    creep v_j (τ_m + d): 0.1 m/s × 0.23 s = 23 mm with the defaults, longer than the ramp-up's
-    10.7 mm, so that is the neighbourhood; it follows the [chair] table."""
+    creep: 24.8 mm with the defaults (v_j (τ_m + d) = 23 mm straight, more on a pivot, where
+    the wheel's limit binds), longer than the ramp-up's 10.7 mm, so that is the
+    neighbourhood; it follows the [chair] table."""
     config = SiriusConfig()
-    assert_allclose(braking_creep(config), 0.1 * (0.2 + 0.03), rtol=1e-4)  # A·R·τ ≈ v_j
+    assert_allclose(braking_creep(config), 0.0248, atol=1e-4)
+    assert braking_creep(config) > 0.1 * (0.2 + 0.03)
     assert_allclose(SETTINGS.neighbourhood_end, braking_creep(config))
     assert CheckSettings.from_config(config) == SETTINGS
     slow = SiriusConfig().with_overrides({"chair.motor_lag": 0.35, "chair.delay": 0.045})
-    assert_allclose(CheckSettings.from_config(slow).neighbourhood_end, 0.1 * 0.395)
+    assert_allclose(CheckSettings.from_config(slow).neighbourhood_end, 0.1 * 0.395, rtol=1e-4)
     weak = SiriusConfig().with_overrides({"chair.motor_lag": 0.1, "chair.max_wheel_accel": 1.5})
     assert CheckSettings.from_config(weak).neighbourhood_end > 1.8 * 0.1 * (0.1 + 0.03)
     assert slow_stretch(0.4, RecoveryTuning(), 0.005)[1] == slow_stretch(0.4, RecoveryTuning())[1]
@@ -842,3 +844,35 @@ def test_the_least_of_the_margins_is_that_of_the_values_not_nan(values: list[flo
     want = float(np.min(finite)) if finite.size else None
     got = _nanmin(array)
     assert got == want and (want is None or math.copysign(1.0, got) == math.copysign(1.0, want))
+
+
+# -- a chair braking at its acceleration limit: the curl of a pivot -------------------------------
+
+BRAKING_AT_THE_LIMIT = {"motor_tau": 0.083, "motor_tau_left": 0.108, "delay": 0.035,
+                        "max_wheel_accel": 2.9, "max_wheel_accel_left": 2.1}
+"""Random chair 2 of seed 7 in ``benchmarks/unseen_chairs.py``: its wheels shed speed at 2.9
+and 2.1 rad/s², so when it brakes into a stop the left wheel runs on alone, a pivot whose
+share of jump_speed is a 1.5× faster wheel."""
+LONG_MIXED = Path(__file__).resolve().parents[1] / "sample_logs" / "long_mixed.toml"
+
+
+@pytest.mark.slow
+def test_a_braking_curl_on_a_pivot_is_inside_the_creep(tmp_path: Path) -> None:
+    """The creep is the longest braking of a motion of jump_speed, however the wheels share
+    it (planner.curl_creep): 26.6 mm on this chair, where braking straight covers 19.9 mm
+    and one of long_mixed's stops curls 24.8 mm."""
+    table = ChairDynamics(motor_lag=0.083, motor_lag_left=0.108, delay=0.035,
+                          max_wheel_accel=2.9, max_wheel_accel_left=2.1)
+    config = dataclasses.replace(SiriusConfig(), chair=table)
+    target = tmp_path / "long_mixed.mcap"
+    with Recorder(target, config) as recorder:
+        record_sim(load_script(LONG_MIXED), recorder, seed=1, **BRAKING_AT_THE_LIMIT)
+    model = build_path(read_recording(target).samples, config.geometry)
+    settings = CheckSettings.from_config(config)
+    assert_allclose(settings.neighbourhood_end, 0.0266, atol=1e-4)
+    report = check_path(model, settings)
+    assert report.ok, report.violations
+    assert max(w.reach for w in report.waivers if w.side == SIDE_END) > 0.0199
+    straight = dataclasses.replace(settings,
+                                   neighbourhood_end=motion_coast(0.1, config, table.delay))
+    assert not check_path(model, straight).ok

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
 from sirius_cli.config import ChairDynamics, RobotGeometry, load_config
-from sirius_cli.dynamics import coast, coasting_speed
+from sirius_cli.dynamics import coast, coast_speeds, coasting_speed
 from sirius_cli.errors import BadInputError, ConfigError
 from sirius_cli.kinematics import wheel_speeds
 from sirius_cli.records import TruthPose
@@ -759,6 +759,27 @@ def test_the_coasting_speed_is_the_speed_whose_braking_covers_the_distance(
     reach = coast(speed, tau, 0.0, accel)
     assert_allclose(coasting_speed(reach, tau, accel), speed, rtol=1e-9, atol=1e-12)
     assert_allclose(coasting_speed(np.array([reach, -1.0]), tau, accel), [speed, 0.0],
+                    rtol=1e-9, atol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-3.0, 3.0), st.just(0.0) | st.floats(0.01, 0.5), st.floats(0.0, 0.1),
+       st.floats(0.3, 30.0))
+def test_the_coast_is_the_integral_of_its_speeds(speed: float, tau: float, delay: float,
+                                                 accel: float) -> None:
+    """coast_speeds is the profile coast integrates (held, ramped at the limit, decaying),
+    with the sign of the speed; and it is motor_response's speed where they meet."""
+    horizon = delay + abs(speed) / accel + 30.0 * tau + 1e-3
+    t = np.linspace(0.0, horizon, 200_001)
+    profile = coast_speeds(np.array(speed), tau, delay, accel, t)
+    assert_allclose(np.trapezoid(np.abs(profile), t), coast(speed, tau, delay, accel),
+                    rtol=1e-5, atol=1e-9)
+    assert np.all(profile * speed >= 0.0)
+    if tau == 0.0:
+        return  # motor_response models a lag; without one the ramp alone is checked above
+    later = delay + 0.25 * horizon
+    moved, _ = motor_response(speed, 0.0, later - delay, tau, accel, 0.0)
+    assert_allclose(coast_speeds(np.array(speed), tau, delay, accel, np.array(later)), moved,
                     rtol=1e-9, atol=1e-12)
 
 

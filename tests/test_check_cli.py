@@ -285,7 +285,7 @@ def test_waivers_are_tabled_and_in_the_json(
     data = json.loads(report.read_text())
     (first, *_) = data["waivers"]
     assert first["side"] == "end"
-    assert first["neighbourhood"] == pytest.approx(0.023, rel=1e-4)
+    assert first["neighbourhood"] == pytest.approx(0.0248, abs=1e-4)  # the braking creep
     assert first["leaving_error"] == pytest.approx(0.02)
     assert first["unique_within"] is None or first["unique_within"] > 0.02
     assert data["settings"]["leaving_error"] == pytest.approx(0.02)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 from numpy.testing import assert_allclose
@@ -11,7 +12,14 @@ from sirius_cli.bound import CheckSettings
 from sirius_cli.config import SiriusConfig
 from sirius_cli.engine import PaperFollower, RecoveryEngine
 from sirius_cli.path import build_path
-from sirius_cli.planner import PlanLimits, braking_creep, plan_speeds, wheel_rates
+from sirius_cli.planner import (
+    PlanLimits,
+    braking_creep,
+    curl_creep,
+    motion_coast,
+    plan_speeds,
+    wheel_rates,
+)
 from sirius_cli.records import EncoderSample
 
 CONFIG = SiriusConfig()
@@ -25,21 +33,44 @@ def straight(length: float, n: int = 2001) -> tuple[np.ndarray, tuple[np.ndarray
 
 
 def test_braking_creep_is_the_coast_at_jump_speed() -> None:
-    """v_j (τ_m + d): the [chair] table's lag and delay, at the recovery's jump speed — where
-    its acceleration limit does not bind; longer on a chair too weak to brake within it."""
-    assert_allclose(braking_creep(CONFIG), 0.1 * (0.2 + 0.03), rtol=1e-4)
-    slow = CONFIG.with_overrides({"chair.motor_lag": 0.4, "recovery.jump_speed": 0.2})
+    """v_j (τ_m + d) where the acceleration limit does not bind: the coast is then linear in
+    the speed, and a motion of v_j brakes over the same distance however the wheels share
+    it; longer on a chair too weak to brake within its lag."""
+    lagging = CONFIG.with_overrides({"chair.max_wheel_accel": 1000.0})
+    assert_allclose(braking_creep(lagging), 0.1 * (0.2 + 0.03), rtol=1e-4)
+    slow = lagging.with_overrides({"chair.motor_lag": 0.4, "recovery.jump_speed": 0.2})
     assert_allclose(braking_creep(slow), 0.2 * 0.43, rtol=1e-4)
     weak = CONFIG.with_overrides({"chair.motor_lag": 0.1, "chair.max_wheel_accel": 1.5})
     decel = 1.5 * CONFIG.geometry.wheel_radius  # m/s², the wheel's limit at the rim
     bound = decel * 0.1
     expected = 0.1 * 0.03 + (0.1**2 - bound**2) / (2 * decel) + bound * 0.1
-    assert_allclose(braking_creep(weak), expected)
-    assert braking_creep(weak) > 1.8 * 0.1 * (0.1 + 0.03)
+    assert_allclose(motion_coast(0.1, weak, 0.03), expected)  # straight
+    assert braking_creep(weak) >= expected > 1.8 * 0.1 * (0.1 + 0.03)
+
+
+def test_a_creep_shared_on_a_pivot_brakes_longer_at_the_acceleration_limit() -> None:
+    """Without lag or delay a wheel at rim speed v brakes over v²/2A: straight that is
+    v_j²/2A; on a pivot a motion of v_j is one wheel at v_j / c (c = ½√(1 + (b_φ/d)²), the
+    motion of a unit rim speed), which brakes over v_j²/(2A c) — the longest share but for
+    the 1 % that a slightly backward inner wheel adds."""
+    kinematic = CONFIG.with_overrides({"chair.motor_lag": 0.0, "chair.delay": 0.0})
+    g, b_phi = CONFIG.geometry, CONFIG.gains.b_phi
+    decel = CONFIG.chair.max_wheel_accel * g.wheel_radius
+    c = 0.5 * math.hypot(1.0, b_phi / g.half_track)
+    pivot = 0.1**2 / (2.0 * decel * c)
+    assert_allclose(motion_coast(0.1, kinematic, 0.0), 0.1**2 / (2.0 * decel))
+    assert pivot <= curl_creep(0.1, kinematic) <= 1.02 * pivot
+    assert braking_creep(kinematic) == curl_creep(0.1, kinematic)
+    assert braking_creep(CONFIG) == max(motion_coast(0.1, CONFIG, 0.03), curl_creep(0.1, CONFIG))
+
+
+def test_each_wheel_brakes_with_its_own_drive_no_longer_than_the_weaker() -> None:
+    weak = CONFIG.with_overrides({"chair.motor_lag": 0.1, "chair.max_wheel_accel": 1.5})
     uneven = weak.with_overrides({"chair.motor_lag": 0.3, "chair.motor_lag_left": 0.1,
                                   "chair.max_wheel_accel": 4.0, "chair.max_wheel_accel_left": 1.5})
     worse = weak.with_overrides({"chair.motor_lag": 0.3})  # the slower lag, the weaker limit
-    assert_allclose(braking_creep(uneven), braking_creep(worse))
+    assert curl_creep(0.1, uneven) <= curl_creep(0.1, worse)
+    assert braking_creep(uneven) >= motion_coast(0.1, worse, 0.03)  # the straight bound
     assert braking_creep(uneven) > braking_creep(weak)
     assert (LIMITS.start_hold, LIMITS.hold_speed) == (braking_creep(CONFIG), 0.1)
     assert CheckSettings.from_config(CONFIG).neighbourhood_end == LIMITS.start_hold
