@@ -29,10 +29,15 @@ Each chair goes through what a user does with it, all in simulated time:
      distance measures that drift, not the controller — the limit of recovering by
      odometry alone (docs/design.md §12).
 
-Printed: each chair, then per table the trials, aborts (with their reasons), the worst
-max |e_y| and the worst distance from the true start at rest — the worst case, with the
-chair it came on. The targets of issue 15 for a matched table are no abort, max |e_y| ≤
-1.5 cm and rest ≤ 1.5 cm; they are printed beside the figures, not asserted.
+Each case's recordings are checked with that case's table, as ``sirius replay`` checks them
+with the table it is given: a recording that passes ``check`` with the identified table may
+be refused with the default one (counted apart, as refused, not as an abort).
+
+Printed: each chair, then per table the trials, aborts (with their reasons), the recordings
+the check refused with that table, the worst max |e_y| and the worst distance from the true
+start at rest — the worst case, with the chair it came on. The targets of issue 15 for a
+matched table are no abort, max |e_y| ≤ 1.5 cm and rest ≤ 1.5 cm; they are printed beside the
+figures, not asserted.
 
 Run: ``.venv/bin/python benchmarks/unseen_chairs.py [--chairs 12] [--seed 2026] [--workers 1]``
 """
@@ -135,9 +140,12 @@ def scenario(name: str, chair: Chair, table: ChairDynamics, slip: float = 0.0) -
 def summary(label: str, rows: Sequence[tuple[Chair, TrialResult]]) -> str:
     """Trials, aborts with their reasons, and the worst e_y and rest distance, and where."""
     done = [(c, r) for c, r in rows if r.outcome == "completed"]
-    aborts = [(c, r) for c, r in rows if r.outcome != "completed"]
-    worst_y = max(rows, key=lambda cr: cr[1].max_e_y)
-    line = (f"{label:10s} {len(rows):3d} trials, {len(aborts)} aborts | worst max|e_y| "
+    refused = [(c, r) for c, r in rows if r.outcome == "refused"]
+    aborts = [(c, r) for c, r in rows if r.outcome not in ("completed", "refused")]
+    ran = [(c, r) for c, r in rows if r.outcome != "refused"]
+    worst_y = max(ran or rows, key=lambda cr: cr[1].max_e_y)
+    line = (f"{label:10s} {len(ran):3d} trials, {len(aborts)} aborts, {len(refused)} refused by "
+            f"the check with this table | worst max|e_y| "
             f"{worst_y[1].max_e_y * 100:.2f} cm (target {TARGET_E_Y * 100:.1f}; "
             f"{Path(worst_y[1].recording).stem} on chair {worst_y[0].number})")
     if done:
@@ -147,6 +155,8 @@ def summary(label: str, rows: Sequence[tuple[Chair, TrialResult]]) -> str:
                  f"{rest[0].number})")
     for chair, r in aborts:
         line += f"\n    abort: {Path(r.recording).stem} on chair {chair.number}: {r.reason}"
+    for chair, r in refused:
+        line += f"\n    refused: {Path(r.recording).stem} on chair {chair.number}"
     return line
 
 
@@ -170,12 +180,14 @@ def main() -> None:
             good, bad = checked([record(chair, table, s, folder) for s in SCRIPTS],
                                 replace(SiriusConfig(), chair=table))
             refused += [f"{p.stem} on chair {chair.number}" for p in bad]
-            cases = [scenario("identified", chair, table),
-                     scenario("default", chair, ChairDynamics()),
-                     scenario("slip", chair, table, slip=SLIP)]
-            rows = evaluate(good, cases, controllers=("pf",), workers=args.workers) if good else []
-            for row in rows:
-                results[row.scenario].append((chair, row))
+            cases = [(scenario("identified", chair, table), table),
+                     (scenario("default", chair, ChairDynamics()), ChairDynamics()),
+                     (scenario("slip", chair, table, slip=SLIP), table)]
+            for case, model in cases:  # each checked with its own table, as replay checks
+                rows = evaluate(good, [case], controllers=("pf",), workers=args.workers,
+                                config=replace(SiriusConfig(), chair=model)) if good else []
+                for row in rows:
+                    results[row.scenario].append((chair, row))
             lags, accels = "/".join(f"{v:.3f}" for v in table.lags), "/".join(
                 f"{v:.1f}" for v in table.accels)
             print(f"{chair.name}: identified lag {lags} s, delay "
