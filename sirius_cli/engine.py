@@ -155,21 +155,28 @@ class Settings:
 
     @classmethod
     def of(cls, configs: Sequence[SiriusConfig]) -> Settings:
-        """The settings of ``configs``, in order."""
+        """The settings of ``configs``, in order.
+
+        Read once per distinct configuration object (a batch's trials share them) and
+        copied to its trials; what is computed from them, once per trial as before.
+        """
+        which, distinct = _distinct(configs)
         columns: dict[str, Real] = {}
         for section, names in (("gains", _GAINS), ("limits", _LIMITS),
                                ("recovery", _TUNING), ("geometry", _GEOMETRY),
                                ("chair", _CHAIR)):
             for name in names:
-                columns[name] = np.array([getattr(getattr(c, section), name) for c in configs],
-                                         dtype=np.float64)
-        wheels = [c.chair for c in configs]
-        columns["wheel_lag"] = np.array([c.lags for c in wheels], dtype=np.float64).T
-        columns["wheel_accel"] = np.array([c.accels for c in wheels], dtype=np.float64).T
-        weaker = [c.chair.weaker() for c in configs]
-        columns["weak_lag"] = np.array([c.motor_lag for c in weaker], dtype=np.float64)
+                columns[name] = np.array([getattr(getattr(c, section), name)
+                                          for c in distinct], dtype=np.float64)[which]
+        wheels = [c.chair for c in distinct]
+        columns["wheel_lag"] = np.array([c.lags for c in wheels], dtype=np.float64).T[..., which]
+        columns["wheel_accel"] = np.array([c.accels for c in wheels],
+                                          dtype=np.float64).T[..., which]
+        weaker = [c.chair.weaker() for c in distinct]
+        columns["weak_lag"] = np.array([c.motor_lag for c in weaker], dtype=np.float64)[which]
         columns["weak_decel"] = np.array([c.max_wheel_accel * g.geometry.wheel_radius
-                                          for c, g in zip(weaker, configs, strict=True)])
+                                          for c, g in zip(weaker, distinct, strict=True)]
+                                         )[which]
         # the braking at k_mov_min (planner.motion_coast of each trial, without the delay:
         # the pose is a delay ahead): the ramp ends where a stop command lands the chair on
         # the fixed point
@@ -204,6 +211,21 @@ class Settings:
             values = ew.as_array(v)
             one[k] = values[:, trial] if values.ndim > 1 else float(values[trial])
         return Settings(one)
+
+
+def _distinct(configs: Sequence[SiriusConfig]) -> tuple[IntArray, list[SiriusConfig]]:
+    """The distinct configuration objects of ``configs`` (by identity, in first-seen order)
+    and, for each config, its position among them."""
+    places: dict[int, int] = {}
+    distinct: list[SiriusConfig] = []
+    which = np.empty(len(configs), dtype=np.intp)
+    for k, config in enumerate(configs):
+        place = places.get(id(config))
+        if place is None:
+            place = places[id(config)] = len(distinct)
+            distinct.append(config)
+        which[k] = place
+    return which, distinct
 
 
 def _drives(columns: dict[str, Real]) -> tuple[FloatArray, FloatArray]:
@@ -584,9 +606,10 @@ class RecoveryEngine:
         b_phi = {c.gains.b_phi for c in self.configs}
         if len(b_phi) > 1:
             raise ValueError(f"trials of one engine must share b_phi, not {sorted(b_phi)}")
-        limits = [PlanLimits.of(c) for c in self.configs]
+        which, configs = _distinct(self.configs)  # the limits once per configuration object
+        limits = [PlanLimits.of(c) for c in configs]
         distinct = list(dict.fromkeys(limits))
-        self._plan = np.array([distinct.index(lim) for lim in limits], dtype=np.intp)
+        self._plan = np.array([distinct.index(lim) for lim in limits], dtype=np.intp)[which]
         self.tables = MotionTables.of(self.stack, b_phi.pop() if b_phi else 0.25, distinct)
         self.settings = Settings.of(self.configs)
         n = len(self.configs)
