@@ -55,10 +55,12 @@ import logging
 import math
 import multiprocessing
 import statistics
+import threading
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from contextlib import ExitStack
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, field, fields, replace
+from multiprocessing.context import BaseContext
 from pathlib import Path
 from typing import Any, Literal
 
@@ -103,6 +105,7 @@ from sirius_cli.trial import (
     simulate_trial,
     start_poses,
 )
+from sirius_drivers.chair import ChairParams
 from sirius_drivers.codec import ChairCodec
 
 __all__ = [
@@ -222,7 +225,7 @@ class TrialResult:
             "initial_e_x": e_x, "initial_e_y": e_y, "initial_e_phi": e_phi,
         }
         row.update(dict(self.settings))
-        row.update(asdict(self.metrics))
+        row.update({name: getattr(self, name) for name in _METRIC_NAMES})
         row["engine"] = self.engine
         return row
 
@@ -247,10 +250,15 @@ def trial_config(base: SiriusConfig, geometry: RobotGeometry,
     return replace(base, geometry=geometry).with_overrides(point.config_settings())
 
 
-def _result(spec: TrialSpec, source: Source, metrics: TrialMetrics) -> TrialResult:
+def _result(spec: TrialSpec, source: Source, metrics: TrialMetrics,
+            engine: str = "per-trial") -> TrialResult:
+    """The row of a trial (the metrics' fields read one by one: ``asdict`` copies deeply,
+    which cost more than the row itself)."""
     p = spec.point
     return TrialResult(spec.index, source.name, spec.controller, p.scenario, p.index, p.seed,
-                       p.initial_error, p.settings, **asdict(metrics))
+                       p.initial_error, p.settings,
+                       **{name: getattr(metrics, name) for name in _METRIC_NAMES},
+                       engine=engine)
 
 
 def _log_path(log_dir: str, source: Source, spec: TrialSpec) -> Path:
@@ -316,15 +324,46 @@ def run_chunk(chunk: Chunk) -> list[TrialResult]:
             for spec in chunk.specs]
 
 
-def _fleet_trial(chunk: Chunk, spec: TrialSpec, model: PathModel) -> FleetTrial | None:
+@dataclass
+class _SetUps:
+    """The configurations, simulated chairs and start poses of a chunk's trials, each built
+    (and validated) once per distinct scenario setting or initial error rather than once
+    per trial: a sweep's seeds share them, and the thousands of trials of a fleet chunk
+    take about a tenth of its set-up time (the same objects, so the same rows)."""
+
+    chunk: Chunk
+    model: PathModel
+    _configs: dict[tuple[tuple[str, float], ...], tuple[SiriusConfig, ChairParams]] = field(
+        default_factory=dict)
+    _starts: dict[Pose, tuple[Pose, Pose]] = field(default_factory=dict)
+
+    def config(self, point: ScenarioPoint) -> tuple[SiriusConfig, ChairParams]:
+        """:func:`trial_config` and the simulated chair at ``point`` (raises as they do)."""
+        known = self._configs.get(point.settings)
+        if known is None:
+            base = self.chunk.config
+            known = (trial_config(base, self.chunk.source.geometry, point),
+                     point.chair_params(base.chair))
+            self._configs[point.settings] = known
+        return known
+
+    def starts(self, point: ScenarioPoint) -> tuple[Pose, Pose]:
+        """:func:`~sirius_cli.trial.start_poses` of ``point``'s initial error."""
+        known = self._starts.get(point.initial_error)
+        if known is None:
+            source = self.chunk.source
+            known = start_poses(self.model, point.initial_error, source.true_end, source.rest)
+            self._starts[point.initial_error] = known
+        return known
+
+
+def _fleet_trial(chunk: Chunk, spec: TrialSpec, set_ups: _SetUps) -> FleetTrial | None:
     """The trial as the fleet runs it, or None when the per-trial loop must run it."""
     if chunk.log_dir is not None:
         return None
     try:
-        config = trial_config(chunk.config, chunk.source.geometry, spec.point)
-        chair = spec.point.chair_params(chunk.config.chair)
-        start, chair_start = start_poses(model, spec.point.initial_error,
-                                         chunk.source.true_end, chunk.source.rest)
+        config, chair = set_ups.config(spec.point)
+        start, chair_start = set_ups.starts(spec.point)
     except Exception as exc:  # the per-trial loop words the error row
         logger.debug("trial %d runs in the per-trial loop: %s", spec.index, exc)
         return None
@@ -337,8 +376,9 @@ def _run_fleets(chunk: Chunk, model: PathModel, reference: PathReference,
     """The chunk's trials that the fleet models, run in fleets of one controller and one
     b_φ each (and, for a peer, one K_φ: its gains are the controller's own)."""
     groups: dict[tuple[str, float, float | None], list[tuple[TrialSpec, FleetTrial]]] = {}
+    set_ups = _SetUps(chunk, model)
     for spec in chunk.specs:
-        trial = _fleet_trial(chunk, spec, model)
+        trial = _fleet_trial(chunk, spec, set_ups)
         if trial is not None:
             gains = trial.config.gains
             k_phi = None if spec.controller == "pf" else gains.k_phi  # a peer's own gain
@@ -359,8 +399,8 @@ def _run_fleets(chunk: Chunk, model: PathModel, reference: PathReference,
             continue
         for (spec, _), out in zip(group, outcomes, strict=True):
             if out.supported:
-                row = _result(spec, chunk.source, fleet_metrics(out, reference))
-                results[spec.index] = replace(row, engine=LOCK_STEP)
+                results[spec.index] = _result(spec, chunk.source,
+                                              fleet_metrics(out, reference), LOCK_STEP)
     return results
 
 
@@ -573,14 +613,31 @@ def _run_processes(chunks: Sequence[Chunk], workers: int, report: Progress,
             results.extend(run_chunk(chunk))
             report(len(results), total)
         return results
-    context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["sirius_cli.batch"])
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=pool_context()) as pool:
         futures: list[Future[list[TrialResult]]] = [pool.submit(run_chunk, c) for c in chunks]
         for future in as_completed(futures):
             results.extend(future.result())
             report(len(results), total)
     return results
+
+
+def pool_context() -> BaseContext:
+    """How the worker processes start: forked from this process when it runs no other
+    Python thread, else through a fork server.
+
+    A forked worker has every module and the recordings already loaded, so it starts in
+    milliseconds, where a fork server spends about half a second importing sirius before
+    the first worker exists (``benchmarks/batch_speed.py``: 0.04 s against 0.5–0.6 s). Fork
+    is safe only without other threads — one that holds a lock (a stream's, say) at the
+    fork leaves it held in the child forever — so with any (a progress bar that refreshes
+    itself, a caller's own) the workers come from a fork server, a process of one thread,
+    preloaded with this module.
+    """
+    if "fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1:
+        return multiprocessing.get_context("fork")
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["sirius_cli.batch"])
+    return context
 
 
 def _run_dask(chunks: Sequence[Chunk], workers: int, scheduler: str | None, report: Progress,

@@ -163,7 +163,9 @@ class _Live:
         return len(self.columns["ids"])
 
 
-def _live(trials: Sequence[FleetTrial], rows: IntArray) -> _Live:
+def _live(trials: Sequence[FleetTrial], rows: IntArray, settings: Settings) -> _Live:
+    """The trials at ``rows`` before their first tick; ``settings``: the settings of every
+    trial (the engine's), of which the live trials take theirs."""
     n = len(rows)
     zeros, falses = np.zeros(n), np.zeros(n, dtype=bool)
     timeout = np.array([trials[i].config.recovery.encoder_timeout for i in rows])
@@ -176,7 +178,7 @@ def _live(trials: Sequence[FleetTrial], rows: IntArray) -> _Live:
         truth_x=np.full(n, np.nan), truth_y=np.full(n, np.nan),
         last_x=np.full(n, np.nan), last_y=np.full(n, np.nan),
     )
-    return _Live(columns, Settings.of([trials[i].config for i in rows]))
+    return _Live(columns, settings if n == len(trials) else settings.take(rows))
 
 
 # -- the engine ---------------------------------------------------------------------------------
@@ -241,7 +243,7 @@ class Fleet:
                             np.array([self.trials[i].chair_start or self.trials[i].start
                                       for i in rows]).reshape(-1, 3),
                             [self.trials[i].seed for i in rows])
-        live = _live(self.trials, rows)
+        live = _live(self.trials, rows, self._engine.settings)
         live.set(slot=np.arange(len(rows), dtype=np.intp))
         k = 0
         while len(live):

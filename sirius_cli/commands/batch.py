@@ -117,11 +117,13 @@ def _progress_bar() -> Iterator[Callable[[int, int], None] | None]:
         yield None
         return
     columns = (TextColumn("trials"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
-    with Progress(*columns, console=console, transient=True) as bar:
+    # drawn at each update rather than by a refresh thread: a process without other threads
+    # can fork its workers (batch.pool_context), which start far faster
+    with Progress(*columns, console=console, transient=True, auto_refresh=False) as bar:
         task = bar.add_task("trials", total=None)
 
         def update(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
+            bar.update(task, completed=done, total=total, refresh=True)
 
         yield update
 
