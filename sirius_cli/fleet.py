@@ -311,11 +311,12 @@ class Fleet:
         s = live.settings if isinstance(at, slice) else live.settings.take(rows)
         n_r, n_l = counts[0].astype(np.float64), counts[1].astype(np.float64)
         first = ~live.started[at]
-        prev_r = np.where(first, n_r, live.n_right[at])
-        prev_l = np.where(first, n_l, live.n_left[at])
+        prev_r, prev_l, t0 = live.n_right[at], live.n_left[at], live.t0[at]
+        if first.any():  # a trial's first frame: no motion yet, its clock starts
+            prev_r, prev_l = np.where(first, n_r, prev_r), np.where(first, n_l, prev_l)
+            t0 = np.where(first, t, t0)
         pose = (live.x[at], live.y[at], live.phi[at])
         x, y, phi = map(ew.as_array, odometry_step(pose, n_r - prev_r, n_l - prev_l, s))
-        t0 = np.where(first, t, live.t0[at])
         tr = t - t0
         live.put(at, n_right=n_r, n_left=n_l, x=x, y=y, phi=phi, t0=t0, started=True)
         wheels = (n_r / s.counts_per_rad, n_l / s.counts_per_rad)
@@ -340,8 +341,8 @@ class Fleet:
         v = step.values
         r, e_x, e_y, e_phi, d_q, des = v.r, v.e_x, v.e_y, v.e_phi, v.d_q, v.des
         r, e_y, e_phi = ew.as_array(r), ew.as_array(e_y), ew.as_array(e_phi)
-        halted = [np.where(step.done, 0.0, value)  # as logged at the end
-                  for value in (v.nu, v.omega, *step.law_wheels)]
+        halted = [np.where(step.done, 0.0, value) if ew.any_true(step.done) else value
+                  for value in (v.nu, v.omega, *step.law_wheels)]  # as logged at the end
         logged = (tr, r, e_x, e_y, e_phi, d_q, halted[0], halted[1], step.k_mov, *q, des.x,
                   des.y, des.phi, halted[2], halted[3], *step.command)
         every = _all_finite(logged)

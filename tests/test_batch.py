@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import threading
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -30,6 +31,7 @@ from sirius_cli.batch import (
     make_controller,
     parse_controllers,
     plan_trial,
+    pool_context,
     pool_size,
     run_log_metrics,
     simulate_trial,
@@ -333,3 +335,25 @@ def test_fleets_are_split_between_workers_only_where_that_repays_the_pool(
     chunks = [min(size, trials - k) for k in range(0, trials, size)]
     assert chunks == sizes
     assert pool_size(len(chunks), workers) == (1 if len(chunks) == 1 else workers)
+
+
+@pytest.mark.slow
+def test_workers_are_forked_only_from_a_process_without_other_threads(recording: Path) -> None:
+    """Forked workers start at once; with another thread running (which may hold a lock the
+    child would wait on forever) they come from a fork server. Both give this process's rows."""
+    small = replace(SWEEP, axes=(SWEEP.axes[0], ("chair.motor_tau", (0.1,))))
+    expect = [r.to_dict() for r in evaluate([recording], [small], CONTROLLERS, engine="loop")]
+    if threading.active_count() == 1:  # this test's process, unless a fixture left threads
+        assert pool_context().get_start_method() == "fork"
+    forked = evaluate([recording], [small], CONTROLLERS, workers=2, engine="loop")
+    stop = threading.Event()
+    helper = threading.Thread(target=stop.wait)
+    helper.start()
+    try:
+        assert pool_context().get_start_method() == "forkserver"
+        served = evaluate([recording], [small], CONTROLLERS, workers=2, engine="loop")
+    finally:
+        stop.set()
+        helper.join()
+    for rows in (forked, served):  # the loop's chunks: six, on two processes
+        assert [r.to_dict() for r in rows] == expect

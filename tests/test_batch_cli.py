@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import threading
 from dataclasses import asdict
 from pathlib import Path
 
@@ -13,6 +14,7 @@ import pytest
 from conftest import segment_samples, sirius
 
 from sirius_cli.batch import load_path, run_log_metrics
+from sirius_cli.commands.batch import _progress_bar
 from sirius_cli.config import RobotGeometry, SiriusConfig
 from sirius_cli.logs import RecordingWriter, read_run_log
 
@@ -184,3 +186,14 @@ def test_help_lists_the_options(capsys: pytest.CaptureFixture[str]) -> None:
     for option in ("--scenarios", "--trials", "--controller", "--workers", "--seed",
                    "--output", "--keep-logs", "--executor", "--scheduler", "--engine"):
         assert option in out
+
+
+def test_the_progress_bar_on_a_terminal_runs_no_thread(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Drawn at each update: a refresh thread would make the batch start its workers from a
+    fork server (batch.pool_context), half a second later."""
+    monkeypatch.setenv("FORCE_COLOR", "1")  # rich: a terminal
+    before = threading.active_count()
+    with _progress_bar() as update:
+        assert update is not None  # a bar, on a terminal
+        update(1, 2)
+        assert threading.active_count() == before
