@@ -16,7 +16,9 @@ Measured, side by side in one run:
   anyone would write first with the same modules).
 
 Printed: both rates, their ratio, and whether the targets are met; then a batch of 64 trials
-with 1 and with 2 workers (best of three each), which must not be slower with 2.
+with 1 and with 2 workers (best of three each, taken in turn), which must not be slower with 2.
+``--repeat R`` runs the engine's batch R times, each with the load average before it, and
+judges the best (this machine is shared: other work slows single runs by up to 2×).
 
 ``--followers``: instead, each controller in the recovery engine alone (no chair, no link:
 the law's (ν, ω) integrated exactly), ``--trials`` trials for ``--ticks`` control periods in
@@ -36,6 +38,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import statistics
 import time
 from pathlib import Path
 
@@ -145,6 +148,8 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=4096, help="seeds per initial error")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--baseline-trials", type=int, default=4)
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="runs of the engine's batch (the best is judged)")
     parser.add_argument("--followers", action="store_true",
                         help="each controller in the recovery engine alone (module docstring)")
     parser.add_argument("--ticks", type=int, default=20, help="with --followers")
@@ -162,11 +167,20 @@ def main() -> None:
     controllers = tuple(args.controllers.split(","))
     print(f"recording: {RECORDING.name}, {', '.join(controllers)}, {len(ERRORS)} initial errors")
     base_steps, base_wall = plain_loop(args.baseline_trials)
-    steps, wall, done = engine(args.trials, args.workers, controllers)
-    rate, base_rate = steps / wall, base_steps / base_wall
     trials = len(ERRORS) * args.trials * len(controllers)
-    print(f"engine     ({args.workers} workers, {trials} trials, {done} "
-          f"completed): {steps:>9,} steps in {wall:6.2f} s = {rate:>11,.0f} steps/s")
+    walls = []
+    for _ in range(args.repeat):
+        load = os.getloadavg()[0]
+        steps, wall, done = engine(args.trials, args.workers, controllers)
+        walls.append(wall)
+        print(f"engine     ({args.workers} workers, {trials} trials, {done} "
+              f"completed): {steps:>9,} steps in {wall:6.2f} s = {steps / wall:>11,.0f} steps/s"
+              f" (load {load:.2f})")
+    wall = min(walls)
+    rate, base_rate = steps / wall, base_steps / base_wall
+    if args.repeat > 1:
+        print(f"engine, best of {args.repeat}: {rate:,.0f} steps/s, median "
+              f"{steps / statistics.median(walls):,.0f}")
     print(f"plain loop (1 process, {len(ERRORS) * args.baseline_trials} trials):"
           f"{'':>16}{base_steps:>9,} steps in {base_wall:6.2f} s = {base_rate:>11,.0f} steps/s")
     ratio = rate / base_rate
@@ -175,8 +189,8 @@ def main() -> None:
     print(f"target >= {TARGET_RATE:,.0f} steps/s and >= {TARGET_RATIO:.0f}x: "
           f"{'met' if met else 'MISSED'}")
     small = SMALL_TRIALS // len(ERRORS)
-    one = min(engine(small, 1)[1] for _ in range(3))
-    two = min(engine(small, 2)[1] for _ in range(3))
+    runs = [(engine(small, 1)[1], engine(small, 2)[1]) for _ in range(3)]  # in turn: the
+    one, two = (min(walls) for walls in zip(*runs, strict=True))  # load changes hit both
     print(f"small batch ({SMALL_TRIALS} trials, best of 3): 1 worker {one:.2f} s, 2 workers "
           f"{two:.2f} s, ratio 2/1 {two / one:.2f} (target: not above 1, within noise)")
 

@@ -13,12 +13,12 @@ reads the chair node's reports directly — same node, same schedule, same seede
 same command quantisation, no bus and no per-step I/O. So a trial gives the same states
 whether run by ``sirius replay --seed S`` or here with seed S (tested to 1e-9).
 
-That per-trial loop costs a few dozen microseconds of Python per control step. The path
-follower's trials therefore run, by default, in the lock-step engine of
+That per-trial loop costs a few dozen microseconds of Python per control step. Every
+controller's trials therefore run, by default, in the lock-step engine of
 :mod:`sirius_cli.fleet`: the same formulas over arrays with one element per trial, the same
 schedule and the same seeded draws, so the same rows (``engine="loop"`` runs every trial
-per trial instead; tests compare the two). Peers, run logs (``keep_logs``) and chairs with
-delayed frames always take the per-trial loop.
+per trial instead; tests compare the two). Run logs (``keep_logs``), chairs with delayed
+frames and groups of fewer than :data:`FLEET_MIN` trials take the per-trial loop.
 
 Python API::
 
@@ -478,10 +478,11 @@ set-up and its fixed cost per tick repay themselves from about five trials
 trials 1.7 s against 2.9 s; Kanayama and pure pursuit alike)."""
 FLEET_SPLIT = 1024
 """Trials a fleet chunk keeps at least when the fleet is split between workers. A lock-step
-tick costs a fixed part (about 1 ms) plus about 3 µs per trial, and a worker pool about 1–2 s
-to start: halving a fleet of n trials saves about 1.5 µs × n per tick, which repays the
-pool only from about a thousand trials (bathroom.mcap, 1,300 ticks). Smaller fleets stay
-whole, and a batch that is one chunk runs in this process (:func:`pool_size`)."""
+tick costs a fixed part (about 1 ms) plus about 1.2 µs per trial, and a worker pool, when it
+cannot fork (:func:`pool_context`), about 0.5–2 s to start: halving a fleet of n trials saves
+about 0.6 µs × n per tick, which repays such a pool only from about 800 trials
+(bathroom.mcap, 1,300 ticks). Smaller fleets stay whole, and a batch that is one chunk runs
+in this process (:func:`pool_size`)."""
 
 
 def chunk_size(trials: int, workers: int, engine: Engine) -> int:
