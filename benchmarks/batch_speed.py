@@ -18,7 +18,9 @@ Measured, side by side in one run:
 Printed: both rates, their ratio, and whether the targets are met; then a batch of 64 trials
 with 1 and with 2 workers (best of three each, taken in turn), which must not be slower with 2.
 ``--repeat R`` runs the engine's batch R times, each with the load average before it, and
-judges the best (this machine is shared: other work slows single runs by up to 2×).
+judges the best (this machine is shared: other work slows single runs by up to 2×); each run
+also gives its CPU seconds (this process and its forked workers) and the rate they imply with
+a core per worker — what a run on an otherwise idle machine would approach.
 
 ``--followers``: instead, each controller in the recovery engine alone (no chair, no link:
 the law's (ν, ω) integrated exactly), ``--trials`` trials for ``--ticks`` control periods in
@@ -36,8 +38,10 @@ Run: ``.venv/bin/python benchmarks/batch_speed.py [--trials N] [--workers W]``, 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
+import resource
 import statistics
 import time
 from pathlib import Path
@@ -66,11 +70,29 @@ SMALL_TRIALS = 64
 def engine(trials: int, workers: int, controllers: tuple[str, ...] = ("pf",)
            ) -> tuple[int, float, int]:
     """(control steps, wall seconds, completed trials) of one evaluate() call."""
+    return engine_cpu(trials, workers, controllers)[:3]
+
+
+def engine_cpu(trials: int, workers: int, controllers: tuple[str, ...] = ("pf",)
+               ) -> tuple[int, float, int, float]:
+    """:func:`engine` and the CPU seconds of this process and the workers it forked (a fork
+    server's workers are its children, not ours: their CPU is not seen, and NaN is given)."""
     scenario = Scenario("bench", initial_errors=ERRORS, seeds=tuple(range(trials)))
+    cpu = time.process_time() + _children_cpu()
     start = time.perf_counter()
     rows = evaluate([RECORDING], [scenario], controllers=controllers, workers=workers)
     wall = time.perf_counter() - start
-    return sum(r.steps for r in rows), wall, sum(r.outcome == "completed" for r in rows)
+    children = _children_cpu()
+    cpu = time.process_time() + children - cpu
+    seen = workers == 1 or children > 0.0
+    return (sum(r.steps for r in rows), wall, sum(r.outcome == "completed" for r in rows),
+            cpu if seen else math.nan)
+
+
+def _children_cpu() -> float:
+    """CPU seconds of this process's ended children (user and system)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
 
 
 def plain_loop(trials: int) -> tuple[int, float]:
@@ -171,11 +193,14 @@ def main() -> None:
     walls = []
     for _ in range(args.repeat):
         load = os.getloadavg()[0]
-        steps, wall, done = engine(args.trials, args.workers, controllers)
+        steps, wall, done, cpu = engine_cpu(args.trials, args.workers, controllers)
         walls.append(wall)
+        busy = (f"{cpu:.1f} s of CPU: {steps / cpu * args.workers:,.0f} steps/s were the "
+                f"{args.workers} processes each on a core of its own" if math.isfinite(cpu)
+                else "the fork server's workers' CPU not seen")
         print(f"engine     ({args.workers} workers, {trials} trials, {done} "
               f"completed): {steps:>9,} steps in {wall:6.2f} s = {steps / wall:>11,.0f} steps/s"
-              f" (load {load:.2f})")
+              f" (load {load:.2f}; {busy})")
     wall = min(walls)
     rate, base_rate = steps / wall, base_steps / base_wall
     if args.repeat > 1:
