@@ -67,7 +67,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from sirius_cli.bound import Tube
+from sirius_cli.bound import CheckSettings, Tube
 from sirius_cli.config import RobotGeometry, SiriusConfig
 from sirius_cli.engine import COMPLETED, follower_for
 from sirius_cli.errors import BadInputError
@@ -96,6 +96,7 @@ from sirius_cli.trial import (
     SimLink,
     TrialLog,
     TrialPlan,
+    check_verdict,
     load_path,
     make_controller,
     parse_controllers,
@@ -157,6 +158,12 @@ class Source:
     rest: Pose | None = None
     """The odometry's pose at its last reading (:func:`sirius_cli.trial.rest_pose`), where
     every trial's odometry starts."""
+    checked: CheckSettings | None = None
+    """The settings its refusal and tubes were judged with (the batch's configuration); a
+    trial whose configuration gives other settings — another ``[chair]`` table, gains,
+    limits — is judged again with its own, as ``sirius replay`` would judge it."""
+    force: bool = False
+    """Run its trials whatever the check says (``--force``)."""
 
     def model(self) -> PathModel:
         """Its path model (built the same way as :func:`load_path` builds it)."""
@@ -278,14 +285,16 @@ def _log_meta(source: Source, spec: TrialSpec, config: SiriusConfig) -> dict[str
 
 
 def run_trial(chunk: Chunk, spec: TrialSpec, model: PathModel, reference: PathReference,
-              codec: ChairCodec) -> TrialResult:
-    """Run one trial; any exception becomes an ``error`` row instead of ending the batch."""
+              codec: ChairCodec, tubes: tuple[Tube, ...] | None = None) -> TrialResult:
+    """Run one trial; any exception becomes an ``error`` row instead of ending the batch.
+    ``tubes``: those its configuration's check certified (the source's when None)."""
     try:
         config = trial_config(chunk.config, chunk.source.geometry, spec.point)
         chair = spec.point.chair_params(chunk.config.chair)
         plan = plan_trial(model, config, make_controller(spec.controller, config.gains),
                           spec.point.initial_error, chair, spec.point.seed,
-                          chunk.source.true_end, chunk.source.tubes, chunk.source.rest)
+                          chunk.source.true_end,
+                          chunk.source.tubes if tubes is None else tubes, chunk.source.rest)
         if chunk.log_dir is None:
             return _finish(spec, chunk.source, plan, TrialLog(), reference, codec)
         path = _log_path(chunk.log_dir, chunk.source, spec)
@@ -315,12 +324,16 @@ def run_chunk(chunk: Chunk) -> list[TrialResult]:
     """
     model = chunk.source.model()
     reference = PathReference.from_model(model)
-    if chunk.source.refusal is not None:
-        refused = _no_trial(REFUSED, chunk.source.refusal, reference)
-        return [_result(spec, chunk.source, refused) for spec in chunk.specs]
+    set_ups = _SetUps(chunk, model)
+    verdicts = {spec.index: set_ups.verdict(spec.point) for spec in chunk.specs}
+    done = {spec.index: _result(spec, chunk.source, _no_trial(REFUSED, why, reference))
+            for spec in chunk.specs if (why := verdicts[spec.index][0]) is not None}
+    live = [spec for spec in chunk.specs if spec.index not in done]
     codec = ChairCodec(chunk.config.can)
-    done = _run_fleets(chunk, model, reference, codec) if chunk.engine == "fleet" else {}
-    return [done.get(spec.index) or run_trial(chunk, spec, model, reference, codec)
+    if chunk.engine == "fleet":
+        done |= _run_fleets(chunk, live, set_ups, reference, codec)
+    return [done.get(spec.index)
+            or run_trial(chunk, spec, model, reference, codec, verdicts[spec.index][1])
             for spec in chunk.specs]
 
 
@@ -336,6 +349,8 @@ class _SetUps:
     _configs: dict[tuple[tuple[str, float], ...], tuple[SiriusConfig, ChairParams]] = field(
         default_factory=dict)
     _starts: dict[Pose, tuple[Pose, Pose]] = field(default_factory=dict)
+    _verdicts: dict[CheckSettings, tuple[str | None, tuple[Tube, ...]]] = field(
+        default_factory=dict)
 
     def config(self, point: ScenarioPoint) -> tuple[SiriusConfig, ChairParams]:
         """:func:`trial_config` and the simulated chair at ``point`` (raises as they do)."""
@@ -345,6 +360,25 @@ class _SetUps:
             known = (trial_config(base, self.chunk.source.geometry, point),
                      point.chair_params(base.chair))
             self._configs[point.settings] = known
+        return known
+
+    def verdict(self, point: ScenarioPoint) -> tuple[str | None, tuple[Tube, ...]]:
+        """(why the check refuses the recording with ``point``'s configuration, or None;
+        its tubes): the source's own where the check's settings are the same, else judged
+        once per distinct settings (:func:`~sirius_cli.trial.check_verdict`). A point whose
+        configuration is invalid is not refused here: its trial words the error row."""
+        source = self.chunk.source
+        try:
+            config, _ = self.config(point)
+        except Exception:  # the per-trial loop words the error row
+            return None, source.tubes
+        settings = CheckSettings.from_config(config)
+        if source.checked is None or settings == source.checked:
+            return source.refusal, source.tubes
+        known = self._verdicts.get(settings)
+        if known is None:
+            known = check_verdict(self.model, config, source.name, source.force)
+            self._verdicts[settings] = known
         return known
 
     def starts(self, point: ScenarioPoint) -> tuple[Pose, Pose]:
@@ -371,27 +405,27 @@ def _fleet_trial(chunk: Chunk, spec: TrialSpec, set_ups: _SetUps) -> FleetTrial 
     return trial if fleet_supports(trial) else None
 
 
-def _run_fleets(chunk: Chunk, model: PathModel, reference: PathReference,
-                codec: ChairCodec) -> dict[int, TrialResult]:
-    """The chunk's trials that the fleet models, run in fleets of one controller and one
-    b_φ each (and, for a peer, one K_φ: its gains are the controller's own)."""
-    groups: dict[tuple[str, float, float | None], list[tuple[TrialSpec, FleetTrial]]] = {}
-    set_ups = _SetUps(chunk, model)
-    for spec in chunk.specs:
+def _run_fleets(chunk: Chunk, specs: Sequence[TrialSpec], set_ups: _SetUps,
+                reference: PathReference, codec: ChairCodec) -> dict[int, TrialResult]:
+    """The trials ``specs`` that the fleet models, run in fleets of one controller, one b_φ
+    (and, for a peer, one K_φ: its gains are the controller's own) and one set of tubes."""
+    groups: dict[tuple[str, float, float | None, tuple[Tube, ...]],
+                 list[tuple[TrialSpec, FleetTrial]]] = {}
+    for spec in specs:
         trial = _fleet_trial(chunk, spec, set_ups)
         if trial is not None:
             gains = trial.config.gains
             k_phi = None if spec.controller == "pf" else gains.k_phi  # a peer's own gain
-            key = (spec.controller, gains.b_phi, k_phi)
+            key = (spec.controller, gains.b_phi, k_phi, set_ups.verdict(spec.point)[1])
             groups.setdefault(key, []).append((spec, trial))
     results: dict[int, TrialResult] = {}
-    for (name, _, _), group in groups.items():
+    for (name, _, _, tubes), group in groups.items():
         if len(group) < FLEET_MIN:  # the per-trial loop is faster for so few
             continue
         try:
             follower = follower_for(make_controller(name, group[0][1].config.gains))
-            outcomes = Fleet(model, [trial for _, trial in group], codec, reference,
-                             tubes=chunk.source.tubes, follower=follower).run()
+            outcomes = Fleet(set_ups.model, [trial for _, trial in group], codec, reference,
+                             tubes=tubes, follower=follower).run()
         except Exception as exc:  # the per-trial loop runs these trials, and words any error row
             logger.warning("lock-step engine failed on %d trial(s) of %s (%s: %s); running them"
                            " in the per-trial loop, which is much slower", len(group),
@@ -419,24 +453,22 @@ def _no_trial(outcome: str, reason: str, reference: PathReference) -> TrialMetri
 def load_sources(
     recordings: Sequence[str | Path], config: SiriusConfig, force: bool = False
 ) -> list[Source]:
-    """Read and check each recording once (BadInputError for one that cannot be read).
+    """Read and check each recording once with ``config`` (BadInputError for one that cannot
+    be read).
 
     A recording that fails ``sirius check`` is kept with its :attr:`Source.refusal` (its
-    trials become ``refused`` rows) unless ``force``.
+    trials become ``refused`` rows) unless ``force``. A trial whose configuration gives other
+    check settings is judged again with its own (:meth:`_SetUps.verdict`, once per distinct
+    settings in a worker).
     """
     sources = []
     for item in recordings:
         path = Path(item)
         loaded = load_path(path, config)
-        refusal: str | None = None
-        tubes: tuple[Tube, ...] = ()
-        try:
-            tubes = refuse_failing(loaded.model, loaded.config, str(path), force).tubes
-        except BadInputError as exc:
-            refusal = str(exc)
+        refusal, tubes = check_verdict(loaded.model, loaded.config, str(path), force)
         sources.append(Source(str(path), file_sha256(path), loaded.recording.samples,
                               loaded.config.geometry, refusal, loaded.true_end, tubes,
-                              loaded.rest))
+                              loaded.rest, CheckSettings.from_config(loaded.config), force))
     return sources
 
 

@@ -149,6 +149,16 @@ def path_model(samples: SampleColumns, geometry: RobotGeometry, source: str) -> 
     return build_path(samples, geometry, source=source)
 
 
+def check_verdict(model: PathModel, config: SiriusConfig, source: str,
+                  force: bool) -> tuple[str | None, tuple[Tube, ...]]:
+    """:func:`refuse_failing` as values: (why ``sirius check`` refuses the path with
+    ``config``'s settings, or None; the tubes it certified, () when refused)."""
+    try:
+        return None, refuse_failing(model, config, source, force).tubes
+    except BadInputError as exc:
+        return str(exc), ()
+
+
 def refuse_failing(model: PathModel, config: SiriusConfig, source: str,
                    force: bool) -> CheckReport:
     """The path's ``sirius check`` report; BadInputError when it fails (unless ``force``)."""

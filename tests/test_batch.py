@@ -299,6 +299,24 @@ def test_a_recording_that_fails_check_needs_force(tmp_path: Path, recording: Pat
     assert row.recording == str(bad) and row.outcome != REFUSED and row.steps > 0
 
 
+ABRUPT = Path(__file__).resolve().parents[1] / "sample_logs" / "abrupt_turn.mcap"
+
+
+def test_each_trial_is_checked_with_its_own_configuration() -> None:
+    """abrupt_turn breaks the simplified bound of ε = 0.1 m by 8 % and passes with ε = 0.05 m:
+    a sweep over ε refuses the one trial and runs the other, as ``sirius replay`` with each
+    configuration would — not both by the batch's own ε."""
+    sweep = Scenario("eps", (("limits.epsilon", (0.1, 0.05)),), seeds=(1,))
+    strict, loose = evaluate([ABRUPT], [sweep], controllers=("pf",))
+    assert dict(strict.settings)["limits.epsilon"] == 0.1
+    assert strict.outcome == REFUSED and "fails sirius check" in strict.reason
+    assert loose.outcome != REFUSED and loose.steps > 0
+    base = SiriusConfig().with_overrides({"limits.epsilon": 0.05})
+    (again,) = evaluate([ABRUPT], [replace(sweep, axes=(("limits.epsilon", (0.1,)),))],
+                        controllers=("pf",), config=base)
+    assert again.outcome == REFUSED  # judged with the trial's ε, whatever the batch's
+
+
 @settings(max_examples=200, deadline=None)
 @given(st.floats(-200.0, 200.0), st.floats(-200.0, 200.0))
 def test_quantised_commands_equal_the_frame_round_trip(right: float, left: float) -> None:

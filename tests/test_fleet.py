@@ -112,8 +112,11 @@ def test_timeouts_and_stalls_end_trials_as_the_loop_does(recording: Path) -> Non
 def test_the_distance_ball_and_a_first_frame_never_seen_end_trials_alike(
     recording: Path,
 ) -> None:
-    fleet = evaluate([recording], [ENDS], controllers=("pf",), engine="fleet")
-    assert_same_rows(fleet, evaluate([recording], [ENDS], controllers=("pf",), engine="loop"))
+    # with K_φ = 4 cm the check refuses this path (each trial is checked with its own
+    # configuration): forced, as `sirius replay --force` would run it
+    fleet = evaluate([recording], [ENDS], controllers=("pf",), engine="fleet", force=True)
+    assert_same_rows(fleet, evaluate([recording], [ENDS], controllers=("pf",), engine="loop",
+                                     force=True))
     assert any(r.reason.startswith("d_q = ") and "2K_φ = 0.08 m" in r.reason for r in fleet)
     unseen = [r for r in fleet if r.steps == 0]
     assert unseen and all(r.reason == "no encoder frame for 30 ms" and math.isnan(r.max_e_y)
