@@ -349,7 +349,9 @@ class _SetUps:
     _configs: dict[tuple[tuple[str, float], ...], tuple[SiriusConfig, ChairParams]] = field(
         default_factory=dict)
     _starts: dict[Pose, tuple[Pose, Pose]] = field(default_factory=dict)
-    _verdicts: dict[CheckSettings, tuple[str | None, tuple[Tube, ...]]] = field(
+    _verdicts: dict[tuple[tuple[str, float], ...], tuple[str | None, tuple[Tube, ...]]] = field(
+        default_factory=dict)
+    _checks: dict[CheckSettings, tuple[str | None, tuple[Tube, ...]]] = field(
         default_factory=dict)
 
     def config(self, point: ScenarioPoint) -> tuple[SiriusConfig, ChairParams]:
@@ -367,6 +369,15 @@ class _SetUps:
         its tubes): the source's own where the check's settings are the same, else judged
         once per distinct settings (:func:`~sirius_cli.trial.check_verdict`). A point whose
         configuration is invalid is not refused here: its trial words the error row."""
+        known = self._verdicts.get(point.settings)
+        if known is None:
+            known = self._judge(point)
+            self._verdicts[point.settings] = known
+        return known
+
+    def _judge(self, point: ScenarioPoint) -> tuple[str | None, tuple[Tube, ...]]:
+        """:meth:`verdict`, uncached by point (the check itself once per distinct check
+        settings)."""
         source = self.chunk.source
         try:
             config, _ = self.config(point)
@@ -375,10 +386,10 @@ class _SetUps:
         settings = CheckSettings.from_config(config)
         if source.checked is None or settings == source.checked:
             return source.refusal, source.tubes
-        known = self._verdicts.get(settings)
+        known = self._checks.get(settings)
         if known is None:
             known = check_verdict(self.model, config, source.name, source.force)
-            self._verdicts[settings] = known
+            self._checks[settings] = known
         return known
 
     def starts(self, point: ScenarioPoint) -> tuple[Pose, Pose]:

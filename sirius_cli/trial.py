@@ -20,8 +20,9 @@ from sirius_cli.config import Decimation, Gains, RobotGeometry, SiriusConfig
 from sirius_cli.control import Controller, PathFollower
 from sirius_cli.engine import Recovery
 from sirius_cli.errors import BadInputError
-from sirius_cli.kinematics import arc_step, body_speeds, offset_pose
+from sirius_cli.kinematics import offset_pose
 from sirius_cli.logs import Recording, RunLogWriter, read_recording, recording_geometry
+from sirius_cli.odometry import odometry_step
 from sirius_cli.path import PathModel, build_path
 from sirius_cli.peers import Kanayama, KanayamaGains, PurePursuit, PursuitParams
 from sirius_cli.records import REST_COUNTS, SIM_END_POSE, Event, ReplayState, TruthPose
@@ -122,18 +123,16 @@ def rest_pose(model: PathModel, meta: Mapping[str, object]) -> Pose | None:
     final = (int(value[0]) - int(columns.n_right[-1]), int(value[1]) - int(columns.n_left[-1]))
     if final[0] ** 2 + final[1] ** 2 >= _delta_max(meta):
         return None
-    g = model.geometry
-    ds, dphi = body_speeds(turned[0] / g.counts_per_rad, turned[1] / g.counts_per_rad,
-                           g.wheel_radius, g.half_track)
-    return arc_step(*model.end_pose, ds, dphi)
+    return odometry_step(model.end_pose, turned[0], turned[1], model.geometry)
 
 
 def _delta_max(meta: Mapping[str, object]) -> int:
     """The recording's Δ_max (counts², its ``decimation`` metadata; the default if absent)."""
     decimation = meta.get("decimation")
     value = decimation.get("delta_max") if isinstance(decimation, Mapping) else None
-    ok = isinstance(value, int) and not isinstance(value, bool) and value > 0
-    return value if ok and isinstance(value, int) else Decimation().delta_max
+    if isinstance(value, int) and not isinstance(value, bool) and value > 0:
+        return value
+    return Decimation().delta_max
 
 
 def load_path(path: Path, config: SiriusConfig) -> LoadedPath:
